@@ -1,0 +1,23 @@
+"""Shared helpers for the suite."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class LoadStep:
+    """0 N at t = 0 (so the run starts balanced at no load), then ``force`` from ``t0``."""
+
+    def __init__(self, force: float, t0: float = 1e-12) -> None:
+        self.force, self.t0 = force, t0
+
+    def __call__(self, t: float) -> float:
+        return self.force if t >= self.t0 else 0.0
+
+
+def upward_crossing_period(t: np.ndarray, y: np.ndarray) -> float:
+    """Mean period between upward zero crossings of y - mean(y) (linear interpolation)."""
+    z = y - y.mean()
+    i = np.nonzero((z[:-1] < 0.0) & (z[1:] >= 0.0))[0]
+    tc = t[i] - z[i] * (t[i + 1] - t[i]) / (z[i + 1] - z[i])
+    return float(np.mean(np.diff(tc)))

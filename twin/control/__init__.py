@@ -1,0 +1,1 @@
+"""Controllers: one per file, one interface (:class:`twin.control.base.Controller`)."""

@@ -1,0 +1,28 @@
+"""The twin's exceptions: each message names what was wrong and what is allowed."""
+
+from __future__ import annotations
+
+
+class TwinError(Exception):
+    """Base class of every error the twin raises on purpose."""
+
+
+class ConfigError(TwinError, ValueError):
+    """A parameter, scenario key or command-line value is invalid.
+
+    The message names the parameter and the allowed range; the CLI prints it on one line and exits 2.
+    """
+
+
+class DivergenceError(TwinError):
+    """The simulation left the physically possible region (non-finite or absurd state).
+
+    ``time_s`` is the simulation time at which it was detected; ``partial`` (when set by the runner)
+    is the result recorded up to that time.
+    """
+
+    def __init__(self, time_s: float, what: str) -> None:
+        super().__init__(f"simulation diverged at t = {time_s:.6f} s: {what}")
+        self.time_s = time_s
+        self.what = what
+        self.partial = None

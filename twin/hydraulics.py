@@ -1,0 +1,212 @@
+"""The DDH hydraulic circuit as pure functions: flows, valve laws, pressure derivatives.
+
+No simulator lives here: every function takes the state, the inputs and a :class:`Circuit` of
+coefficients and returns numbers, so the circuit can be tested alone, linearised, or integrated by
+another solver (tests/test_cross_check.py integrates it with scipy's Radau).
+
+Circuit (paper Figure 1, DESIGN.md). Pump A moves oil from the accumulator into chamber A, pump B
+from chamber B into the accumulator, both on one shaft turning at n [rev/s] (n > 0 extends).
+All pressures absolute [Pa]. With the port flows (all [m^3/s])
+
+    q_pump_a  = n D_A e_A - c_pA (p_A - p_acc)     into A        (paper eq. 5 when c_pA = 0)
+    q_pump_b  = n D_B e_B + c_pB (p_B - p_acc)     out of B      (paper eq. 6 when c_pB = 0)
+    q_check_x = K_cv ramp(p_acc - p_x - p_crack,cv)   accumulator -> chamber x
+    q_relief_x = K_rv ramp(p_x - p_acc - p_crack,rv)  chamber x -> accumulator
+    q_leak_internal = c_i (p_A - p_B)                 A -> B
+    q_leak_external_x = c_e p_x                        chamber x -> outside
+
+the chamber pressures obey (paper eqs. 1-4 with DESIGN.md's corrections)
+
+    V_A(x)/beta dp_A/dt = q_pump_a + q_check_a - q_relief_a - q_leak_internal - q_leak_external_a - A_A v
+    V_B(x)/beta dp_B/dt = -q_pump_b + q_check_b - q_relief_b + q_leak_internal - q_leak_external_b + A_B v
+    V_A = V_0A + A_A x,   V_B = V_0B + A_B (L - x)
+
+and the accumulator gas volume V_g (p_acc = p_0 (V_0 / V_g)^kappa) shrinks by the net flow into it
+
+    dV_g/dt = -(q_pump_b - q_pump_a + q_relief_a + q_relief_b - q_check_a - q_check_b).
+
+Fidelities (chosen by name, :func:`circuit`):
+  * ``paper``: e = eta, no pump leakage, no valves (K = 0), the accumulator a constant pressure;
+    cylinder leakage only when given. These are exactly the corrected paper equations.
+  * ``full``: e = 1 with laminar pump leakage from the stated volumetric efficiency, check and
+    relief valves, a polytropic accumulator.
+
+``ramp(d, w)`` is 0 for d <= 0, d^2/(2w) for 0 < d < w and d - w/2 beyond: continuous with a
+continuous slope, zero when closed, so a valve is smooth enough to integrate and exactly shut.
+"""
+
+from __future__ import annotations
+
+import math
+
+from twin.params import PlantParams, check_fidelity
+
+#: Port flows reported by :func:`evaluate`, in this order [m^3/s].
+FLOW_NAMES = (
+    "q_pump_a",            # net pump A flow into chamber A (geometric less leakage)
+    "q_pump_b",            # net pump B flow out of chamber B (geometric plus leakage)
+    "q_pump_leak_a",       # pump A internal leakage, chamber A side -> accumulator side
+    "q_pump_leak_b",       # pump B internal leakage, chamber B side -> accumulator side
+    "q_check_a",           # anti-cavitation check valve, accumulator -> A
+    "q_check_b",           # anti-cavitation check valve, accumulator -> B
+    "q_relief_a",          # relief valve, A -> accumulator
+    "q_relief_b",          # relief valve, B -> accumulator
+    "q_leak_internal",     # cylinder, A -> B
+    "q_leak_external_a",   # cylinder, A -> outside
+    "q_leak_external_b",   # cylinder, B -> outside
+)
+
+
+class Circuit:
+    """Coefficients of the circuit for one fidelity, as plain floats (read in the hot path)."""
+
+    __slots__ = (
+        "fidelity", "beta", "area_a", "area_b", "v0_a", "v0_b", "stroke",
+        "d_a", "d_b", "e_a", "e_b", "c_pump_a", "c_pump_b", "c_i", "c_e",
+        "k_check", "p_check", "w_check", "k_relief", "p_relief", "w_relief",
+        "acc_dynamic", "acc_p0", "acc_v0", "acc_kappa", "acc_p_fixed",
+    )
+
+    def __init__(self, params: PlantParams, fidelity: str) -> None:
+        fidelity = check_fidelity(fidelity)
+        cyl, pumps, acc, val = params.cylinder, params.pumps, params.accumulator, params.valves
+        self.fidelity = fidelity
+        self.beta = params.fluid.bulk_modulus_Pa
+        self.area_a = cyl.area_a_m2
+        self.area_b = cyl.area_b_m2
+        self.v0_a = cyl.dead_volume_a_m3
+        self.v0_b = cyl.dead_volume_b_m3
+        self.stroke = cyl.stroke_m
+        self.d_a = pumps.displacement_a_m3_per_rev
+        self.d_b = pumps.displacement_b_m3_per_rev
+        self.c_i = cyl.internal_leakage_m3_per_s_Pa
+        self.c_e = cyl.external_leakage_m3_per_s_Pa
+        self.acc_p0 = acc.precharge_Pa
+        self.acc_v0 = acc.volume_m3
+        self.acc_kappa = acc.polytropic_index
+        self.acc_p_fixed = acc.initial_pressure_Pa
+        self.p_check = val.check_cracking_Pa
+        self.w_check = val.check_transition_Pa
+        self.p_relief = val.relief_cracking_Pa
+        self.w_relief = val.relief_transition_Pa
+        if fidelity == "paper":
+            self.e_a, self.e_b = pumps.efficiency_a, pumps.efficiency_b
+            self.c_pump_a = self.c_pump_b = 0.0
+            self.k_check = self.k_relief = 0.0
+            self.acc_dynamic = False
+        else:
+            n_rated = params.motor.rated_speed_rev_per_s
+            self.e_a = self.e_b = 1.0
+            self.c_pump_a = pumps.leakage_a_m3_per_s_Pa(n_rated)
+            self.c_pump_b = pumps.leakage_b_m3_per_s_Pa(n_rated)
+            self.k_check = val.check_conductance_m3_per_s_Pa
+            self.k_relief = val.relief_conductance_m3_per_s_Pa
+            self.acc_dynamic = True
+
+
+def circuit(params: PlantParams, fidelity: str) -> Circuit:
+    """The coefficients of ``params`` at ``fidelity`` ('paper' or 'full')."""
+    return Circuit(params, fidelity)
+
+
+def ramp(d: float, w: float) -> tuple[float, float]:
+    """C1 valve opening ramp and its slope: 0 | d^2/(2w) | d - w/2 (see module doc)."""
+    if d <= 0.0:
+        return 0.0, 0.0
+    if d < w:
+        return 0.5 * d * d / w, d / w
+    return d - 0.5 * w, 1.0
+
+
+def accumulator_pressure(c: Circuit, gas_volume: float) -> float:
+    """p_acc = p_0 (V_0 / V_g)^kappa; constant in ``paper`` fidelity."""
+    if not c.acc_dynamic:
+        return c.acc_p_fixed
+    return c.acc_p0 * (c.acc_v0 / gas_volume) ** c.acc_kappa
+
+
+def evaluate(c: Circuit, x: float, v: float, p_a: float, p_b: float, gas_volume: float,
+             n: float) -> tuple[float, ...]:
+    """Right-hand side of the circuit at one state.
+
+    Returns ``(dp_a, dp_b, dgas, j_a, j_b, p_acc, *flows)`` where ``dp_*`` are [Pa/s], ``dgas``
+    [m^3/s], ``j_a = d(dp_a/dt)/dp_a`` and ``j_b = d(dp_b/dt)/dp_b`` [1/s] (the chambers' own
+    conductance, <= 0, used by the semi-implicit step) and the flows in :data:`FLOW_NAMES` order.
+    """
+    p_acc = accumulator_pressure(c, gas_volume)
+    q_pump_leak_a = c.c_pump_a * (p_a - p_acc)
+    q_pump_leak_b = c.c_pump_b * (p_b - p_acc)
+    q_pump_a = n * c.d_a * c.e_a - q_pump_leak_a
+    q_pump_b = n * c.d_b * c.e_b + q_pump_leak_b
+    if c.k_check > 0.0:
+        r, s_cva = ramp(p_acc - p_a - c.p_check, c.w_check)
+        q_check_a = c.k_check * r
+        r, s_cvb = ramp(p_acc - p_b - c.p_check, c.w_check)
+        q_check_b = c.k_check * r
+        r, s_rva = ramp(p_a - p_acc - c.p_relief, c.w_relief)
+        q_relief_a = c.k_relief * r
+        r, s_rvb = ramp(p_b - p_acc - c.p_relief, c.w_relief)
+        q_relief_b = c.k_relief * r
+        g_a = c.k_check * s_cva + c.k_relief * s_rva
+        g_b = c.k_check * s_cvb + c.k_relief * s_rvb
+    else:
+        q_check_a = q_check_b = q_relief_a = q_relief_b = 0.0
+        g_a = g_b = 0.0
+    q_leak_internal = c.c_i * (p_a - p_b)
+    q_leak_external_a = c.c_e * p_a
+    q_leak_external_b = c.c_e * p_b
+
+    k_a = c.beta / (c.v0_a + c.area_a * x)
+    k_b = c.beta / (c.v0_b + c.area_b * (c.stroke - x))
+    dp_a = k_a * (q_pump_a + q_check_a - q_relief_a - q_leak_internal - q_leak_external_a
+                  - c.area_a * v)
+    dp_b = k_b * (-q_pump_b + q_check_b - q_relief_b + q_leak_internal - q_leak_external_b
+                  + c.area_b * v)
+    j_a = -k_a * (c.c_pump_a + g_a + c.c_i + c.c_e)
+    j_b = -k_b * (c.c_pump_b + g_b + c.c_i + c.c_e)
+    if c.acc_dynamic:
+        dgas = -(q_pump_b - q_pump_a + q_relief_a + q_relief_b - q_check_a - q_check_b)
+    else:
+        dgas = 0.0
+    return (dp_a, dp_b, dgas, j_a, j_b, p_acc,
+            q_pump_a, q_pump_b, q_pump_leak_a, q_pump_leak_b, q_check_a, q_check_b,
+            q_relief_a, q_relief_b, q_leak_internal, q_leak_external_a, q_leak_external_b)
+
+
+def net_port_flows(flows: tuple[float, ...] | list[float]) -> tuple[float, float, float]:
+    """Net port flow into chamber A, chamber B and the accumulator [m^3/s] from FLOW_NAMES values.
+
+    Their sum is minus the external leakage: the bookkeeping identity tested in the suite.
+    """
+    (q_pump_a, q_pump_b, _la, _lb, q_check_a, q_check_b, q_relief_a, q_relief_b,
+     q_li, q_lea, q_leb) = flows
+    into_a = q_pump_a + q_check_a - q_relief_a - q_li - q_lea
+    into_b = -q_pump_b + q_check_b - q_relief_b + q_li - q_leb
+    into_acc = -q_pump_a + q_pump_b + q_relief_a + q_relief_b - q_check_a - q_check_b
+    return into_a, into_b, into_acc
+
+
+def pump_torque_Nm(c: Circuit, p_a: float, p_b: float, p_acc: float) -> float:
+    """Shaft torque the two pumps need [N*m]: (D_A (p_A - p_acc) - D_B (p_B - p_acc)) / 2 pi.
+
+    Pump A lifts oil from p_acc to p_A; pump B takes it from p_B to p_acc. Mechanical losses are
+    not modelled (the efficiency is volumetric).
+    """
+    return (c.d_a * (p_a - p_acc) - c.d_b * (p_b - p_acc)) / (2.0 * math.pi)
+
+
+def step(c: Circuit, dt: float, x: float, v: float, p_a: float, p_b: float, gas_volume: float,
+         n: float) -> tuple[float, ...]:
+    """Advance the pressures by ``dt`` with the piston at (x, v) and the pumps at n.
+
+    Linearly implicit (Rosenbrock-Euler) in each chamber's own pressure, explicit in the rest:
+    ``p+ = p + dt f / (1 - dt j)``. The valve and leakage conductances make the chambers stiff
+    (time constants down to microseconds near the dead volume), which this treats stably; the
+    mechanical coupling stays symplectic because (x, v) are the values after MuJoCo's step.
+    Returns ``(p_a+, p_b+, gas_volume+, *evaluate(...)[5:])``: the new state, then p_acc and the
+    flows at the start of the step.
+    """
+    r = evaluate(c, x, v, p_a, p_b, gas_volume, n)
+    p_a_new = p_a + dt * r[0] / (1.0 - dt * r[3])
+    p_b_new = p_b + dt * r[1] / (1.0 - dt * r[4])
+    return (p_a_new, p_b_new, gas_volume + dt * r[2]) + r[5:]

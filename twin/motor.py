@@ -1,0 +1,76 @@
+"""The servo motor and its speed loop, as pure functions.
+
+``full`` fidelity: a shaft of inertia J turning at n [rev/s] under the drive torque T_m and the pump
+torque T_p (twin.hydraulics.pump_torque_Nm)::
+
+    2 pi J dn/dt = T_m - T_p - b 2 pi n
+    T_m = sat(K_p 2 pi (n_c - n) + K_i 2 pi z, +-T_max),   dz/dt = n_c - n  (frozen while it winds up)
+    n_c = sat(n_cmd, +-n_max)
+
+with K_p = J w_bw and K_i = J w_bw^2 / 4 (w_bw = 2 pi f_bw): the loop 1/(J s) closed by this PI has
+a double pole at w_bw/2 (critically damped) and a bandwidth near w_bw. A load the motor cannot
+hold saturates T_m at T_max and the speed droops below the command.
+
+``paper`` fidelity: the motor is ideal, n = n_cmd (the paper neglects its dynamics), and the torque
+reported is the torque the pumps need.
+"""
+
+from __future__ import annotations
+
+import math
+
+from twin.params import PlantParams
+
+TWO_PI = 2.0 * math.pi
+
+
+class Drive:
+    """Coefficients of the motor and its drive as plain floats."""
+
+    __slots__ = ("ideal", "inertia", "kp", "ki", "torque_limit", "speed_limit", "friction",
+                 "rated_torque")
+
+    def __init__(self, params: PlantParams, fidelity: str) -> None:
+        m = params.motor
+        w_bw = TWO_PI * m.speed_loop_bandwidth_Hz
+        self.ideal = fidelity == "paper"
+        self.inertia = m.inertia_kg_m2
+        self.kp = m.inertia_kg_m2 * w_bw
+        self.ki = m.inertia_kg_m2 * w_bw * w_bw / 4.0
+        self.torque_limit = m.torque_limit_Nm
+        self.speed_limit = m.speed_limit_rev_per_s
+        self.friction = m.friction_Nm_s_per_rad
+        self.rated_torque = m.rated_torque_Nm
+
+
+def rates(dr: Drive, n_cmd: float, n: float, z: float, pump_torque: float
+          ) -> tuple[float, float, float]:
+    """(dn/dt [rev/s^2], dz/dt [rev/s], T_m [N*m]) of the non-ideal drive (module doc)."""
+    lim = dr.speed_limit
+    n_c = lim if n_cmd > lim else (-lim if n_cmd < -lim else n_cmd)
+    err = n_c - n
+    t_free = TWO_PI * (dr.kp * err + dr.ki * z)
+    t_max = dr.torque_limit
+    if t_free > t_max:
+        torque = t_max
+        dz = err if err < 0.0 else 0.0      # anti-windup: integrate only out of saturation
+    elif t_free < -t_max:
+        torque = -t_max
+        dz = err if err > 0.0 else 0.0
+    else:
+        torque = t_free
+        dz = err
+    dn = (torque - pump_torque - dr.friction * TWO_PI * n) / (TWO_PI * dr.inertia)
+    return dn, dz, torque
+
+
+def step(dr: Drive, dt: float, n_cmd: float, n: float, z: float, pump_torque: float
+         ) -> tuple[float, float, float]:
+    """Advance the shaft by ``dt`` (explicit Euler; w_bw dt = 0.13 at the defaults).
+
+    Returns (n+, z+, T_m). The ideal drive returns (n_cmd, 0, pump_torque).
+    """
+    if dr.ideal:
+        return n_cmd, 0.0, pump_torque
+    dn, dz, torque = rates(dr, n_cmd, n, z, pump_torque)
+    return n + dt * dn, z + dt * dz, torque

@@ -1,0 +1,256 @@
+"""Plant parameters: frozen dataclasses in SI units, the paper's values as defaults.
+
+Every field carries its unit, a one-line doc and its allowed range in ``field.metadata``; the
+shared ``__post_init__`` validates all of them, so a bad value is a :class:`ConfigError` naming the
+parameter and the range, on construction. Variants are made with :func:`dataclasses.replace`.
+
+Pressures are absolute [Pa] everywhere. Pump displacements are per revolution [m^3/rev] and motor
+speeds are in revolutions per second [rev/s] (``n`` in the paper); the only non-SI values (rpm)
+carry the unit in their name and are converted by properties.
+
+Sources: paper Table 1 and section 2.2 via ``DESIGN.md``; every value the paper does not give is a
+stated assumption (see ``model/README.md`` and the project README).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+from twin.errors import ConfigError
+
+#: The fidelities of the hydraulic circuit (see twin/hydraulics.py).
+FIDELITIES = ("paper", "full")
+
+
+def _p(default: float, unit: str, doc: str, lo: float, hi: float = math.inf,
+       lo_open: bool = True, hi_open: bool = False) -> Any:
+    """A parameter field: default, unit, doc and the allowed range (lo, hi)."""
+    return field(default=default, metadata={
+        "unit": unit, "doc": doc, "range": (lo, hi, lo_open, hi_open)})
+
+
+def range_text(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
+    left = "(" if lo_open else "["
+    right = ")" if hi_open or math.isinf(hi) else "]"
+    hi_s = "inf" if math.isinf(hi) else f"{hi:g}"
+    return f"{left}{lo:g}, {hi_s}{right}"
+
+
+def check_value(name: str, value: object, lo: float, hi: float, lo_open: bool, hi_open: bool,
+                unit: str = "") -> float:
+    """Return ``value`` as float if it is a finite real number in the range, else ConfigError."""
+    allowed = f"a finite number in {range_text(lo, hi, lo_open, hi_open)}" + (f" {unit}" if unit else "")
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{name}: got {value!r} ({type(value).__name__}); allowed: {allowed}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ConfigError(f"{name}: got {v!r}; allowed: {allowed}")
+    below = v <= lo if lo_open else v < lo
+    above = v >= hi if hi_open else v > hi
+    if below or above:
+        raise ConfigError(f"{name}: got {v:g}; allowed: {allowed}")
+    return v
+
+
+class _Validated:
+    """Mixin: validate every field against its metadata range on construction."""
+
+    def __post_init__(self) -> None:
+        prefix = getattr(self, "_prefix", type(self).__name__.lower())
+        for f in fields(self):  # type: ignore[arg-type]
+            rng = f.metadata.get("range")
+            if rng is None:
+                continue
+            v = check_value(f"{prefix}.{f.name}", getattr(self, f.name), *rng,
+                            unit=f.metadata.get("unit", ""))
+            object.__setattr__(self, f.name, v)
+        self._check_relations()
+
+    def _check_relations(self) -> None:
+        """Constraints between fields; overridden where there are some."""
+
+
+@dataclass(frozen=True)
+class Cylinder(_Validated):
+    """Differential cylinder, moving mass and cylinder leakage (paper Table 1, eqs. 1-7)."""
+
+    _prefix = "cylinder"
+    bore_m: float = _p(0.060, "m", "piston diameter", 0.0)
+    rod_m: float = _p(0.030, "m", "rod diameter", 0.0)
+    stroke_m: float = _p(0.400, "m", "stroke; x in [0, stroke], 0 fully retracted", 0.0)
+    dead_volume_a_m3: float = _p(55.8e-6, "m^3", "chamber A volume at x = 0 (V_0A)", 0.0)
+    dead_volume_b_m3: float = _p(18.2e-6, "m^3", "chamber B volume at x = stroke (V_0B)", 0.0)
+    mass_kg: float = _p(100.0, "kg", "moving mass: piston, rod and load (M)", 0.0)
+    damping_N_s_per_m: float = _p(100.0, "N*s/m", "viscous damping of the piston (B)", 0.0,
+                                  lo_open=False)
+    spring_N_per_m: float = _p(0.0, "N/m", "load spring stiffness (k; paper: 0)", 0.0,
+                               lo_open=False)
+    internal_leakage_m3_per_s_Pa: float = _p(
+        0.0, "m^3/(s*Pa)", "leakage A->B across the piston (c_i; paper: none)", 0.0, lo_open=False)
+    external_leakage_m3_per_s_Pa: float = _p(
+        0.0, "m^3/(s*Pa)", "leakage out of each chamber to the outside (c_e)", 0.0, lo_open=False)
+
+    def _check_relations(self) -> None:
+        if self.rod_m >= self.bore_m:
+            raise ConfigError(
+                f"cylinder.rod_m: got {self.rod_m:g} m with bore {self.bore_m:g} m; "
+                "allowed: rod_m < bore_m")
+
+    @property
+    def area_a_m2(self) -> float:
+        """Piston-side area A_A."""
+        return math.pi / 4.0 * self.bore_m**2
+
+    @property
+    def area_b_m2(self) -> float:
+        """Rod-side (annulus) area A_B."""
+        return math.pi / 4.0 * (self.bore_m**2 - self.rod_m**2)
+
+    def volume_a_m3(self, x: float) -> float:
+        """V_A = V_0A + A_A x (paper eq. 3)."""
+        return self.dead_volume_a_m3 + self.area_a_m2 * x
+
+    def volume_b_m3(self, x: float) -> float:
+        """V_B = V_0B + A_B (L - x) (paper eq. 4, corrected: DESIGN.md)."""
+        return self.dead_volume_b_m3 + self.area_b_m2 * (self.stroke_m - x)
+
+
+@dataclass(frozen=True)
+class Fluid(_Validated):
+    _prefix = "fluid"
+    bulk_modulus_Pa: float = _p(1.4e9, "Pa", "effective bulk modulus (beta_e)", 0.0)
+
+
+@dataclass(frozen=True)
+class Pumps(_Validated):
+    """The two fixed pumps on one shaft (paper Table 1, eqs. 5-6).
+
+    ``paper`` fidelity delivers q = n D eta (eqs. 5-6). ``full`` fidelity delivers the geometric
+    flow n D less a laminar leakage c (p_high - p_low), with c chosen so that at the rated speed and
+    the rated pressure difference the delivered flow is eta * n D: the same eta, read as a
+    volumetric efficiency at a stated operating point.
+    """
+
+    _prefix = "pumps"
+    displacement_a_m3_per_rev: float = _p(13.03e-6, "m^3/rev", "A-side pump (D_A)", 0.0)
+    displacement_b_m3_per_rev: float = _p(9.35e-6, "m^3/rev", "B-side pump (D_B)", 0.0)
+    efficiency_a: float = _p(0.85, "-", "pump A efficiency (eta_A)", 0.0, 1.0)
+    efficiency_b: float = _p(0.85, "-", "pump B efficiency (eta_B)", 0.0, 1.0)
+    rated_pressure_difference_Pa: float = _p(
+        100e5, "Pa", "full fidelity: pressure difference at which the efficiency holds", 0.0)
+
+    def leakage_a_m3_per_s_Pa(self, rated_speed_rev_per_s: float) -> float:
+        return ((1.0 - self.efficiency_a) * self.displacement_a_m3_per_rev
+                * rated_speed_rev_per_s / self.rated_pressure_difference_Pa)
+
+    def leakage_b_m3_per_s_Pa(self, rated_speed_rev_per_s: float) -> float:
+        return ((1.0 - self.efficiency_b) * self.displacement_b_m3_per_rev
+                * rated_speed_rev_per_s / self.rated_pressure_difference_Pa)
+
+
+@dataclass(frozen=True)
+class Accumulator(_Validated):
+    """Gas-charged accumulator, the low-pressure reservoir (paper Table 1: 0.7 L).
+
+    Polytropic gas p V^kappa = const. ``paper`` fidelity holds it at ``initial_pressure_Pa``.
+    """
+
+    _prefix = "accumulator"
+    volume_m3: float = _p(0.7e-3, "m^3", "gas volume at precharge (0.7 L)", 0.0)
+    precharge_Pa: float = _p(5e5, "Pa", "gas precharge pressure, absolute (assumed)", 0.0)
+    initial_pressure_Pa: float = _p(10e5, "Pa", "pressure at the start, absolute (assumed)", 0.0)
+    polytropic_index: float = _p(1.4, "-", "kappa: 1 isothermal, 1.4 adiabatic", 1.0, 1.67,
+                                 lo_open=False)
+
+    def _check_relations(self) -> None:
+        if self.initial_pressure_Pa < self.precharge_Pa:
+            raise ConfigError(
+                f"accumulator.initial_pressure_Pa: got {self.initial_pressure_Pa:g} Pa below the "
+                f"precharge {self.precharge_Pa:g} Pa; allowed: >= precharge_Pa")
+
+    @property
+    def initial_gas_volume_m3(self) -> float:
+        return self.volume_m3 * (self.precharge_Pa / self.initial_pressure_Pa) ** (
+            1.0 / self.polytropic_index)
+
+
+@dataclass(frozen=True)
+class Valves(_Validated):
+    """Anti-cavitation check valve and relief valve per chamber (paper Figure 1; values assumed).
+
+    Both are laminar (linear) orifices beyond their cracking pressure, with a quadratic blend of
+    width ``*_transition_Pa`` so the flow is continuously differentiable (see hydraulics.ramp).
+    """
+
+    _prefix = "valves"
+    check_cracking_Pa: float = _p(0.3e5, "Pa", "check valve opens at p_acc - p > this", 0.0,
+                                  lo_open=False)
+    check_conductance_m3_per_s_Pa: float = _p(
+        5e-9, "m^3/(s*Pa)", "check valve: 30 L/min at 1 bar past cracking", 0.0)
+    check_transition_Pa: float = _p(0.05e5, "Pa", "check valve opening blend", 0.0)
+    relief_cracking_Pa: float = _p(200e5, "Pa", "relief valve opens at p - p_acc > this", 0.0)
+    relief_conductance_m3_per_s_Pa: float = _p(
+        5e-10, "m^3/(s*Pa)", "relief valve: 30 L/min at 10 bar override", 0.0)
+    relief_transition_Pa: float = _p(1e5, "Pa", "relief valve opening blend", 0.0)
+
+
+@dataclass(frozen=True)
+class Motor(_Validated):
+    """Servo motor and its drive (paper Table 1: 4.5 N*m, 2500 rpm; the rest assumed).
+
+    ``full`` fidelity: a shaft of inertia J whose speed follows the command through a PI speed
+    loop of the stated bandwidth, its torque saturating at ``torque_limit_Nm``. ``paper``
+    fidelity: the motor is ideal (n = command), as the paper neglects its dynamics.
+    """
+
+    _prefix = "motor"
+    rated_torque_Nm: float = _p(4.5, "N*m", "rated torque", 0.0)
+    rated_speed_rpm: float = _p(2500.0, "rpm", "rated speed", 0.0)
+    torque_limit_Nm: float = _p(13.5, "N*m", "drive torque limit (3x rated, a usual peak)", 0.0)
+    speed_limit_rpm: float = _p(3000.0, "rpm", "speed command limit (full fidelity)", 0.0)
+    inertia_kg_m2: float = _p(1.2e-3, "kg*m^2", "rotor plus both pumps", 0.0)
+    speed_loop_bandwidth_Hz: float = _p(200.0, "Hz", "PI speed loop bandwidth", 0.0)
+    friction_Nm_s_per_rad: float = _p(0.0, "N*m*s/rad", "viscous shaft friction", 0.0,
+                                      lo_open=False)
+
+    @property
+    def rated_speed_rev_per_s(self) -> float:
+        return self.rated_speed_rpm / 60.0
+
+    @property
+    def speed_limit_rev_per_s(self) -> float:
+        return self.speed_limit_rpm / 60.0
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """Everything about the machine. ``dataclasses.replace`` makes variants."""
+
+    cylinder: Cylinder = field(default_factory=Cylinder)
+    fluid: Fluid = field(default_factory=Fluid)
+    pumps: Pumps = field(default_factory=Pumps)
+    accumulator: Accumulator = field(default_factory=Accumulator)
+    valves: Valves = field(default_factory=Valves)
+    motor: Motor = field(default_factory=Motor)
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if not isinstance(v, f.default_factory):  # type: ignore[arg-type]
+                raise ConfigError(f"plant.{f.name}: got {type(v).__name__}; allowed: "
+                                  f"{f.default_factory.__name__}")  # type: ignore[union-attr]
+
+    def hydraulic_frequency_Hz(self, x: float) -> float:
+        """sqrt(beta_e/M (A_A^2/V_A + A_B^2/V_B)) / 2 pi: the undamped hydraulic mode at x."""
+        c = self.cylinder
+        k = self.fluid.bulk_modulus_Pa * (c.area_a_m2**2 / c.volume_a_m3(x)
+                                          + c.area_b_m2**2 / c.volume_b_m3(x))
+        return math.sqrt(k / c.mass_kg) / (2.0 * math.pi)
+
+
+def check_fidelity(fidelity: object) -> str:
+    if fidelity not in FIDELITIES:
+        raise ConfigError(f"fidelity: got {fidelity!r}; allowed: {', '.join(FIDELITIES)}")
+    return str(fidelity)

@@ -1,0 +1,180 @@
+"""The MuJoCo coupling: the MJCF mechanics plus the hydraulic and motor steps, one physics step at a time.
+
+Coupling scheme (one physics step of length dt, from t_k to t_k+1):
+
+1. motor: the drive torque T_m and the pump torque T_p(p_k) advance the shaft to n_k+1
+   (ideal motor in ``paper`` fidelity: n_k+1 = command);
+2. mechanics: the hydraulic force p_A,k A_A - p_B,k A_B and the load F_k are written to the two
+   actuators' ctrl and ``mj_step`` advances (x, v) with MuJoCo's implicit-in-damping semi-implicit
+   Euler (``implicitfast``): v_k+1 from the forces at t_k, x_k+1 from v_k+1; the joint limits are
+   the end stops;
+3. hydraulics: the chamber pressures advance with (x_k+1, v_k+1, n_k+1) by the linearly implicit
+   step of :func:`twin.hydraulics.step`.
+
+Velocity from the old pressures, then pressures from the new velocity: a symplectic (Stoermer-Verlet
+like) splitting, so the almost undamped hydraulic mode neither gains nor loses energy numerically;
+its frequency error is about (w dt)^2/24, 0.05 % at 170 Hz and dt = 1e-4 s. The suite checks the
+scheme against a stiff scipy integration of the same equations (tests/test_cross_check.py).
+"""
+
+from __future__ import annotations
+
+import math
+from importlib import resources
+from pathlib import Path
+
+import mujoco
+
+from twin import hydraulics, motor
+from twin.errors import ConfigError, DivergenceError
+from twin.hydraulics import FLOW_NAMES
+from twin.params import PlantParams, check_fidelity, check_value
+
+#: Values the plant reports for each step, in this order (SI; see README "Result channels").
+PLANT_CHANNELS = (
+    "x", "v", "a", "p_a", "p_b", "p_acc", "n", "torque_motor", "torque_pumps", "power_shaft",
+    "force_hydraulic", "force_end_stop",
+) + FLOW_NAMES
+
+#: A pressure beyond this magnitude [Pa] (100 000 bar) is taken as divergence.
+PRESSURE_BOUND_PA = 1e10
+
+DEFAULT_DT_S = 1e-4
+
+_WARNINGS = tuple((name, int(getattr(mujoco.mjtWarning, name)))
+                  for name in dir(mujoco.mjtWarning) if name.startswith("mjWARN_"))
+
+
+def model_path(name: str = "ddh.xml") -> Path:
+    """Path of a shipped MJCF file (``model/`` in the source tree, ``twin.model`` installed)."""
+    p = Path(str(resources.files("twin.model") / name))
+    if not p.is_file():
+        raise ConfigError(f"model: {name} not found in the package (looked at {p})")
+    return p
+
+
+class Plant:
+    """One DDH actuator: MuJoCo mechanics + hydraulic circuit + motor.
+
+    ``step(n_cmd, load)`` applies a motor speed command [rev/s] and a load force [N] for one
+    physics step and returns the row of :data:`PLANT_CHANNELS` for the start of that step: the
+    state at t_k, and the speed, torques and flows used over [t_k, t_k+1].
+    """
+
+    def __init__(self, params: PlantParams | None = None, fidelity: str = "paper",
+                 dt: float = DEFAULT_DT_S) -> None:
+        self.params = params if params is not None else PlantParams()
+        self.fidelity = check_fidelity(fidelity)
+        self.dt = check_value("dt", dt, 0.0, 1e-2, True, False, "s")
+        self.circuit = hydraulics.circuit(self.params, self.fidelity)
+        self.drive = motor.Drive(self.params, self.fidelity)
+        self.model = mujoco.MjModel.from_xml_path(str(model_path()))
+        self._configure_model()
+        self.data = mujoco.MjData(self.model)
+        mujoco.mj_setConst(self.model, self.data)   # derived constants after the edits above
+        self._qpos = self.data.qpos
+        self._qvel = self.data.qvel
+        self._ctrl = self.data.ctrl
+        self._qfrc_constraint = self.data.qfrc_constraint
+        self.reset()
+
+    def _configure_model(self) -> None:
+        """Write the parameters into the compiled model: mass, damping, spring, stroke, dt."""
+        m, cyl = self.model, self.params.cylinder
+        m.opt.timestep = self.dt
+        joint = m.joint("slide")
+        self._dof = int(joint.dofadr[0])
+        moving = [i for i in range(m.nbody) if m.body_rootid[i] == m.body("barrel").id
+                  and i != m.body("barrel").id]
+        total = float(sum(m.body_mass[i] for i in moving))
+        scale = cyl.mass_kg / total
+        for i in moving:
+            m.body_mass[i] *= scale
+            m.body_inertia[i] *= scale
+        m.dof_damping[self._dof] = cyl.damping_N_s_per_m
+        m.jnt_stiffness[joint.id] = cyl.spring_N_per_m
+        m.qpos_spring[int(joint.qposadr[0])] = 0.0
+        m.jnt_range[joint.id] = (0.0, cyl.stroke_m)
+        self._act_hydraulic = m.actuator("hydraulic_force").id
+        self._act_load = m.actuator("load_force").id
+        self.moving_mass_kg = float(sum(m.body_mass[i] for i in moving))
+
+    def reset(self, x0: float = 0.0, load0: float = 0.0, n0: float = 0.0,
+              p_b0: float | None = None) -> None:
+        """Start at rest at x0 with the pressures balancing load0 (and the spring).
+
+        p_B starts at ``p_b0`` (default: the accumulator's initial pressure) and p_A at
+        (load0 + k x0 + p_B A_B) / A_A, so a held load does not move.
+        """
+        cyl = self.params.cylinder
+        x0 = check_value("x0", x0, 0.0, cyl.stroke_m, False, False, "m")
+        load0 = check_value("load0", load0, -math.inf, math.inf, True, True, "N")
+        n0 = check_value("n0", n0, -math.inf, math.inf, True, True, "rev/s")
+        if p_b0 is None:
+            p_b0 = self.params.accumulator.initial_pressure_Pa
+        p_b0 = check_value("p_b0", p_b0, -math.inf, math.inf, True, True, "Pa")
+        mujoco.mj_resetData(self.model, self.data)
+        self._qpos[0] = x0
+        mujoco.mj_forward(self.model, self.data)
+        c = self.circuit
+        self._x, self._v = x0, 0.0
+        self._p_b = p_b0
+        self._p_a = (load0 + cyl.spring_N_per_m * x0 + p_b0 * c.area_b) / c.area_a
+        self._gas = self.params.accumulator.initial_gas_volume_m3
+        self._p_acc = hydraulics.accumulator_pressure(c, self._gas)
+        self._n = n0
+        self._a = 0.0
+        # Preload the speed-loop integrator so the drive already holds the pumps' torque.
+        t_p = hydraulics.pump_torque_Nm(c, self._p_a, self._p_b, self._p_acc)
+        dr = self.drive
+        self._z = 0.0 if dr.ideal else t_p / (motor.TWO_PI * dr.ki)
+
+    # -- the hot path -----------------------------------------------------------------------
+    def step(self, n_cmd: float, load: float) -> tuple[float, ...]:
+        c, dr, dt = self.circuit, self.drive, self.dt
+        x, v, a = self._x, self._v, self._a
+        p_a, p_b, p_acc = self._p_a, self._p_b, self._p_acc
+        t_p = (c.d_a * (p_a - p_acc) - c.d_b * (p_b - p_acc)) / motor.TWO_PI
+        n, self._z, t_m = motor.step(dr, dt, n_cmd, self._n, self._z, t_p)
+        f_hyd = p_a * c.area_a - p_b * c.area_b
+        ctrl = self._ctrl
+        ctrl[0] = f_hyd
+        ctrl[1] = load
+        mujoco.mj_step(self.model, self.data)
+        x1 = float(self._qpos[0])
+        v1 = float(self._qvel[0])
+        f_stop = float(self._qfrc_constraint[0])
+        r = hydraulics.step(c, dt, x1, v1, p_a, p_b, self._gas, n)
+        p_a1, p_b1 = r[0], r[1]
+        if not (-PRESSURE_BOUND_PA < p_a1 < PRESSURE_BOUND_PA
+                and -PRESSURE_BOUND_PA < p_b1 < PRESSURE_BOUND_PA and -1e3 < v1 < 1e3):
+            raise DivergenceError(float(self.data.time),
+                                  f"p_A = {p_a1:.4g} Pa, p_B = {p_b1:.4g} Pa, v = {v1:.4g} m/s")
+        cyl = self.params.cylinder
+        self._a = (p_a1 * c.area_a - p_b1 * c.area_b - cyl.damping_N_s_per_m * v1
+                   - cyl.spring_N_per_m * x1 - load + f_stop) / self.moving_mass_kg
+        self._x, self._v, self._p_a, self._p_b, self._gas = x1, v1, p_a1, p_b1, r[2]
+        self._p_acc = hydraulics.accumulator_pressure(c, r[2])
+        self._n = n
+        return (x, v, a, p_a, p_b, p_acc, n, t_m, t_p, t_m * motor.TWO_PI * n, f_hyd,
+                f_stop) + r[4:]
+
+    # -- observers ------------------------------------------------------------------------------
+    @property
+    def state(self) -> tuple[float, float, float]:
+        """(x [m], v [m/s], a [m/s^2]) now: what an ideal sensor reads."""
+        return self._x, self._v, self._a
+
+    @property
+    def pressures(self) -> tuple[float, float, float]:
+        """(p_A, p_B, p_acc) [Pa] now."""
+        return self._p_a, self._p_b, self._p_acc
+
+    def mujoco_warnings(self) -> dict[str, int]:
+        """MuJoCo's warning counters that are not zero (instabilities are not raised by MuJoCo)."""
+        out = {}
+        for name, w in _WARNINGS:
+            num = int(self.data.warning[w].number)
+            if num:
+                out[name] = num
+        return out

@@ -1,0 +1,165 @@
+"""Time signals: references (with analytic derivatives), load forces and motor speed profiles.
+
+Every signal is a callable ``s(t) -> float``; references also give ``s.derivatives(t) ->
+(y, y', y'', y''')``, exact for the analytic ones (tests check them against central differences).
+
+Paper signals (section 4; DESIGN.md):
+  simple sine        y_d = 0.15 sin(pi/5 t - pi/2) + 0.15                                  [m]
+  multi-frequency    y_d = 0.05 [sin(2pi/5 t - pi/2) + sin(pi/5 t - pi/2) + sin(pi/10 t - pi/2)
+                              + sin(2pi/25 t - pi/2) + 4]                                    [m]
+  F1 = 10000 - 4000 cos(5 t)                                                                  [N]
+  F2 = triangle with F1's range and period: 6 kN -> 14 kN -> 6 kN every 2pi/5 s, from 6 kN    [N]
+     (its figure is not in the paper's text; DESIGN.md fixes this reading).
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from collections.abc import Sequence
+
+from twin.errors import ConfigError
+
+
+class SineSum:
+    """offset + sum_i A_i sin(w_i t + phi_i), with exact derivatives."""
+
+    def __init__(self, offset: float, terms: Sequence[tuple[float, float, float]]) -> None:
+        self.offset = float(offset)
+        self.terms = tuple((float(a), float(w), float(p)) for a, w, p in terms)
+
+    def __call__(self, t: float) -> float:
+        y = self.offset
+        for a, w, p in self.terms:
+            y += a * math.sin(w * t + p)
+        return y
+
+    def derivatives(self, t: float) -> tuple[float, float, float, float]:
+        y, y1, y2, y3 = self.offset, 0.0, 0.0, 0.0
+        for a, w, p in self.terms:
+            s, c = math.sin(w * t + p), math.cos(w * t + p)
+            y += a * s
+            y1 += a * w * c
+            y2 -= a * w * w * s
+            y3 -= a * w * w * w * c
+        return y, y1, y2, y3
+
+    @property
+    def period_s(self) -> float:
+        """Common period of the terms (their frequencies must be rational multiples)."""
+        ws = [w for _, w, _ in self.terms if w != 0.0]
+        if not ws:
+            return math.inf
+        base = min(ws)
+        # find the smallest k such that every w/base * k is (nearly) an integer
+        for k in range(1, 1001):
+            if all(abs(w / base * k - round(w / base * k)) < 1e-9 for w in ws):
+                return 2.0 * math.pi * k / base
+        return math.inf
+
+
+def _smoothstep(u: float) -> tuple[float, float, float, float]:
+    """Septic smoothstep on [0, 1] and its first three derivatives in u (C3 at both ends)."""
+    if u <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    if u >= 1.0:
+        return 1.0, 0.0, 0.0, 0.0
+    u2, u3 = u * u, u * u * u
+    s = u2 * u2 * (35.0 - 84.0 * u + 70.0 * u2 - 20.0 * u3)
+    s1 = 140.0 * u3 * (1.0 - u) ** 3
+    s2 = 420.0 * u2 * (1.0 - u) ** 2 * (1.0 - 2.0 * u)
+    s3 = 840.0 * u * (1.0 - u) * (1.0 - 5.0 * u + 5.0 * u2)
+    return s, s1, s2, s3
+
+
+class Step:
+    """``before`` until ``t0``, then ``after``; blended over ``rise_time`` by a C3 smoothstep."""
+
+    def __init__(self, before: float, after: float, t0: float, rise_time: float = 0.0) -> None:
+        if rise_time < 0.0 or not math.isfinite(rise_time):
+            raise ConfigError(f"rise_time_s: got {rise_time!r}; allowed: a finite number >= 0")
+        self.before, self.after, self.t0, self.rise = float(before), float(after), float(t0), \
+            float(rise_time)
+
+    def __call__(self, t: float) -> float:
+        return self.derivatives(t)[0]
+
+    def derivatives(self, t: float) -> tuple[float, float, float, float]:
+        h = self.after - self.before
+        if self.rise == 0.0:
+            return (self.after if t >= self.t0 else self.before), 0.0, 0.0, 0.0
+        s, s1, s2, s3 = _smoothstep((t - self.t0) / self.rise)
+        r = self.rise
+        return self.before + h * s, h * s1 / r, h * s2 / r**2, h * s3 / r**3
+
+
+class Triangle:
+    """Triangle wave from ``low`` up to ``high`` and back every ``period``, starting at ``low``."""
+
+    def __init__(self, low: float, high: float, period: float) -> None:
+        if not period > 0.0:
+            raise ConfigError(f"period_s: got {period!r}; allowed: > 0")
+        self.low, self.high, self.period = float(low), float(high), float(period)
+
+    def __call__(self, t: float) -> float:
+        u = t / self.period
+        f = u - math.floor(u)
+        tri = 2.0 * f if f < 0.5 else 2.0 - 2.0 * f
+        return self.low + (self.high - self.low) * tri
+
+
+class Table:
+    """Piecewise-linear interpolation of (t, value) points, held at the ends."""
+
+    def __init__(self, times: Sequence[float], values: Sequence[float], name: str = "table"
+                 ) -> None:
+        ts, vs = [float(t) for t in times], [float(v) for v in values]
+        if len(ts) < 2 or len(ts) != len(vs):
+            raise ConfigError(f"{name}: needs at least two (t, value) rows of equal length")
+        if any(not (math.isfinite(a) and math.isfinite(b)) for a, b in zip(ts, vs, strict=True)):
+            raise ConfigError(f"{name}: values must be finite numbers")
+        if any(b <= a for a, b in zip(ts, ts[1:], strict=False)):
+            raise ConfigError(f"{name}: times must be strictly increasing")
+        self.ts, self.vs = ts, vs
+
+    def __call__(self, t: float) -> float:
+        ts, vs = self.ts, self.vs
+        if t <= ts[0]:
+            return vs[0]
+        if t >= ts[-1]:
+            return vs[-1]
+        i = bisect.bisect_right(ts, t)
+        t0, t1 = ts[i - 1], ts[i]
+        return vs[i - 1] + (vs[i] - vs[i - 1]) * (t - t0) / (t1 - t0)
+
+
+class Constant:
+    def __init__(self, value: float) -> None:
+        self.value = float(value)
+
+    def __call__(self, t: float) -> float:
+        return self.value
+
+    def derivatives(self, t: float) -> tuple[float, float, float, float]:
+        return self.value, 0.0, 0.0, 0.0
+
+
+# -- the paper's signals -------------------------------------------------------------------------
+
+def simple_sine() -> SineSum:
+    return SineSum(0.15, [(0.15, math.pi / 5.0, -math.pi / 2.0)])
+
+
+def multi_sine() -> SineSum:
+    ws = (2.0 * math.pi / 5.0, math.pi / 5.0, math.pi / 10.0, 2.0 * math.pi / 25.0)
+    return SineSum(0.2, [(0.05, w, -math.pi / 2.0) for w in ws])
+
+
+def load_f1() -> SineSum:
+    """F1 = 10000 - 4000 cos(5 t) [N]."""
+    return SineSum(10000.0, [(4000.0, 5.0, -math.pi / 2.0)])
+
+
+def load_f2() -> Triangle:
+    """F2: triangle 6 kN -> 14 kN -> 6 kN, period 2 pi / 5 s (DESIGN.md's reading)."""
+    return Triangle(6000.0, 14000.0, 2.0 * math.pi / 5.0)
