@@ -170,6 +170,11 @@ class Plant:
         """(p_A, p_B, p_acc) [Pa] now."""
         return self._p_a, self._p_b, self._p_acc
 
+    @property
+    def circuit_state(self) -> tuple[float, float, float, float, float]:
+        """(p_A [Pa], p_B [Pa], accumulator gas volume [m^3], n [rev/s], speed-loop integral [rev])."""
+        return self._p_a, self._p_b, self._gas, self._n, self._z
+
     def mujoco_warnings(self) -> dict[str, int]:
         """MuJoCo's warning counters that are not zero (instabilities are not raised by MuJoCo)."""
         out = {}

@@ -163,3 +163,33 @@ def load_f1() -> SineSum:
 def load_f2() -> Triangle:
     """F2: triangle 6 kN -> 14 kN -> 6 kN, period 2 pi / 5 s (DESIGN.md's reading)."""
     return Triangle(6000.0, 14000.0, 2.0 * math.pi / 5.0)
+
+
+class SplineReference:
+    """A user's reference from (t, y) samples: a quintic interpolating spline (smoothing = 0) or a
+    cubic smoothing spline (scipy ``make_smoothing_spline`` with ``lam = smoothing``), held
+    constant outside the samples. Its derivatives are the spline's, so up to y''' exist."""
+
+    def __init__(self, times: Sequence[float], values: Sequence[float], smoothing: float = 0.0
+                 ) -> None:
+        from scipy.interpolate import make_interp_spline, make_smoothing_spline
+
+        Table(times, values, "reference.file")          # same checks as a table
+        if smoothing > 0.0:
+            self.spline = make_smoothing_spline(times, values, lam=smoothing)
+        else:
+            if len(times) < 6:
+                raise ConfigError("reference.file: an interpolating (quintic) spline needs at "
+                                  "least 6 rows; give more rows or a smoothing > 0")
+            self.spline = make_interp_spline(times, values, k=5)
+        self.t0, self.t1 = float(times[0]), float(times[-1])
+        self.d = [self.spline.derivative(i) for i in (1, 2, 3)]
+
+    def __call__(self, t: float) -> float:
+        return self.derivatives(t)[0]
+
+    def derivatives(self, t: float) -> tuple[float, float, float, float]:
+        if t < self.t0 or t > self.t1:
+            return float(self.spline(min(max(t, self.t0), self.t1))), 0.0, 0.0, 0.0
+        return (float(self.spline(t)), float(self.d[0](t)), float(self.d[1](t)),
+                float(self.d[2](t)))

@@ -1,0 +1,103 @@
+"""The ``ddh-twin`` command line.
+
+    ddh-twin run SCENARIO [--controller KIND] [--set key=value ...] [--json PATH]
+    ddh-twin list
+
+Exit codes: 0 done, 2 bad input (one line naming what was wrong and what is allowed),
+3 the simulation diverged (one line with the time).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from twin import scenario
+from twin.errors import ConfigError, DivergenceError
+
+EXIT_BAD_INPUT = 2
+EXIT_DIVERGED = 3
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:   # one line, exit 2 (argparse's own code)
+        self.exit(EXIT_BAD_INPUT, f"ddh-twin: error: {message}\n")
+
+
+def _fmt(key: str, value: float) -> str:
+    if key.endswith("_Pa"):
+        return f"{key[:-3]} [bar]: {value / 1e5:.3f}"
+    if key.endswith("_m") and "error" in key:
+        return f"{key[:-2]} [mm]: {value * 1e3:.6f}"
+    if key.endswith("_m"):
+        return f"{key[:-2]} [mm]: {value * 1e3:.3f}"
+    return f"{key}: {value:.6g}"
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    sets = list(args.set or [])
+    if args.controller:
+        sets.insert(0, f"controller.kind={args.controller}")
+    if args.json:
+        _check_writable(Path(args.json), "--json")
+    scn = scenario.load(args.scenario, sets)
+    _, metrics = scenario.execute(scn)
+    print(f"{scn.name}  ({scn.fidelity} fidelity, {scn.controller['kind']}, "
+          f"{scn.duration_s:g} s at dt = {scn.dt_s:g} s)")
+    for k, v in metrics.items():
+        print("  " + _fmt(k, v))
+    if args.json:
+        Path(args.json).write_text(json.dumps({"scenario": scn.name, "metrics": metrics},
+                                              indent=2) + "\n", encoding="utf-8")
+    return 0
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    for name, path in sorted(scenario.shipped().items()):
+        data, _, _ = scenario.read_toml(path)
+        print(f"{name:28s} {data.get('description', '')}")
+    return 0
+
+
+def _check_writable(path: Path, what: str) -> None:
+    parent = path.parent if str(path.parent) else Path(".")
+    if path.is_dir() or not parent.is_dir():
+        raise ConfigError(f"{what}: cannot write {path} (no such folder, or it is a folder)")
+    try:
+        with open(path, "a", encoding="utf-8"):
+            pass
+    except OSError as err:
+        raise ConfigError(f"{what}: cannot write {path}: {err.strerror}") from None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="ddh-twin", description="Digital twin of a double-pump DDH actuator.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    r = sub.add_parser("run", help="run one scenario and print its metrics")
+    r.add_argument("scenario", help="a scenario TOML file or the name of a shipped one")
+    r.add_argument("--controller", help="override controller.kind")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a scenario key, e.g. --set load.kind=F1 (repeatable)")
+    r.add_argument("--json", help="also write the metrics to this JSON file")
+    r.set_defaults(func=cmd_run)
+    ls = sub.add_parser("list", help="list the shipped scenarios")
+    ls.set_defaults(func=cmd_list)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ConfigError as err:
+        print(f"ddh-twin: error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except DivergenceError as err:
+        print(f"ddh-twin: {err}", file=sys.stderr)
+        return EXIT_DIVERGED
+
+
+if __name__ == "__main__":
+    sys.exit(main())
