@@ -2,6 +2,7 @@
 
     ddh-twin run SCENARIO [--controller KIND] [--set key=value ...] [--json PATH]
     ddh-twin list
+    ddh-twin paper [--fidelity paper|full] [--json PATH]
 
 Exit codes: 0 done, 2 bad input (one line naming what was wrong and what is allowed),
 3 the simulation diverged (one line with the time).
@@ -54,6 +55,20 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_paper(args: argparse.Namespace) -> int:
+    from twin import paper
+    out = Path(args.json)
+    _check_writable(out, "--json")
+    print(f"The paper's experiments, {args.fidelity} fidelity, 20 s each "
+          f"(ABSMC: paper gains, nominal initial estimates; PID: tuned gains, fixed)")
+    results = paper.run_all(args.fidelity)
+    print(paper.table(results))
+    out.write_text(json.dumps({"fidelity": args.fidelity, "results": results}, indent=2) + "\n",
+                   encoding="utf-8")
+    print(f"metrics of every run written to {out}")
+    return 0
+
+
 def cmd_list(args: argparse.Namespace) -> int:
     for name, path in sorted(scenario.shipped().items()):
         data, _, _ = scenario.read_toml(path)
@@ -82,6 +97,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a scenario key, e.g. --set load.kind=F1 (repeatable)")
     r.add_argument("--json", help="also write the metrics to this JSON file")
     r.set_defaults(func=cmd_run)
+    pp = sub.add_parser("paper", help="run the paper's twelve comparisons and print a table")
+    pp.add_argument("--fidelity", choices=("paper", "full"), default="paper")
+    pp.add_argument("--json", default="paper-results.json", help="metrics file to write")
+    pp.set_defaults(func=cmd_paper)
     ls = sub.add_parser("list", help="list the shipped scenarios")
     ls.set_defaults(func=cmd_list)
     return p

@@ -65,12 +65,15 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
              reference: object | None = None,
              control_period_s: float | None = None,
              record_every: int = 1,
-             x0: float | None = None) -> Result:
+             x0: float | None = None,
+             sensor: Callable[[float, float, float], tuple[float, float, float]] | None = None,
+             ) -> Result:
     """Run ``controller`` on ``plant`` for ``duration_s`` under the load force ``load(t)`` [N].
 
     ``reference`` (with ``derivatives(t)``) is passed to the controller and recorded as y_d and
     e = x - y_d. The run starts at rest at ``x0`` (default: y_d(0), else 0) with the pressures
-    balancing load(0). Raises DivergenceError (with ``.partial`` holding the rows so far).
+    balancing load(0). ``sensor(x, v, a)`` (default: ideal) is what the controller sees.
+    Raises DivergenceError (with ``.partial`` holding the rows so far).
     """
     dt = plant.dt
     duration_s = check_value("duration_s", duration_s, 0.0, 1e5, True, False, "s")
@@ -113,6 +116,8 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
             t = k * dt
             if k % ctrl_every == 0:
                 x, v, a = plant.state
+                if sensor is not None:
+                    x, v, a = sensor(x, v, a)
                 if derivs is not None:
                     ref = derivs(t)
                     y_d = ref[0]

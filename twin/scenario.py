@@ -171,17 +171,30 @@ SENSING: Schema = {
     "acceleration_noise_m_per_s2": (Num(0.0, 1e3, False, False, "m/s^2"), 0.0),
 }
 
-#: Controller kinds and their keys; each controller module adds its own (see register()).
+POSITIVE = Num(0.0, math.inf, True, True)
+
+#: Controller kinds and their keys. Defaults of None are filled by the controller (PID: the
+#: committed tuned gains).
 CONTROLLER_KINDS: dict[str, Schema] = {
     "open-loop": {"period_s": (TIME, None)},    # its [controller.speed] is checked in parse()
+    "absmc": {
+        "period_s": (TIME, None),
+        "k1": (POSITIVE, 200.0), "k2": (POSITIVE, 200.0),
+        "c1": (POSITIVE, 0.5), "c2": (POSITIVE, 0.5),
+        "h1": (Num(0.0, math.inf, False, True), 0.01), "h2": (Num(0.0, math.inf, False, True), 0.01),
+        "lambda": (NumList(5, POSITIVE), (1.0, 1.0, 0.5, 0.3, 100.0)),
+        "initial_estimates": (Choice(("nominal", "zero")), "nominal"),
+        "switching": (Choice(("sign", "boundary-layer")), "sign"),
+        "boundary_layer": (POSITIVE, 1e-3),
+        "projection": (Flag(), False),
+    },
+    "pid": {
+        "period_s": (TIME, None),
+        "kp": (Num(0.0, math.inf, False, True), None), "ki": (Num(0.0, math.inf, False, True), None),
+        "kd": (Num(0.0, math.inf, False, True), None), "tf_s": (POSITIVE, None),
+        "limit_rpm": (POSITIVE, 3000.0),
+    },
 }
-_CONTROLLER_BUILDERS: dict[str, Callable[..., Any]] = {}
-
-
-def register(kind: str, schema: Schema, builder: Callable[..., Any]) -> None:
-    """Declare a controller kind: its keys (``period_s`` is added) and ``builder(settings, ...)``."""
-    CONTROLLER_KINDS[kind] = {"period_s": (TIME, None), **schema}
-    _CONTROLLER_BUILDERS[kind] = builder
 
 
 @dataclass(frozen=True)
@@ -439,11 +452,57 @@ def build_reference(spec: dict[str, Any]) -> Any:
 
 
 def build_controller(scn: Scenario) -> Any:
+    """The controller of a scenario, set up with the nominal plant (not the perturbed one)."""
+    from twin.control.absmc import ABSMC
     from twin.control.open_loop import OpenLoop
-    kind = scn.controller["kind"]
+    from twin.control.pid import PID, tuned_gains
+
+    cfg = scn.controller
+    kind = cfg["kind"]
+    period = cfg["period_s"] if cfg["period_s"] is not None else scn.dt_s
     if kind == "open-loop":
-        return OpenLoop(build_speed(scn.controller["speed"]))
-    return _CONTROLLER_BUILDERS[kind](scn)
+        return OpenLoop(build_speed(cfg["speed"]))
+    if kind == "absmc":
+        return ABSMC(k1=cfg["k1"], k2=cfg["k2"], c1=cfg["c1"], c2=cfg["c2"], h1=cfg["h1"],
+                     h2=cfg["h2"], lam=cfg["lambda"], nominal=scn.nominal,
+                     initial=(0.0,) * 5 if cfg["initial_estimates"] == "zero" else None,
+                     switching="sign" if cfg["switching"] == "sign" else "sat",
+                     boundary_layer=cfg["boundary_layer"], projection=cfg["projection"],
+                     period_s=period)
+    gains = tuned_gains()
+    return PID(kp=gains["kp"] if cfg["kp"] is None else cfg["kp"],
+               ki=gains["ki"] if cfg["ki"] is None else cfg["ki"],
+               kd=gains["kd"] if cfg["kd"] is None else cfg["kd"],
+               tf_s=gains["tf_s"] if cfg["tf_s"] is None else cfg["tf_s"],
+               limit_rev_per_s=cfg["limit_rpm"] / 60.0, period_s=period)
+
+
+class Sensor:
+    """Position quantisation and seeded Gaussian noise on (x, v, a); ideal when all are zero."""
+
+    def __init__(self, sensing: dict[str, float], seed: int) -> None:
+        import random
+        self.q = sensing["position_resolution_m"]
+        self.sx = sensing["position_noise_m"]
+        self.sv = sensing["velocity_noise_m_per_s"]
+        self.sa = sensing["acceleration_noise_m_per_s2"]
+        self.rng = random.Random(seed)
+
+    @property
+    def ideal(self) -> bool:
+        return self.q == 0.0 and self.sx == 0.0 and self.sv == 0.0 and self.sa == 0.0
+
+    def __call__(self, x: float, v: float, a: float) -> tuple[float, float, float]:
+        g = self.rng.gauss
+        if self.sx:
+            x += g(0.0, self.sx)
+        if self.q:
+            x = self.q * round(x / self.q)
+        if self.sv:
+            v += g(0.0, self.sv)
+        if self.sa:
+            a += g(0.0, self.sa)
+        return x, v, a
 
 
 def execute(scn: Scenario) -> tuple[Any, dict[str, float]]:
@@ -454,9 +513,11 @@ def execute(scn: Scenario) -> tuple[Any, dict[str, float]]:
 
     plant = Plant(scn.plant, scn.fidelity, scn.dt_s)
     reference = build_reference(scn.reference)
+    sensor = Sensor(scn.sensing, scn.seed)
     result = simulate(plant, build_controller(scn), build_load(scn.load), scn.duration_s,
                       reference=reference, control_period_s=scn.controller_period_s,
-                      record_every=scn.record_every, x0=scn.x0_m)
+                      record_every=scn.record_every, x0=scn.x0_m,
+                      sensor=None if sensor.ideal else sensor)
     period = getattr(reference, "period_s", math.inf)
     metrics = summarize(result, rated_torque_Nm=scn.plant.motor.rated_torque_Nm,
                         reference_period_s=period)

@@ -1,0 +1,203 @@
+"""Adaptive backstepping sliding mode control (ABSMC), paper section 3, with DESIGN.md's corrections.
+
+Plant model (eq. 9): x1' = x2, x2' = x3, x3' = a1 x1 + a2 x2 + a3 x3 + b u + d, with u the motor
+speed n [rev/s]. From eq. 8 (corrected): a1 = -k/M, a2 = r_2 = -(beta/M)(A_A^2/V_A + A_B^2/V_B),
+a3 = r_1 = -B/M, b = b_0 = (beta/M)(A_A D_A eta_A/V_A + A_B D_B eta_B/V_B), d = -F/M.
+
+    e1 = x1 - y_d,  e2 = x2 - y1,  e3 = x3 - y2                                   (eq. 10)
+    y1 = -k1 e1 + y_d'                                                            (eq. 14)
+    y2 = -k2 e2 + y1' - e1                                                        (eq. 18)
+    s  = c1 e1 + c2 e2 + e3                                                       (eq. 20)
+    u  = -c1 a4^ (x2 - y_d') - c2 a4^ (x3 - y1') - t1^ x1 - t2^ x2 - t3^ x3 - t4^
+         + a4^ y2' - h1 s - h2 sgn(s)                                             (eq. 27)
+    t1^' = s x1/l1, t2^' = s x2/l2, t3^' = s x3/l3, t4^' = s/l4,
+    a4^' = s (c1 (x2 - y_d') + c2 (x3 - y1') - y2') / l5                          (eq. 29)
+
+with tau_i = a_i/b, tau_4 = d/b and a4 = 1/b (eq. 24; a4 is never defined in the paper). The
+derivatives of the virtual controls are exact, from the reference's analytic derivatives:
+
+    y1'  = -k1 (x2 - y_d') + y_d''
+    y1'' = -k1 (x3 - y_d'') + y_d'''
+    y2'  = -k2 (x3 - y1') + y1'' - (x2 - y_d')
+
+Corrections (DESIGN.md): eq. 23's c2/b x2 + c2/b x3 are a2/b x2 + a3/b x3; eq. 28's -h2 s^2 is
+-h1 s^2; section 4.3's "k3, k4 = 0.01" are h1, h2. Options beyond the paper: a boundary layer
+sat(s/phi) in place of sgn(s), and projection of every estimate onto a stated range. The estimates
+are integrated by explicit Euler at the controller period.
+
+Stability (eqs. 30-31): V' = -E^T Q E - h2 |s|; :func:`stability_check` tests Q positive definite
+for the gains in use and reports it (a warning in the report, never a refusal).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from twin.params import PlantParams
+
+ESTIMATES = ("tau1_hat", "tau2_hat", "tau3_hat", "tau4_hat", "a4_hat")
+
+
+@dataclass(frozen=True)
+class NominalModel:
+    """Eq. 8 coefficients of a plant at a position, and the tau_i, a4 they imply (eq. 24)."""
+
+    a1: float
+    a2: float
+    a3: float
+    b: float
+    d: float
+
+    @classmethod
+    def of(cls, params: PlantParams, x: float | None = None, load_N: float = 0.0
+           ) -> NominalModel:
+        cyl, pumps, beta = params.cylinder, params.pumps, params.fluid.bulk_modulus_Pa
+        x = 0.5 * cyl.stroke_m if x is None else x
+        va, vb, m = cyl.volume_a_m3(x), cyl.volume_b_m3(x), cyl.mass_kg
+        aa, ab = cyl.area_a_m2, cyl.area_b_m2
+        b = beta / m * (aa * pumps.displacement_a_m3_per_rev * pumps.efficiency_a / va
+                        + ab * pumps.displacement_b_m3_per_rev * pumps.efficiency_b / vb)
+        a2 = -beta / m * (aa**2 / va + ab**2 / vb)
+        return cls(a1=-cyl.spring_N_per_m / m, a2=a2, a3=-cyl.damping_N_s_per_m / m, b=b,
+                   d=-load_N / m)
+
+    @property
+    def estimates(self) -> tuple[float, float, float, float, float]:
+        """(tau1, tau2, tau3, tau4, a4) = (a1/b, a2/b, a3/b, d/b, 1/b)."""
+        return (self.a1 / self.b, self.a2 / self.b, self.a3 / self.b, self.d / self.b,
+                1.0 / self.b)
+
+
+def projection_ranges(params: PlantParams) -> tuple[tuple[float, float], ...]:
+    """Stated ranges for projection, from what the machine can physically be.
+
+    Over the whole stroke, bulk modulus x [0.25, 2], mass x [0.5, 4], pump efficiency in
+    [0.5, 1], damping up to 10 B, a spring up to 1e5 N/m and a load within +-20 kN:
+    tau2 = a2/b does not depend on beta or M, so its range is its range over x and eta; a4 = 1/b
+    spans b's range; tau1, tau3, tau4 follow from a4's largest value.
+    """
+    cyl = params.cylinder
+    xs = np.linspace(0.0, cyl.stroke_m, 41)
+    b_vals, t2_vals = [], []
+    for eta in (0.5, 1.0):
+        from dataclasses import replace
+        p = replace(params, pumps=replace(params.pumps, efficiency_a=eta, efficiency_b=eta))
+        for x in xs:
+            nm = NominalModel.of(p, float(x))
+            b_vals.append(nm.b)
+            t2_vals.append(nm.a2 / nm.b)
+    b_min = min(b_vals) * 0.25 / 4.0
+    b_max = max(b_vals) * 2.0 / 0.5
+    a4_max = 1.0 / b_min
+    m_min = 0.5 * cyl.mass_kg
+    return (
+        (-1e5 / m_min * a4_max, 1e5 / m_min * a4_max),                  # tau1 = -k/M a4
+        (min(t2_vals), max(t2_vals)),                                    # tau2
+        (-10.0 * max(cyl.damping_N_s_per_m, 1.0) / m_min * a4_max, 0.0),  # tau3 = -B/M a4
+        (-2e4 / m_min * a4_max, 2e4 / m_min * a4_max),                  # tau4 = -F/M a4
+        (1.0 / b_max, a4_max),                                           # a4 = 1/b
+    )
+
+
+@dataclass(frozen=True)
+class StabilityReport:
+    q_eigenvalues: tuple[float, float, float]
+    paper_conditions: tuple[bool, bool, bool]
+
+    @property
+    def q_positive_definite(self) -> bool:
+        return min(self.q_eigenvalues) > 0.0
+
+    def message(self) -> str:
+        if self.q_positive_definite:
+            return f"eq. 31 satisfied: Q positive definite (eigenvalues {self.eig_text})"
+        return (f"warning: eq. 31 not satisfied: Q is not positive definite (eigenvalues "
+                f"{self.eig_text}); the Lyapunov argument of the paper does not hold")
+
+    @property
+    def eig_text(self) -> str:
+        return ", ".join(f"{v:.4g}" for v in self.q_eigenvalues)
+
+
+def stability_check(k1: float, k2: float, c1: float, c2: float, h1: float, h2: float
+                    ) -> StabilityReport:
+    """Eq. 30's Q and its eigenvalues, and the paper's eq. 31 inequalities as printed."""
+    q = np.array([[h1 * c1**2 + k1, h1 * c1 * c2, h1 * c1],
+                  [h1 * c1 * c2, h1 * c2**2 + k2, h1 * c2 - 0.5],
+                  [h1 * c1, h1 * c2 - 0.5, h1]])
+    eig = tuple(float(v) for v in np.linalg.eigvalsh(q))
+    conds = (min(k1, k2, h1, h2, c1, c2) > 0.0,
+             k1 * k2 + k1 * h1 * c2**2 + k2 * h1 * c1**2 > 0.0,
+             k1 * k2 * h1 + k1 * h1 * c2 - (k1 + h1 * c1**2) / 4.0 > 0.0)
+    return StabilityReport(eig, conds)  # type: ignore[arg-type]
+
+
+class ABSMC:
+    """The controller. ``signals`` after each update: e1, e2, e3, y1, y2, s, u, the five
+    estimates (ESTIMATES order) and their nominal values."""
+
+    name = "absmc"
+    channels = ("e1", "e2", "e3", "y1", "y2", "s", "u") + ESTIMATES + tuple(
+        f"{n}_nominal" for n in ESTIMATES)
+
+    def __init__(self, *, k1: float = 200.0, k2: float = 200.0, c1: float = 0.5, c2: float = 0.5,
+                 h1: float = 0.01, h2: float = 0.01,
+                 lam: tuple[float, float, float, float, float] = (1.0, 1.0, 0.5, 0.3, 100.0),
+                 initial: tuple[float, float, float, float, float] | None = None,
+                 nominal: PlantParams | None = None,
+                 switching: str = "sign", boundary_layer: float = 1e-3,
+                 projection: bool = False, period_s: float = 1e-4) -> None:
+        self.k1, self.k2, self.c1, self.c2, self.h1, self.h2 = k1, k2, c1, c2, h1, h2
+        self.inv_lam = tuple(1.0 / v for v in lam)
+        params = nominal if nominal is not None else PlantParams()
+        self.nominal_values = NominalModel.of(params).estimates
+        self.initial = tuple(self.nominal_values if initial is None else initial)
+        self.switching = switching
+        self.phi = boundary_layer
+        self.projection = projection
+        self.ranges = projection_ranges(params)
+        self.period_s = period_s
+        self.report = stability_check(k1, k2, c1, c2, h1, h2)
+        self.reset(None)
+
+    def reset(self, plant: object) -> None:
+        self.est = list(self.initial)
+        self.signals = (0.0,) * len(self.channels)
+
+    def update(self, t: float, x1: float, x2: float, x3: float,
+               ref: tuple[float, float, float, float] | None) -> float:
+        yd, yd1, yd2, yd3 = ref  # type: ignore[misc]
+        k1, k2, c1, c2 = self.k1, self.k2, self.c1, self.c2
+        t1, t2, t3, t4, a4 = self.est
+        e1 = x1 - yd                                        # eq. 10
+        y1 = -k1 * e1 + yd1                                 # eq. 14
+        e2 = x2 - y1                                        # eq. 10
+        dy1 = -k1 * (x2 - yd1) + yd2                        # y1'
+        ddy1 = -k1 * (x3 - yd2) + yd3                       # y1''
+        y2 = -k2 * e2 + dy1 - e1                            # eq. 18
+        e3 = x3 - y2                                        # eq. 10
+        dy2 = -k2 * (x3 - dy1) + ddy1 - (x2 - yd1)          # y2'
+        s = c1 * e1 + c2 * e2 + e3                          # eq. 20
+        if self.switching == "sign":
+            sw = 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
+        else:
+            r = s / self.phi
+            sw = 1.0 if r > 1.0 else (-1.0 if r < -1.0 else r)
+        g = c1 * (x2 - yd1) + c2 * (x3 - dy1)
+        u = (-a4 * g - t1 * x1 - t2 * x2 - t3 * x3 - t4 + a4 * dy2
+             - self.h1 * s - self.h2 * sw)                  # eq. 27
+        # adaptive laws, eq. 29, explicit Euler over the controller period
+        dt = self.period_s
+        il = self.inv_lam
+        est = [t1 + dt * il[0] * s * x1, t2 + dt * il[1] * s * x2, t3 + dt * il[2] * s * x3,
+               t4 + dt * il[3] * s, a4 + dt * il[4] * s * (g - dy2)]
+        if self.projection:
+            for i, (lo, hi) in enumerate(self.ranges):
+                v = est[i]
+                est[i] = lo if v < lo else (hi if v > hi else v)
+        self.est = est
+        self.signals = (e1, e2, e3, y1, y2, s, u, t1, t2, t3, t4, a4) + self.nominal_values
+        return u
