@@ -7,12 +7,12 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
 from conftest import LoadStep, upward_crossing_period
+
 from twin.control.open_loop import OpenLoop
 from twin.errors import DivergenceError
 from twin.hydraulics import FLOW_NAMES, net_port_flows
-from twin.params import Cylinder, Motor, PlantParams
+from twin.params import Motor, PlantParams
 from twin.plant import Plant
 from twin.runner import simulate
 from twin.signals import Constant, Step, Table

@@ -172,6 +172,7 @@ SENSING: Schema = {
 }
 
 POSITIVE = Num(0.0, math.inf, True, True)
+NONNEG = Num(0.0, math.inf, False, True)
 
 #: Controller kinds and their keys. Defaults of None are filled by the controller (PID: the
 #: committed tuned gains).
@@ -181,7 +182,7 @@ CONTROLLER_KINDS: dict[str, Schema] = {
         "period_s": (TIME, None),
         "k1": (POSITIVE, 200.0), "k2": (POSITIVE, 200.0),
         "c1": (POSITIVE, 0.5), "c2": (POSITIVE, 0.5),
-        "h1": (Num(0.0, math.inf, False, True), 0.01), "h2": (Num(0.0, math.inf, False, True), 0.01),
+        "h1": (NONNEG, 0.01), "h2": (NONNEG, 0.01),
         "lambda": (NumList(5, POSITIVE), (1.0, 1.0, 0.5, 0.3, 100.0)),
         "initial_estimates": (Choice(("nominal", "zero")), "nominal"),
         "switching": (Choice(("sign", "boundary-layer")), "sign"),
@@ -190,8 +191,8 @@ CONTROLLER_KINDS: dict[str, Schema] = {
     },
     "pid": {
         "period_s": (TIME, None),
-        "kp": (Num(0.0, math.inf, False, True), None), "ki": (Num(0.0, math.inf, False, True), None),
-        "kd": (Num(0.0, math.inf, False, True), None), "tf_s": (POSITIVE, None),
+        "kp": (NONNEG, None), "ki": (NONNEG, None), "kd": (NONNEG, None),
+        "tf_s": (POSITIVE, None),
         "limit_rpm": (POSITIVE, 3000.0),
     },
 }

@@ -31,7 +31,6 @@ for the gains in use and reports it (a warning in the report, never a refusal).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
