@@ -31,7 +31,7 @@ for the gains in use and reports it (a warning in the report, never a refusal).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -82,7 +82,6 @@ def projection_ranges(params: PlantParams) -> tuple[tuple[float, float], ...]:
     xs = np.linspace(0.0, cyl.stroke_m, 41)
     b_vals, t2_vals = [], []
     for eta in (0.5, 1.0):
-        from dataclasses import replace
         p = replace(params, pumps=replace(params.pumps, efficiency_a=eta, efficiency_b=eta))
         for x in xs:
             nm = NominalModel.of(p, float(x))
