@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from twin import paper, signals
+from twin import paper, scenario, signals
 from twin.control.absmc import ABSMC, NominalModel, stability_check
 from twin.params import PlantParams
 from twin.plant import Plant
@@ -69,21 +69,29 @@ def test_zero_initial_estimates_diverge_as_a_typed_error() -> None:
     assert 0.0 < m["diverged_at_s"] < 0.05
 
 
-def test_projection_from_zero_estimates_lasts_longer_but_does_not_converge() -> None:
-    """Measured shortfall (controller issue, test 5): projection onto the ranges of
-    twin.control.absmc.projection_ranges keeps the run alive for about 10 s instead of 0.04 s,
-    but it still diverges. This test pins that finding; the issue stays open on it."""
-    m = paper.run_case("simple-sine", "absmc", "paper", ('controller.initial_estimates="zero"',
-                                                          "controller.projection=true"))
-    assert m["status"] == "diverged"
-    assert m["diverged_at_s"] > 5.0
+def test_projection_from_zero_estimates_converges() -> None:
+    """With projection onto twin.control.absmc.projection_ranges the same zero start stays
+    stable and the error shrinks as the estimates adapt (measured: max |e| 3.2 mm after 1 s,
+    0.76 mm after 5 s, 0.46 mm after 10 s, 0.25 mm after 15 s)."""
+    scn = scenario.load("simple-sine", ('controller.initial_estimates="zero"',
+                                        "controller.projection=true"))
+    r, m = scenario.execute(scn)
+    e = np.abs(r["e"])
+    after = [float(e[r.t >= t0].max()) for t0 in (5.0, 10.0, 15.0)]
+    assert after[0] > after[1] > after[2]
+    assert after[2] < 0.5e-3
+    assert m["max_abs_error_m"] < 5e-3
 
 
-def test_large_leakage_diverges_documented_failure() -> None:
-    """Measured shortfall: internal leakage 1e-12 m^3/(s Pa) (0.6 L/min at 100 bar) makes the
-    paper-gain ABSMC diverge within 0.05 s of the start at the end stop. Pinned here; the
-    controller issue stays open on it."""
-    m = paper.run_case("simple-sine-f1", "absmc", "paper", (
-        "plant.cylinder.internal_leakage_m3_per_s_Pa=1e-12",
-        "plant.cylinder.external_leakage_m3_per_s_Pa=1e-14"))
-    assert m["status"] == "diverged" and m["diverged_at_s"] < 0.05
+LEAKAGE_1E_12 = ("plant.cylinder.internal_leakage_m3_per_s_Pa=1e-12",
+                 "plant.cylinder.external_leakage_m3_per_s_Pa=1e-14")
+
+
+def test_large_leakage_fails_free_and_projection_fixes_it() -> None:
+    """Internal leakage 1e-12 m^3/(s Pa) (0.6 L/min at 100 bar): free adaptation diverges within
+    0.05 s (the estimates of eq. 29 drift); with projection max |e| stays <= 1 mm (measured 38 um)."""
+    free = paper.run_case("simple-sine-f1", "absmc", "paper", LEAKAGE_1E_12)
+    assert free["status"] == "diverged" and free["diverged_at_s"] < 0.05
+    proj = paper.run_case("simple-sine-f1", "absmc", "paper",
+                          LEAKAGE_1E_12 + ("controller.projection=true",))
+    assert proj["status"] == "ok" and proj["max_abs_error_m"] <= 1e-3

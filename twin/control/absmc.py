@@ -70,33 +70,42 @@ class NominalModel:
                 1.0 / self.b)
 
 
-def projection_ranges(params: PlantParams) -> tuple[tuple[float, float], ...]:
-    """Stated ranges for projection, from what the machine can physically be.
+#: The envelope the projection assumes the real machine lies in (relative to the nominal plant).
+BULK_MODULUS_FACTORS = (0.5, 1.5)
+MASS_FACTORS = (0.5, 2.0)
+EFFICIENCY_RANGE = (0.7, 1.0)
+DAMPING_FACTOR_MAX = 5.0
+SPRING_MAX_N_PER_M = 1e4
+LOAD_MAX_N = 2e4
 
-    Over the whole stroke, bulk modulus x [0.25, 2], mass x [0.5, 4], pump efficiency in
-    [0.5, 1], damping up to 10 B, a spring up to 1e5 N/m and a load within +-20 kN:
+
+def projection_ranges(params: PlantParams) -> tuple[tuple[float, float], ...]:
+    """Ranges for projection, from the envelope above (the robustness envelope of the project:
+    mass 50-200 kg, bulk modulus 0.7-2.1 GPa at the defaults), over the whole stroke.
+
     tau2 = a2/b does not depend on beta or M, so its range is its range over x and eta; a4 = 1/b
-    spans b's range; tau1, tau3, tau4 follow from a4's largest value.
+    spans b's range; tau1 = -k/M a4, tau3 = -B/M a4 and tau4 = -F/M a4 follow from the largest
+    a4 and the smallest mass.
     """
     cyl = params.cylinder
-    xs = np.linspace(0.0, cyl.stroke_m, 41)
     b_vals, t2_vals = [], []
-    for eta in (0.5, 1.0):
+    for eta in EFFICIENCY_RANGE:
         p = replace(params, pumps=replace(params.pumps, efficiency_a=eta, efficiency_b=eta))
-        for x in xs:
+        for x in np.linspace(0.0, cyl.stroke_m, 41):
             nm = NominalModel.of(p, float(x))
             b_vals.append(nm.b)
             t2_vals.append(nm.a2 / nm.b)
-    b_min = min(b_vals) * 0.25 / 4.0
-    b_max = max(b_vals) * 2.0 / 0.5
+    b_min = min(b_vals) * BULK_MODULUS_FACTORS[0] / MASS_FACTORS[1]
+    b_max = max(b_vals) * BULK_MODULUS_FACTORS[1] / MASS_FACTORS[0]
     a4_max = 1.0 / b_min
-    m_min = 0.5 * cyl.mass_kg
+    m_min = MASS_FACTORS[0] * cyl.mass_kg
+    b_visc = DAMPING_FACTOR_MAX * max(cyl.damping_N_s_per_m, 1.0)
     return (
-        (-1e5 / m_min * a4_max, 1e5 / m_min * a4_max),                  # tau1 = -k/M a4
-        (min(t2_vals), max(t2_vals)),                                    # tau2
-        (-10.0 * max(cyl.damping_N_s_per_m, 1.0) / m_min * a4_max, 0.0),  # tau3 = -B/M a4
-        (-2e4 / m_min * a4_max, 2e4 / m_min * a4_max),                  # tau4 = -F/M a4
-        (1.0 / b_max, a4_max),                                           # a4 = 1/b
+        (-SPRING_MAX_N_PER_M / m_min * a4_max, SPRING_MAX_N_PER_M / m_min * a4_max),   # tau1
+        (min(t2_vals), max(t2_vals)),                                                  # tau2
+        (-b_visc / m_min * a4_max, 0.0),                                               # tau3
+        (-LOAD_MAX_N / m_min * a4_max, LOAD_MAX_N / m_min * a4_max),                   # tau4
+        (1.0 / b_max, a4_max),                                                         # a4
     )
 
 
