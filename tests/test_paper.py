@@ -51,3 +51,28 @@ def test_golden_metrics(results) -> None:
             assert got["status"] == "ok", (case, ctl)
             for key, want in metrics.items():
                 assert got[key] == pytest.approx(want, rel=REL_TOL[key]), (case, ctl, key)
+
+
+@pytest.fixture(scope="module")
+def full_results() -> dict:
+    return paper.run_all("full")
+
+
+def test_full_fidelity_runs_complete(full_results) -> None:
+    """Controller issue, test 6: the twelve runs in full fidelity complete (no bound on the error
+    yet beyond "it tracks at all"); the motor never exceeds its torque limit."""
+    for case in paper.CASES:
+        for ctl in paper.CONTROLLERS:
+            m = full_results[case][ctl]
+            assert m["status"] == "ok", (case, ctl, m)
+            assert m["rms_error_m"] < 0.15, (case, ctl)
+            assert m["peak_torque_Nm"] <= 13.5 + 1e-9
+            assert m["min_p_a_Pa"] >= 0.0 and m["min_p_b_Pa"] >= 0.0
+
+
+def test_full_fidelity_projection_tames_the_drift() -> None:
+    """Measured: with free adaptation the full-fidelity ABSMC sits at the torque limit all the
+    time (34 mm RMS on the simple sine); projection brings it to under 1 mm RMS."""
+    m = paper.run_case("simple-sine", "absmc", "full", ("controller.projection=true",))
+    assert m["status"] == "ok" and m["rms_error_m"] < 1e-3
+    assert m["share_above_rated_torque"] < 0.05

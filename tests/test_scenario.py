@@ -54,6 +54,7 @@ def test_good_scenario_runs_and_writes_json(tmp_path: Path) -> None:
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "rms_error [mm]" in r.stdout
+    assert "eq. 31 satisfied" in r.stdout
     import json
     assert json.loads(out.read_text())["metrics"]["duration_s"] == pytest.approx(0.05)
 
@@ -68,3 +69,12 @@ def test_csv_load_and_sensing(tmp_path: Path) -> None:
     res, m = scenario.execute(scn)
     assert res["load"][-1] == pytest.approx(2000.0, rel=1e-2)
     assert m["max_abs_error_m"] < 1e-3
+
+
+def test_failing_eq31_is_a_warning_not_a_refusal(tmp_path: Path) -> None:
+    f = tmp_path / "h1zero.toml"
+    f.write_text(GOOD.replace('kind = "absmc"', 'kind = "absmc"\nh1 = 0.0'))
+    r = subprocess.run([sys.executable, "-m", "twin.cli", "run", str(f)], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "warning: eq. 31 not satisfied" in r.stdout

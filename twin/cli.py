@@ -2,7 +2,7 @@
 
     ddh-twin run SCENARIO [--controller KIND] [--set key=value ...] [--json PATH]
     ddh-twin list
-    ddh-twin paper [--fidelity paper|full] [--json PATH]
+    ddh-twin paper [--fidelity paper|full|both] [--json PATH]
 
 Exit codes: 0 done, 2 bad input (one line naming what was wrong and what is allowed),
 3 the simulation diverged (one line with the time).
@@ -44,9 +44,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.json:
         _check_writable(Path(args.json), "--json")
     scn = scenario.load(args.scenario, sets)
-    _, metrics = scenario.execute(scn)
+    result, metrics = scenario.execute(scn)
     print(f"{scn.name}  ({scn.fidelity} fidelity, {scn.controller['kind']}, "
           f"{scn.duration_s:g} s at dt = {scn.dt_s:g} s)")
+    if "stability" in result.meta:
+        print("  " + result.meta["stability"])
     for k, v in metrics.items():
         print("  " + _fmt(k, v))
     if args.json:
@@ -59,12 +61,14 @@ def cmd_paper(args: argparse.Namespace) -> int:
     from twin import paper
     out = Path(args.json)
     _check_writable(out, "--json")
-    print(f"The paper's experiments, {args.fidelity} fidelity, 20 s each "
-          f"(ABSMC: paper gains, nominal initial estimates; PID: tuned gains, fixed)")
-    results = paper.run_all(args.fidelity)
-    print(paper.table(results))
-    out.write_text(json.dumps({"fidelity": args.fidelity, "results": results}, indent=2) + "\n",
-                   encoding="utf-8")
+    fidelities = ("paper", "full") if args.fidelity == "both" else (args.fidelity,)
+    results = {}
+    for fid in fidelities:
+        print(f"\nThe paper's experiments, {fid} fidelity, 20 s each (ABSMC: paper gains, "
+              "nominal initial estimates, free adaptation; PID: tuned gains, fixed)")
+        results[fid] = paper.run_all(fid)
+        print(paper.table(results[fid]))
+    out.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
     print(f"metrics of every run written to {out}")
     return 0
 
@@ -98,7 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--json", help="also write the metrics to this JSON file")
     r.set_defaults(func=cmd_run)
     pp = sub.add_parser("paper", help="run the paper's twelve comparisons and print a table")
-    pp.add_argument("--fidelity", choices=("paper", "full"), default="paper")
+    pp.add_argument("--fidelity", choices=("paper", "full", "both"), default="both")
     pp.add_argument("--json", default="paper-results.json", help="metrics file to write")
     pp.set_defaults(func=cmd_paper)
     ls = sub.add_parser("list", help="list the shipped scenarios")

@@ -515,11 +515,15 @@ def execute(scn: Scenario) -> tuple[Any, dict[str, float]]:
     plant = Plant(scn.plant, scn.fidelity, scn.dt_s)
     reference = build_reference(scn.reference)
     sensor = Sensor(scn.sensing, scn.seed)
-    result = simulate(plant, build_controller(scn), build_load(scn.load), scn.duration_s,
+    controller = build_controller(scn)
+    result = simulate(plant, controller, build_load(scn.load), scn.duration_s,
                       reference=reference, control_period_s=scn.controller_period_s,
                       record_every=scn.record_every, x0=scn.x0_m,
                       sensor=None if sensor.ideal else sensor)
     period = getattr(reference, "period_s", math.inf)
     metrics = summarize(result, rated_torque_Nm=scn.plant.motor.rated_torque_Nm,
                         reference_period_s=period)
+    report = getattr(controller, "report", None)
+    if report is not None:
+        result.meta["stability"] = report.message()
     return result, metrics
