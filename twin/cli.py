@@ -1,8 +1,8 @@
 """The ``ddh-twin`` command line.
 
-    ddh-twin run SCENARIO [--controller KIND] [--set key=value ...] [--json PATH]
+    ddh-twin run SCENARIO [--controller KIND] [--set key=value ...] [--json PATH] [--rrd PATH]
     ddh-twin list
-    ddh-twin paper [--fidelity paper|full|both] [--json PATH]
+    ddh-twin paper [--fidelity paper|full|both] [--json PATH] [--rrd-dir DIR]
 
 Exit codes: 0 done, 2 bad input (one line naming what was wrong and what is allowed),
 3 the simulation diverged (one line with the time).
@@ -37,14 +37,43 @@ def _fmt(key: str, value: float) -> str:
     return f"{key}: {value:.6g}"
 
 
+def _record(path: Path, result, scn, args: argparse.Namespace, *, diverged: str | None = None,
+            diverged_at_s: float | None = None, stability: str | None = None) -> None:
+    import mujoco
+
+    from twin import record
+    from twin.plant import model_path
+    full = scn.fidelity == "full"
+    record.write(path, result, model=mujoco.MjModel.from_xml_path(str(model_path())),
+                 metadata=record.scenario_metadata(scn), series_hz=args.series_hz,
+                 scene_hz=args.scene_hz,
+                 torque_limit_Nm=scn.plant.motor.torque_limit_Nm if full else None,
+                 speed_limit_rev_per_s=scn.plant.motor.speed_limit_rev_per_s if full else None,
+                 stability=stability, diverged=diverged, diverged_at_s=diverged_at_s)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     sets = list(args.set or [])
     if args.controller:
         sets.insert(0, f"controller.kind={args.controller}")
     if args.json:
         _check_writable(Path(args.json), "--json")
+    if args.rrd:
+        _check_writable(Path(args.rrd), "--rrd")
+    _check_rate(args.series_hz, "--series-hz")
+    _check_rate(args.scene_hz, "--scene-hz")
     scn = scenario.load(args.scenario, sets)
-    result, metrics = scenario.execute(scn)
+    try:
+        result, metrics = scenario.execute(scn)
+    except DivergenceError as err:
+        if args.rrd and err.partial is not None:
+            report = getattr(scenario.build_controller(scn), "report", None)
+            _record(Path(args.rrd), err.partial, scn, args, diverged=str(err),
+                    diverged_at_s=err.time_s,
+                    stability=report.message() if report is not None else None)
+        raise
+    if args.rrd:
+        _record(Path(args.rrd), result, scn, args, stability=result.meta.get("stability"))
     print(f"{scn.name}  ({scn.fidelity} fidelity, {scn.controller['kind']}, "
           f"{scn.duration_s:g} s at dt = {scn.dt_s:g} s)")
     if "stability" in result.meta:
@@ -54,20 +83,40 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.json:
         Path(args.json).write_text(json.dumps({"scenario": scn.name, "metrics": metrics},
                                               indent=2) + "\n", encoding="utf-8")
+    if args.rrd:
+        print(f"recording written to {args.rrd} (open it with: rerun {args.rrd})")
     return 0
+
+
+def _check_rate(value: float, what: str) -> None:
+    import math
+    if not (math.isfinite(value) and 0.0 < value <= 1e6):
+        raise ConfigError(f"{what}: got {value!r}; allowed: a rate in (0, 1e6] Hz")
 
 
 def cmd_paper(args: argparse.Namespace) -> int:
     from twin import paper
     out = Path(args.json)
     _check_writable(out, "--json")
+    rrd_dir = Path(args.rrd_dir) if args.rrd_dir else None
+    if rrd_dir is not None:
+        if rrd_dir.parent.is_dir():
+            rrd_dir.mkdir(exist_ok=True)
+        _check_writable(rrd_dir / "fig5_paper.rrd", "--rrd-dir")
     fidelities = ("paper", "full") if args.fidelity == "both" else (args.fidelity,)
     results = {}
     for fid in fidelities:
         print(f"\nThe paper's experiments, {fid} fidelity, 20 s each (ABSMC: paper gains, "
               "nominal initial estimates, free adaptation; PID: tuned gains, fixed)")
-        results[fid] = paper.run_all(fid)
+        traces = paper.Traces() if rrd_dir is not None else None
+        results[fid] = paper.run_all(fid, on_result=traces)
         print(paper.table(results[fid]))
+        if rrd_dir is not None and traces is not None:
+            from twin import record
+            for fig, cases in paper.FIGURES.items():
+                p = record.write_figure(rrd_dir / f"fig{fig}_{fid}.rrd", fig, cases,
+                                        traces.data, fidelity=fid)
+                print(f"figure {fig} ({fid}) written to {p}")
     out.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
     print(f"metrics of every run written to {out}")
     return 0
@@ -100,10 +149,16 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a scenario key, e.g. --set load.kind=F1 (repeatable)")
     r.add_argument("--json", help="also write the metrics to this JSON file")
+    r.add_argument("--rrd", help="also write a rerun recording (.rrd) of the run")
+    r.add_argument("--series-hz", type=float, default=1000.0,
+                   help="sample rate of the recorded time series (default 1000)")
+    r.add_argument("--scene-hz", type=float, default=50.0,
+                   help="sample rate of the recorded 3D scene (default 50)")
     r.set_defaults(func=cmd_run)
     pp = sub.add_parser("paper", help="run the paper's twelve comparisons and print a table")
     pp.add_argument("--fidelity", choices=("paper", "full", "both"), default="both")
     pp.add_argument("--json", default="paper-results.json", help="metrics file to write")
+    pp.add_argument("--rrd-dir", help="write one recording per paper figure (5-8) here")
     pp.set_defaults(func=cmd_paper)
     ls = sub.add_parser("list", help="list the shipped scenarios")
     ls.set_defaults(func=cmd_list)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from twin import scenario
@@ -10,21 +11,49 @@ from twin.errors import DivergenceError
 CASES = ("simple-sine", "simple-sine-f1", "simple-sine-f2",
          "multi-sine", "multi-sine-f1", "multi-sine-f2")
 CONTROLLERS = ("absmc", "pid")
+#: The paper's figures and the cases each shows (figs. 6 and 8 have an F1 and an F2 half).
+FIGURES = {5: ("simple-sine",), 6: ("simple-sine-f1", "simple-sine-f2"),
+           7: ("multi-sine",), 8: ("multi-sine-f1", "multi-sine-f2")}
+
+OnResult = Callable[[str, str, Any], None]
 
 
 def run_case(case: str, controller: str, fidelity: str = "paper",
-             sets: tuple[str, ...] = ()) -> dict[str, Any]:
-    """Metrics of one shipped case, or {"status": "diverged", "diverged_at_s": t}."""
+             sets: tuple[str, ...] = (), on_result: OnResult | None = None) -> dict[str, Any]:
+    """Metrics of one shipped case, or {"status": "diverged", "diverged_at_s": t}.
+
+    ``on_result(case, controller, result)`` sees the full result (the partial one if it
+    diverged) before it is dropped: that is how figures are made without keeping twelve runs.
+    """
     scn = scenario.load(case, (f"controller.kind={controller}", f"fidelity={fidelity}", *sets))
     try:
-        _, metrics = scenario.execute(scn)
+        result, metrics = scenario.execute(scn)
     except DivergenceError as err:
+        if on_result is not None and err.partial is not None:
+            on_result(case, controller, err.partial)
         return {"status": "diverged", "diverged_at_s": err.time_s, "message": str(err)}
+    if on_result is not None:
+        on_result(case, controller, result)
     return {"status": "ok", **metrics}
 
 
-def run_all(fidelity: str = "paper", sets: tuple[str, ...] = ()) -> dict[str, dict[str, Any]]:
-    return {case: {c: run_case(case, c, fidelity, sets) for c in CONTROLLERS} for case in CASES}
+def run_all(fidelity: str = "paper", sets: tuple[str, ...] = (),
+            on_result: OnResult | None = None) -> dict[str, dict[str, Any]]:
+    return {case: {c: run_case(case, c, fidelity, sets, on_result) for c in CONTROLLERS}
+            for case in CASES}
+
+
+class Traces:
+    """Decimated x, y_d, e of each (case, controller), collected through ``on_result``."""
+
+    def __init__(self, rate_hz: float = 1000.0) -> None:
+        self.rate_hz = rate_hz
+        self.data: dict[tuple[str, str], dict[str, Any]] = {}
+
+    def __call__(self, case: str, controller: str, result: Any) -> None:
+        from twin.record import stride_for
+        k = stride_for(result, self.rate_hz)
+        self.data[(case, controller)] = {n: result[n][::k].copy() for n in ("t", "x", "y_d", "e")}
 
 
 def _cell(m: dict[str, Any], key: str) -> str:

@@ -1,0 +1,56 @@
+"""Benchmark: wall time of a 20 s paper case with and without writing a recording.
+
+    python scripts/bench_record.py [--repeats 3] [--case simple-sine-f1] [--fidelity full]
+
+Prints the median and spread of (a) the simulation alone, (b) the simulation plus record.write
+at the default decimation (1 kHz series, 50 Hz scene), and the overhead as a share of (a).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import mujoco
+
+from twin import record, scenario
+from twin.plant import model_path
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--case", default="simple-sine-f1")
+    ap.add_argument("--fidelity", default="full", choices=("paper", "full"))
+    args = ap.parse_args()
+    scn = scenario.load(args.case, (f"fidelity={args.fidelity}",))
+    model = mujoco.MjModel.from_xml_path(str(model_path()))
+    sim, rec_t, size = [], [], 0
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(args.repeats):
+            t0 = time.perf_counter()
+            result, _ = scenario.execute(scn)
+            t1 = time.perf_counter()
+            out = Path(tmp) / f"run{i}.rrd"
+            record.write(out, result, model=model, metadata=record.scenario_metadata(scn),
+                         torque_limit_Nm=scn.plant.motor.torque_limit_Nm,
+                         speed_limit_rev_per_s=scn.plant.motor.speed_limit_rev_per_s,
+                         stability=result.meta.get("stability"))
+            t2 = time.perf_counter()
+            sim.append(t1 - t0)
+            rec_t.append(t2 - t1)
+            size = out.stat().st_size
+    ms, mr = statistics.median(sim), statistics.median(rec_t)
+    print(f"case {args.case}, {args.fidelity} fidelity, {scn.duration_s:g} s at dt = "
+          f"{scn.dt_s:g} s, {args.repeats} repeats")
+    print(f"simulation alone      : median {ms:.3f} s  (min {min(sim):.3f}, max {max(sim):.3f})")
+    print(f"recording (write)     : median {mr:.3f} s  (min {min(rec_t):.3f}, "
+          f"max {max(rec_t):.3f}), file {size / 1e6:.1f} MB")
+    print(f"overhead of --rrd     : {100.0 * mr / ms:.1f} % of the simulation time")
+
+
+if __name__ == "__main__":
+    main()

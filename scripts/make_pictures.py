@@ -1,0 +1,125 @@
+"""Regenerate the README's pictures in scripts/pictures/ from real runs.
+
+    pip install -e ".[plots]"     # matplotlib, for the figure plots
+    python scripts/make_pictures.py
+
+* scene.png: a MuJoCo frame of model/scene.xml rendered headless (MUJOCO_GL=egl);
+* fig5.png ... fig8.png: the paper's figures 5-8 from `paper` fidelity runs, ABSMC and PID
+  on the same axes: position with y_d, PID error [mm], ABSMC error [um];
+* viewer.png (with --viewer): the rerun viewer on a recording of simple-sine-f1 (full fidelity,
+  projection), under a virtual screen. Needs `apt-get install xvfb mesa-vulkan-drivers`.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")        # before mujoco is imported
+
+import argparse  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import mujoco  # noqa: E402
+
+from twin import paper  # noqa: E402
+from twin.plant import model_path  # noqa: E402
+
+OUT = Path(__file__).resolve().parent / "pictures"
+
+
+def render_scene(path: Path) -> None:
+    m = mujoco.MjModel.from_xml_path(str(model_path("scene.xml")))
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+    mujoco.mj_forward(m, d)
+    cam = mujoco.MjvCamera()
+    mujoco.mjv_defaultFreeCamera(m, cam)
+    cam.lookat[:] = [0.5, -0.12, 0.15]
+    cam.distance, cam.azimuth, cam.elevation = 1.5, -120.0, -25.0
+    with mujoco.Renderer(m, height=360, width=640) as r:
+        r.update_scene(d, camera=cam)
+        img = r.render()
+    plt.imsave(path, img)
+
+
+def plot_figure(path: Path, figure: int, cases: tuple[str, ...], traces: paper.Traces) -> None:
+    fig, axes = plt.subplots(3, len(cases), figsize=(5.2 * len(cases), 6.4), sharex=True,
+                             squeeze=False)
+    for j, case in enumerate(cases):
+        a = traces.data[(case, "absmc")]
+        p = traces.data[(case, "pid")]
+        load = case.split("-")[-1].upper() if case.endswith(("f1", "f2")) else "no load"
+        ax = axes[0][j]
+        ax.plot(a["t"], a["y_d"] * 1e3, color="0.6", lw=3, label="y_d")
+        ax.plot(a["t"], a["x"] * 1e3, color="tab:red", lw=1, label="ABSMC")
+        ax.plot(p["t"], p["x"] * 1e3, color="tab:blue", lw=1, label="PID")
+        ax.set_title(f"Fig. {figure}, {case} ({load})", fontsize=10)
+        ax.set_ylabel("position [mm]")
+        ax.legend(fontsize=8, loc="upper right")
+        axes[1][j].plot(p["t"], p["e"] * 1e3, color="tab:blue", lw=1)
+        axes[1][j].set_ylabel("PID error [mm]")
+        axes[2][j].plot(a["t"], a["e"] * 1e6, color="tab:red", lw=0.6)
+        axes[2][j].set_ylabel("ABSMC error [µm]")
+        axes[2][j].set_xlabel("t [s]")
+        for ax in axes[:, j]:
+            ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=70)
+    plt.close(fig)
+
+
+def viewer_screenshot(path: Path) -> None:
+    """Record a run, open it in the rerun viewer on a virtual screen, save a screenshot."""
+    from PIL import Image
+
+    bin_dir = Path(sys.executable).parent
+    with tempfile.TemporaryDirectory() as tmp:
+        rrd = Path(tmp) / "run.rrd"
+        subprocess.run([str(bin_dir / "ddh-twin"), "run", "simple-sine-f1", "--set",
+                        "fidelity=full", "--set", "controller.projection=true", "--rrd", str(rrd)],
+                       check=True, capture_output=True)
+        xvfb = subprocess.Popen(["Xvfb", ":97", "-screen", "0", "1600x1000x24"])
+        try:
+            time.sleep(2.0)
+            xdg = Path(tmp) / "xdg"
+            xdg.mkdir(mode=0o700)
+            shot = Path(tmp) / "shot.png"
+            env = {**os.environ, "DISPLAY": ":97", "XDG_RUNTIME_DIR": str(xdg)}
+            subprocess.run([str(bin_dir / "rerun"), "--bind", "127.0.0.1", "--port", "9897",
+                            "--window-size", "1600x1000", "--screenshot-to", str(shot), str(rrd)],
+                           check=True, env=env, capture_output=True, timeout=120)
+        finally:
+            xvfb.terminate()
+        img = Image.open(shot).convert("RGB").resize((1280, 800), Image.LANCZOS)
+        img.quantize(colors=128).save(path, optimize=True)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--viewer", action="store_true", help="also make viewer.png (needs Xvfb)")
+    args = ap.parse_args()
+    OUT.mkdir(exist_ok=True)
+    if args.viewer:
+        viewer_screenshot(OUT / "viewer.png")
+        print(f"wrote {OUT / 'viewer.png'}")
+    render_scene(OUT / "scene.png")
+    print(f"wrote {OUT / 'scene.png'}")
+    traces = paper.Traces(rate_hz=200.0)
+    for case in paper.CASES:
+        for ctl in paper.CONTROLLERS:
+            paper.run_case(case, ctl, "paper", on_result=traces)
+    for figure, cases in paper.FIGURES.items():
+        plot_figure(OUT / f"fig{figure}.png", figure, cases, traces)
+        print(f"wrote {OUT / f'fig{figure}.png'}")
+
+
+if __name__ == "__main__":
+    main()

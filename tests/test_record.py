@@ -1,0 +1,187 @@
+"""Visual-runs issue, tests 1-3 and 5: recordings read back, verified, diverged runs, bad paths."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pytest
+import rerun as rr
+from rerun.chunk import RrdReader
+
+from twin import record, scenario
+from twin.plant import model_path
+
+RERUN_CLI = Path(sys.executable).parent / "rerun"
+
+
+def read_component(path: Path, entity: str, component: str = "Scalars:scalars"):
+    """(t [s], values) of one entity's temporal component on the sim_time timeline."""
+    stream = RrdReader(str(path)).stream().filter(content="/" + entity, is_static=False,
+                                                  components=component)
+    ts, vs = [], []
+    for ch in stream:
+        rb = ch.to_record_batch()
+        if "sim_time" not in rb.schema.names or component not in rb.schema.names:
+            continue
+        t = rb.column("sim_time").cast(pa.int64()).to_numpy(zero_copy_only=False) * 1e-9
+        vals = rb.column(component)
+        lens = pc.list_value_length(vals).to_numpy(zero_copy_only=False)
+        items = pc.list_flatten(vals)
+        inner = 1
+        while pa.types.is_fixed_size_list(items.type):
+            inner *= items.type.list_size
+            items = items.flatten()
+        k = int(lens.max())
+        arr = items.to_numpy(zero_copy_only=False)
+        shape = (len(lens),) + ((k,) if k > 1 else ()) + ((inner,) if inner > 1 else ())
+        ts.append(t)
+        vs.append(arr.reshape(shape))
+    t = np.concatenate(ts)
+    v = np.concatenate(vs)
+    order = np.argsort(t, kind="stable")
+    return t[order], v[order]
+
+
+def entity_paths(path: Path) -> set[str]:
+    return {str(ch.entity_path) for ch in RrdReader(str(path)).stream()}
+
+
+@pytest.fixture(scope="module")
+def run_and_recording(tmp_path_factory):
+    scn = scenario.load("simple-sine-f1", ("fidelity=full", "duration_s=0.5"))
+    result, _ = scenario.execute(scn)
+    out = tmp_path_factory.mktemp("rec") / "run.rrd"
+    rr.set_strict_mode(True)
+    record.write(out, result, model=mujoco.MjModel.from_xml_path(str(model_path())),
+                 metadata=record.scenario_metadata(scn), series_hz=1000.0, scene_hz=50.0,
+                 torque_limit_Nm=13.5, speed_limit_rev_per_s=50.0,
+                 stability=result.meta["stability"])
+    return result, out
+
+
+def test_every_series_is_present_and_equals_the_result(run_and_recording) -> None:
+    """Each series entity holds the result's channel in display units at the 1 kHz samples
+    (scalars are float64: equal to 1e-12 relative)."""
+    result, path = run_and_recording
+    paths = entity_paths(path)
+    stride = record.stride_for(result, 1000.0)
+    assert stride == 10
+    t_expected = result.t[::stride]
+    series = record.series_for(result)
+    for must in ("signals/position", "signals/error", "signals/pressure", "signals/motor/speed",
+                 "signals/motor/torque", "signals/flows", "signals/load", "controller/s",
+                 "controller/estimates/tau1_hat", "controller/estimates/a4_hat"):
+        assert must in series
+    for entity, items in series.items():
+        assert "/" + entity in paths, entity
+        t, v = read_component(path, entity)
+        assert np.allclose(t, t_expected, atol=1e-9)
+        v = v.reshape(len(t), -1)
+        for j, (_, ch, factor) in enumerate(items):
+            assert np.allclose(v[:, j], result[ch][::stride] * factor, rtol=1e-12, atol=1e-12), \
+                (entity, ch)
+    assert len(series["signals/flows"]) == 11
+
+
+def test_scene_entities_follow_the_result(run_and_recording) -> None:
+    """Body poses, oil columns and the load arrow at the 50 Hz scene samples (float32: 1e-6)."""
+    result, path = run_and_recording
+    paths = entity_paths(path)
+    for must in ("/world/barrel/barrel_tube", "/world/piston/rod", "/world/load/load_block",
+                 "/world/power_unit/motor_housing", "/world/power_unit/accumulator_shell",
+                 "/world/barrel/oil/a", "/world/barrel/oil/b", "/world/load_force",
+                 "/world/power_unit/rotor", "/world/pressure_scale", "/events", "/meta"):
+        assert must in paths, must
+    s = record.stride_for(result, 50.0)
+    x = result["x"][::s]
+    _, pos = read_component(path, "world/piston", "Transform3D:translation")
+    model = mujoco.MjModel.from_xml_path(str(model_path()))
+    x0_world = model.body("barrel").pos[0] + model.body("piston").pos[0]
+    assert np.allclose(pos[:, 0], x0_world + x, atol=1e-6)
+    _, length_a = read_component(path, "world/barrel/oil/a", "Cylinders3D:lengths")
+    _, length_b = read_component(path, "world/barrel/oil/b", "Cylinders3D:lengths")
+    free = length_a > 1.5e-4               # off the retracted stop (drawn at least 0.1 mm long)
+    assert free.sum() > 10
+    total = length_a[free] + length_b[free]
+    assert np.allclose(total, total[0], atol=1e-5)                      # the sum is fixed
+    assert np.allclose(length_a[free] - length_a[free][0], x[free] - x[free][0], atol=1e-6)
+    _, colors = read_component(path, "world/barrel/oil/a", "Cylinders3D:colors")
+    assert len(colors) == len(x)
+
+
+def test_events_and_metadata(run_and_recording) -> None:
+    _, path = run_and_recording
+    texts = []
+    for ch in RrdReader(str(path)).stream().filter(content="/events"):
+        rb = ch.to_record_batch()
+        if "TextLog:text" in rb.schema.names:
+            texts += [str(x) for x in pc.list_flatten(rb.column("TextLog:text")).to_pylist()]
+    assert any("eq. 31 satisfied" in t for t in texts)
+    assert any("end stop" in t for t in texts)        # the sine starts on the retracted stop
+
+
+def test_rerun_verify_passes(run_and_recording) -> None:
+    _, path = run_and_recording
+    r = subprocess.run([str(RERUN_CLI), "rrd", "verify", str(path)], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+
+
+def test_diverged_run_leaves_a_valid_recording(tmp_path: Path) -> None:
+    out = tmp_path / "div.rrd"
+    r = subprocess.run([sys.executable, "-m", "twin.cli", "run", "open-loop-step", "--set",
+                        "dt_s=4e-3", "--set", "duration_s=20.0", "--set", "x0_m=0.01", "--set",
+                        "fidelity=paper", "--rrd", str(out)], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 3
+    t_div = float(r.stderr.split("t = ")[1].split(" s")[0])
+    v = subprocess.run([str(RERUN_CLI), "rrd", "verify", str(out)], capture_output=True,
+                       text=True, timeout=120)
+    assert v.returncode == 0, v.stderr
+    t, x = read_component(out, "signals/position")
+    assert 0.0 < t[-1] <= t_div
+    errors = []
+    for ch in RrdReader(str(out)).stream().filter(content="/events"):
+        rb = ch.to_record_batch()
+        if "TextLog:level" in rb.schema.names:
+            lv = pc.list_flatten(rb.column("TextLog:level")).to_pylist()
+            tx = pc.list_flatten(rb.column("TextLog:text")).to_pylist()
+            tt = rb.column("sim_time").cast(pa.int64()).to_numpy(zero_copy_only=False) * 1e-9
+            errors += [(ti, s) for ti, lvl, s in zip(tt, lv, tx, strict=True) if lvl == "ERROR"]
+    assert len(errors) == 1 and abs(errors[0][0] - t_div) < 1e-6 and "diverged" in errors[0][1]
+
+
+@pytest.mark.parametrize("target", ["/nonexistent-dir/run.rrd", "{tmp}"])
+def test_unwritable_rrd_path_fails_before_the_run(tmp_path: Path, target: str) -> None:
+    target = target.replace("{tmp}", str(tmp_path))      # a folder is not a file
+    r = subprocess.run([sys.executable, "-m", "twin.cli", "run", "simple-sine", "--rrd", target],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert r.stderr.startswith("ddh-twin: error: --rrd: cannot write")
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert r.stdout == ""                                  # nothing was simulated
+
+
+def test_paper_figure_recording_has_both_controllers(tmp_path: Path) -> None:
+    from twin import paper
+    traces = paper.Traces(rate_hz=1000.0)
+    for case in ("simple-sine-f1", "simple-sine-f2"):
+        for ctl in ("absmc", "pid"):
+            paper.run_case(case, ctl, "paper", ("duration_s=0.2",), on_result=traces)
+    out = record.write_figure(tmp_path / "fig6.rrd", 6, paper.FIGURES[6], traces.data,
+                              fidelity="paper")
+    assert subprocess.run([str(RERUN_CLI), "rrd", "verify", str(out)], capture_output=True,
+                          timeout=120).returncode == 0
+    for load in ("F1", "F2"):
+        for ctl in ("absmc", "pid"):
+            t, e = read_component(out, f"fig6/{load}/error/{ctl}")
+            tr = traces.data[(f"simple-sine-{load.lower()}", ctl)]
+            assert np.allclose(e, tr["e"] * 1e3, rtol=1e-12, atol=1e-15)
+        _, yd = read_component(out, f"fig6/{load}/position/y_d")
+        assert len(yd) == 200

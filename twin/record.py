@@ -1,0 +1,430 @@
+"""rerun recordings of a result: 3D scene, time series, events, metadata and a blueprint.
+
+The recorder observes a finished :class:`twin.runner.Result` (or the partial result of a diverged
+run) and never steers a simulation: every sample is decimated from the result's arrays and sent
+with ``send_columns`` on a ``sim_time`` timeline in seconds. Data is SI inside the twin; the series
+are converted to display units here, at the edge, and the unit is in each series name.
+
+Entity layout (see :data:`SERIES`):
+  /world/...               MJCF geometry, body poses, oil columns coloured by pressure, load arrow,
+                           rotor turning with the motor angle, the pressure colour scale
+  /signals/...             position, error, pressures, motor speed/torque/power, flows, load
+  /controller/...          controller internals (ABSMC: s, u, errors, every estimate with its
+                           nominal value)
+  /events                  text logs: valves opening/closing, end stops, saturation, eq. 31,
+                           divergence
+  /meta                    static run metadata
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+import twin
+from twin.runner import Result
+
+BAR = 1e-5             # Pa -> bar
+MM = 1e3               # m -> mm
+RPM = 60.0             # rev/s -> rpm
+L_PER_MIN = 6e4        # m^3/s -> L/min
+KN = 1e-3              # N -> kN
+
+#: Fixed pressure colour scale of the oil columns [bar] and its colour stops.
+PRESSURE_SCALE_BAR = (0.0, 200.0)
+_STOPS = np.array([[40, 60, 200], [40, 180, 220], [60, 200, 80], [240, 220, 40], [220, 40, 40]],
+                  dtype=float)
+
+FLOW_LABELS = {
+    "q_pump_a": "pump A -> A", "q_pump_b": "B -> pump B", "q_pump_leak_a": "pump A leakage",
+    "q_pump_leak_b": "pump B leakage", "q_check_a": "check valve -> A",
+    "q_check_b": "check valve -> B", "q_relief_a": "relief A ->", "q_relief_b": "relief B ->",
+    "q_leak_internal": "leakage A -> B", "q_leak_external_a": "leakage A -> out",
+    "q_leak_external_b": "leakage B -> out",
+}
+
+#: Time-series entities: path -> [(series name, channel, factor)], in display units.
+#: A channel "const:<value>" is a constant line (the rated torque).
+SERIES: dict[str, list[tuple[str, str, float]]] = {
+    "signals/position": [("x [mm]", "x", MM), ("y_d [mm]", "y_d", MM)],
+    "signals/error": [("e = x - y_d [mm]", "e", MM)],
+    "signals/pressure": [("p_A [bar]", "p_a", BAR), ("p_B [bar]", "p_b", BAR),
+                         ("p_acc [bar]", "p_acc", BAR)],
+    "signals/velocity": [("v [mm/s]", "v", MM)],
+    "signals/motor/speed": [("n_cmd [rpm]", "n_cmd", RPM), ("n [rpm]", "n", RPM)],
+    "signals/motor/torque": [("T_motor [N*m]", "torque_motor", 1.0),
+                             ("T_pumps [N*m]", "torque_pumps", 1.0)],
+    "signals/power": [("P_shaft [W]", "power_shaft", 1.0)],
+    "signals/flows": [(f"{label} [L/min]", ch, L_PER_MIN) for ch, label in FLOW_LABELS.items()],
+    "signals/load": [("F [kN]", "load", KN), ("F_hydraulic [kN]", "force_hydraulic", KN),
+                     ("F_end_stop [kN]", "force_end_stop", KN)],
+}
+ABSMC_SERIES: dict[str, list[tuple[str, str, float]]] = {
+    "controller/s": [("s [m/s^2]", "s", 1.0)],
+    "controller/u": [("u = n_cmd [rev/s]", "u", 1.0)],
+    "controller/errors": [("e1 [mm]", "e1", MM), ("e2 [mm/s]", "e2", MM),
+                          ("e3 [mm/s^2]", "e3", MM)],
+    "controller/virtual": [("y1 [mm/s]", "y1", MM), ("y2 [mm/s^2]", "y2", MM)],
+    **{f"controller/estimates/{n}": [(f"{n}", n, 1.0), (f"{n} nominal", f"{n}_nominal", 1.0)]
+       for n in ("tau1_hat", "tau2_hat", "tau3_hat", "tau4_hat", "a4_hat")},
+}
+PID_SERIES: dict[str, list[tuple[str, str, float]]] = {
+    "controller/pid": [("error [mm]", "pid_error", MM), ("integral [mm*s]", "pid_integral", MM),
+                       ("derivative [mm/s]", "pid_derivative", MM)],
+    "controller/u": [("u = n_cmd [rev/s]", "u", 1.0)],
+}
+
+
+def series_for(result: Result) -> dict[str, list[tuple[str, str, float]]]:
+    """The series this result has (a reference adds y_d and e; the controller its own)."""
+    out: dict[str, list[tuple[str, str, float]]] = {}
+    tables = [SERIES, ABSMC_SERIES, PID_SERIES]
+    for table in tables:
+        for path, items in table.items():
+            have = [it for it in items if it[1] in result]
+            if have and path not in out:
+                out[path] = have
+    return out
+
+
+def pressure_colors(p_Pa: np.ndarray) -> np.ndarray:
+    """RGBA uint8 colours of pressures on the fixed scale (clipped at its ends)."""
+    lo, hi = PRESSURE_SCALE_BAR
+    u = np.clip((np.asarray(p_Pa) * BAR - lo) / (hi - lo), 0.0, 1.0) * (len(_STOPS) - 1)
+    i = np.minimum(u.astype(int), len(_STOPS) - 2)
+    f = (u - i)[:, None]
+    rgb = _STOPS[i] * (1.0 - f) + _STOPS[i + 1] * f
+    return np.column_stack([rgb, np.full(len(u), 230.0)]).astype(np.uint8)
+
+
+def stride_for(result: Result, rate_hz: float) -> int:
+    """Every how many result rows one sample at ``rate_hz`` is taken."""
+    if len(result) < 2:
+        return 1
+    dt = float(result.t[1] - result.t[0])
+    return max(1, int(round(1.0 / (rate_hz * dt))))
+
+
+# -- events ----------------------------------------------------------------------------------------
+
+def _transitions(t: np.ndarray, on: np.ndarray, what_on: str, what_off: str,
+                 cap: int = 100) -> list[tuple[float, str, str]]:
+    """(time, level, text) at each change of the boolean ``on`` (capped, with a summary)."""
+    change = np.nonzero(on[1:] != on[:-1])[0] + 1
+    if on.size and on[0]:
+        change = np.concatenate([[0], change])
+    out = [(float(t[i]), "INFO", what_on if on[i] else what_off) for i in change[:cap]]
+    if len(change) > cap:
+        out.append((float(t[change[cap]]), "WARN",
+                    f"{len(change) - cap} more changes of '{what_on}' not listed"))
+    return out
+
+
+def events(result: Result, *, torque_limit_Nm: float | None, speed_limit_rev_per_s: float | None,
+           stability: str | None = None, diverged: str | None = None,
+           diverged_at_s: float | None = None) -> list[tuple[float, str, str]]:
+    """Events of a run: valves, end stops, saturation, eq. 31, divergence; sorted by time."""
+    t = result.t
+    ev: list[tuple[float, str, str]] = []
+    open_flow = 1e-7        # m^3/s (0.006 L/min): a valve passing more than this is open
+    for ch, label in (("q_check_a", "check valve A"), ("q_check_b", "check valve B"),
+                      ("q_relief_a", "relief valve A"), ("q_relief_b", "relief valve B")):
+        ev += _transitions(t, result[ch] > open_flow, f"{label} opened", f"{label} closed")
+    x = result["x"]
+    stop = result["force_end_stop"] > 1.0
+    ev += _transitions(t, stop & (x < 0.5 * np.max(x) + 1e-9), "end stop reached: retracted",
+                       "left the retracted end stop")
+    ev += _transitions(t, stop & (x >= 0.5 * np.max(x) + 1e-9), "end stop reached: extended",
+                       "left the extended end stop")
+    if torque_limit_Nm is not None:
+        ev += _transitions(t, np.abs(result["torque_motor"]) >= torque_limit_Nm * (1 - 1e-9),
+                           "motor torque saturated", "motor torque below its limit")
+    if speed_limit_rev_per_s is not None:
+        ev += _transitions(t, np.abs(result["n_cmd"]) > speed_limit_rev_per_s,
+                           "speed command saturated", "speed command within its limit")
+    if stability is not None:
+        ev.append((0.0, "WARN" if stability.startswith("warning") else "INFO", stability))
+    if diverged is not None:
+        ev.append((float(diverged_at_s if diverged_at_s is not None else t[-1]), "ERROR",
+                   diverged))
+    ev.sort(key=lambda e: e[0])
+    return ev
+
+
+# -- the scene ------------------------------------------------------------------------------------
+
+_Z_TO_X = [0.0, math.sin(math.pi / 4), 0.0, math.cos(math.pi / 4)]     # xyzw: rotate +z onto +x
+
+
+def _quat_xyzw(q_wxyz: Sequence[float]) -> list[float]:
+    return [float(q_wxyz[1]), float(q_wxyz[2]), float(q_wxyz[3]), float(q_wxyz[0])]
+
+
+def _log_geoms(rec: rr.RecordingStream, model: mujoco.MjModel) -> None:
+    """One static entity per geom under its body: local transform and primitive."""
+    for g in range(model.ngeom):
+        body = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(model.geom_bodyid[g]))
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g)
+        if not body:
+            continue        # world-body geoms (the floor) are not drawn
+        path = f"world/{body}/{name}"
+        mat = int(model.geom_matid[g])
+        rgba = model.mat_rgba[mat] if mat >= 0 else model.geom_rgba[g]
+        color = [int(255 * c) for c in rgba]
+        rec.log(path, rr.Transform3D(translation=model.geom_pos[g],
+                                     quaternion=rr.Quaternion(xyzw=_quat_xyzw(model.geom_quat[g]))),
+                static=True)
+        size = model.geom_size[g]
+        kind = int(model.geom_type[g])
+        if kind == mujoco.mjtGeom.mjGEOM_CYLINDER:
+            prim = rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], colors=[color],
+                                  fill_mode="solid")
+        elif kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            prim = rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]],
+                                 translations=[[0, 0, -size[1]]], colors=[color])
+        elif kind == mujoco.mjtGeom.mjGEOM_BOX:
+            prim = rr.Boxes3D(half_sizes=[size], colors=[color], fill_mode="solid")
+        else:
+            continue
+        rec.log(path, prim, static=True)
+
+
+def _body_poses(model: mujoco.MjModel, xs: np.ndarray) -> dict[str, tuple[np.ndarray, list]]:
+    """World pose of every body as a function of the slide position x (it is affine in x)."""
+    data = mujoco.MjData(model)
+    poses = {}
+    mujoco.mj_kinematics(model, data)
+    p0 = data.xpos.copy()
+    q0 = data.xquat.copy()
+    data.qpos[0] = 1.0
+    mujoco.mj_kinematics(model, data)
+    axis = data.xpos - p0
+    for b in range(1, model.nbody):
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b)
+        poses[name] = (p0[b][None, :] + xs[:, None] * axis[b][None, :], _quat_xyzw(q0[b]))
+    return poses
+
+
+def _chamber_geometry(model: mujoco.MjModel) -> tuple[float, float, float, float, float]:
+    """(cap face, head face, piston half-thickness, piston offset, bore radius) in the barrel frame."""
+    tube = model.geom("barrel_tube")
+    disc = model.geom("piston_disc")
+    cap = float(tube.pos[0] - tube.size[1])
+    head = float(tube.pos[0] + tube.size[1])
+    return cap, head, float(disc.size[1]), float(model.body("piston").pos[0]), float(disc.size[0])
+
+
+def _log_scene(rec: rr.RecordingStream, model: mujoco.MjModel, result: Result, stride: int,
+               idx_t: np.ndarray) -> None:
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    _log_geoms(rec, model)
+    x = result["x"][::stride]
+    idx = [rr.TimeColumn("sim_time", duration=idx_t)]
+    for body, (pos, quat) in _body_poses(model, x).items():
+        if np.ptp(pos, axis=0).max() > 0.0:
+            rec.send_columns(f"world/{body}", indexes=idx,
+                             columns=rr.Transform3D.columns(translation=pos))
+            rec.log(f"world/{body}", rr.Transform3D.from_fields(
+                quaternion=rr.Quaternion(xyzw=quat)), static=True)
+        else:
+            rec.log(f"world/{body}", rr.Transform3D(translation=pos[0],
+                                                    quaternion=rr.Quaternion(xyzw=quat)),
+                    static=True)
+    # oil columns: chamber A from the cap face to the piston, B from the piston to the head
+    cap, head, half, offset, radius = _chamber_geometry(model)
+    face_a = offset + x - half
+    face_b = offset + x + half
+    n = len(x)
+    for name, lo, hi, ch in (("a", np.full(n, cap), face_a, "p_a"),
+                             ("b", face_b, np.full(n, head), "p_b")):
+        length = np.maximum(hi - lo, 1e-4)
+        centers = np.column_stack([np.zeros(n), np.zeros(n), 0.5 * (lo + hi)])
+        path = f"world/barrel/oil/{name}"
+        rec.log(path, rr.Transform3D(quaternion=rr.Quaternion(xyzw=_Z_TO_X)), static=True)
+        rec.log(path, rr.Cylinders3D.from_fields(radii=[0.98 * radius], fill_mode="solid"),
+                static=True)
+        rec.send_columns(path, indexes=idx, columns=rr.Cylinders3D.columns(
+            lengths=length, centers=centers, colors=pressure_colors(result[ch][::stride])))
+    # the pressure scale, labelled, beside the cylinder
+    lo_bar, hi_bar = PRESSURE_SCALE_BAR
+    marks = np.linspace(lo_bar, hi_bar, 5)
+    rec.log("world/pressure_scale", rr.Boxes3D(
+        centers=[[-0.15, 0.0, 0.05 + 0.06 * i] for i in range(5)],
+        half_sizes=[[0.02, 0.02, 0.025]] * 5, colors=pressure_colors(marks / BAR),
+        labels=[f"{m:.0f} bar" for m in marks], fill_mode="solid"), static=True)
+    # load force arrow at the load block, against extension for F > 0
+    load_pos, _ = _body_poses(model, x)["load"]
+    block = float(model.geom("load_block").size[0])
+    origins = load_pos + np.array([block + 0.25, 0.0, 0.0])
+    vectors = np.column_stack([-0.25 * result["load"][::stride] / 14000.0, np.zeros(n),
+                               np.zeros(n)])
+    rec.send_columns("world/load_force", indexes=idx, columns=rr.Arrows3D.columns(
+        origins=origins, vectors=vectors))
+    rec.log("world/load_force", rr.Arrows3D.from_fields(colors=[[255, 200, 0]],
+                                                         labels=["F (14 kN = 0.25 m)"]),
+            static=True)
+    # rotor: the motor angle turns markers on the shaft of the power unit
+    dt = float(result.t[1] - result.t[0]) if len(result) > 1 else 0.0
+    angle = 2.0 * math.pi * np.cumsum(result["n"]) * dt
+    th = angle[::stride]
+    quats = np.column_stack([np.sin(0.5 * th), np.zeros(n), np.zeros(n), np.cos(0.5 * th)])
+    rec.send_columns("world/power_unit/rotor", indexes=idx,
+                     columns=rr.Transform3D.columns(quaternion=quats))
+    rec.log("world/power_unit/rotor/markers", rr.Boxes3D(
+        centers=[[0.09, 0.0, 0.062], [0.23, 0.0, 0.047], [0.315, 0.0, 0.042]],
+        half_sizes=[[0.01, 0.012, 0.006]] * 3, colors=[[240, 240, 240]], fill_mode="solid"),
+        static=True)
+
+
+# -- writing -------------------------------------------------------------------------------------
+
+def blueprint(series: dict[str, list[tuple[str, str, float]]]) -> rrb.Blueprint:
+    """The layout stored in the file: the scene and events left, one panel per quantity right."""
+    panels = [
+        rrb.TimeSeriesView(name="Position [mm]", origin="/signals/position"),
+        rrb.TimeSeriesView(name="Tracking error [mm]", origin="/signals/error"),
+        rrb.TimeSeriesView(name="Pressures [bar]", origin="/signals/pressure"),
+        rrb.TimeSeriesView(name="Motor speed [rpm]", origin="/signals/motor/speed"),
+        rrb.TimeSeriesView(name="Motor torque [N*m]", origin="/signals/motor",
+                           contents=["/signals/motor/torque", "/signals/motor/torque_rated"]),
+        rrb.TimeSeriesView(name="Flows [L/min]", origin="/signals/flows"),
+        rrb.TimeSeriesView(name="Load and forces [kN]", origin="/signals/load"),
+    ]
+    ctl = [p for p in series if p.startswith("controller/") and "/estimates/" not in p]
+    est = [p for p in series if "/estimates/" in p]
+    if ctl:
+        panels.append(rrb.Tabs(*[rrb.TimeSeriesView(name=p.split("/")[-1], origin="/" + p)
+                                 for p in ctl], name="Controller"))
+    if est:
+        panels.append(rrb.Tabs(*[rrb.TimeSeriesView(name=p.split("/")[-1], origin="/" + p)
+                                 for p in est], name="Adaptive estimates"))
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(rrb.Spatial3DView(name="Scene (oil colour: pressure, 0-200 bar)",
+                                           origin="/world"),
+                         rrb.TextLogView(name="Events", origin="/events"), row_shares=[3, 1]),
+            rrb.Grid(*panels, grid_columns=3),
+            column_shares=[2, 3]),
+        rrb.TimePanel(timeline="sim_time", play_state="paused"),
+        collapse_panels=False)
+
+
+def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _flatten(f"{prefix}.{k}" if prefix else str(k), v, out)
+    elif isinstance(value, (list, tuple)):
+        out[prefix] = json.dumps(list(value))
+    elif value is None:
+        out[prefix] = "none"
+    else:
+        out[prefix] = value
+
+
+def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
+          metadata: dict[str, Any], series_hz: float = 1000.0, scene_hz: float = 50.0,
+          torque_limit_Nm: float | None = None, speed_limit_rev_per_s: float | None = None,
+          stability: str | None = None, diverged: str | None = None,
+          diverged_at_s: float | None = None, recording_id: str | None = None) -> Path:
+    """Write ``result`` as an .rrd file at ``path`` (one recording; blueprint stored in it)."""
+    path = Path(path)
+    rec = rr.RecordingStream("ddh_twin", recording_id=recording_id)
+    series = series_for(result)
+    rec.save(str(path), default_blueprint=blueprint(series))
+    meta: dict[str, Any] = {"package_version": twin.__version__,
+                            "series_hz": series_hz, "scene_hz": scene_hz}
+    _flatten("", metadata, meta)
+    rec.log("meta", rr.AnyValues(**meta), static=True)
+    if len(result) > 0:
+        s = stride_for(result, series_hz)
+        t = result.t[::s]
+        idx = [rr.TimeColumn("sim_time", duration=t)]
+        for ent, items in series.items():
+            rec.log(ent, rr.SeriesLines(names=[it[0] for it in items]), static=True)
+            cols = np.column_stack([result[ch][::s] * f for _, ch, f in items])
+            rec.send_columns(ent, indexes=idx, columns=rr.Scalars.columns(
+                scalars=cols if cols.shape[1] > 1 else cols[:, 0]))
+        if torque_limit_Nm is not None:
+            rec.log("signals/motor/torque_rated", rr.SeriesLines(names=["rated [N*m]"],
+                                                                 colors=[[150, 150, 150]]),
+                    static=True)
+            rec.send_columns("signals/motor/torque_rated", indexes=[idx[0]],
+                             columns=rr.Scalars.columns(scalars=np.full(len(t), float(
+                                 metadata.get("rated_torque_Nm", 4.5)))))
+        s3 = stride_for(result, scene_hz)
+        _log_scene(rec, model, result, s3, result.t[::s3])
+    ev = events(result, torque_limit_Nm=torque_limit_Nm,
+                speed_limit_rev_per_s=speed_limit_rev_per_s, stability=stability,
+                diverged=diverged, diverged_at_s=diverged_at_s) if len(result) else []
+    if diverged is not None and not len(result):
+        ev = [(float(diverged_at_s or 0.0), "ERROR", diverged)]
+    if ev:
+        rec.send_columns("events", indexes=[rr.TimeColumn("sim_time",
+                                                          duration=[e[0] for e in ev])],
+                         columns=rr.TextLog.columns(text=[e[2] for e in ev],
+                                                    level=[e[1] for e in ev]))
+    rec.flush()
+    rec.disconnect()
+    return path
+
+
+def scenario_metadata(scn: Any) -> dict[str, Any]:
+    """Static metadata of a scenario run: names, fidelity, controller settings, parameters."""
+    return {"scenario": scn.name, "description": scn.description, "fidelity": scn.fidelity,
+            "dt_s": scn.dt_s, "duration_s": scn.duration_s, "controller": scn.controller,
+            "reference": scn.reference, "load": scn.load, "perturb": scn.perturb,
+            "plant": asdict(scn.plant), "rated_torque_Nm": scn.plant.motor.rated_torque_Nm}
+
+
+CONTROLLER_COLORS = {"absmc": (230, 60, 50), "pid": (60, 120, 230)}
+
+
+def write_figure(path: str | Path, figure: int, cases: Sequence[str],
+                 traces: dict[tuple[str, str], dict[str, np.ndarray]], *, fidelity: str,
+                 controllers: Sequence[str] = ("absmc", "pid")) -> Path:
+    """One paper figure as a recording: per case, (a) position with y_d and every controller,
+    (b) the tracking error of every controller, all in mm on one sim_time timeline."""
+    path = Path(path)
+    views = []
+    rec = rr.RecordingStream("ddh_twin_figures", recording_id=f"fig{figure}-{fidelity}")
+    for case in cases:
+        label = case.split("-")[-1].upper() if case.endswith(("f1", "f2")) else "no load"
+        base = f"fig{figure}/{label.replace(' ', '_')}"
+        for ctl in controllers:
+            tr = traces.get((case, ctl))
+            if tr is None:
+                continue
+            idx = [rr.TimeColumn("sim_time", duration=tr["t"])]
+            rec.send_columns(f"{base}/position/{ctl}", indexes=idx,
+                             columns=rr.Scalars.columns(scalars=tr["x"] * MM))
+            rec.send_columns(f"{base}/error/{ctl}", indexes=idx,
+                             columns=rr.Scalars.columns(scalars=tr["e"] * MM))
+            color = [CONTROLLER_COLORS.get(ctl, (120, 200, 120))]
+            rec.log(f"{base}/position/{ctl}", rr.SeriesLines(names=[f"x, {ctl.upper()} [mm]"],
+                                                             colors=color), static=True)
+            rec.log(f"{base}/error/{ctl}", rr.SeriesLines(names=[f"e, {ctl.upper()} [mm]"],
+                                                          colors=color), static=True)
+            if ctl == controllers[0]:
+                rec.send_columns(f"{base}/position/y_d", indexes=idx,
+                                 columns=rr.Scalars.columns(scalars=tr["y_d"] * MM))
+                rec.log(f"{base}/position/y_d", rr.SeriesLines(names=["y_d [mm]"],
+                                                               colors=[[200, 200, 200]]),
+                        static=True)
+        views += [rrb.TimeSeriesView(name=f"Fig. {figure}, {label}: position", origin=f"/{base}/position"),
+                  rrb.TimeSeriesView(name=f"Fig. {figure}, {label}: error", origin=f"/{base}/error")]
+    rec.save(str(path), default_blueprint=rrb.Blueprint(
+        rrb.Grid(*views, grid_columns=2), rrb.TimePanel(timeline="sim_time", play_state="paused")))
+    rec.log("meta", rr.AnyValues(figure=figure, fidelity=fidelity, cases=", ".join(cases),
+                                 package_version=twin.__version__), static=True)
+    rec.flush()
+    rec.disconnect()
+    return path
