@@ -1,25 +1,28 @@
 """The ``ddh-twin`` command line.
 
     ddh-twin run SCENARIO [--controller KIND] [--set key=value ...] [--json PATH] [--rrd PATH]
+    ddh-twin sweep SWEEP [--workers N] [--scheduler ADDRESS] [--out PATH] [--resume] [--rrd-dir DIR]
     ddh-twin list
     ddh-twin paper [--fidelity paper|full|both] [--json PATH] [--rrd-dir DIR]
 
 Exit codes: 0 done, 2 bad input (one line naming what was wrong and what is allowed),
-3 the simulation diverged (one line with the time).
+3 the simulation diverged (one line with the time), 130 interrupted (a sweep says how to resume).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
 from twin import scenario
-from twin.errors import ConfigError, DivergenceError
+from twin.errors import ConfigError, DivergenceError, TwinError
 
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
+EXIT_INTERRUPTED = 130
 
 
 class _Parser(argparse.ArgumentParser):
@@ -122,10 +125,39 @@ def cmd_paper(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from twin import sweep
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"--workers: got {args.workers}; allowed: an integer >= 1")
+    sw = sweep.load(args.sweep)
+    out = Path(args.out) if args.out else Path(f"{sw.name}-results.csv")
+    if not out.exists():
+        _check_writable(out, "--out")
+    if args.rrd_dir:
+        Path(args.rrd_dir).mkdir(parents=True, exist_ok=True)
+    workers = args.workers or (os.cpu_count() or 1)
+    where = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{workers} worker(s)"
+    print(f"sweep {sw.name}: {len(sw.runs)} runs on {where}; results appended to {out}")
+    rows = sweep.execute(sw, out, workers=workers, scheduler=args.scheduler, resume=args.resume,
+                         rrd_dir=args.rrd_dir)
+    failed = sum(r["status"] != "ok" for r in rows)
+    print(f"done: {len(rows)} runs, {failed} not ok; table also in {out.with_suffix('.parquet')}")
+    print(sweep.summary(sw, rows))
+    return 0
+
+
 def cmd_list(args: argparse.Namespace) -> int:
+    import tomllib
+
+    from twin import sweep
+    print("scenarios:")
     for name, path in sorted(scenario.shipped().items()):
         data, _, _ = scenario.read_toml(path)
-        print(f"{name:28s} {data.get('description', '')}")
+        print(f"  {name:26s} {data.get('description', '')}")
+    print("sweeps:")
+    for name, path in sorted(sweep.shipped().items()):
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        print(f"  {name:26s} {data.get('description', '')}")
     return 0
 
 
@@ -133,11 +165,14 @@ def _check_writable(path: Path, what: str) -> None:
     parent = path.parent if str(path.parent) else Path(".")
     if path.is_dir() or not parent.is_dir():
         raise ConfigError(f"{what}: cannot write {path} (no such folder, or it is a folder)")
+    existed = path.exists()
     try:
         with open(path, "a", encoding="utf-8"):
             pass
     except OSError as err:
         raise ConfigError(f"{what}: cannot write {path}: {err.strerror}") from None
+    if not existed:
+        path.unlink()             # leave nothing behind: the file is written after the run
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -160,6 +195,14 @@ def build_parser() -> argparse.ArgumentParser:
     pp.add_argument("--json", default="paper-results.json", help="metrics file to write")
     pp.add_argument("--rrd-dir", help="write one recording per paper figure (5-8) here")
     pp.set_defaults(func=cmd_paper)
+    sw = sub.add_parser("sweep", help="run a grid or Monte-Carlo sweep of scenarios")
+    sw.add_argument("sweep", help="a sweep TOML file or the name of a shipped one")
+    sw.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
+    sw.add_argument("--scheduler", help="address of a Dask scheduler, e.g. tcp://127.0.0.1:8786")
+    sw.add_argument("--out", help="results CSV (default: <sweep>-results.csv); Parquet beside it")
+    sw.add_argument("--resume", action="store_true", help="continue an interrupted sweep")
+    sw.add_argument("--rrd-dir", help="also write a recording of every run here")
+    sw.set_defaults(func=cmd_sweep)
     ls = sub.add_parser("list", help="list the shipped scenarios")
     ls.set_defaults(func=cmd_list)
     return p
@@ -175,6 +218,12 @@ def main(argv: list[str] | None = None) -> int:
     except DivergenceError as err:
         print(f"ddh-twin: {err}", file=sys.stderr)
         return EXIT_DIVERGED
+    except KeyboardInterrupt:
+        print("ddh-twin: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except TwinError as err:                 # e.g. an interrupted sweep: says how to resume
+        print(f"ddh-twin: {err}", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

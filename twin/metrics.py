@@ -13,6 +13,16 @@ def _trapz(y: np.ndarray, t: np.ndarray) -> float:
     return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t))) if len(t) > 1 else 0.0
 
 
+#: Every key summarize() can return, in a fixed order (sweep tables use it as their columns).
+METRIC_KEYS = (
+    "duration_s", "rms_error_m", "max_abs_error_m", "max_abs_error_after_settle_m",
+    "rms_error_after_settle_m", "max_abs_error_last_period_m", "final_x_m", "peak_speed_rpm",
+    "peak_torque_Nm", "share_above_rated_torque", "min_p_a_Pa", "max_p_a_Pa", "min_p_b_Pa",
+    "max_p_b_Pa", "min_p_acc_Pa", "max_p_acc_Pa", "shaft_energy_J", "shaft_energy_positive_J",
+    "piston_work_J", "chattering_rev_per_s2",
+)
+
+
 def summarize(result: Result, *, rated_torque_Nm: float, reference_period_s: float = math.inf,
               settle_s: float = 1.0) -> dict[str, float]:
     """Metrics of ``result``: tracking (when a reference was run), effort, pressures, energy."""

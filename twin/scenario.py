@@ -302,7 +302,12 @@ def parse(data: dict[str, Any], *, name: str = "scenario", base_dir: Path = Path
         if speed is None:
             raise ConfigError("controller.speed: missing; open-loop needs a speed profile")
         controller["speed"] = take_kind(speed, SPEED_KINDS, "controller.speed")
-    elif speed is not None:
+    elif controller["kind"] == "pid":
+        from twin.control.pid import tuned_gains
+        for k, v in tuned_gains().items():
+            if controller[k] is None:
+                controller[k] = v                 # the committed tuned gains, made explicit
+    if controller["kind"] != "open-loop" and speed is not None:
         raise ConfigError(f"controller.speed: unknown key for kind {controller['kind']!r}; "
                           "only open-loop takes a speed profile")
     reference = take_kind(data.get("reference", {"kind": "none"}), REFERENCE_KINDS, "reference")
@@ -357,6 +362,22 @@ def read_toml(source: str | Path) -> tuple[dict[str, Any], str, Path]:
     return data, path.stem, path.parent
 
 
+def set_path(data: dict[str, Any], key: str, value: Any, where: str = "--set") -> None:
+    """Set a dotted key in scenario data (``perturb.section.field`` keeps its dotted name)."""
+    parts = key.split(".")
+    if not key or any(not p for p in parts):
+        raise ConfigError(f"{where}: got key {key!r}; allowed: a dotted scenario key")
+    if parts[0] == "perturb" and len(parts) > 2:
+        parts = ["perturb", ".".join(parts[1:])]
+    node = data
+    for p in parts[:-1]:
+        nxt = node.setdefault(p, {})
+        if not isinstance(nxt, dict):
+            raise ConfigError(f"{where} {key}: {p} is not a table")
+        node = nxt
+    node[parts[-1]] = value
+
+
 def apply_set(data: dict[str, Any], assignment: str) -> None:
     """Apply one ``--set key.path=value`` (value in TOML syntax; bare words are strings)."""
     key, sep, raw = assignment.partition("=")
@@ -367,17 +388,7 @@ def apply_set(data: dict[str, Any], assignment: str) -> None:
         value = tomllib.loads(f"v = {raw.strip()}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw.strip()
-    parts = key.split(".")
-    node = data
-    # "perturb" keys are themselves dotted: perturb.cylinder.mass_kg -> perturb["cylinder.mass_kg"]
-    if parts[0] == "perturb" and len(parts) > 2:
-        parts = ["perturb", ".".join(parts[1:])]
-    for p in parts[:-1]:
-        nxt = node.setdefault(p, {})
-        if not isinstance(nxt, dict):
-            raise ConfigError(f"--set {key}: {p} is not a table")
-        node = nxt
-    node[parts[-1]] = value
+    set_path(data, key, value)
 
 
 def load(source: str | Path, sets: list[str] | tuple[str, ...] = ()) -> Scenario:
@@ -456,7 +467,7 @@ def build_controller(scn: Scenario) -> Any:
     """The controller of a scenario, set up with the nominal plant (not the perturbed one)."""
     from twin.control.absmc import ABSMC
     from twin.control.open_loop import OpenLoop
-    from twin.control.pid import PID, tuned_gains
+    from twin.control.pid import PID
 
     cfg = scn.controller
     kind = cfg["kind"]
@@ -470,11 +481,7 @@ def build_controller(scn: Scenario) -> Any:
                      switching="sign" if cfg["switching"] == "sign" else "sat",
                      boundary_layer=cfg["boundary_layer"], projection=cfg["projection"],
                      period_s=period)
-    gains = tuned_gains()
-    return PID(kp=gains["kp"] if cfg["kp"] is None else cfg["kp"],
-               ki=gains["ki"] if cfg["ki"] is None else cfg["ki"],
-               kd=gains["kd"] if cfg["kd"] is None else cfg["kd"],
-               tf_s=gains["tf_s"] if cfg["tf_s"] is None else cfg["tf_s"],
+    return PID(kp=cfg["kp"], ki=cfg["ki"], kd=cfg["kd"], tf_s=cfg["tf_s"],
                limit_rev_per_s=cfg["limit_rpm"] / 60.0, period_s=period)
 
 

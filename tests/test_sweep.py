@@ -1,0 +1,170 @@
+"""Sweeps issue, tests 1-4: same results on 1, 2 workers and Dask; interruption and resume;
+failed runs are rows; malformed sweep files are one-line errors."""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from twin import sweep
+
+SMALL = """\
+description = "test grid"
+base = "simple-sine-f1"
+[set]
+duration_s = {duration}
+[grid]
+"controller.kind" = ["absmc", "pid"]
+"perturb.cylinder.mass_kg" = [0.5, 1.0]
+"load.kind" = ["F1", "F2"]
+"""
+COMPARED = ("status", "message") + tuple(k for k in sweep.METRIC_KEYS)
+
+
+def _write(tmp: Path, text: str, name: str = "s.toml") -> Path:
+    f = tmp / name
+    f.write_text(text)
+    return f
+
+
+def _rows(path: Path) -> dict[int, dict[str, str]]:
+    with open(path, newline="") as fh:
+        return {int(r["run_id"]): r for r in csv.DictReader(fh)}
+
+
+def _same(a: dict[int, dict[str, str]], b: dict[int, dict[str, str]]) -> None:
+    assert sorted(a) == sorted(b)
+    for k in a:
+        for c in COMPARED:
+            assert a[k][c] == b[k][c], (k, c, a[k][c], b[k][c])
+
+
+def test_same_results_with_one_two_workers_and_dask(tmp_path: Path) -> None:
+    from distributed import LocalCluster
+    sw = sweep.load(_write(tmp_path, SMALL.format(duration=0.3)))
+    assert len(sw.runs) == 8
+    one = tmp_path / "one.csv"
+    two = tmp_path / "two.csv"
+    dsk = tmp_path / "dask.csv"
+    sweep.execute(sw, one, workers=1, progress=None)
+    sweep.execute(sw, two, workers=2, progress=None)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None) as cluster:
+        sweep.execute(sw, dsk, scheduler=cluster.scheduler_address, progress=None)
+    _same(_rows(one), _rows(two))
+    _same(_rows(one), _rows(dsk))
+    assert all(r["status"] == "ok" for r in _rows(one).values())
+    import pyarrow.parquet as pq
+    table = pq.read_table(one.with_suffix(".parquet"))
+    assert table.num_rows == 8 and table.column("max_abs_error_m").type == "double"
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["SIGINT", "SIGKILL"])
+def test_interrupt_and_resume(tmp_path: Path, sig: int) -> None:
+    text = SMALL.format(duration=2.0).replace('"load.kind" = ["F1", "F2"]',
+                                              '"load.kind" = ["F1", "F2", "none"]')
+    f = _write(tmp_path, text)
+    out = tmp_path / "r.csv"
+    cmd = [sys.executable, "-m", "twin.cli", "sweep", str(f), "--workers", "1", "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        if out.exists() and out.read_text().count("\n") >= 4:        # header + 3 runs
+            break
+        time.sleep(0.05)
+    os.kill(proc.pid, sig)
+    _, err = proc.communicate(timeout=60)
+    before = out.read_text()
+    n_before = before.count("\n") - 1
+    assert 3 <= n_before < 12, n_before
+    if sig == signal.SIGINT:
+        assert proc.returncode == 130 and "--resume" in err
+    r = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    after = out.read_text()
+    complete_lines = before[: before.rfind("\n") + 1]     # a torn last line may be dropped
+    assert after.startswith(complete_lines)                # finished runs kept, not redone
+    rows = list(csv.DictReader(after.splitlines()))
+    ids = [int(x["run_id"]) for x in rows]
+    assert sorted(ids) == list(range(12))                     # every run exactly once
+    # and equal to an uninterrupted sweep
+    ref = tmp_path / "ref.csv"
+    sweep.execute(sweep.load(f), ref, workers=1, progress=None)
+    _same(_rows(out), _rows(ref))
+
+
+def test_failed_runs_are_rows_and_the_sweep_completes(tmp_path: Path) -> None:
+    text = """\
+base = "open-loop-step"
+[set]
+duration_s = 8.0
+fidelity = "paper"
+[grid]
+dt_s = [1e-4, 4e-3]
+x0_m = [0.01, 0.5]
+"""
+    sw = sweep.load(_write(tmp_path, text))
+    rows = sweep.execute(sw, tmp_path / "f.csv", workers=1, progress=None)
+    by = {(r["dt_s"], r["x0_m"]): r for r in rows}
+    assert by[("0.0001", "0.01")]["status"] == "ok"
+    assert by[("0.004", "0.01")]["status"] == "diverged"
+    assert "diverged at t =" in by[("0.004", "0.01")]["message"]
+    assert by[("0.0001", "0.5")]["status"] == "error"
+    assert "x0" in by[("0.0001", "0.5")]["message"]
+    assert len(rows) == 4
+
+
+def test_monte_carlo_is_seeded(tmp_path: Path) -> None:
+    text = """\
+base = "simple-sine"
+[monte_carlo]
+samples = 5
+seed = {seed}
+[monte_carlo.parameters]
+"perturb.cylinder.mass_kg" = {{distribution = "uniform", low = 0.5, high = 2.0}}
+"perturb.fluid.bulk_modulus_Pa" = {{distribution = "log-uniform", low = 0.5, high = 1.0}}
+"plant.pumps.efficiency_a" = {{distribution = "normal", mean = 0.85, std = 0.02}}
+"""
+    a = sweep.load(_write(tmp_path, text.format(seed=7), "a.toml"))
+    b = sweep.load(_write(tmp_path, text.format(seed=7), "b.toml"))
+    c = sweep.load(_write(tmp_path, text.format(seed=8), "c.toml"))
+    assert [r.inputs for r in a.runs] == [r.inputs for r in b.runs]
+    assert [r.inputs for r in a.runs] != [r.inputs for r in c.runs]
+    masses = [r.inputs["perturb.cylinder.mass_kg"] for r in a.runs]
+    assert all(0.5 <= m <= 2.0 for m in masses) and len(set(masses)) == 5
+
+
+@pytest.mark.parametrize(("text", "key"), [
+    ('base = "simple-sine"\n[grid]\n"plant.cylinder.colour" = [1, 2]\n', "plant.cylinder.colour"),
+    ('base = "simple-sine"\n[grid]\n"perturb.cylinder.mass_kg" = []\n',
+     "grid.perturb.cylinder.mass_kg"),
+    ('base = "simple-sine"\n[monte_carlo]\nsamples = 3\n[monte_carlo.parameters]\n'
+     '"perturb.cylinder.mass_kg" = {distribution = "gamma", low = 1, high = 2}\n',
+     "monte_carlo.parameters.perturb.cylinder.mass_kg.distribution"),
+    ('base = "simple-sine"\n[monte_carlo]\nsamples = 0\n[monte_carlo.parameters]\n'
+     '"perturb.cylinder.mass_kg" = {distribution = "uniform", low = 1, high = 2}\n',
+     "monte_carlo.samples"),
+    ('base = "simple-sine"\n[monte_carlo]\nsamples = -4\n[monte_carlo.parameters]\n'
+     '"perturb.cylinder.mass_kg" = {distribution = "uniform", low = 1, high = 2}\n',
+     "monte_carlo.samples"),
+    ('base = "simple-sine"\n[monte_carlo]\nsamples = 3\n[monte_carlo.parameters]\n'
+     '"perturb.cylinder.mass_kg" = {distribution = "uniform", low = 2, high = 1}\n',
+     "monte_carlo.parameters.perturb.cylinder.mass_kg.high"),
+    ('base = "simple-sine"\ncolour = 1\n', "colour"),
+    ('base = "no-such-scenario"\n', "no-such-scenario"),
+])
+def test_malformed_sweep_file(tmp_path: Path, text: str, key: str) -> None:
+    f = _write(tmp_path, text)
+    r = subprocess.run([sys.executable, "-m", "twin.cli", "sweep", str(f), "--out",
+                        str(tmp_path / "o.csv")], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and key in lines[0] and "Traceback" not in r.stderr, r.stderr
+    assert not (tmp_path / "o.csv").exists()
