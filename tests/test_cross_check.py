@@ -32,12 +32,12 @@ def reference_solution(params: PlantParams, fidelity: str, x0: float, state0, t_
     def rhs(t, y):
         x, v, p_a, p_b, gas, n, z = y
         n_cmd = SPEED(t)
+        p_acc = hydraulics.accumulator_pressure(c, gas)
         if dr.ideal:
             n, dn, dz = n_cmd, 0.0, 0.0
         else:
-            p_acc = hydraulics.accumulator_pressure(c, gas)
             dn, dz, _ = motor.rates(dr, n_cmd, n, z, hydraulics.pump_torque_Nm(c, p_a, p_b, p_acc))
-        r = hydraulics.evaluate(c, x, v, p_a, p_b, gas, n)
+        r = hydraulics.evaluate(c, x, v, p_a, p_b, p_acc, n)
         acc = (p_a * c.area_a - p_b * c.area_b - cyl.damping_N_s_per_m * v
                - cyl.spring_N_per_m * x - LOAD(t)) / cyl.mass_kg
         return [v, acc, r[0], r[1], r[2], dn, dz]

@@ -125,15 +125,15 @@ def accumulator_pressure(c: Circuit, gas_volume: float) -> float:
     return c.acc_p0 * (c.acc_v0 / gas_volume) ** c.acc_kappa
 
 
-def evaluate(c: Circuit, x: float, v: float, p_a: float, p_b: float, gas_volume: float,
+def evaluate(c: Circuit, x: float, v: float, p_a: float, p_b: float, p_acc: float,
              n: float) -> tuple[float, ...]:
-    """Right-hand side of the circuit at one state.
+    """Right-hand side of the circuit at one state (p_acc from :func:`accumulator_pressure`).
 
     Returns ``(dp_a, dp_b, dgas, j_a, j_b, p_acc, *flows)`` where ``dp_*`` are [Pa/s], ``dgas``
-    [m^3/s], ``j_a = d(dp_a/dt)/dp_a`` and ``j_b = d(dp_b/dt)/dp_b`` [1/s] (the chambers' own
-    conductance, <= 0, used by the semi-implicit step) and the flows in :data:`FLOW_NAMES` order.
+    [m^3/s] (the accumulator gas volume's rate), ``j_a = d(dp_a/dt)/dp_a`` and
+    ``j_b = d(dp_b/dt)/dp_b`` [1/s] (the chambers' own conductance, <= 0, used by the
+    semi-implicit step) and the flows in :data:`FLOW_NAMES` order.
     """
-    p_acc = accumulator_pressure(c, gas_volume)
     q_pump_leak_a = c.c_pump_a * (p_a - p_acc)
     q_pump_leak_b = c.c_pump_b * (p_b - p_acc)
     q_pump_a = n * c.d_a * c.e_a - q_pump_leak_a
@@ -196,17 +196,18 @@ def pump_torque_Nm(c: Circuit, p_a: float, p_b: float, p_acc: float) -> float:
 
 
 def step(c: Circuit, dt: float, x: float, v: float, p_a: float, p_b: float, gas_volume: float,
-         n: float) -> tuple[float, ...]:
+         p_acc: float, n: float) -> tuple[float, ...]:
     """Advance the pressures by ``dt`` with the piston at (x, v) and the pumps at n.
 
     Linearly implicit (Rosenbrock-Euler) in each chamber's own pressure, explicit in the rest:
     ``p+ = p + dt f / (1 - dt j)``. The valve and leakage conductances make the chambers stiff
     (time constants down to microseconds near the dead volume), which this treats stably; the
     mechanical coupling stays symplectic because (x, v) are the values after MuJoCo's step.
+    ``p_acc`` is accumulator_pressure(c, gas_volume), passed in because the caller has it.
     Returns ``(p_a+, p_b+, gas_volume+, *evaluate(...)[5:])``: the new state, then p_acc and the
     flows at the start of the step.
     """
-    r = evaluate(c, x, v, p_a, p_b, gas_volume, n)
+    r = evaluate(c, x, v, p_a, p_b, p_acc, n)
     p_a_new = p_a + dt * r[0] / (1.0 - dt * r[3])
     p_b_new = p_b + dt * r[1] / (1.0 - dt * r[4])
     return (p_a_new, p_b_new, gas_volume + dt * r[2]) + r[5:]

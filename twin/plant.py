@@ -40,6 +40,7 @@ PLANT_CHANNELS = (
 PRESSURE_BOUND_PA = 1e10
 
 DEFAULT_DT_S = 1e-4
+_INV_TWO_PI = 1.0 / (2.0 * math.pi)
 
 _WARNINGS = tuple((name, int(getattr(mujoco.mjtWarning, name)))
                   for name in dir(mujoco.mjtWarning) if name.startswith("mjWARN_"))
@@ -72,6 +73,7 @@ class Plant:
         self._configure_model()
         self.data = mujoco.MjData(self.model)
         mujoco.mj_setConst(self.model, self.data)   # derived constants after the edits above
+        self._cache_hot_path()
         self._qpos = self.data.qpos
         self._qvel = self.data.qvel
         self._ctrl = self.data.ctrl
@@ -130,31 +132,41 @@ class Plant:
         self._z = 0.0 if dr.ideal else t_p / (motor.TWO_PI * dr.ki)
 
     # -- the hot path -----------------------------------------------------------------------
+    def _cache_hot_path(self) -> None:
+        """Everything step() reads, as plain floats and bound callables (decided once)."""
+        c, cyl = self.circuit, self.params.cylinder
+        self._c_area_a, self._c_area_b = c.area_a, c.area_b
+        self._c_da, self._c_db = c.d_a, c.d_b
+        self._c_damping, self._c_spring = cyl.damping_N_s_per_m, cyl.spring_N_per_m
+        self._c_mass = self.moving_mass_kg
+        self._c_acc_dynamic = c.acc_dynamic
+        self._mj_step = mujoco.mj_step
+
     def step(self, n_cmd: float, load: float) -> tuple[float, ...]:
-        c, dr, dt = self.circuit, self.drive, self.dt
+        c, dt = self.circuit, self.dt
         x, v, a = self._x, self._v, self._a
         p_a, p_b, p_acc = self._p_a, self._p_b, self._p_acc
-        t_p = (c.d_a * (p_a - p_acc) - c.d_b * (p_b - p_acc)) / motor.TWO_PI
-        n, self._z, t_m = motor.step(dr, dt, n_cmd, self._n, self._z, t_p)
-        f_hyd = p_a * c.area_a - p_b * c.area_b
+        t_p = (self._c_da * (p_a - p_acc) - self._c_db * (p_b - p_acc)) * _INV_TWO_PI
+        n, self._z, t_m = motor.step(self.drive, dt, n_cmd, self._n, self._z, t_p)
+        f_hyd = p_a * self._c_area_a - p_b * self._c_area_b
         ctrl = self._ctrl
         ctrl[0] = f_hyd
         ctrl[1] = load
-        mujoco.mj_step(self.model, self.data)
-        x1 = float(self._qpos[0])
-        v1 = float(self._qvel[0])
-        f_stop = float(self._qfrc_constraint[0])
-        r = hydraulics.step(c, dt, x1, v1, p_a, p_b, self._gas, n)
+        self._mj_step(self.model, self.data)
+        x1 = self._qpos.item(0)
+        v1 = self._qvel.item(0)
+        f_stop = self._qfrc_constraint.item(0)
+        r = hydraulics.step(c, dt, x1, v1, p_a, p_b, self._gas, p_acc, n)
         p_a1, p_b1 = r[0], r[1]
         if not (-PRESSURE_BOUND_PA < p_a1 < PRESSURE_BOUND_PA
                 and -PRESSURE_BOUND_PA < p_b1 < PRESSURE_BOUND_PA and -1e3 < v1 < 1e3):
             raise DivergenceError(float(self.data.time),
                                   f"p_A = {p_a1:.4g} Pa, p_B = {p_b1:.4g} Pa, v = {v1:.4g} m/s")
-        cyl = self.params.cylinder
-        self._a = (p_a1 * c.area_a - p_b1 * c.area_b - cyl.damping_N_s_per_m * v1
-                   - cyl.spring_N_per_m * x1 - load + f_stop) / self.moving_mass_kg
+        self._a = (p_a1 * self._c_area_a - p_b1 * self._c_area_b - self._c_damping * v1
+                   - self._c_spring * x1 - load + f_stop) / self._c_mass
         self._x, self._v, self._p_a, self._p_b, self._gas = x1, v1, p_a1, p_b1, r[2]
-        self._p_acc = hydraulics.accumulator_pressure(c, r[2])
+        if self._c_acc_dynamic:
+            self._p_acc = hydraulics.accumulator_pressure(c, r[2])
         self._n = n
         return (x, v, a, p_a, p_b, p_acc, n, t_m, t_p, t_m * motor.TWO_PI * n, f_hyd,
                 f_stop) + r[4:]

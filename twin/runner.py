@@ -99,12 +99,10 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
     names = ("t", "n_cmd", "load") + ref_names + PLANT_CHANNELS + ctl_names
     n_rec = (n_steps + record_every - 1) // record_every
     out = np.full((n_rec, len(names)), np.nan)
-    i_plant = 3 + len(ref_names)
-    i_ctl = i_plant + len(PLANT_CHANNELS)
-    n_ctl = len(ctl_names)
 
     step = plant.step
     update = controller.update
+    state = type(plant).state.fget         # the property's getter, looked up once
     u = 0.0
     sig: tuple[float, ...] = ()
     ref = None
@@ -115,7 +113,7 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
         for k in range(n_steps):
             t = k * dt
             if k % ctrl_every == 0:
-                x, v, a = plant.state
+                x, v, a = state(plant)
                 if sensor is not None:
                     x, v, a = sensor(x, v, a)
                 if derivs is not None:
@@ -128,16 +126,11 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
             f_load = load(t)
             row = step(u, f_load)
             if k % record_every == 0:
-                r = out[j]
-                r[0] = t
-                r[1] = u
-                r[2] = f_load
+                # one assignment of the whole row (cheaper than several slice writes)
                 if derivs is not None:
-                    r[3] = y_d
-                    r[4] = row[0] - y_d
-                r[i_plant:i_ctl] = row
-                if n_ctl:
-                    r[i_ctl:] = sig
+                    out[j] = (t, u, f_load, y_d, row[0] - y_d) + row + sig
+                else:
+                    out[j] = (t, u, f_load) + row + sig
                 j += 1
             if k % WARNING_POLL_STEPS == 0:
                 warn = plant.mujoco_warnings()
