@@ -84,9 +84,11 @@ def test_every_series_is_present_and_equals_the_result(run_and_recording) -> Non
         assert np.allclose(t, t_expected, atol=1e-9)
         v = v.reshape(len(t), -1)
         for j, (_, ch, factor) in enumerate(items):
-            assert np.allclose(v[:, j], result[ch][::stride] * factor, rtol=1e-12, atol=1e-12), \
-                (entity, ch)
+            want = record.channel_values(result, ch)[::stride] * factor
+            assert np.allclose(v[:, j], want, rtol=1e-12, atol=1e-12), (entity, ch)
     assert len(series["signals/flows"]) == 11
+    nominal = [it for it in series["controller/estimates/a4_hat"] if it[1] == "nominal:a4_hat"]
+    assert nominal and result.meta["nominal_estimates"]["a4_hat"] > 0.0
 
 
 def test_scene_entities_follow_the_result(run_and_recording) -> None:

@@ -193,21 +193,3 @@ def pump_torque_Nm(c: Circuit, p_a: float, p_b: float, p_acc: float) -> float:
     not modelled (the efficiency is volumetric).
     """
     return (c.d_a * (p_a - p_acc) - c.d_b * (p_b - p_acc)) / (2.0 * math.pi)
-
-
-def step(c: Circuit, dt: float, x: float, v: float, p_a: float, p_b: float, gas_volume: float,
-         p_acc: float, n: float) -> tuple[float, ...]:
-    """Advance the pressures by ``dt`` with the piston at (x, v) and the pumps at n.
-
-    Linearly implicit (Rosenbrock-Euler) in each chamber's own pressure, explicit in the rest:
-    ``p+ = p + dt f / (1 - dt j)``. The valve and leakage conductances make the chambers stiff
-    (time constants down to microseconds near the dead volume), which this treats stably; the
-    mechanical coupling stays symplectic because (x, v) are the values after MuJoCo's step.
-    ``p_acc`` is accumulator_pressure(c, gas_volume), passed in because the caller has it.
-    Returns ``(p_a+, p_b+, gas_volume+, *evaluate(...)[5:])``: the new state, then p_acc and the
-    flows at the start of the step.
-    """
-    r = evaluate(c, x, v, p_a, p_b, p_acc, n)
-    p_a_new = p_a + dt * r[0] / (1.0 - dt * r[3])
-    p_b_new = p_b + dt * r[1] / (1.0 - dt * r[4])
-    return (p_a_new, p_b_new, gas_volume + dt * r[2]) + r[5:]

@@ -8,8 +8,11 @@ Coupling scheme (one physics step of length dt, from t_k to t_k+1):
    actuators' ctrl and ``mj_step`` advances (x, v) with MuJoCo's implicit-in-damping semi-implicit
    Euler (``implicitfast``): v_k+1 from the forces at t_k, x_k+1 from v_k+1; the joint limits are
    the end stops;
-3. hydraulics: the chamber pressures advance with (x_k+1, v_k+1, n_k+1) by the linearly implicit
-   step of :func:`twin.hydraulics.step`.
+3. hydraulics: the chamber pressures advance with (x_k+1, v_k+1, n_k+1), linearly implicit
+   (Rosenbrock-Euler) in each chamber's own pressure, explicit in the rest, from the right-hand
+   side of :func:`twin.hydraulics.evaluate`: ``p+ = p + dt f / (1 - dt j)``. The valve and
+   leakage conductances make the chambers stiff (time constants down to microseconds near the
+   dead volumes), which this treats stably; the accumulator gas volume is explicit.
 
 Velocity from the old pressures, then pressures from the new velocity: a symplectic (Stoermer-Verlet
 like) splitting, so the almost undamped hydraulic mode neither gains nor loses energy numerically;
@@ -140,6 +143,7 @@ class Plant:
         self._c_damping, self._c_spring = cyl.damping_N_s_per_m, cyl.spring_N_per_m
         self._c_mass = self.moving_mass_kg
         self._c_acc_dynamic = c.acc_dynamic
+        self._c_ideal_motor = self.drive.ideal
         self._mj_step = mujoco.mj_step
 
     def step(self, n_cmd: float, load: float) -> tuple[float, ...]:
@@ -147,7 +151,10 @@ class Plant:
         x, v, a = self._x, self._v, self._a
         p_a, p_b, p_acc = self._p_a, self._p_b, self._p_acc
         t_p = (self._c_da * (p_a - p_acc) - self._c_db * (p_b - p_acc)) * _INV_TWO_PI
-        n, self._z, t_m = motor.step(self.drive, dt, n_cmd, self._n, self._z, t_p)
+        if self._c_ideal_motor:                       # paper fidelity: n follows the command
+            n, t_m = n_cmd, t_p
+        else:
+            n, self._z, t_m = motor.step(self.drive, dt, n_cmd, self._n, self._z, t_p)
         f_hyd = p_a * self._c_area_a - p_b * self._c_area_b
         ctrl = self._ctrl
         ctrl[0] = f_hyd
@@ -156,20 +163,23 @@ class Plant:
         x1 = self._qpos.item(0)
         v1 = self._qvel.item(0)
         f_stop = self._qfrc_constraint.item(0)
-        r = hydraulics.step(c, dt, x1, v1, p_a, p_b, self._gas, p_acc, n)
-        p_a1, p_b1 = r[0], r[1]
+        # 3. pressures, linearly implicit in each chamber's own conductance (module doc)
+        r = hydraulics.evaluate(c, x1, v1, p_a, p_b, p_acc, n)
+        p_a1 = p_a + dt * r[0] / (1.0 - dt * r[3])
+        p_b1 = p_b + dt * r[1] / (1.0 - dt * r[4])
+        gas1 = self._gas + dt * r[2]
         if not (-PRESSURE_BOUND_PA < p_a1 < PRESSURE_BOUND_PA
                 and -PRESSURE_BOUND_PA < p_b1 < PRESSURE_BOUND_PA and -1e3 < v1 < 1e3):
             raise DivergenceError(float(self.data.time),
                                   f"p_A = {p_a1:.4g} Pa, p_B = {p_b1:.4g} Pa, v = {v1:.4g} m/s")
         self._a = (p_a1 * self._c_area_a - p_b1 * self._c_area_b - self._c_damping * v1
                    - self._c_spring * x1 - load + f_stop) / self._c_mass
-        self._x, self._v, self._p_a, self._p_b, self._gas = x1, v1, p_a1, p_b1, r[2]
+        self._x, self._v, self._p_a, self._p_b, self._gas = x1, v1, p_a1, p_b1, gas1
         if self._c_acc_dynamic:
-            self._p_acc = hydraulics.accumulator_pressure(c, r[2])
+            self._p_acc = hydraulics.accumulator_pressure(c, gas1)
         self._n = n
         return (x, v, a, p_a, p_b, p_acc, n, t_m, t_p, t_m * motor.TWO_PI * n, f_hyd,
-                f_stop) + r[4:]
+                f_stop) + r[6:]
 
     # -- observers ------------------------------------------------------------------------------
     @property

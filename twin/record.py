@@ -74,7 +74,7 @@ ABSMC_SERIES: dict[str, list[tuple[str, str, float]]] = {
     "controller/errors": [("e1 [mm]", "e1", MM), ("e2 [mm/s]", "e2", MM),
                           ("e3 [mm/s^2]", "e3", MM)],
     "controller/virtual": [("y1 [mm/s]", "y1", MM), ("y2 [mm/s^2]", "y2", MM)],
-    **{f"controller/estimates/{n}": [(f"{n}", n, 1.0), (f"{n} nominal", f"{n}_nominal", 1.0)]
+    **{f"controller/estimates/{n}": [(f"{n}", n, 1.0), (f"{n} nominal", f"nominal:{n}", 1.0)]
        for n in ("tau1_hat", "tau2_hat", "tau3_hat", "tau4_hat", "a4_hat")},
 }
 PID_SERIES: dict[str, list[tuple[str, str, float]]] = {
@@ -84,13 +84,23 @@ PID_SERIES: dict[str, list[tuple[str, str, float]]] = {
 }
 
 
+def channel_values(result: Result, channel: str) -> np.ndarray | None:
+    """A result channel, or ``nominal:<estimate>``: the controller's constant nominal value
+    (from ``result.meta``) as a column; None when the result has neither."""
+    if channel.startswith("nominal:"):
+        nominal = result.meta.get("nominal_estimates", {})
+        name = channel[len("nominal:"):]
+        return np.full(len(result), float(nominal[name])) if name in nominal else None
+    return result[channel] if channel in result else None
+
+
 def series_for(result: Result) -> dict[str, list[tuple[str, str, float]]]:
     """The series this result has (a reference adds y_d and e; the controller its own)."""
     out: dict[str, list[tuple[str, str, float]]] = {}
     tables = [SERIES, ABSMC_SERIES, PID_SERIES]
     for table in tables:
         for path, items in table.items():
-            have = [it for it in items if it[1] in result]
+            have = [it for it in items if channel_values(result, it[1]) is not None]
             if have and path not in out:
                 out[path] = have
     return out
@@ -350,7 +360,7 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
         idx = [rr.TimeColumn("sim_time", duration=t)]
         for ent, items in series.items():
             rec.log(ent, rr.SeriesLines(names=[it[0] for it in items]), static=True)
-            cols = np.column_stack([result[ch][::s] * f for _, ch, f in items])
+            cols = np.column_stack([channel_values(result, ch)[::s] * f for _, ch, f in items])
             rec.send_columns(ent, indexes=idx, columns=rr.Scalars.columns(
                 scalars=cols if cols.shape[1] > 1 else cols[:, 0]))
         if torque_limit_Nm is not None:

@@ -137,9 +137,11 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
                 if warn:
                     raise DivergenceError(t, f"MuJoCo warnings {warn}")
     except DivergenceError as err:
-        err.partial = Result(names, out[:j].copy(), {"diverged_at_s": err.time_s})
+        err.partial = Result(names, out[:j].copy(),
+                             {"diverged_at_s": err.time_s, **getattr(controller, "meta", {})})
         raise
     meta = {"dt": dt, "n_steps": n_steps, "control_every": ctrl_every,
             "record_every": record_every, "fidelity": plant.fidelity,
-            "controller": controller.name, "mujoco_warnings": plant.mujoco_warnings()}
+            "controller": controller.name, "mujoco_warnings": plant.mujoco_warnings(),
+            **getattr(controller, "meta", {})}
     return Result(names, out, meta)

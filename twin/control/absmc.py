@@ -143,12 +143,11 @@ def stability_check(k1: float, k2: float, c1: float, c2: float, h1: float, h2: f
 
 
 class ABSMC:
-    """The controller. ``signals`` after each update: e1, e2, e3, y1, y2, s, u, the five
-    estimates (ESTIMATES order) and their nominal values."""
+    """The controller. ``signals`` after each update: e1, e2, e3, y1, y2, s, u and the five
+    estimates (ESTIMATES order) used for that u; ``meta`` holds their constant nominal values."""
 
     name = "absmc"
-    channels = ("e1", "e2", "e3", "y1", "y2", "s", "u") + ESTIMATES + tuple(
-        f"{n}_nominal" for n in ESTIMATES)
+    channels = ("e1", "e2", "e3", "y1", "y2", "s", "u") + ESTIMATES
 
     def __init__(self, *, k1: float = 200.0, k2: float = 200.0, c1: float = 0.5, c2: float = 0.5,
                  h1: float = 0.01, h2: float = 0.01,
@@ -161,6 +160,7 @@ class ABSMC:
         self.inv_lam = tuple(1.0 / v for v in lam)
         params = nominal if nominal is not None else PlantParams()
         self.nominal_values = NominalModel.of(params).estimates
+        self.meta = {"nominal_estimates": dict(zip(ESTIMATES, self.nominal_values, strict=True))}
         self.initial = tuple(self.nominal_values if initial is None else initial)
         self.switching = switching
         self.phi = boundary_layer
@@ -168,16 +168,20 @@ class ABSMC:
         self.ranges = projection_ranges(params)
         self.period_s = period_s
         self.report = stability_check(k1, k2, c1, c2, h1, h2)
+        # read once per update: the gains, and dt/lambda_i (the same products as dt * (1/l_i))
+        self._gains = (k1, k2, c1, c2, h1, h2)
+        self._rates = tuple(period_s * il for il in self.inv_lam)
+        self._sign = switching == "sign"
         self.reset(None)
 
     def reset(self, plant: object) -> None:
-        self.est = list(self.initial)
+        self.est = tuple(self.initial)
         self.signals = (0.0,) * len(self.channels)
 
     def update(self, t: float, x1: float, x2: float, x3: float,
                ref: tuple[float, float, float, float] | None) -> float:
         yd, yd1, yd2, yd3 = ref  # type: ignore[misc]
-        k1, k2, c1, c2 = self.k1, self.k2, self.c1, self.c2
+        k1, k2, c1, c2, h1, h2 = self._gains
         t1, t2, t3, t4, a4 = self.est
         e1 = x1 - yd                                        # eq. 10
         y1 = -k1 * e1 + yd1                                 # eq. 14
@@ -188,23 +192,21 @@ class ABSMC:
         e3 = x3 - y2                                        # eq. 10
         dy2 = -k2 * (x3 - dy1) + ddy1 - (x2 - yd1)          # y2'
         s = c1 * e1 + c2 * e2 + e3                          # eq. 20
-        if self.switching == "sign":
+        if self._sign:
             sw = 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
         else:
             r = s / self.phi
             sw = 1.0 if r > 1.0 else (-1.0 if r < -1.0 else r)
         g = c1 * (x2 - yd1) + c2 * (x3 - dy1)
         u = (-a4 * g - t1 * x1 - t2 * x2 - t3 * x3 - t4 + a4 * dy2
-             - self.h1 * s - self.h2 * sw)                  # eq. 27
-        # adaptive laws, eq. 29, explicit Euler over the controller period
-        dt = self.period_s
-        il = self.inv_lam
-        est = [t1 + dt * il[0] * s * x1, t2 + dt * il[1] * s * x2, t3 + dt * il[2] * s * x3,
-               t4 + dt * il[3] * s, a4 + dt * il[4] * s * (g - dy2)]
+             - h1 * s - h2 * sw)                            # eq. 27
+        # adaptive laws, eq. 29, explicit Euler over the controller period (r_i = dt / lambda_i)
+        r1, r2, r3, r4, r5 = self._rates
+        est = (t1 + r1 * s * x1, t2 + r2 * s * x2, t3 + r3 * s * x3, t4 + r4 * s,
+               a4 + r5 * s * (g - dy2))
         if self.projection:
-            for i, (lo, hi) in enumerate(self.ranges):
-                v = est[i]
-                est[i] = lo if v < lo else (hi if v > hi else v)
+            est = tuple(lo if v < lo else (hi if v > hi else v)
+                        for v, (lo, hi) in zip(est, self.ranges, strict=True))
         self.est = est
-        self.signals = (e1, e2, e3, y1, y2, s, u, t1, t2, t3, t4, a4) + self.nominal_values
+        self.signals = (e1, e2, e3, y1, y2, s, u, t1, t2, t3, t4, a4)
         return u
