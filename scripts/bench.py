@@ -9,14 +9,15 @@ In one process, on the same MJCF model, 20 s of the simple sine with F1 (200 000
 * twin, full fidelity, ABSMC, recording on (scenario.execute + record.write);
 * twin, paper fidelity, recording on;
 * twin, full fidelity, no recording;
-* scipy alternative: the same paper-fidelity plant (eqs. 1-7, corrected) and the same ABSMC
-  (eqs. 10-29) written as one ``solve_ivp`` right-hand side, the way a Python user would without
-  this project (no MuJoCo: the controller is evaluated inside the RHS, continuous in time).
-  Method RK45 (LSODA and Radau were slower here: the sgn(s) term is discontinuous). Accuracy is
-  matched on each method's own error estimate: the twin's is the RMS change of x(t) when its step
-  is halved; scipy's rtol is lowered by decades until the RMS change of x(t) between rtol and
-  rtol/10 is no larger than the twin's. That run is timed over ``--scipy-duration`` seconds and
-  scaled per physics step of the twin.
+* scipy alternative, for each fidelity: the same plant equations (twin.hydraulics.evaluate,
+  twin.motor.rates, Newton's law) and the same ABSMC (eqs. 10-29, continuous in time) as one
+  ``solve_ivp`` right-hand side, the way a Python user would write it without this project (no
+  MuJoCo, so no end stops). Method RK45: on 0.2 s of the full case it needed 0.41 s against
+  0.53 s (LSODA), 0.90 s (Radau) and 2.0 s (BDF), all at rtol 1e-5. Accuracy is matched on each
+  one's own error estimate: the twin's is the RMS change of x(t) when its step is halved;
+  scipy's rtol goes down by decades until the RMS change of x(t) from rtol to rtol/10 is no
+  larger. Timed over ``--scipy-duration`` seconds (a quarter of it for the slower full
+  fidelity) and scaled to the case's 20 s.
 
 Prints the median and spread of each (µs per physics step, real-time factor, ratio to the floor),
 the twin's speed-up over scipy, and peak memory of 20 s and 100 s runs in fresh processes.
@@ -37,10 +38,10 @@ import mujoco
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from twin import record, scenario, signals
-from twin.control.absmc import ABSMC, NominalModel
+from twin import hydraulics, motor, record, scenario, signals
+from twin.control.absmc import NominalModel
 from twin.params import PlantParams
-from twin.plant import model_path
+from twin.plant import Plant, model_path
 
 CASE = "simple-sine-f1"
 
@@ -69,15 +70,13 @@ def time_twin(fidelity: str, recording: bool) -> float:
         return time.perf_counter() - t0
 
 
-# -- the scipy alternative: everything in one right-hand side ------------------------------------
+# -- the scipy alternative: plant and controller in one right-hand side ------------------------
 
-def scipy_rhs_factory():
+def scipy_rhs(fidelity: str):
+    """The twin's equations (hydraulics.evaluate, motor.rates, Newton's law, ABSMC eqs. 10-29
+    in continuous time) as one RHS and its initial state: what a user without MuJoCo writes."""
     p = PlantParams()
-    cyl, pumps = p.cylinder, p.pumps
-    aa, ab, m, b = cyl.area_a_m2, cyl.area_b_m2, cyl.mass_kg, cyl.damping_N_s_per_m
-    beta, L = p.fluid.bulk_modulus_Pa, cyl.stroke_m
-    qa, qb = pumps.displacement_a_m3_per_rev * pumps.efficiency_a, \
-        pumps.displacement_b_m3_per_rev * pumps.efficiency_b
+    c, dr, cyl = hydraulics.circuit(p, fidelity), motor.Drive(p, fidelity), p.cylinder
     ref, load = signals.simple_sine(), signals.load_f1()
     k1 = k2 = 200.0
     c1 = c2 = 0.5
@@ -85,9 +84,9 @@ def scipy_rhs_factory():
     lam = (1.0, 1.0, 0.5, 0.3, 100.0)
 
     def rhs(t, y):
-        x, v, pa, pb, t1, t2, t3, t4, a4 = y
-        F = load(t)
-        acc = (pa * aa - pb * ab - b * v - F) / m
+        x, v, pa, pb, gas, n, z, t1, t2, t3, t4, a4 = y
+        p_acc = hydraulics.accumulator_pressure(c, gas)
+        acc = (pa * c.area_a - pb * c.area_b - cyl.damping_N_s_per_m * v - load(t)) / cyl.mass_kg
         yd, yd1, yd2, yd3 = ref.derivatives(t)
         e1 = x - yd
         y1 = -k1 * e1 + yd1
@@ -100,44 +99,70 @@ def scipy_rhs_factory():
         s = c1 * e1 + c2 * e2 + e3
         g = c1 * (v - yd1) + c2 * (acc - dy1)
         sgn = math.copysign(1.0, s) if s != 0.0 else 0.0
-        n = -a4 * g - t1 * x - t2 * v - t3 * acc - t4 + a4 * dy2 - h1 * s - h2 * sgn
-        dpa = beta / (cyl.dead_volume_a_m3 + aa * x) * (qa * n - aa * v)
-        dpb = beta / (cyl.dead_volume_b_m3 + ab * (L - x)) * (-qb * n + ab * v)
-        return [v, acc, dpa, dpb, s * x / lam[0], s * v / lam[1], s * acc / lam[2], s / lam[3],
-                s * (g - dy2) / lam[4]]
+        u = -a4 * g - t1 * x - t2 * v - t3 * acc - t4 + a4 * dy2 - h1 * s - h2 * sgn
+        if dr.ideal:
+            n, dn, dz = u, 0.0, 0.0
+        else:
+            dn, dz, _ = motor.rates(dr, u, n, z, hydraulics.pump_torque_Nm(c, pa, pb, p_acc))
+        r = hydraulics.evaluate(c, x, v, pa, pb, p_acc, n)
+        return [v, acc, r[0], r[1], r[2], dn, dz, s * x / lam[0], s * v / lam[1],
+                s * acc / lam[2], s / lam[3], s * (g - dy2) / lam[4]]
 
-    nominal = NominalModel.of(p).estimates
-    p_b0 = p.accumulator.initial_pressure_Pa
-    y0 = [0.0, 0.0, (load(0.0) + p_b0 * ab) / aa, p_b0, *nominal]
-    return rhs, y0
+    plant = Plant(p, fidelity)
+    plant.reset(0.0, load(0.0))
+    return rhs, [0.0, 0.0, *plant.circuit_state, *NominalModel.of(p).estimates]
 
 
-def scipy_run(duration: float, rtol: float, t_eval: np.ndarray) -> tuple[np.ndarray, float]:
-    rhs, y0 = scipy_rhs_factory()
+def scipy_run(fidelity: str, duration: float, rtol: float, t_eval: np.ndarray
+              ) -> tuple[np.ndarray, float]:
+    rhs, y0 = scipy_rhs(fidelity)
+    atol = [rtol * 1e-3, rtol * 1e-3, rtol * 1e3, rtol * 1e3, rtol * 1e-9, rtol, rtol,
+            rtol, rtol, rtol, rtol, rtol * 1e-3]
     t0 = time.perf_counter()
-    sol = solve_ivp(rhs, (0.0, duration), y0, method="RK45", rtol=rtol,
-                    atol=[rtol * 1e-3, rtol * 1e-3, rtol * 1e3, rtol * 1e3, rtol, rtol, rtol,
-                          rtol, rtol * 1e-3], t_eval=t_eval)
+    sol = solve_ivp(rhs, (0.0, duration), y0, method="RK45", rtol=rtol, atol=atol,
+                    t_eval=t_eval, max_step=1e-3)
     wall = time.perf_counter() - t0
     if not sol.success:
         raise RuntimeError(sol.message)
     return sol.y[0], wall
 
 
-def twin_halving_error(duration: float) -> float:
+def twin_halving_error(fidelity: str, duration: float) -> float:
     xs = []
     for dt in (1e-4, 5e-5):
-        scn = scenario.load(CASE, ("fidelity=paper", f"duration_s={duration}", f"dt_s={dt}"))
+        scn = scenario.load(CASE, (f"fidelity={fidelity}", f"duration_s={duration}",
+                                   f"dt_s={dt}"))
         r, _ = scenario.execute(scn)
         xs.append(r["x"][:: round(1e-4 / dt)])
     return float(np.sqrt(np.mean((xs[0] - xs[1]) ** 2)))
 
 
-def peak_rss_mb(duration: float) -> float:
-    code = ("import resource; from twin import scenario; "
+def matched_rtol(fidelity: str, duration: float) -> tuple[float, float]:
+    """(rtol, twin's halving error): the loosest decade whose rtol -> rtol/10 change of x(t) is
+    no larger than the twin's step-halving change over the same run."""
+    target = twin_halving_error(fidelity, duration)
+    t_eval = np.arange(round(duration / 1e-4)) * 1e-4
+    rtol = 1e-4
+    x, _ = scipy_run(fidelity, duration, rtol, t_eval)
+    while rtol > 1e-10:
+        x_next, _ = scipy_run(fidelity, duration, rtol / 10.0, t_eval)
+        if np.sqrt(np.mean((x - x_next) ** 2)) <= target:
+            return rtol, target
+        x, rtol = x_next, rtol / 10.0
+    return rtol, target
+
+
+def peak_rss_mb(duration: float) -> tuple[float, float]:
+    """Peak resident memory [MB] of a fresh process running the case, and its result arrays.
+
+    Read from VmHWM in /proc/self/status: ru_maxrss would carry over this (large) parent's
+    peak through fork and exec on Linux.
+    """
+    code = ("from twin import scenario; "
             f"r, _ = scenario.execute(scenario.load('{CASE}', ('fidelity=full', "
             f"'duration_s={duration}'))); "
-            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, r.data.nbytes / 2**20)")
+            "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]; "
+            "print(int(hwm.split()[1]) / 1024, r.data.nbytes / 2**20)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     rss, arrays = out.stdout.split()
     return float(rss), float(arrays)
@@ -157,23 +182,15 @@ def main() -> None:
         "twin full, ABSMC, no recording": [time_twin("full", False)
                                            for _ in range(args.repeats)],
     }
-    # scipy at matched accuracy
-    d = args.scipy_duration
-    target = twin_halving_error(d)
-    t_eval = np.arange(round(d / 1e-4)) * 1e-4
-    rtol, prev = 1e-5, None
-    while True:
-        x, _ = scipy_run(d, rtol, t_eval)
-        if prev is not None and np.sqrt(np.mean((x - prev) ** 2)) <= target:
-            break
-        prev, rtol = x, rtol / 10.0
-        if rtol < 1e-12:
-            break
-    rtol_matched = rtol * 10.0 if prev is not None else rtol
-    sc = [scipy_run(d, rtol_matched, t_eval)[1] * (scn.duration_s / d)
-          for _ in range(args.repeats)]
-    rows[f"scipy RK45, rtol {rtol_matched:.0e} (scaled from {d:g} s)"] = sc
-
+    # scipy at matched accuracy, timed over a shorter run and scaled to the case's length
+    matched = {}
+    for fidelity, d in (("paper", args.scipy_duration), ("full", args.scipy_duration / 4)):
+        rtol, target = matched_rtol(fidelity, d)
+        t_eval = np.arange(round(d / 1e-4)) * 1e-4
+        matched[fidelity] = (rtol, target, d)
+        rows[f"scipy RK45 {fidelity}, rtol {rtol:.0e} ({d:g} s scaled)"] = [
+            scipy_run(fidelity, d, rtol, t_eval)[1] * (scn.duration_s / d)
+            for _ in range(args.repeats)]
     floor = statistics.median(rows["floor: bare mj_step"])
     print(f"{CASE}, {scn.duration_s:g} s, dt = {scn.dt_s:g} s ({n} physics steps), "
           f"{args.repeats} repeats; median (min-max)")
@@ -182,17 +199,17 @@ def main() -> None:
         med = statistics.median(ts)
         print(f"{name:44s} {med / n * 1e6:7.2f} ({min(ts) / n * 1e6:.2f}-{max(ts) / n * 1e6:.2f})"
               f" {scn.duration_s / med:17.2f} {med / floor:8.2f}")
-    twin = statistics.median(rows["twin full, ABSMC, recording"])
-    paper_twin = statistics.median(rows["twin paper, ABSMC, recording"])
-    print(f"accuracy matched: twin step-halving RMS change of x = {target:.3g} m; scipy rtol "
-          f"{rtol_matched:.0e} -> rtol/10 RMS change <= that")
-    print(f"speed-up of the twin (paper fidelity, same equations) over scipy: "
-          f"{statistics.median(sc) / paper_twin:.1f}x; full-fidelity twin over scipy: "
-          f"{statistics.median(sc) / twin:.1f}x")
-    for dur in (20.0, 100.0):
+    for fidelity, (rtol, target, d) in matched.items():
+        twin_key = f"twin {fidelity}, ABSMC, recording"
+        sc_key = f"scipy RK45 {fidelity}, rtol {rtol:.0e} ({d:g} s scaled)"
+        speedup = statistics.median(rows[sc_key]) / statistics.median(rows[twin_key])
+        print(f"{fidelity}: accuracy matched over {d:g} s (twin step-halving RMS change of x "
+              f"{target:.2g} m; scipy rtol {rtol:.0e} -> rtol/10 changes x by no more); "
+              f"twin speed-up over scipy {speedup:.1f}x")
+    for dur in (5.0, 20.0, 100.0):
         rss, arrays = peak_rss_mb(dur)
-        print(f"peak memory, {dur:g} s full-fidelity run: {rss:.0f} MB "
-              f"(of which recorded arrays {arrays:.0f} MB)")
+        print(f"peak memory, {dur:g} s full-fidelity run: {rss:.0f} MB = recorded arrays "
+              f"{arrays:.0f} MB + {rss - arrays:.0f} MB")
 
 
 if __name__ == "__main__":
