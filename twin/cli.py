@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 from twin import scenario
-from twin.errors import ConfigError, DivergenceError, TwinError
+from twin.errors import ConfigError, DivergenceError, SweepInterruptedError
 
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
@@ -221,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("ddh-twin: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
-    except TwinError as err:                 # e.g. an interrupted sweep: says how to resume
+    except SweepInterruptedError as err:     # says how to resume
         print(f"ddh-twin: {err}", file=sys.stderr)
         return EXIT_INTERRUPTED
 

@@ -26,3 +26,11 @@ class DivergenceError(TwinError):
         self.time_s = time_s
         self.what = what
         self.partial = None
+
+
+class SweepInterruptedError(TwinError):
+    """A sweep stopped by the user; its results file holds every finished run."""
+
+    def __init__(self, done: int, total: int) -> None:
+        super().__init__(f"sweep interrupted: {done} of {total} runs done; continue with --resume")
+        self.done, self.total = done, total

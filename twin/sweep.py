@@ -56,7 +56,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from twin import scenario
-from twin.errors import ConfigError, DivergenceError, TwinError
+from twin.errors import ConfigError, DivergenceError, SweepInterruptedError, TwinError
 from twin.metrics import METRIC_KEYS
 
 STATUS_COLUMNS = ("run_id", "key", "status", "message", "wall_s")
@@ -320,11 +320,6 @@ class Progress:
         self.stream.flush()
 
 
-class Interrupted(TwinError):
-    def __init__(self, done: int, total: int) -> None:
-        super().__init__(f"sweep interrupted: {done} of {total} runs done; continue with --resume")
-
-
 def execute(sweep: Sweep, results_csv: Path, *, workers: int = 1, scheduler: str | None = None,
             resume: bool = False, rrd_dir: str | None = None,
             progress: TextIO | None = sys.stderr) -> list[dict[str, str]]:
@@ -356,7 +351,7 @@ def execute(sweep: Sweep, results_csv: Path, *, workers: int = 1, scheduler: str
     except KeyboardInterrupt:
         fh.close()
         n = len(read_journal(results_csv, sweep))
-        raise Interrupted(n, len(sweep.runs)) from None
+        raise SweepInterruptedError(n, len(sweep.runs)) from None
     fh.close()
     rows = list(read_journal(results_csv, sweep).values())
     write_parquet(results_csv.with_suffix(".parquet"), sweep, rows)
