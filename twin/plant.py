@@ -43,7 +43,6 @@ PLANT_CHANNELS = (
 PRESSURE_BOUND_PA = 1e10
 
 DEFAULT_DT_S = 1e-4
-_INV_TWO_PI = 1.0 / (2.0 * math.pi)
 
 _WARNINGS = tuple((name, int(getattr(mujoco.mjtWarning, name)))
                   for name in dir(mujoco.mjtWarning) if name.startswith("mjWARN_"))
@@ -150,7 +149,7 @@ class Plant:
         c, dt = self.circuit, self.dt
         x, v, a = self._x, self._v, self._a
         p_a, p_b, p_acc = self._p_a, self._p_b, self._p_acc
-        t_p = (self._c_da * (p_a - p_acc) - self._c_db * (p_b - p_acc)) * _INV_TWO_PI
+        t_p = (self._c_da * (p_a - p_acc) - self._c_db * (p_b - p_acc)) / motor.TWO_PI
         if self._c_ideal_motor:                       # paper fidelity: n follows the command
             n, t_m = n_cmd, t_p
         else:
