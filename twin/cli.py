@@ -3,7 +3,8 @@
     ddh-twin run SCENARIO [--controller KIND] [--set key=value ...] [--json PATH] [--rrd PATH]
     ddh-twin sweep SWEEP [--workers N] [--scheduler ADDRESS] [--out PATH] [--resume] [--rrd-dir DIR]
     ddh-twin list
-    ddh-twin paper [--fidelity paper|full|both] [--json PATH] [--rrd-dir DIR]
+    ddh-twin paper [--fidelity paper|full|both] [--sensing ideal|realistic|both]
+                   [--workers N] [--json PATH] [--rrd-dir DIR]
 
 Exit codes: 0 done, 2 bad input (one line naming what was wrong and what is allowed),
 3 the simulation diverged (one line with the time), 130 interrupted (a sweep says how to resume).
@@ -16,6 +17,7 @@ import json
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 from twin import scenario
 from twin.errors import ConfigError, DivergenceError, SweepInterruptedError
@@ -101,25 +103,34 @@ def cmd_paper(args: argparse.Namespace) -> int:
     from twin import paper
     out = Path(args.json)
     _check_writable(out, "--json")
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"--workers: got {args.workers}; allowed: an integer >= 1")
+    workers = args.workers or min(os.cpu_count() or 1, 4)
     rrd_dir = Path(args.rrd_dir) if args.rrd_dir else None
     if rrd_dir is not None:
         if rrd_dir.parent.is_dir():
             rrd_dir.mkdir(exist_ok=True)
         _check_writable(rrd_dir / "fig5_paper.rrd", "--rrd-dir")
     fidelities = ("paper", "full") if args.fidelity == "both" else (args.fidelity,)
-    results = {}
+    sensings = tuple(paper.SENSINGS) if args.sensing == "both" else (args.sensing,)
+    results: dict[str, dict[str, Any]] = {}
     for fid in fidelities:
-        print(f"\nThe paper's experiments, {fid} fidelity, 20 s each (ABSMC: paper gains, "
-              "nominal initial estimates, free adaptation; PID: tuned gains, fixed)")
-        traces = paper.Traces() if rrd_dir is not None else None
-        results[fid] = paper.run_all(fid, on_result=traces)
-        print(paper.table(results[fid]))
-        if rrd_dir is not None and traces is not None:
-            from twin import record
-            for fig, cases in paper.FIGURES.items():
-                p = record.write_figure(rrd_dir / f"fig{fig}_{fid}.rrd", fig, cases,
-                                        traces.data, fidelity=fid)
-                print(f"figure {fig} ({fid}) written to {p}")
+        for sensing in sensings:
+            print(f"\nThe paper's experiments, {fid} fidelity, {sensing} sensing, 20 s each "
+                  "(ABSMC: paper gains, nominal initial estimates, free adaptation; baselines: "
+                  "committed tuned gains)")
+            traces: dict = {}
+            want = rrd_dir is not None and sensing == "ideal"
+            res = paper.run_all(fid, paper.SENSINGS[sensing], workers=workers,
+                                trace_hz=1000.0 if want else None, traces_out=traces)
+            results[f"{fid}/{sensing}"] = res
+            print(paper.table(res))
+            if want and rrd_dir is not None:
+                from twin import record
+                for fig, cases in paper.FIGURES.items():
+                    p = record.write_figure(rrd_dir / f"fig{fig}_{fid}.rrd", fig, cases,
+                                            traces, fidelity=fid)
+                    print(f"figure {fig} ({fid}) written to {p}")
     out.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
     print(f"metrics of every run written to {out}")
     return 0
@@ -180,7 +191,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     r = sub.add_parser("run", help="run one scenario and print its metrics")
     r.add_argument("scenario", help="a scenario TOML file or the name of a shipped one")
-    r.add_argument("--controller", help="override controller.kind")
+    r.add_argument("--controller", help="override controller.kind: absmc, pid, p-ff, pi-ad, "
+                   "open-loop")
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a scenario key, e.g. --set load.kind=F1 (repeatable)")
     r.add_argument("--json", help="also write the metrics to this JSON file")
@@ -192,6 +204,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=cmd_run)
     pp = sub.add_parser("paper", help="run the paper's twelve comparisons and print a table")
     pp.add_argument("--fidelity", choices=("paper", "full", "both"), default="both")
+    pp.add_argument("--sensing", choices=("ideal", "realistic", "both"), default="both",
+                    help="ideal (the paper's) or realistic sensing (twin.paper), or both")
+    pp.add_argument("--workers", type=int, help="processes (default: the cores, at most 4)")
     pp.add_argument("--json", default="paper-results.json", help="metrics file to write")
     pp.add_argument("--rrd-dir", help="write one recording per paper figure (5-8) here")
     pp.set_defaults(func=cmd_paper)

@@ -25,34 +25,42 @@ METRIC_KEYS = (
 
 def summarize(result: Result, *, rated_torque_Nm: float, reference_period_s: float = math.inf,
               settle_s: float = 1.0) -> dict[str, float]:
-    """Metrics of ``result``: tracking (when a reference was run), effort, pressures, energy."""
-    t = result.t
-    dt_rec = float(t[1] - t[0]) if len(t) > 1 else 0.0
-    duration = float(t[-1] - t[0] + dt_rec)
+    """Metrics of ``result``: tracking (when a reference was run), effort, pressures, energy.
+
+    Computed from the per-step channels (``result.steps``: every physics step), so they are the
+    same whatever ``record_every`` the run was recorded with.
+    """
+    dt = float(result.meta["dt"])
+    e = result.step("e")
+    n_steps = len(e)
+    t = np.arange(n_steps) * dt
+    duration = n_steps * dt
     out: dict[str, float] = {"duration_s": duration}
-    if "e" in result:
-        e = result["e"]
+    if n_steps == 0:
+        return out
+    if not np.isnan(e[0]):
         out["rms_error_m"] = float(np.sqrt(np.mean(e**2)))
         out["max_abs_error_m"] = float(np.max(np.abs(e)))
-        after = t >= settle_s
+        after = t >= settle_s - 1e-9 * dt
         out["max_abs_error_after_settle_m"] = float(np.max(np.abs(e[after]))) if after.any() \
             else math.nan
         out["rms_error_after_settle_m"] = float(np.sqrt(np.mean(e[after] ** 2))) if after.any() \
             else math.nan
-        if math.isfinite(reference_period_s) and reference_period_s <= duration:
-            last = t >= t[-1] + dt_rec - reference_period_s
+        if math.isfinite(reference_period_s) and reference_period_s <= duration + 1e-9 * dt:
+            last = t >= duration - reference_period_s - 1e-9 * dt
             out["max_abs_error_last_period_m"] = float(np.max(np.abs(e[last])))
-    n, torque = result["n"], result["torque_motor"]
-    out["final_x_m"] = float(result["x"][-1])
+    n, torque = result.step("n"), result.step("torque_motor")
+    out["final_x_m"] = float(result.step("x")[-1])
     out["peak_speed_rpm"] = float(np.max(np.abs(n)) * 60.0)
     out["peak_torque_Nm"] = float(np.max(np.abs(torque)))
     out["share_above_rated_torque"] = float(np.mean(np.abs(torque) > rated_torque_Nm))
     for name in ("p_a", "p_b", "p_acc"):
-        out[f"min_{name}_Pa"] = float(np.min(result[name]))
-        out[f"max_{name}_Pa"] = float(np.max(result[name]))
-    out["shaft_energy_J"] = _trapz(result["power_shaft"], t)
-    out["shaft_energy_positive_J"] = _trapz(np.maximum(result["power_shaft"], 0.0), t)
-    out["piston_work_J"] = _trapz(result["force_hydraulic"] * result["v"], t)
-    u = result["n_cmd"]
+        out[f"min_{name}_Pa"] = float(np.min(result.step(name)))
+        out[f"max_{name}_Pa"] = float(np.max(result.step(name)))
+    power = result.step("power_shaft")
+    out["shaft_energy_J"] = _trapz(power, t)
+    out["shaft_energy_positive_J"] = _trapz(np.maximum(power, 0.0), t)
+    out["piston_work_J"] = _trapz(result.step("force_hydraulic") * result.step("v"), t)
+    u = result.step("n_cmd")
     out["chattering_rev_per_s2"] = float(np.sum(np.abs(np.diff(u))) / duration)
     return out

@@ -1,8 +1,25 @@
-"""The paper's experiments (section 4): six cases, each with ABSMC and the PID baseline."""
+"""The paper's experiments (section 4): six cases, ABSMC against three baselines, two sensings.
+
+Every controller of a comparison gets the same reference (with its analytic derivatives), the
+same sensor model and the same sample rate; the baselines are those of twin/control (``pid``
+position only, ``p-ff`` P + velocity feed-forward, ``pi-ad`` PI + feed-forward + active damping).
+The paper's claims are judged against the **best** baseline, case by case.
+
+Sensings:
+  * ``ideal`` -- the paper's case: x, x', x'' exact, every physics step (10 kHz), no delay;
+  * ``realistic`` -- :data:`REALISTIC_SENSING`, chosen as a DDH servo drive would have it: a 2 kHz
+    position loop (0.5 ms, the cycle of common motion controllers), a 1 um encoder (a
+    magnetostrictive or incremental linear sensor), pressure transducers of 250 bar full scale
+    with 0.1 % FS noise (sigma 25 kPa) and 1 kHz bandwidth, one sample of delay, and velocity and
+    acceleration from the extended-state observer of twin/sensing.py at 100 Hz.
+"""
 
 from __future__ import annotations
 
+import math
+import multiprocessing
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 from twin import scenario
@@ -10,10 +27,22 @@ from twin.errors import DivergenceError
 
 CASES = ("simple-sine", "simple-sine-f1", "simple-sine-f2",
          "multi-sine", "multi-sine-f1", "multi-sine-f2")
-CONTROLLERS = ("absmc", "pid")
+CONTROLLERS = ("absmc", "pid", "p-ff", "pi-ad")
+BASELINES = CONTROLLERS[1:]
 #: The paper's figures and the cases each shows (figs. 6 and 8 have an F1 and an F2 half).
 FIGURES = {5: ("simple-sine",), 6: ("simple-sine-f1", "simple-sine-f2"),
            7: ("multi-sine",), 8: ("multi-sine-f1", "multi-sine-f2")}
+
+REALISTIC_SENSING = (
+    "controller.period_s=5e-4",
+    "sensing.position_resolution_m=1e-6",
+    "sensing.pressure_noise_Pa=25e3",
+    "sensing.pressure_bandwidth_Hz=1000.0",
+    "sensing.estimator=\"observer\"",
+    "sensing.observer_bandwidth_Hz=100.0",
+    "sensing.delay_samples=1",
+)
+SENSINGS = {"ideal": (), "realistic": REALISTIC_SENSING}
 
 OnResult = Callable[[str, str, Any], None]
 
@@ -23,7 +52,7 @@ def run_case(case: str, controller: str, fidelity: str = "paper",
     """Metrics of one shipped case, or {"status": "diverged", "diverged_at_s": t}.
 
     ``on_result(case, controller, result)`` sees the full result (the partial one if it
-    diverged) before it is dropped: that is how figures are made without keeping twelve runs.
+    diverged) before it is dropped: that is how figures are made without keeping every run.
     """
     scn = scenario.load(case, (f"controller.kind={controller}", f"fidelity={fidelity}", *sets))
     try:
@@ -37,10 +66,45 @@ def run_case(case: str, controller: str, fidelity: str = "paper",
     return {"status": "ok", **metrics}
 
 
+def _run_job(job: tuple[str, str, str, tuple[str, ...], float | None]
+             ) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    case, ctl, fidelity, sets, trace_hz = job
+    traces = Traces(trace_hz) if trace_hz else None
+    metrics = run_case(case, ctl, fidelity, sets, traces)
+    return metrics, (traces.data.get((case, ctl)) if traces is not None else None)
+
+
 def run_all(fidelity: str = "paper", sets: tuple[str, ...] = (),
-            on_result: OnResult | None = None) -> dict[str, dict[str, Any]]:
-    return {case: {c: run_case(case, c, fidelity, sets, on_result) for c in CONTROLLERS}
-            for case in CASES}
+            on_result: OnResult | None = None, *, workers: int = 1,
+            controllers: tuple[str, ...] = CONTROLLERS, trace_hz: float | None = None,
+            traces_out: dict[tuple[str, str], dict[str, Any]] | None = None,
+            ) -> dict[str, dict[str, Any]]:
+    """Every case with every controller: {case: {controller: metrics}}.
+
+    ``workers`` > 1 runs them in that many processes (results identical to one); then
+    ``on_result`` is not available: with ``trace_hz`` each run's decimated x, y_d, e (as
+    :class:`Traces` keeps them) are put into ``traces_out`` instead.
+    """
+    jobs = [(case, c, fidelity, tuple(sets), trace_hz) for case in CASES for c in controllers]
+    if workers > 1:
+        if on_result is not None:
+            raise ValueError("run_all: on_result needs workers = 1; use trace_hz")
+        with ProcessPoolExecutor(max_workers=workers,
+                                 mp_context=multiprocessing.get_context("spawn")) as pool:
+            outs = list(pool.map(_run_job, jobs))
+    else:
+        outs = []
+        for job in jobs:
+            if on_result is not None:
+                outs.append((run_case(job[0], job[1], fidelity, tuple(sets), on_result), None))
+            else:
+                outs.append(_run_job(job))
+    results: dict[str, dict[str, Any]] = {case: {} for case in CASES}
+    for (case, c, *_), (metrics, tr) in zip(jobs, outs, strict=True):
+        results[case][c] = metrics
+        if tr is not None and traces_out is not None:
+            traces_out[(case, c)] = tr
+    return results
 
 
 class Traces:
@@ -56,23 +120,36 @@ class Traces:
         self.data[(case, controller)] = {n: result[n][::k].copy() for n in ("t", "x", "y_d", "e")}
 
 
-def _cell(m: dict[str, Any], key: str) -> str:
+def best_baseline(row: dict[str, Any], key: str = "rms_error_m") -> tuple[str | None, float]:
+    """(name, value) of the baseline with the smallest ``key`` that ran to the end."""
+    ok = [(row[b][key], b) for b in BASELINES if b in row and row[b]["status"] == "ok"]
+    if not ok:
+        return None, math.nan
+    v, b = min(ok)
+    return b, v
+
+
+def _mm(m: dict[str, Any], key: str) -> str:
     if m["status"] != "ok":
-        return f"diverged@{m['diverged_at_s']:.3f}s"
+        return f"div@{m['diverged_at_s']:.3g}s"
     return f"{m[key] * 1e3:.4f}"
 
 
 def table(results: dict[str, dict[str, Any]]) -> str:
-    """Per case, ABSMC and PID side by side: RMS error and max |e| after 1 s [mm], PID/ABSMC."""
-    head = (f"{'case':16s} {'ABSMC rms':>11s} {'ABSMC max>1s':>13s} {'PID rms':>11s} "
-            f"{'PID max>1s':>11s} {'PID/ABSMC rms':>14s}")
+    """Per case: RMS error of every controller [mm], ABSMC's and the best baseline's max |e|
+    after 1 s [mm], and the ratio best baseline RMS / ABSMC RMS (< 1: the baseline is better)."""
+    ctls = [c for c in CONTROLLERS if any(c in row for row in results.values())]
+    head = (f"{'case':15s}" + "".join(f" {c + ' rms':>12s}" for c in ctls)
+            + f" {'absmc max>1s':>12s} {'best':>6s} {'best max>1s':>11s} {'best/absmc':>10s}")
     lines = [head + "   [mm]", "-" * len(head)]
     for case, row in results.items():
-        a, p = row["absmc"], row["pid"]
-        ratio = (p["rms_error_m"] / a["rms_error_m"]
-                 if a["status"] == "ok" and p["status"] == "ok" else float("nan"))
-        lines.append(f"{case:16s} {_cell(a, 'rms_error_m'):>11s} "
-                     f"{_cell(a, 'max_abs_error_after_settle_m'):>13s} "
-                     f"{_cell(p, 'rms_error_m'):>11s} {_cell(p, 'max_abs_error_after_settle_m'):>11s}"
-                     f" {ratio:14.0f}")
+        b, v = best_baseline(row)
+        a = row.get("absmc")
+        ratio = (v / a["rms_error_m"] if a is not None and a["status"] == "ok" and b is not None
+                 else math.nan)
+        cells = "".join(f" {_mm(row[c], 'rms_error_m'):>12s}" for c in ctls)
+        best_max = _mm(row[b], "max_abs_error_after_settle_m") if b is not None else "-"
+        lines.append(f"{case:15s}{cells} "
+                     f"{_mm(a, 'max_abs_error_after_settle_m') if a else '-':>12s} "
+                     f"{b or '-':>6s} {best_max:>11s} {ratio:10.3g}")
     return "\n".join(lines)

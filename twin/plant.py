@@ -14,6 +14,11 @@ Coupling scheme (one physics step of length dt, from t_k to t_k+1):
    leakage conductances make the chambers stiff (time constants down to microseconds near the
    dead volumes), which this treats stably; the accumulator gas volume is explicit.
 
+The acceleration x'' = (p_A A_A - p_B A_B - B v - k x - F + F_stop) / M at t_k is evaluated with
+the load F(t_k) of that same instant (:meth:`Plant.outputs` and the row of :meth:`Plant.step`),
+never with the load of the step before: a controller that reads x'' under a moving load sees the
+acceleration the equations have at that instant.
+
 Velocity from the old pressures, then pressures from the new velocity: a symplectic (Stoermer-Verlet
 like) splitting, so the almost undamped hydraulic mode neither gains nor loses energy numerically;
 its frequency error is about (w dt)^2/24, 0.05 % at 170 Hz and dt = 1e-4 s. The suite checks the
@@ -88,6 +93,7 @@ class Plant:
         m.opt.timestep = self.dt
         joint = m.joint("slide")
         self._dof = int(joint.dofadr[0])
+        self._qpos_adr = int(joint.qposadr[0])
         moving = [i for i in range(m.nbody) if m.body_rootid[i] == m.body("barrel").id
                   and i != m.body("barrel").id]
         total = float(sum(m.body_mass[i] for i in moving))
@@ -118,7 +124,7 @@ class Plant:
             p_b0 = self.params.accumulator.initial_pressure_Pa
         p_b0 = check_value("p_b0", p_b0, -math.inf, math.inf, True, True, "Pa")
         mujoco.mj_resetData(self.model, self.data)
-        self._qpos[0] = x0
+        self._qpos[self._qpos_adr] = x0
         mujoco.mj_forward(self.model, self.data)
         c = self.circuit
         self._x, self._v = x0, 0.0
@@ -127,7 +133,7 @@ class Plant:
         self._gas = self.params.accumulator.initial_gas_volume_m3
         self._p_acc = hydraulics.accumulator_pressure(c, self._gas)
         self._n = n0
-        self._a = 0.0
+        self._f_stop = 0.0
         # Preload the speed-loop integrator so the drive already holds the pumps' torque.
         t_p = hydraulics.pump_torque_Nm(c, self._p_a, self._p_b, self._p_acc)
         dr = self.drive
@@ -146,8 +152,9 @@ class Plant:
         self._mj_step = mujoco.mj_step
 
     def step(self, n_cmd: float, load: float) -> tuple[float, ...]:
+        """Advance one physics step under the command n_cmd [rev/s] and the load F(t_k) [N]."""
         c, dt = self.circuit, self.dt
-        x, v, a = self._x, self._v, self._a
+        x, v = self._x, self._v
         p_a, p_b, p_acc = self._p_a, self._p_b, self._p_acc
         t_p = (self._c_da * (p_a - p_acc) - self._c_db * (p_b - p_acc)) / motor.TWO_PI
         if self._c_ideal_motor:                       # paper fidelity: n follows the command
@@ -155,13 +162,14 @@ class Plant:
         else:
             n, self._z, t_m = motor.step(self.drive, dt, n_cmd, self._n, self._z, t_p)
         f_hyd = p_a * self._c_area_a - p_b * self._c_area_b
+        a = self._acceleration(load)                  # x'' at t_k with the load of t_k
         ctrl = self._ctrl
-        ctrl[0] = f_hyd
-        ctrl[1] = load
+        ctrl[self._act_hydraulic] = f_hyd
+        ctrl[self._act_load] = load
         self._mj_step(self.model, self.data)
-        x1 = self._qpos.item(0)
-        v1 = self._qvel.item(0)
-        f_stop = self._qfrc_constraint.item(0)
+        x1 = self._qpos.item(self._qpos_adr)
+        v1 = self._qvel.item(self._dof)
+        f_stop = self._qfrc_constraint.item(self._dof)
         # 3. pressures, linearly implicit in each chamber's own conductance (module doc)
         r = hydraulics.evaluate(c, x1, v1, p_a, p_b, p_acc, n)
         p_a1 = p_a + dt * r[0] / (1.0 - dt * r[3])
@@ -171,9 +179,8 @@ class Plant:
                 and -PRESSURE_BOUND_PA < p_b1 < PRESSURE_BOUND_PA and -1e3 < v1 < 1e3):
             raise DivergenceError(float(self.data.time),
                                   f"p_A = {p_a1:.4g} Pa, p_B = {p_b1:.4g} Pa, v = {v1:.4g} m/s")
-        self._a = (p_a1 * self._c_area_a - p_b1 * self._c_area_b - self._c_damping * v1
-                   - self._c_spring * x1 - load + f_stop) / self._c_mass
         self._x, self._v, self._p_a, self._p_b, self._gas = x1, v1, p_a1, p_b1, gas1
+        self._f_stop = f_stop
         if self._c_acc_dynamic:
             self._p_acc = hydraulics.accumulator_pressure(c, gas1)
         self._n = n
@@ -181,10 +188,16 @@ class Plant:
                 f_stop) + r[6:]
 
     # -- observers ------------------------------------------------------------------------------
-    @property
-    def state(self) -> tuple[float, float, float]:
-        """(x [m], v [m/s], a [m/s^2]) now: what an ideal sensor reads."""
-        return self._x, self._v, self._a
+    def outputs(self, load: float) -> tuple[float, float, float, float, float]:
+        """(x [m], v [m/s], x'' [m/s^2], p_A [Pa], p_B [Pa]) now, x'' with the load ``load``
+        acting now [N]: what an ideal sensor reads."""
+        return self._x, self._v, self._acceleration(load), self._p_a, self._p_b
+
+    def _acceleration(self, load: float) -> float:
+        """Newton's law now: (p_A A_A - p_B A_B - B v - k x - F + F_stop) / M [m/s^2]."""
+        return (self._p_a * self._c_area_a - self._p_b * self._c_area_b
+                - self._c_damping * self._v - self._c_spring * self._x - load
+                + self._f_stop) / self._c_mass
 
     @property
     def pressures(self) -> tuple[float, float, float]:

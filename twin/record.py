@@ -67,6 +67,13 @@ SERIES: dict[str, list[tuple[str, str, float]]] = {
     "signals/flows": [(f"{label} [L/min]", ch, L_PER_MIN) for ch, label in FLOW_LABELS.items()],
     "signals/load": [("F [kN]", "load", KN), ("F_hydraulic [kN]", "force_hydraulic", KN),
                      ("F_end_stop [kN]", "force_end_stop", KN)],
+    # what the controller saw (only with a non-ideal sensor model)
+    "signals/measured/position": [("x [mm]", "x", MM), ("x measured [mm]", "x_meas", MM)],
+    "signals/measured/velocity": [("v [mm/s]", "v", MM), ("v estimated [mm/s]", "v_meas", MM)],
+    "signals/measured/acceleration": [("a [m/s^2]", "a", 1.0),
+                                      ("a estimated [m/s^2]", "a_meas", 1.0)],
+    "signals/measured/pressure": [("p_A measured [bar]", "p_a_meas", BAR),
+                                  ("p_B measured [bar]", "p_b_meas", BAR)],
 }
 ABSMC_SERIES: dict[str, list[tuple[str, str, float]]] = {
     "controller/s": [("s [m/s^2]", "s", 1.0)],
@@ -80,6 +87,14 @@ ABSMC_SERIES: dict[str, list[tuple[str, str, float]]] = {
 PID_SERIES: dict[str, list[tuple[str, str, float]]] = {
     "controller/pid": [("error [mm]", "pid_error", MM), ("integral [mm*s]", "pid_integral", MM),
                        ("derivative [mm/s]", "pid_derivative", MM)],
+    "controller/u": [("u = n_cmd [rev/s]", "u", 1.0)],
+}
+BASELINE_SERIES: dict[str, list[tuple[str, str, float]]] = {
+    "controller/p-ff": [("error [mm]", "pff_error", MM), ("integral [mm*s]", "pff_integral", MM),
+                        ("feed-forward n_ff [rev/s]", "n_ff", 1.0)],
+    "controller/pi-ad": [("error [mm]", "piad_error", MM),
+                         ("integral [mm*s]", "piad_integral", MM),
+                         ("high-passed load pressure [bar]", "p_load_hp", BAR)],
     "controller/u": [("u = n_cmd [rev/s]", "u", 1.0)],
 }
 
@@ -97,10 +112,13 @@ def channel_values(result: Result, channel: str) -> np.ndarray | None:
 def series_for(result: Result) -> dict[str, list[tuple[str, str, float]]]:
     """The series this result has (a reference adds y_d and e; the controller its own)."""
     out: dict[str, list[tuple[str, str, float]]] = {}
-    tables = [SERIES, ABSMC_SERIES, PID_SERIES]
+    tables = [SERIES, ABSMC_SERIES, PID_SERIES, BASELINE_SERIES]
     for table in tables:
         for path, items in table.items():
             have = [it for it in items if channel_values(result, it[1]) is not None]
+            if any(it[1].endswith("_meas") for it in items) and not any(
+                    it[1].endswith("_meas") for it in have):
+                continue                  # a measured-vs-true panel needs the measured value
             if have and path not in out:
                 out[path] = have
     return out
@@ -395,12 +413,13 @@ def scenario_metadata(scn: Any) -> dict[str, Any]:
             "plant": asdict(scn.plant), "rated_torque_Nm": scn.plant.motor.rated_torque_Nm}
 
 
-CONTROLLER_COLORS = {"absmc": (230, 60, 50), "pid": (60, 120, 230)}
+CONTROLLER_COLORS = {"absmc": (230, 60, 50), "pid": (60, 120, 230), "p-ff": (240, 170, 40),
+                     "pi-ad": (60, 190, 90)}
 
 
 def write_figure(path: str | Path, figure: int, cases: Sequence[str],
                  traces: dict[tuple[str, str], dict[str, np.ndarray]], *, fidelity: str,
-                 controllers: Sequence[str] = ("absmc", "pid")) -> Path:
+                 controllers: Sequence[str] = ("absmc", "pid", "p-ff", "pi-ad")) -> Path:
     """One paper figure as a recording: per case, (a) position with y_d and every controller,
     (b) the tracking error of every controller, all in mm on one sim_time timeline."""
     path = Path(path)

@@ -16,13 +16,15 @@ Format (every key optional unless marked; unknown keys are errors)::
     [perturb]                         # factors applied to the real plant only (robustness):
     "cylinder.mass_kg" = 2.0          #   "section.field" = factor
     [controller]
-    kind = "open-loop"                # open-loop | absmc | pid   (and their own keys)
+    kind = "open-loop"                # open-loop | absmc | pid | p-ff | pi-ad (+ own keys)
     period_s = 1e-4                   # default: every physics step; a whole number of steps
     [controller.speed]                # open-loop only: constant | step | sine | table
     kind = "step"  ...
     [reference]                       # none | simple-sine | multi-sine | step | table
     [load]                            # none | F1 | F2 | constant | step | table
-    [sensing]                         # position_resolution_m, position_noise_m, ...
+    [sensing]                         # twin.sensing: position_resolution_m, position_noise_m,
+                                      #   pressure_noise_Pa, pressure_bandwidth_Hz, estimator,
+                                      #   observer_bandwidth_Hz, delay_samples
 
 Every error is a ConfigError whose one-line message names the key and what is allowed.
 """
@@ -165,10 +167,13 @@ REFERENCE_KINDS: dict[str, Schema] = {
               "smoothing": (Num(0.0, math.inf, False, True), 0.0)},
 }
 SENSING: Schema = {
-    "position_resolution_m": (Num(0.0, 1.0, False, False, "m"), 0.0),
-    "position_noise_m": (Num(0.0, 1.0, False, False, "m"), 0.0),
-    "velocity_noise_m_per_s": (Num(0.0, 10.0, False, False, "m/s"), 0.0),
-    "acceleration_noise_m_per_s2": (Num(0.0, 1e3, False, False, "m/s^2"), 0.0),
+    "position_resolution_m": (Num(0.0, 1e-2, False, False, "m"), 0.0),
+    "position_noise_m": (Num(0.0, 1e-2, False, False, "m"), 0.0),
+    "pressure_noise_Pa": (Num(0.0, 1e7, False, False, "Pa"), 0.0),
+    "pressure_bandwidth_Hz": (Num(0.0, math.inf, True, True, "Hz (omit: no filter)"), math.inf),
+    "estimator": (Choice(("true", "observer")), "true"),
+    "observer_bandwidth_Hz": (Num(0.0, 1e5, True, False, "Hz"), 50.0),
+    "delay_samples": (Int(0), 0),
 }
 
 POSITIVE = Num(0.0, math.inf, True, True)
@@ -193,9 +198,22 @@ CONTROLLER_KINDS: dict[str, Schema] = {
         "period_s": (TIME, None),
         "kp": (NONNEG, None), "ki": (NONNEG, None), "kd": (NONNEG, None),
         "tf_s": (POSITIVE, None),
-        "limit_rpm": (POSITIVE, 3000.0),
+        "limit_rpm": (POSITIVE, None),
+    },
+    "p-ff": {
+        "period_s": (TIME, None),
+        "kp": (NONNEG, None), "ki": (NONNEG, None),
+        "limit_rpm": (POSITIVE, None),
+    },
+    "pi-ad": {
+        "period_s": (TIME, None),
+        "kp": (NONNEG, None), "ki": (NONNEG, None), "kpl": (NONNEG, None),
+        "tau_hp_s": (POSITIVE, None), "feedforward": (Flag(), True),
+        "limit_rpm": (POSITIVE, None),
     },
 }
+#: The baselines: their keys left out (None) take the committed tuned gains.
+BASELINES = ("pid", "p-ff", "pi-ad")
 
 
 @dataclass(frozen=True)
@@ -302,11 +320,13 @@ def parse(data: dict[str, Any], *, name: str = "scenario", base_dir: Path = Path
         if speed is None:
             raise ConfigError("controller.speed: missing; open-loop needs a speed profile")
         controller["speed"] = take_kind(speed, SPEED_KINDS, "controller.speed")
-    elif controller["kind"] == "pid":
-        from twin.control.pid import tuned_gains
-        for k, v in tuned_gains().items():
+    elif controller["kind"] in BASELINES:
+        from twin.control.base import tuned_gains
+        for k, v in tuned_gains(controller["kind"]).items():
             if controller[k] is None:
                 controller[k] = v                 # the committed tuned gains, made explicit
+        if controller["limit_rpm"] is None:       # the drive's own speed limit
+            controller["limit_rpm"] = nominal.motor.speed_limit_rpm
     if controller["kind"] != "open-loop" and speed is not None:
         raise ConfigError(f"controller.speed: unknown key for kind {controller['kind']!r}; "
                           "only open-loop takes a speed profile")
@@ -467,6 +487,8 @@ def build_controller(scn: Scenario) -> Any:
     """The controller of a scenario, set up with the nominal plant (not the perturbed one)."""
     from twin.control.absmc import ABSMC
     from twin.control.open_loop import OpenLoop
+    from twin.control.pff import PFF
+    from twin.control.piad import PIAD
     from twin.control.pid import PID
 
     cfg = scn.controller
@@ -481,36 +503,23 @@ def build_controller(scn: Scenario) -> Any:
                      switching="sign" if cfg["switching"] == "sign" else "sat",
                      boundary_layer=cfg["boundary_layer"], projection=cfg["projection"],
                      period_s=period)
+    limit = cfg["limit_rpm"] / 60.0
+    if kind == "p-ff":
+        return PFF(kp=cfg["kp"], ki=cfg["ki"], nominal=scn.nominal, limit_rev_per_s=limit,
+                   period_s=period)
+    if kind == "pi-ad":
+        return PIAD(kp=cfg["kp"], ki=cfg["ki"], kpl=cfg["kpl"], tau_hp_s=cfg["tau_hp_s"],
+                    feedforward=cfg["feedforward"], nominal=scn.nominal, limit_rev_per_s=limit,
+                    period_s=period)
     return PID(kp=cfg["kp"], ki=cfg["ki"], kd=cfg["kd"], tf_s=cfg["tf_s"],
-               limit_rev_per_s=cfg["limit_rpm"] / 60.0, period_s=period)
+               limit_rev_per_s=limit, period_s=period)
 
 
-class Sensor:
-    """Position quantisation and seeded Gaussian noise on (x, v, a); ideal when all are zero."""
-
-    def __init__(self, sensing: dict[str, float], seed: int) -> None:
-        import random
-        self.q = sensing["position_resolution_m"]
-        self.sx = sensing["position_noise_m"]
-        self.sv = sensing["velocity_noise_m_per_s"]
-        self.sa = sensing["acceleration_noise_m_per_s2"]
-        self.rng = random.Random(seed)
-
-    @property
-    def ideal(self) -> bool:
-        return self.q == 0.0 and self.sx == 0.0 and self.sv == 0.0 and self.sa == 0.0
-
-    def __call__(self, x: float, v: float, a: float) -> tuple[float, float, float]:
-        g = self.rng.gauss
-        if self.sx:
-            x += g(0.0, self.sx)
-        if self.q:
-            x = self.q * round(x / self.q)
-        if self.sv:
-            v += g(0.0, self.sv)
-        if self.sa:
-            a += g(0.0, self.sa)
-        return x, v, a
+def build_sensor(scn: Scenario) -> Any:
+    """The scenario's sensor model (twin.sensing), or None when the sensing is ideal."""
+    from twin.sensing import SensingParams, Sensor
+    sensor = Sensor(SensingParams(**scn.sensing), scn.nominal, scn.seed)
+    return None if sensor.ideal else sensor
 
 
 def execute(scn: Scenario) -> tuple[Any, dict[str, float]]:
@@ -521,12 +530,10 @@ def execute(scn: Scenario) -> tuple[Any, dict[str, float]]:
 
     plant = Plant(scn.plant, scn.fidelity, scn.dt_s)
     reference = build_reference(scn.reference)
-    sensor = Sensor(scn.sensing, scn.seed)
     controller = build_controller(scn)
     result = simulate(plant, controller, build_load(scn.load), scn.duration_s,
                       reference=reference, control_period_s=scn.controller_period_s,
-                      record_every=scn.record_every, x0=scn.x0_m,
-                      sensor=None if sensor.ideal else sensor)
+                      record_every=scn.record_every, x0=scn.x0_m, sensor=build_sensor(scn))
     period = getattr(reference, "period_s", math.inf)
     metrics = summarize(result, rated_torque_Nm=scn.plant.motor.rated_torque_Nm,
                         reference_period_s=period)

@@ -178,8 +178,9 @@ class ABSMC:
         self.est = tuple(self.initial)
         self.signals = (0.0,) * len(self.channels)
 
-    def update(self, t: float, x1: float, x2: float, x3: float,
+    def update(self, t: float, y: tuple[float, ...],
                ref: tuple[float, float, float, float] | None) -> float:
+        x1, x2, x3 = y[0], y[1], y[2]                       # x, x', x'' (eq. 9)
         yd, yd1, yd2, yd3 = ref  # type: ignore[misc]
         k1, k2, c1, c2, h1, h2 = self._gains
         t1, t2, t3, t4, a4 = self.est

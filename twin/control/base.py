@@ -1,15 +1,22 @@
-"""The controller interface the runner drives.
+"""The controller interface the runner drives, and what the controllers share.
 
 A controller commands the motor speed n [rev/s]. The runner calls ``reset(plant)`` once, then
-``update(t, x, v, a, ref)`` at every control instant with the sensed position, velocity and
-acceleration and, for tracking controllers, ``ref = (y_d, y_d', y_d'', y_d''')`` (None in open
-loop). After each update ``signals`` holds the controller's internal values, named by
-``channels``, for recording; the runner never reads anything else from it.
+``update(t, y, ref)`` at every control instant with what the sensor model gives,
+``y = (x [m], v [m/s], x'' [m/s^2], p_A [Pa], p_B [Pa])`` (every controller gets the same y; each
+uses what its law needs), and, for tracking controllers, ``ref = (y_d, y_d', y_d'', y_d''')``
+(None in open loop). After each update ``signals`` holds the controller's internal values, named
+by ``channels``, for recording; the runner never reads anything else from it. ``period_s``, when a
+controller has it, is the period its discrete laws were built for; the runner refuses to run it
+at another.
 """
 
 from __future__ import annotations
 
+import json
+from importlib import resources
 from typing import Protocol
+
+from twin.params import PlantParams
 
 
 class Controller(Protocol):
@@ -19,5 +26,24 @@ class Controller(Protocol):
 
     def reset(self, plant: object) -> None: ...
 
-    def update(self, t: float, x: float, v: float, a: float,
+    def update(self, t: float, y: tuple[float, float, float, float, float],
                ref: tuple[float, float, float, float] | None) -> float: ...
+
+
+def velocity_feedforward_rev_per_m(nominal: PlantParams) -> float:
+    """K_ff = A_A / (D_A eta_A) [rev/m]: the speed n_ff = K_ff y_d' at which pump A's flow fills
+    chamber A as fast as the reference moves (100 % velocity feed-forward, nominal model)."""
+    cyl, pumps = nominal.cylinder, nominal.pumps
+    return cyl.area_a_m2 / (pumps.displacement_a_m3_per_rev * pumps.efficiency_a)
+
+
+def tuned_gains(kind: str) -> dict[str, float]:
+    """The committed gains of a baseline (twin/control/baseline_gains.json, written by
+    scripts/tune_baselines.py): only the controller's own keys, as floats."""
+    text = (resources.files("twin.control") / "baseline_gains.json").read_text(encoding="utf-8")
+    entry = json.loads(text)[kind]
+    return {k: float(v) for k, v in entry["gains"].items()}
+
+
+def saturate(u: float, lim: float) -> float:
+    return lim if u > lim else (-lim if u < -lim else u)

@@ -16,5 +16,5 @@ class OpenLoop:
     def reset(self, plant: object) -> None:
         pass
 
-    def update(self, t: float, x: float, v: float, a: float, ref: object) -> float:
+    def update(self, t: float, y: object, ref: object) -> float:
         return self.profile(t)

@@ -1,0 +1,57 @@
+"""P (optionally PI) position control with 100 % velocity feed-forward: the industrial default.
+
+    e = y_d - x
+    n = K_ff y_d' + Kp e + Ki z,    z' = e (frozen while n is limited and e drives it further)
+    K_ff = A_A / (D_A eta_A)        (twin.control.base.velocity_feedforward_rev_per_m, nominal)
+
+This is how hydraulic positioning libraries run an axis out of the box (Beckhoff's TF5810
+hydraulic positioning: P control with 100 % velocity feed-forward by default, I optional):
+the feed-forward moves the axis, the P term only corrects what the model misses. It uses y_d and
+y_d', as ABSMC does (ABSMC uses up to y_d'''), and only the position of y.
+
+Gains (``tuned_gains("p-ff")``, ``scripts/tune_baselines.py p-ff``): Kp is half the plain-P
+stability limit of the linearised plant at its weakest position over the stroke, a 6 dB gain
+margin (the feed-forward does not move the poles); Ki = 0, the library default.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from twin.control.base import saturate, velocity_feedforward_rev_per_m
+from twin.control.linear import LinearController
+from twin.params import PlantParams
+
+
+class PFF:
+    name = "p-ff"
+    channels = ("pff_error", "pff_integral", "n_ff", "u")
+
+    def __init__(self, *, kp: float, ki: float = 0.0, nominal: PlantParams | None = None,
+                 limit_rev_per_s: float = 50.0, period_s: float = 1e-4) -> None:
+        self.kp, self.ki = kp, ki
+        self.kff = velocity_feedforward_rev_per_m(nominal if nominal is not None
+                                                  else PlantParams())
+        self.limit = limit_rev_per_s
+        self.period_s = period_s
+        self.reset(None)
+
+    def reset(self, plant: object) -> None:
+        self.z = 0.0
+        self.signals = (0.0, 0.0, 0.0, 0.0)
+
+    def update(self, t: float, y: tuple[float, ...],
+               ref: tuple[float, float, float, float] | None) -> float:
+        e = ref[0] - y[0]  # type: ignore[index]
+        n_ff = self.kff * ref[1]  # type: ignore[index]
+        u_free = n_ff + self.kp * e + self.ki * self.z
+        u = saturate(u_free, self.limit)
+        if u == u_free or (u_free > 0.0) != (e > 0.0):
+            self.z += self.period_s * e
+        self.signals = (e, self.z, n_ff, u)
+        return u
+
+    def linear(self) -> LinearController:
+        """Feedback part for :mod:`twin.control.linear`: state z, e = -x."""
+        return LinearController(a=np.zeros((1, 1)), b=np.array([[-1.0, 0.0, 0.0, 0.0]]),
+                                c=np.array([self.ki]), d=np.array([-self.kp, 0.0, 0.0, 0.0]))
