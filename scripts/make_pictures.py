@@ -50,24 +50,33 @@ def render_scene(path: Path) -> None:
     plt.imsave(path, img)
 
 
+COLORS = {"absmc": "tab:red", "pid": "tab:blue", "p-ff": "tab:orange", "pi-ad": "tab:green"}
+
+
 def plot_figure(path: Path, figure: int, cases: tuple[str, ...], traces: paper.Traces) -> None:
     fig, axes = plt.subplots(3, len(cases), figsize=(5.2 * len(cases), 6.4), sharex=True,
                              squeeze=False)
     for j, case in enumerate(cases):
         a = traces.data[(case, "absmc")]
-        p = traces.data[(case, "pid")]
         load = case.split("-")[-1].upper() if case.endswith(("f1", "f2")) else "no load"
         ax = axes[0][j]
         ax.plot(a["t"], a["y_d"] * 1e3, color="0.6", lw=3, label="y_d")
-        ax.plot(a["t"], a["x"] * 1e3, color="tab:red", lw=1, label="ABSMC")
-        ax.plot(p["t"], p["x"] * 1e3, color="tab:blue", lw=1, label="PID")
+        for ctl, color in COLORS.items():
+            tr = traces.data[(case, ctl)]
+            ax.plot(tr["t"], tr["x"] * 1e3, color=color, lw=1, label=ctl)
         ax.set_title(f"Fig. {figure}, {case} ({load})", fontsize=10)
         ax.set_ylabel("position [mm]")
         ax.legend(fontsize=8, loc="upper right")
-        axes[1][j].plot(p["t"], p["e"] * 1e3, color="tab:blue", lw=1)
-        axes[1][j].set_ylabel("PID error [mm]")
-        axes[2][j].plot(a["t"], a["e"] * 1e6, color="tab:red", lw=0.6)
-        axes[2][j].set_ylabel("ABSMC error [µm]")
+        for ctl in ("pid", "p-ff"):
+            tr = traces.data[(case, ctl)]
+            axes[1][j].plot(tr["t"], tr["e"] * 1e3, color=COLORS[ctl], lw=1, label=ctl)
+        axes[1][j].set_ylabel("error [mm]")
+        axes[1][j].legend(fontsize=8, loc="upper right")
+        for ctl in ("absmc", "pi-ad"):
+            tr = traces.data[(case, ctl)]
+            axes[2][j].plot(tr["t"], tr["e"] * 1e6, color=COLORS[ctl], lw=0.6, label=ctl)
+        axes[2][j].set_ylabel("error [µm]")
+        axes[2][j].legend(fontsize=8, loc="upper right")
         axes[2][j].set_xlabel("t [s]")
         for ax in axes[:, j]:
             ax.grid(alpha=0.3)

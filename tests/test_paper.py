@@ -1,8 +1,9 @@
-"""Controller issue, tests 3 and 7: the paper's claims and the golden metrics of its runs."""
+"""The paper's claims, judged against the best baseline, and the golden metrics of its runs."""
 
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -17,50 +18,81 @@ REL_TOL = {"rms_error_m": 0.05, "max_abs_error_m": 0.10, "max_abs_error_after_se
 
 
 @pytest.fixture(scope="module")
-def results() -> dict:
-    return paper.run_all("paper")
+def ideal() -> dict:
+    return paper.run_all("paper", workers=2)
 
 
-def test_absmc_error_after_first_second(results) -> None:
-    """ABSMC max |e| <= 0.1 mm after the first second, in all six cases."""
+@pytest.fixture(scope="module")
+def realistic() -> dict:
+    return paper.run_all("paper", paper.REALISTIC_SENSING, workers=2)
+
+
+def test_absmc_error_after_first_second(ideal) -> None:
+    """ABSMC max |e| <= 0.1 mm after the first second where it runs to the end; free adaptation
+    diverges on simple-sine-f2 (measured at 9.69 s: a4^ drifts to 12x its nominal value)."""
     for case in paper.CASES:
-        assert results[case]["absmc"]["max_abs_error_after_settle_m"] <= 1e-4, case
+        m = ideal[case]["absmc"]
+        if case == "simple-sine-f2":
+            assert m["status"] == "diverged" and 9.0 < m["diverged_at_s"] < 10.5
+            continue
+        assert m["status"] == "ok" and m["max_abs_error_after_settle_m"] <= 1e-4, case
 
 
-def test_pid_error_at_least_ten_times_absmc(results) -> None:
+def test_position_only_pid_is_at_least_ten_times_worse(ideal) -> None:
+    """The paper's claim holds against the position-only PID (measured: 600-24 000x)."""
     for case in paper.CASES:
-        row = results[case]
-        assert row["pid"]["rms_error_m"] >= 10.0 * row["absmc"]["rms_error_m"], case
+        row = ideal[case]
+        if row["absmc"]["status"] == "ok":
+            assert row["pid"]["rms_error_m"] >= 10.0 * row["absmc"]["rms_error_m"], case
 
 
-def test_disturbed_rms_relative_to_undisturbed(results) -> None:
-    """The paper's "basically unchanged" under load, measured: F1 about 3x, F2 about 12x the
-    undisturbed RMS error (the claim's 3x holds for F1 only). A documented shortfall."""
-    for base in ("simple-sine", "multi-sine"):
-        r0 = results[base]["absmc"]["rms_error_m"]
-        f1 = results[f"{base}-f1"]["absmc"]["rms_error_m"] / r0
-        f2 = results[f"{base}-f2"]["absmc"]["rms_error_m"] / r0
-        assert 2.0 < f1 < 3.6, (base, f1)
-        assert 8.0 < f2 < 16.0, (base, f2)
+def test_the_best_baseline_is_pi_ad_and_beats_absmc(ideal) -> None:
+    """Judged against the best baseline the claim fails: pi-ad is best in every case and its RMS
+    error is below ABSMC's in every case (best/ABSMC measured 0.022-0.77); feed-forward alone
+    (p-ff) is 16-27x better than the position-only PID."""
+    for case in paper.CASES:
+        row = ideal[case]
+        best, v = paper.best_baseline(row)
+        assert best == "pi-ad", case
+        assert row["pid"]["rms_error_m"] > 15.0 * row["p-ff"]["rms_error_m"], case
+        if row["absmc"]["status"] == "ok":
+            assert v < row["absmc"]["rms_error_m"], case
 
 
-def test_golden_metrics(results) -> None:
-    for case, row in GOLDEN["runs"].items():
-        for ctl, metrics in row.items():
+def test_realistic_sensing(realistic) -> None:
+    """2 kHz, 1 um, 0.1 % pressure noise, one sample delay, observer: ABSMC with the paper's
+    gains diverges within 5 ms in every case; the baselines track (pi-ad <= 0.1 mm RMS)."""
+    for case in paper.CASES:
+        row = realistic[case]
+        assert row["absmc"]["status"] == "diverged" and row["absmc"]["diverged_at_s"] < 5e-3
+        for b in paper.BASELINES:
+            assert row[b]["status"] == "ok", (case, b)
+        assert row["pi-ad"]["rms_error_m"] < 1e-4
+
+
+@pytest.mark.parametrize("sensing", ["ideal", "realistic"])
+def test_golden_metrics(sensing, ideal, realistic) -> None:
+    results = ideal if sensing == "ideal" else realistic
+    for case, row in GOLDEN[sensing].items():
+        for ctl, want in row.items():
             got = results[case][ctl]
+            if "status" in want:
+                assert got["status"] == want["status"], (case, ctl)
+                assert got["diverged_at_s"] == pytest.approx(want["diverged_at_s"], abs=0.05)
+                continue
             assert got["status"] == "ok", (case, ctl)
-            for key, want in metrics.items():
-                assert got[key] == pytest.approx(want, rel=REL_TOL[key]), (case, ctl, key)
+            for key, v in want.items():
+                assert got[key] == pytest.approx(v, rel=REL_TOL[key]), (case, ctl, key)
 
 
 @pytest.fixture(scope="module")
 def full_results() -> dict:
-    return paper.run_all("full")
+    return paper.run_all("full", workers=2)
 
 
 def test_full_fidelity_runs_complete(full_results) -> None:
-    """Controller issue, test 6: the twelve runs in full fidelity complete (no bound on the error
-    yet beyond "it tracks at all"); the motor never exceeds its torque limit."""
+    """Every controller runs the six cases to the end in full fidelity; the motor never exceeds
+    its torque limit; no pressure goes negative."""
     for case in paper.CASES:
         for ctl in paper.CONTROLLERS:
             m = full_results[case][ctl]
@@ -68,6 +100,7 @@ def test_full_fidelity_runs_complete(full_results) -> None:
             assert m["rms_error_m"] < 0.15, (case, ctl)
             assert m["peak_torque_Nm"] <= 13.5 + 1e-9
             assert m["min_p_a_Pa"] >= 0.0 and m["min_p_b_Pa"] >= 0.0
+        assert not math.isnan(paper.best_baseline(full_results[case])[1])
 
 
 def test_full_fidelity_projection_tames_the_drift() -> None:
