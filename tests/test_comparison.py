@@ -88,7 +88,7 @@ def test_acceleration_uses_the_load_of_the_same_instant() -> None:
     plant = Plant()
     simulate(plant, probe, load, 0.05, x0=0.1, control_period_s=2e-4)
     cyl = P.cylinder
-    for t, (x, v, a, p_a, p_b) in probe.seen[1:]:
+    for t, (_x, v, a, p_a, p_b) in probe.seen[1:]:
         newton = (p_a * cyl.area_a_m2 - p_b * cyl.area_b_m2 - cyl.damping_N_s_per_m * v
                   - load(t)) / cyl.mass_kg
         assert a == pytest.approx(newton, rel=1e-12, abs=1e-9), t

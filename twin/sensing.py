@@ -21,8 +21,8 @@ axis would measure or estimate. In this order, per sample:
          x''_est = (p_A,f A_A - p_B,f A_B - B v^ - k x_m + d^) / M
 
      with l1 = 4 w_o, l2 = 6 w_o^2, l3 = 4 M w_o^3, l4 = M w_o^4 (a fourfold pole at -w_o,
-     w_o = 2 pi f_o), integrated by explicit Euler at T. Why this and not differentiation: differentiating a
-     1 um encoder twice at 2 kHz gives an acceleration noise of about q / T^2 = 4 m/s^2 before any
+     w_o = 2 pi f_o), integrated by explicit Euler at T. Why this and not differentiation:
+     differentiating a 1 um encoder twice at 2 kHz gives an acceleration noise of about q / T^2 = 4 m/s^2 before any
      filter, and a filter slow enough to remove it lags the 90-170 Hz hydraulic mode; Newton's law
      on the pressures alone sees that mode without lag but misses the load (F1 = 10 kN on 100 kg
      is 100 m/s^2). The observer takes the fast part from the pressures and only the slow load

@@ -45,5 +45,11 @@ def tuned_gains(kind: str) -> dict[str, float]:
     return {k: float(v) for k, v in entry["gains"].items()}
 
 
-def saturate(u: float, lim: float) -> float:
-    return lim if u > lim else (-lim if u < -lim else u)
+def limit_and_integrate(u_free: float, e: float, z: float, dt: float, lim: float
+                        ) -> tuple[float, float]:
+    """(u, z+): the command limited to +-lim, and the error integral z advanced by e dt unless
+    the command is limited and e would drive it further (conditional-integration anti-windup)."""
+    u = lim if u_free > lim else (-lim if u_free < -lim else u_free)
+    if u == u_free or (u_free > 0.0) != (e > 0.0):
+        z += dt * e
+    return u, z

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from twin.control.base import saturate, velocity_feedforward_rev_per_m
+from twin.control.base import limit_and_integrate, velocity_feedforward_rev_per_m
 from twin.control.linear import LinearController
 from twin.params import PlantParams
 
@@ -58,9 +58,7 @@ class PIAD:
         self.w += self.period_s * hp / self.tau
         n_ff = self.kff * ref[1]  # type: ignore[index]
         u_free = n_ff + self.kp * e + self.ki * self.z - self.kpl * hp
-        u = saturate(u_free, self.limit)
-        if u == u_free or (u_free > 0.0) != (e > 0.0):
-            self.z += self.period_s * e
+        u, self.z = limit_and_integrate(u_free, e, self.z, self.period_s, self.limit)
         self.signals = (e, self.z, hp, n_ff, u)
         return u
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from twin.control.base import saturate
+from twin.control.base import limit_and_integrate
 from twin.control.linear import LinearController
 
 
@@ -43,9 +43,7 @@ class PID:
         de = (e - self.w) / self.tf
         self.w += self.period_s * de
         u_free = self.kp * e + self.ki * self.z + self.kd * de
-        u = saturate(u_free, self.limit)
-        if u == u_free or (u_free > 0.0) != (e > 0.0):
-            self.z += self.period_s * e
+        u, self.z = limit_and_integrate(u_free, e, self.z, self.period_s, self.limit)
         self.signals = (e, self.z, de, u)
         return u
 
