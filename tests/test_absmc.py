@@ -55,10 +55,11 @@ def test_nominal_estimates_and_stability_report() -> None:
      "plant.cylinder.external_leakage_m3_per_s_Pa=1e-14"),
 ], ids=["mass-x2", "bulk-modulus-x0.5", "leakage"])
 def test_robustness_to_parameter_changes(sets: tuple[str, ...]) -> None:
-    """The same ABSMC settings on a changed plant stay stable with max |e| <= 1 mm."""
+    """The same ABSMC settings on a changed plant stay stable with max |e| <= 0.1 mm
+    (measured: 8.2 / 13.6 / 8.1 um)."""
     m = paper.run_case("simple-sine-f1", "absmc", "paper", sets)
     assert m["status"] == "ok"
-    assert m["max_abs_error_m"] <= 1e-3
+    assert m["max_abs_error_m"] <= 1e-4
 
 
 def test_zero_initial_estimates_diverge_as_a_typed_error() -> None:
@@ -89,9 +90,10 @@ LEAKAGE_1E_12 = ("plant.cylinder.internal_leakage_m3_per_s_Pa=1e-12",
 
 def test_large_leakage_fails_free_and_projection_fixes_it() -> None:
     """Internal leakage 1e-12 m^3/(s Pa) (0.6 L/min at 100 bar): free adaptation diverges within
-    0.05 s (the estimates of eq. 29 drift); with projection max |e| stays <= 1 mm (measured 38 um)."""
+    0.05 s (the estimates of eq. 29 drift); with projection max |e| stays <= 0.3 mm (measured
+    37 um)."""
     free = paper.run_case("simple-sine-f1", "absmc", "paper", LEAKAGE_1E_12)
     assert free["status"] == "diverged" and free["diverged_at_s"] < 0.05
     proj = paper.run_case("simple-sine-f1", "absmc", "paper",
                           LEAKAGE_1E_12 + ("controller.projection=true",))
-    assert proj["status"] == "ok" and proj["max_abs_error_m"] <= 1e-3
+    assert proj["status"] == "ok" and proj["max_abs_error_m"] <= 3e-4
