@@ -202,7 +202,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--scene-hz", type=float, default=50.0,
                    help="sample rate of the recorded 3D scene (default 50)")
     r.set_defaults(func=cmd_run)
-    pp = sub.add_parser("paper", help="run the paper's twelve comparisons and print a table")
+    pp = sub.add_parser("paper", help="run the paper's six cases with ABSMC and three "
+                        "baselines; print tables")
     pp.add_argument("--fidelity", choices=("paper", "full", "both"), default="both")
     pp.add_argument("--sensing", choices=("ideal", "realistic", "both"), default="both",
                     help="ideal (the paper's) or realistic sensing (twin.paper), or both")
