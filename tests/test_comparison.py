@@ -32,7 +32,7 @@ P = PlantParams()
 # -- recording ---------------------------------------------------------------------------------
 
 def _run(record_every: int, period_steps: int = 3):
-    return simulate(Plant(), ABSMC(period_s=period_steps * 1e-4), signals.load_f1(), 1.2,
+    return simulate(Plant(), ABSMC(), signals.load_f1(), 1.2,
                     reference=signals.simple_sine(), control_period_s=period_steps * 1e-4,
                     record_every=record_every)
 
@@ -73,7 +73,7 @@ class _Probe:
     def __init__(self) -> None:
         self.seen: list[tuple[float, tuple[float, ...]]] = []
 
-    def reset(self, plant: object) -> None:
+    def reset(self, plant: object, period_s: float) -> None:
         self.seen.clear()
 
     def update(self, t, y, ref):
@@ -115,8 +115,8 @@ def _absmc_oracle(duration_s: float, dt: float) -> np.ndarray:
         va, vb = cyl.volume_a_m3(x), cyl.volume_b_m3(x)
         return [v, accel(t, y), beta / va * (n * ga - aa * v), beta / vb * (-n * gb + ab * v)]
 
-    ctl = ABSMC(period_s=dt)
-    ctl.reset(None)
+    ctl = ABSMC()
+    ctl.reset(None, dt)
     p_b = P.accumulator.initial_pressure_Pa
     y = np.array([0.0, 0.0, (load(0.0) + p_b * ab) / aa, p_b])
     n_steps = round(duration_s / dt)
@@ -138,7 +138,7 @@ def test_absmc_under_f1_agrees_with_an_independent_integration() -> None:
     ref = signals.simple_sine()
     x_or = _absmc_oracle(dur, dt)
     e_or = x_or - np.array([ref(k * dt) for k in range(len(x_or))])
-    r = simulate(Plant(), ABSMC(period_s=dt), signals.load_f1(), dur, reference=ref)
+    r = simulate(Plant(), ABSMC(), signals.load_f1(), dur, reference=ref)
     rms_twin = float(np.sqrt(np.mean(r.step("e") ** 2)))
     rms_or = float(np.sqrt(np.mean(e_or ** 2)))
     assert rms_twin == pytest.approx(rms_or, rel=0.02), (rms_twin, rms_or)
@@ -264,6 +264,6 @@ def test_sensing_keys_are_checked() -> None:
         scenario.load("simple-sine", ["sensing.estimator=\"kalman\""])
     with pytest.raises(ConfigError, match="sensing.delay_samples"):
         scenario.load("simple-sine", ["sensing.delay_samples=-1"])
-    with pytest.raises(ConfigError, match="controller period"):
-        simulate(Plant(), ABSMC(period_s=2e-4), signals.Constant(0.0), 0.01,
-                 reference=signals.simple_sine(), control_period_s=1e-4)
+    with pytest.raises(ConfigError, match="control_period_s"):
+        simulate(Plant(), ABSMC(), signals.Constant(0.0), 0.01,
+                 reference=signals.simple_sine(), control_period_s=1.5e-4)

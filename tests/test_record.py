@@ -15,6 +15,7 @@ import rerun as rr
 from rerun.chunk import RrdReader
 
 from twin import record, scenario
+from twin.control.base import Channel
 from twin.plant import model_path
 
 RERUN_CLI = Path(sys.executable).parent / "rerun"
@@ -187,3 +188,30 @@ def test_paper_figure_recording_has_both_controllers(tmp_path: Path) -> None:
             assert np.allclose(e, tr["e"] * 1e3, rtol=1e-12, atol=1e-15)
         _, yd = read_component(out, f"fig6/{load}/position/y_d")
         assert len(yd) == 200
+
+
+class _OwnController:
+    """A user's controller declaring one channel of its own: the recorder must draw it."""
+
+    name = "mine"
+    channels = (Channel("my_gain_state", "Pa", "mine", "my state"),)
+
+    def reset(self, plant: object, period_s: float) -> None:
+        self.signals = (0.0,)
+
+    def update(self, t, y, ref):
+        self.signals = (1e5 * t,)
+        return 1.0
+
+
+def test_a_new_controllers_declared_channels_are_recorded(tmp_path: Path) -> None:
+    from twin.plant import Plant
+    from twin.runner import simulate
+    from twin.signals import Constant
+    r = simulate(Plant(), _OwnController(), Constant(0.0), 0.2, x0=0.1)
+    series = record.series_for(r)
+    assert series["controller/mine"] == [("my state [bar]", "my_gain_state", 1e-5)]
+    out = record.write(tmp_path / "mine.rrd", r, model=mujoco.MjModel.from_xml_path(
+        str(model_path())), metadata={})
+    t, v = read_component(out, "controller/mine")
+    assert len(t) == 200 and v[-1] == pytest.approx(1e5 * 0.199 * 1e-5)

@@ -43,18 +43,11 @@ def _fmt(key: str, value: float) -> str:
 
 
 def _record(path: Path, result, scn, args: argparse.Namespace, *, diverged: str | None = None,
-            diverged_at_s: float | None = None, stability: str | None = None) -> None:
-    import mujoco
-
+            diverged_at_s: float | None = None) -> None:
     from twin import record
-    from twin.plant import model_path
-    full = scn.fidelity == "full"
-    record.write(path, result, model=mujoco.MjModel.from_xml_path(str(model_path())),
-                 metadata=record.scenario_metadata(scn), series_hz=args.series_hz,
-                 scene_hz=args.scene_hz,
-                 torque_limit_Nm=scn.plant.motor.torque_limit_Nm if full else None,
-                 speed_limit_rev_per_s=scn.plant.motor.speed_limit_rev_per_s if full else None,
-                 stability=stability, diverged=diverged, diverged_at_s=diverged_at_s)
+    record.write_scenario_run(path, result, scn, series_hz=args.series_hz,
+                              scene_hz=args.scene_hz, diverged=diverged,
+                              diverged_at_s=diverged_at_s)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -72,13 +65,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         result, metrics = scenario.execute(scn)
     except DivergenceError as err:
         if args.rrd and err.partial is not None:
-            report = getattr(scenario.build_controller(scn), "report", None)
             _record(Path(args.rrd), err.partial, scn, args, diverged=str(err),
-                    diverged_at_s=err.time_s,
-                    stability=report.message() if report is not None else None)
+                    diverged_at_s=err.time_s)
         raise
     if args.rrd:
-        _record(Path(args.rrd), result, scn, args, stability=result.meta.get("stability"))
+        _record(Path(args.rrd), result, scn, args)
     print(f"{scn.name}  ({scn.fidelity} fidelity, {scn.controller['kind']}, "
           f"{scn.duration_s:g} s at dt = {scn.dt_s:g} s)")
     if "stability" in result.meta:

@@ -75,30 +75,6 @@ SERIES: dict[str, list[tuple[str, str, float]]] = {
     "signals/measured/pressure": [("p_A measured [bar]", "p_a_meas", BAR),
                                   ("p_B measured [bar]", "p_b_meas", BAR)],
 }
-ABSMC_SERIES: dict[str, list[tuple[str, str, float]]] = {
-    "controller/s": [("s [m/s^2]", "s", 1.0)],
-    "controller/u": [("u = n_cmd [rev/s]", "u", 1.0)],
-    "controller/errors": [("e1 [mm]", "e1", MM), ("e2 [mm/s]", "e2", MM),
-                          ("e3 [mm/s^2]", "e3", MM)],
-    "controller/virtual": [("y1 [mm/s]", "y1", MM), ("y2 [mm/s^2]", "y2", MM)],
-    **{f"controller/estimates/{n}": [(f"{n}", n, 1.0), (f"{n} nominal", f"nominal:{n}", 1.0)]
-       for n in ("tau1_hat", "tau2_hat", "tau3_hat", "tau4_hat", "a4_hat")},
-}
-PID_SERIES: dict[str, list[tuple[str, str, float]]] = {
-    "controller/pid": [("error [mm]", "pid_error", MM), ("integral [mm*s]", "pid_integral", MM),
-                       ("derivative [mm/s]", "pid_derivative", MM)],
-    "controller/u": [("u = n_cmd [rev/s]", "u", 1.0)],
-}
-BASELINE_SERIES: dict[str, list[tuple[str, str, float]]] = {
-    "controller/p-ff": [("error [mm]", "pff_error", MM), ("integral [mm*s]", "pff_integral", MM),
-                        ("feed-forward n_ff [rev/s]", "n_ff", 1.0)],
-    "controller/pi-ad": [("error [mm]", "piad_error", MM),
-                         ("integral [mm*s]", "piad_integral", MM),
-                         ("high-passed load pressure [bar]", "p_load_hp", BAR)],
-    "controller/u": [("u = n_cmd [rev/s]", "u", 1.0)],
-}
-
-
 def channel_values(result: Result, channel: str) -> np.ndarray | None:
     """A result channel, or ``nominal:<estimate>``: the controller's constant nominal value
     (from ``result.meta``) as a column; None when the result has neither."""
@@ -110,17 +86,30 @@ def channel_values(result: Result, channel: str) -> np.ndarray | None:
 
 
 def series_for(result: Result) -> dict[str, list[tuple[str, str, float]]]:
-    """The series this result has (a reference adds y_d and e; the controller its own)."""
+    """The series this result has: the plant's (a reference adds y_d and e), then whatever the
+    controller declared (``result.meta["controller_channels"]``, :class:`twin.control.base.Channel`):
+    one panel ``controller/<panel>`` per declared panel, and each estimate beside its nominal
+    value in ``controller/estimates/<name>``."""
     out: dict[str, list[tuple[str, str, float]]] = {}
-    tables = [SERIES, ABSMC_SERIES, PID_SERIES, BASELINE_SERIES]
-    for table in tables:
-        for path, items in table.items():
-            have = [it for it in items if channel_values(result, it[1]) is not None]
-            if any(it[1].endswith("_meas") for it in items) and not any(
-                    it[1].endswith("_meas") for it in have):
-                continue                  # a measured-vs-true panel needs the measured value
-            if have and path not in out:
-                out[path] = have
+    for path, items in SERIES.items():
+        have = [it for it in items if channel_values(result, it[1]) is not None]
+        if any(it[1].endswith("_meas") for it in items) and not any(
+                it[1].endswith("_meas") for it in have):
+            continue                      # a measured-vs-true panel needs the measured value
+        if have:
+            out[path] = have
+    for ch in result.meta.get("controller_channels", ()):
+        if ch.name not in result:
+            continue
+        factor = ch.display[1]
+        if ch.estimate:
+            items = [(ch.title, ch.name, factor)]
+            if channel_values(result, f"nominal:{ch.name}") is not None:
+                items.append((f"{ch.label or ch.name} nominal [{ch.display[0]}]",
+                              f"nominal:{ch.name}", factor))
+            out[f"controller/estimates/{ch.name}"] = items
+        else:
+            out.setdefault(f"controller/{ch.panel}", []).append((ch.title, ch.name, factor))
     return out
 
 
@@ -361,9 +350,13 @@ def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
 def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
           metadata: dict[str, Any], series_hz: float = 1000.0, scene_hz: float = 50.0,
           torque_limit_Nm: float | None = None, speed_limit_rev_per_s: float | None = None,
+          rated_torque_Nm: float | None = None,
           stability: str | None = None, diverged: str | None = None,
           diverged_at_s: float | None = None, recording_id: str | None = None) -> Path:
-    """Write ``result`` as an .rrd file at ``path`` (one recording; blueprint stored in it)."""
+    """Write ``result`` as an .rrd file at ``path`` (one recording; blueprint stored in it).
+
+    The drive's limits (when given) make saturation events; ``rated_torque_Nm`` (when given) is
+    drawn beside the motor torque."""
     path = Path(path)
     rec = rr.RecordingStream("ddh_twin", recording_id=recording_id)
     series = series_for(result)
@@ -381,13 +374,13 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
             cols = np.column_stack([channel_values(result, ch)[::s] * f for _, ch, f in items])
             rec.send_columns(ent, indexes=idx, columns=rr.Scalars.columns(
                 scalars=cols if cols.shape[1] > 1 else cols[:, 0]))
-        if torque_limit_Nm is not None:
+        if rated_torque_Nm is not None:
             rec.log("signals/motor/torque_rated", rr.SeriesLines(names=["rated [N*m]"],
                                                                  colors=[[150, 150, 150]]),
                     static=True)
             rec.send_columns("signals/motor/torque_rated", indexes=[idx[0]],
-                             columns=rr.Scalars.columns(scalars=np.full(len(t), float(
-                                 metadata.get("rated_torque_Nm", 4.5)))))
+                             columns=rr.Scalars.columns(scalars=np.full(len(t),
+                                                                        rated_torque_Nm)))
         s3 = stride_for(result, scene_hz)
         _log_scene(rec, model, result, s3, result.t[::s3])
     ev = events(result, torque_limit_Nm=torque_limit_Nm,
@@ -403,6 +396,24 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
     rec.flush()
     rec.disconnect()
     return path
+
+
+def write_scenario_run(path: str | Path, result: Result, scn: Any, *, series_hz: float = 1000.0,
+                       scene_hz: float = 50.0, diverged: str | None = None,
+                       diverged_at_s: float | None = None) -> Path:
+    """The one way a scenario's run (or a diverged run's partial result) becomes a recording:
+    the shipped MJCF, the scenario's metadata, the drive's limits and rated torque in ``full``
+    fidelity (the ideal motor of ``paper`` fidelity has none), the eq. 31 report."""
+    from twin.plant import model_path
+    full = scn.fidelity == "full"
+    motor = scn.plant.motor
+    return write(path, result, model=mujoco.MjModel.from_xml_path(str(model_path())),
+                 metadata=scenario_metadata(scn), series_hz=series_hz, scene_hz=scene_hz,
+                 torque_limit_Nm=motor.torque_limit_Nm if full else None,
+                 speed_limit_rev_per_s=motor.speed_limit_rev_per_s if full else None,
+                 rated_torque_Nm=motor.rated_torque_Nm if full else None,
+                 stability=result.meta.get("stability"), diverged=diverged,
+                 diverged_at_s=diverged_at_s)
 
 
 def scenario_metadata(scn: Any) -> dict[str, Any]:

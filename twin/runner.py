@@ -107,8 +107,8 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
     ``reference`` (callable, with ``derivatives(t)``) is passed to the controller and recorded as
     y_d and e = x - y_d at every row. The run starts at rest at ``x0`` (default: y_d(0), else 0)
     with the pressures balancing load(0). ``sensor`` (a :class:`twin.sensing.Sensor`; default:
-    ideal) turns the plant's outputs into what the controller sees. A controller with a
-    ``period_s`` attribute must have the period the runner uses. Raises DivergenceError (with
+    ideal) turns the plant's outputs into what the controller sees; the controller is reset with
+    the control period, which the runner owns. Raises DivergenceError (with
     ``.partial`` holding the rows so far).
     """
     dt = plant.dt
@@ -120,10 +120,6 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
     ctrl_every = 1 if control_period_s is None else steps_per(control_period_s, dt,
                                                               "control_period_s")
     period = ctrl_every * dt
-    own = getattr(controller, "period_s", None)
-    if own is not None and abs(own - period) > 1e-9 * period:
-        raise ConfigError(f"controller period: the controller was built for {own:g} s but runs "
-                          f"every {period:g} s; allowed: the same period for both")
     if not isinstance(record_every, int) or record_every < 1:
         raise ConfigError(f"record_every: got {record_every!r}; allowed: an integer >= 1")
 
@@ -133,11 +129,11 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
     if x0 is None:
         x0 = min(max(derivs(0.0)[0], 0.0), plant.params.cylinder.stroke_m) if derivs else 0.0
     plant.reset(x0=x0, load0=load(0.0))
-    controller.reset(plant)
+    controller.reset(plant, period)              # the runner owns the control period
     if sensor is not None:
         sensor.reset(plant.outputs(load(0.0)), period)
 
-    ctl_names = tuple(controller.channels)
+    ctl_names = tuple(c.name for c in controller.channels)
     ref_names = ("y_d", "e") if derivs else ()
     meas_names = MEASURED_CHANNELS if sensor is not None else ()
     names = ("t", "n_cmd", "load") + ref_names + PLANT_CHANNELS + meas_names + ctl_names
@@ -193,11 +189,13 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
     except DivergenceError as err:
         err.partial = Result(names, out[:j].copy(),
                              {"dt": dt, "diverged_at_s": err.time_s,
+                              "controller_channels": tuple(controller.channels),
                               **getattr(controller, "meta", {})},
                              steps[:k].copy())
         raise
     meta = {"dt": dt, "n_steps": n_steps, "control_every": ctrl_every,
             "record_every": record_every, "fidelity": plant.fidelity,
             "controller": controller.name, "mujoco_warnings": plant.mujoco_warnings(),
+            "controller_channels": tuple(controller.channels),
             **getattr(controller, "meta", {})}
     return Result(names, out, meta, steps)

@@ -41,7 +41,7 @@ from pathlib import Path
 from typing import Any
 
 from twin import signals
-from twin.errors import ConfigError
+from twin.errors import ConfigError, DivergenceError
 from twin.params import FIDELITIES, PlantParams, check_value
 
 # -- a tiny schema language ----------------------------------------------------------------------
@@ -493,7 +493,6 @@ def build_controller(scn: Scenario) -> Any:
 
     cfg = scn.controller
     kind = cfg["kind"]
-    period = cfg["period_s"] if cfg["period_s"] is not None else scn.dt_s
     if kind == "open-loop":
         return OpenLoop(build_speed(cfg["speed"]))
     if kind == "absmc":
@@ -501,18 +500,15 @@ def build_controller(scn: Scenario) -> Any:
                      h2=cfg["h2"], lam=cfg["lambda"], nominal=scn.nominal,
                      initial=(0.0,) * 5 if cfg["initial_estimates"] == "zero" else None,
                      switching="sign" if cfg["switching"] == "sign" else "sat",
-                     boundary_layer=cfg["boundary_layer"], projection=cfg["projection"],
-                     period_s=period)
+                     boundary_layer=cfg["boundary_layer"], projection=cfg["projection"])
     limit = cfg["limit_rpm"] / 60.0
     if kind == "p-ff":
-        return PFF(kp=cfg["kp"], ki=cfg["ki"], nominal=scn.nominal, limit_rev_per_s=limit,
-                   period_s=period)
+        return PFF(kp=cfg["kp"], ki=cfg["ki"], nominal=scn.nominal, limit_rev_per_s=limit)
     if kind == "pi-ad":
         return PIAD(kp=cfg["kp"], ki=cfg["ki"], kpl=cfg["kpl"], tau_hp_s=cfg["tau_hp_s"],
-                    feedforward=cfg["feedforward"], nominal=scn.nominal, limit_rev_per_s=limit,
-                    period_s=period)
+                    feedforward=cfg["feedforward"], nominal=scn.nominal, limit_rev_per_s=limit)
     return PID(kp=cfg["kp"], ki=cfg["ki"], kd=cfg["kd"], tf_s=cfg["tf_s"],
-               limit_rev_per_s=limit, period_s=period)
+               limit_rev_per_s=limit)
 
 
 def build_sensor(scn: Scenario) -> Any:
@@ -531,13 +527,18 @@ def execute(scn: Scenario) -> tuple[Any, dict[str, float]]:
     plant = Plant(scn.plant, scn.fidelity, scn.dt_s)
     reference = build_reference(scn.reference)
     controller = build_controller(scn)
-    result = simulate(plant, controller, build_load(scn.load), scn.duration_s,
-                      reference=reference, control_period_s=scn.controller_period_s,
-                      record_every=scn.record_every, x0=scn.x0_m, sensor=build_sensor(scn))
+    report = getattr(controller, "report", None)
+    try:
+        result = simulate(plant, controller, build_load(scn.load), scn.duration_s,
+                          reference=reference, control_period_s=scn.controller_period_s,
+                          record_every=scn.record_every, x0=scn.x0_m, sensor=build_sensor(scn))
+    except DivergenceError as err:
+        if report is not None and err.partial is not None:
+            err.partial.meta["stability"] = report.message()
+        raise
+    if report is not None:
+        result.meta["stability"] = report.message()
     period = getattr(reference, "period_s", math.inf)
     metrics = summarize(result, rated_torque_Nm=scn.plant.motor.rated_torque_Nm,
                         reference_period_s=period)
-    report = getattr(controller, "report", None)
-    if report is not None:
-        result.meta["stability"] = report.message()
     return result, metrics

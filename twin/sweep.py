@@ -230,7 +230,8 @@ def run_one(sweep: Sweep, run: Run, rrd_dir: str | None = None) -> dict[str, Any
         result, metrics = scenario.execute(scn)
         row.update(status="ok", **metrics)
         if rrd_dir:
-            _record(Path(rrd_dir) / f"run{run.run_id:05d}.rrd", result, scn)
+            from twin import record
+            record.write_scenario_run(Path(rrd_dir) / f"run{run.run_id:05d}.rrd", result, scn)
     except DivergenceError as err:
         row.update(status="diverged", message=str(err))
     except TwinError as err:
@@ -239,15 +240,6 @@ def run_one(sweep: Sweep, run: Run, rrd_dir: str | None = None) -> dict[str, Any
         row.update(status="error", message=f"{type(err).__name__}: {err}")
     row["wall_s"] = time.perf_counter() - t0
     return row
-
-
-def _record(path: Path, result: Any, scn: scenario.Scenario) -> None:
-    import mujoco
-
-    from twin import record
-    from twin.plant import model_path
-    record.write(path, result, model=mujoco.MjModel.from_xml_path(str(model_path())),
-                 metadata=record.scenario_metadata(scn), stability=result.meta.get("stability"))
 
 
 def columns(sweep: Sweep) -> list[str]:

@@ -35,6 +35,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from twin.control.base import Channel, command_channel
 from twin.params import PlantParams
 
 ESTIMATES = ("tau1_hat", "tau2_hat", "tau3_hat", "tau4_hat", "a4_hat")
@@ -147,7 +148,13 @@ class ABSMC:
     estimates (ESTIMATES order) used for that u; ``meta`` holds their constant nominal values."""
 
     name = "absmc"
-    channels = ("e1", "e2", "e3", "y1", "y2", "s", "u") + ESTIMATES
+    channels = (
+        Channel("e1", "m", "errors"), Channel("e2", "m/s", "errors"),
+        Channel("e3", "m/s^2", "errors"), Channel("y1", "m/s", "virtual"),
+        Channel("y2", "m/s^2", "virtual"), Channel("s", "m/s^2", "s"), command_channel(),
+    ) + tuple(Channel(n, unit, "estimates", estimate=True) for n, unit in zip(
+        ESTIMATES, ("rev/s per m", "rev/s per m/s", "rev/s per m/s^2", "rev/s",
+                    "rev/s per m/s^3"), strict=True))
 
     def __init__(self, *, k1: float = 200.0, k2: float = 200.0, c1: float = 0.5, c2: float = 0.5,
                  h1: float = 0.01, h2: float = 0.01,
@@ -155,7 +162,7 @@ class ABSMC:
                  initial: tuple[float, float, float, float, float] | None = None,
                  nominal: PlantParams | None = None,
                  switching: str = "sign", boundary_layer: float = 1e-3,
-                 projection: bool = False, period_s: float = 1e-4) -> None:
+                 projection: bool = False) -> None:
         self.k1, self.k2, self.c1, self.c2, self.h1, self.h2 = k1, k2, c1, c2, h1, h2
         self.inv_lam = tuple(1.0 / v for v in lam)
         params = nominal if nominal is not None else PlantParams()
@@ -166,15 +173,15 @@ class ABSMC:
         self.phi = boundary_layer
         self.projection = projection
         self.ranges = projection_ranges(params)
-        self.period_s = period_s
         self.report = stability_check(k1, k2, c1, c2, h1, h2)
-        # read once per update: the gains, and dt/lambda_i (the same products as dt * (1/l_i))
+        # read once per update: the gains (and, from reset, dt/lambda_i)
         self._gains = (k1, k2, c1, c2, h1, h2)
-        self._rates = tuple(period_s * il for il in self.inv_lam)
         self._sign = switching == "sign"
-        self.reset(None)
 
-    def reset(self, plant: object) -> None:
+    def reset(self, plant: object, period_s: float) -> None:
+        """Start from the initial estimates; the adaptive laws integrate over ``period_s``."""
+        self.period_s = period_s
+        self._rates = tuple(period_s * il for il in self.inv_lam)   # dt * (1/lambda_i)
         self.est = tuple(self.initial)
         self.signals = (0.0,) * len(self.channels)
 

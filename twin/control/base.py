@@ -1,30 +1,65 @@
 """The controller interface the runner drives, and what the controllers share.
 
-A controller commands the motor speed n [rev/s]. The runner calls ``reset(plant)`` once, then
+A controller commands the motor speed n [rev/s]. The runner owns the control period: it calls
+``reset(plant, period_s)`` once (``period_s`` is the period the controller's discrete laws
+integrate over), then
 ``update(t, y, ref)`` at every control instant with what the sensor model gives,
 ``y = (x [m], v [m/s], x'' [m/s^2], p_A [Pa], p_B [Pa])`` (every controller gets the same y; each
 uses what its law needs), and, for tracking controllers, ``ref = (y_d, y_d', y_d'', y_d''')``
 (None in open loop). After each update ``signals`` holds the controller's internal values, named
-by ``channels``, for recording; the runner never reads anything else from it. ``period_s``, when a
-controller has it, is the period its discrete laws were built for; the runner refuses to run it
-at another.
+by ``channels`` (:class:`Channel`: name, unit, recording panel, display), for recording; the
+runner never reads anything else from it, and the recorder draws whatever a controller declares.
 """
 
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from importlib import resources
 from typing import Protocol
 
 from twin.params import PlantParams
 
+#: How an SI unit is shown in recordings: (display unit, factor).
+DISPLAY_UNITS = {"m": ("mm", 1e3), "m/s": ("mm/s", 1e3), "m/s^2": ("mm/s^2", 1e3),
+                 "m*s": ("mm*s", 1e3), "Pa": ("bar", 1e-5)}
+
+
+@dataclass(frozen=True)
+class Channel:
+    """One internal signal of a controller, as the result and the recorder see it.
+
+    ``name`` is the result channel, ``unit`` its SI unit, ``panel`` the recording panel it is drawn
+    in (beside the other channels of that panel); ``estimate`` marks an adaptive estimate whose
+    nominal value the controller puts in ``meta["nominal_estimates"][name]`` (drawn beside it).
+    """
+
+    name: str
+    unit: str
+    panel: str
+    label: str = ""
+    estimate: bool = False
+
+    @property
+    def display(self) -> tuple[str, float]:
+        """(unit shown, factor from SI)."""
+        return DISPLAY_UNITS.get(self.unit, (self.unit, 1.0))
+
+    @property
+    def title(self) -> str:
+        return f"{self.label or self.name} [{self.display[0]}]"
+
+
+def command_channel() -> Channel:
+    return Channel("u", "rev/s", "u", "u = n_cmd")
+
 
 class Controller(Protocol):
     name: str
-    channels: tuple[str, ...]
+    channels: tuple[Channel, ...]
     signals: tuple[float, ...]
 
-    def reset(self, plant: object) -> None: ...
+    def reset(self, plant: object, period_s: float) -> None: ...
 
     def update(self, t: float, y: tuple[float, float, float, float, float],
                ref: tuple[float, float, float, float] | None) -> float: ...

@@ -18,25 +18,32 @@ from __future__ import annotations
 
 import numpy as np
 
-from twin.control.base import limit_and_integrate, velocity_feedforward_rev_per_m
+from twin.control.base import (
+    Channel,
+    command_channel,
+    limit_and_integrate,
+    velocity_feedforward_rev_per_m,
+)
 from twin.control.linear import LinearController
 from twin.params import PlantParams
 
 
 class PFF:
     name = "p-ff"
-    channels = ("pff_error", "pff_integral", "n_ff", "u")
+    channels = (
+        Channel("pff_error", "m", "p-ff", "error"),
+        Channel("pff_integral", "m*s", "p-ff", "integral"),
+        Channel("n_ff", "rev/s", "p-ff", "feed-forward n_ff"), command_channel())
 
     def __init__(self, *, kp: float, ki: float = 0.0, nominal: PlantParams | None = None,
-                 limit_rev_per_s: float = 50.0, period_s: float = 1e-4) -> None:
+                 limit_rev_per_s: float = 50.0) -> None:
         self.kp, self.ki = kp, ki
         self.kff = velocity_feedforward_rev_per_m(nominal if nominal is not None
                                                   else PlantParams())
         self.limit = limit_rev_per_s
-        self.period_s = period_s
-        self.reset(None)
 
-    def reset(self, plant: object) -> None:
+    def reset(self, plant: object, period_s: float) -> None:
+        self.period_s = period_s
         self.z = 0.0
         self.signals = (0.0, 0.0, 0.0, 0.0)
 

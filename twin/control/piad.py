@@ -23,27 +23,35 @@ from __future__ import annotations
 
 import numpy as np
 
-from twin.control.base import limit_and_integrate, velocity_feedforward_rev_per_m
+from twin.control.base import (
+    Channel,
+    command_channel,
+    limit_and_integrate,
+    velocity_feedforward_rev_per_m,
+)
 from twin.control.linear import LinearController
 from twin.params import PlantParams
 
 
 class PIAD:
     name = "pi-ad"
-    channels = ("piad_error", "piad_integral", "p_load_hp", "n_ff", "u")
+    channels = (
+        Channel("piad_error", "m", "pi-ad", "error"),
+        Channel("piad_integral", "m*s", "pi-ad", "integral"),
+        Channel("p_load_hp", "Pa", "pi-ad", "high-passed load pressure"),
+        Channel("n_ff", "rev/s", "pi-ad", "feed-forward n_ff"), command_channel())
 
     def __init__(self, *, kp: float, ki: float, kpl: float, tau_hp_s: float,
                  feedforward: bool = True, nominal: PlantParams | None = None,
-                 limit_rev_per_s: float = 50.0, period_s: float = 1e-4) -> None:
+                 limit_rev_per_s: float = 50.0) -> None:
         nominal = nominal if nominal is not None else PlantParams()
         self.kp, self.ki, self.kpl, self.tau = kp, ki, kpl, tau_hp_s
         self.kff = velocity_feedforward_rev_per_m(nominal) if feedforward else 0.0
         self.alpha = nominal.cylinder.area_b_m2 / nominal.cylinder.area_a_m2
         self.limit = limit_rev_per_s
-        self.period_s = period_s
-        self.reset(None)
 
-    def reset(self, plant: object) -> None:
+    def reset(self, plant: object, period_s: float) -> None:
+        self.period_s = period_s
         self.z = 0.0
         self.w: float | None = None
         self.signals = (0.0,) * len(self.channels)

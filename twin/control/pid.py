@@ -15,22 +15,24 @@ from __future__ import annotations
 
 import numpy as np
 
-from twin.control.base import limit_and_integrate
+from twin.control.base import Channel, command_channel, limit_and_integrate
 from twin.control.linear import LinearController
 
 
 class PID:
     name = "pid"
-    channels = ("pid_error", "pid_integral", "pid_derivative", "u")
+    channels = (
+        Channel("pid_error", "m", "pid", "error"),
+        Channel("pid_integral", "m*s", "pid", "integral"),
+        Channel("pid_derivative", "m/s", "pid", "derivative"), command_channel())
 
     def __init__(self, *, kp: float, ki: float, kd: float, tf_s: float = 2e-3,
-                 limit_rev_per_s: float = 50.0, period_s: float = 1e-4) -> None:
+                 limit_rev_per_s: float = 50.0) -> None:
         self.kp, self.ki, self.kd, self.tf = kp, ki, kd, tf_s
         self.limit = limit_rev_per_s
-        self.period_s = period_s
-        self.reset(None)
 
-    def reset(self, plant: object) -> None:
+    def reset(self, plant: object, period_s: float) -> None:
+        self.period_s = period_s
         self.z = 0.0
         self.w: float | None = None
         self.signals = (0.0, 0.0, 0.0, 0.0)
