@@ -10,6 +10,8 @@ import pytest
 
 from twin import paper
 
+pytestmark = pytest.mark.slow          # 96 runs of 20 s: about 100 s on 2 cores
+
 GOLDEN = json.loads((Path(__file__).parent / "golden" / "paper_metrics.json").read_text())
 # Same code and machine reproduce the golden values exactly; other numpy/MuJoCo builds may round
 # differently, and the chattering sgn(s) makes micrometre errors sensitive to that:

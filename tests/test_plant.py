@@ -44,7 +44,8 @@ def test_quasi_static_velocity_and_pressure_ramp() -> None:
     n = 10.0
     r = run("paper", Step(0.0, n, 0.0, 0.3), Constant(0.0), 1.0, x0=0.18)
     eta = P.pumps.efficiency_a
-    q_a, q_b = n * P.pumps.displacement_a_m3_per_rev * eta, n * P.pumps.displacement_b_m3_per_rev * eta
+    q_a = n * P.pumps.displacement_a_m3_per_rev * eta
+    q_b = n * P.pumps.displacement_b_m3_per_rev * eta
     late = r.t >= 0.5
     x, v = r["x"][late], r["v"][late]
     va, vb = CYL.volume_a_m3(x), CYL.volume_b_m3(x)
@@ -63,12 +64,13 @@ def test_quasi_static_velocity_and_pressure_ramp() -> None:
 
 @pytest.mark.parametrize("x0", [0.02, 0.2, 0.38])
 def test_hydraulic_natural_frequency(x0: float) -> None:
-    """A 200 N load step rings at sqrt(beta/M (A_A^2/V_A + A_B^2/V_B))/2pi within 2 %."""
+    """A 200 N load step rings at sqrt(beta/M (A_A^2/V_A + A_B^2/V_B))/2pi within 0.5 %
+    (measured 0.045 / 0.011 / 0.042 % at x = 0.02 / 0.2 / 0.38 m)."""
     r = run("paper", Constant(0.0), LoadStep(200.0), 0.3, x0=x0)
     f_measured = 1.0 / upward_crossing_period(r.t, r["v"])
     f_analytic = P.hydraulic_frequency_Hz(x0)
     assert 150.0 < f_analytic < 200.0 or 80.0 < f_analytic < 100.0
-    assert f_measured == pytest.approx(f_analytic, rel=0.02)
+    assert f_measured == pytest.approx(f_analytic, rel=0.005)
     assert np.ptp(r["x"]) < 1e-4                          # small: V_A, V_B stay those at x0
 
 
@@ -82,15 +84,12 @@ EXTEND_THEN_RETRACT = Table([0.0, 0.05, 1.2, 1.3, 2.0], [0.0, 20.0, 20.0, -20.0,
 
 
 def test_flow_bookkeeping_full() -> None:
-    """Net port flows into A, B and the accumulator sum to minus the external leakage at every
-    step, to round-off (1e-12 of the largest flow), in a run where every valve kind opens."""
+    """In a run where every valve kind opens, the accumulator's gas volume follows its net
+    inflow step by step (the chambers' own balance: tests/test_bookkeeping.py)."""
     r = run("full", EXTEND_THEN_RETRACT, Constant(3000.0), 2.0, x0=0.36, params=LEAKY)
     flows = [r[name] for name in FLOW_NAMES]
-    into_a, into_b, into_acc = net_port_flows(flows)
-    external = r["q_leak_external_a"] + r["q_leak_external_b"]
-    scale = max(np.max(np.abs(f)) for f in flows)
-    assert np.max(np.abs(into_a + into_b + into_acc + external)) <= 1e-12 * scale
-    assert external.max() > 0.0
+    _, _, into_acc = net_port_flows(flows)
+    assert (r["q_leak_external_a"] + r["q_leak_external_b"]).max() > 0.0
     assert r["q_relief_a"].max() > 1e-6          # > 0.06 L/min: the relief valve really opened
     assert max(r["q_check_a"].max(), r["q_check_b"].max()) > 1e-6
     # and the accumulator's gas volume follows its net inflow
@@ -169,18 +168,19 @@ def test_torque_limit_makes_speed_droop() -> None:
 
 @pytest.mark.parametrize("fidelity", ["paper", "full"])
 def test_convergence_halving_the_step(fidelity: str) -> None:
-    """Halving dt from 1e-4 s changes x(t) by < 0.1 % of the stroke and p(t) by < 0.5 % of its
-    range (RMS) over a 2 s open-loop run with a speed step and a load step."""
+    """Halving dt from 1e-4 s changes x(t) by < 0.0025 % of the stroke and p(t) by < 0.3 % of
+    its range (RMS) over a 2 s open-loop run with a speed step and a load step (measured: x
+    0.00022 / 0.00025 %, p 0.010, 0.006 / 0.021, 0.031 % in paper / full fidelity)."""
     speed = Table([0.0, 0.2, 0.3, 1.2, 1.3], [0.0, 0.0, 12.0, 12.0, -6.0])
     load = Table([0.0, 0.8, 0.85], [0.0, 0.0, 4000.0])
     coarse = run(fidelity, speed, load, 2.0, x0=0.1, dt=1e-4)
     fine = run(fidelity, speed, load, 2.0, x0=0.1, dt=5e-5)
     x_f = fine["x"][::2]
-    assert np.sqrt(np.mean((coarse["x"] - x_f) ** 2)) < 1e-3 * CYL.stroke_m
+    assert np.sqrt(np.mean((coarse["x"] - x_f) ** 2)) < 2.5e-5 * CYL.stroke_m
     for name in ("p_a", "p_b"):
         p_c, p_f = coarse[name], fine[name][::2]
         rms = np.sqrt(np.mean((p_c - p_f) ** 2))
-        assert rms < 5e-3 * np.ptp(p_f), (name, rms, np.ptp(p_f))
+        assert rms < 3e-3 * np.ptp(p_f), (name, rms, np.ptp(p_f))
 
 
 def test_divergence_is_a_typed_error_with_its_time() -> None:

@@ -66,6 +66,7 @@ def test_same_results_with_one_two_workers_and_dask(tmp_path: Path) -> None:
     assert table.num_rows == 8 and table.column("max_abs_error_m").type == "double"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["SIGINT", "SIGKILL"])
 def test_interrupt_and_resume(tmp_path: Path, sig: int) -> None:
     text = SMALL.format(duration=2.0).replace('"load.kind" = ["F1", "F2"]',

@@ -17,7 +17,7 @@ import json
 import os
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from twin import scenario
 from twin.errors import ConfigError, DivergenceError, SweepInterruptedError
@@ -28,7 +28,7 @@ EXIT_INTERRUPTED = 130
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:   # one line, exit 2 (argparse's own code)
+    def error(self, message: str) -> NoReturn:   # one line, exit 2 (argparse's own code)
         self.exit(EXIT_BAD_INPUT, f"ddh-twin: error: {message}\n")
 
 
@@ -42,7 +42,8 @@ def _fmt(key: str, value: float) -> str:
     return f"{key}: {value:.6g}"
 
 
-def _record(path: Path, result, scn, args: argparse.Namespace, *, diverged: str | None = None,
+def _record(path: Path, result: Any, scn: Any, args: argparse.Namespace, *,
+            diverged: str | None = None,
             diverged_at_s: float | None = None) -> None:
     from twin import record
     record.write_scenario_run(path, result, scn, series_hz=args.series_hz,
@@ -110,7 +111,7 @@ def cmd_paper(args: argparse.Namespace) -> int:
             print(f"\nThe paper's experiments, {fid} fidelity, {sensing} sensing, 20 s each "
                   "(ABSMC: paper gains, nominal initial estimates, free adaptation; baselines: "
                   "committed tuned gains)")
-            traces: dict = {}
+            traces: dict[tuple[str, str], dict[str, Any]] = {}
             want = rrd_dir is not None and sensing == "ideal"
             res = paper.run_all(fid, paper.SENSINGS[sensing], workers=workers,
                                 trace_hz=1000.0 if want else None, traces_out=traces)
@@ -218,7 +219,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        return int(args.func(args))
     except ConfigError as err:
         print(f"ddh-twin: error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 
 class TwinError(Exception):
     """Base class of every error the twin raises on purpose."""
@@ -10,7 +12,7 @@ class TwinError(Exception):
 class ConfigError(TwinError, ValueError):
     """A parameter, scenario key or command-line value is invalid.
 
-    The message names the parameter and the allowed range; the CLI prints it on one line and exits 2.
+    The message names the parameter and the allowed range; the CLI prints it on one line, exit 2.
     """
 
 
@@ -25,7 +27,7 @@ class DivergenceError(TwinError):
         super().__init__(f"simulation diverged at t = {time_s:.6f} s: {what}")
         self.time_s = time_s
         self.what = what
-        self.partial = None
+        self.partial: Any = None            # a twin.runner.Result, set by the runner
 
 
 class SweepInterruptedError(TwinError):

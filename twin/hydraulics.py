@@ -17,8 +17,10 @@ All pressures absolute [Pa]. With the port flows (all [m^3/s])
 
 the chamber pressures obey (paper eqs. 1-4 with DESIGN.md's corrections)
 
-    V_A(x)/beta dp_A/dt = q_pump_a + q_check_a - q_relief_a - q_leak_internal - q_leak_external_a - A_A v
-    V_B(x)/beta dp_B/dt = -q_pump_b + q_check_b - q_relief_b + q_leak_internal - q_leak_external_b + A_B v
+    V_A(x)/beta dp_A/dt =  q_pump_a + q_check_a - q_relief_a - q_leak_internal
+                          - q_leak_external_a - A_A v
+    V_B(x)/beta dp_B/dt = -q_pump_b + q_check_b - q_relief_b + q_leak_internal
+                          - q_leak_external_b + A_B v
     V_A = V_0A + A_A x,   V_B = V_0B + A_B (L - x)
 
 and the accumulator gas volume V_g (p_acc = p_0 (V_0 / V_g)^kappa) shrinks by the net flow into it
@@ -122,7 +124,7 @@ def accumulator_pressure(c: Circuit, gas_volume: float) -> float:
     """p_acc = p_0 (V_0 / V_g)^kappa; constant in ``paper`` fidelity."""
     if not c.acc_dynamic:
         return c.acc_p_fixed
-    return c.acc_p0 * (c.acc_v0 / gas_volume) ** c.acc_kappa
+    return float(c.acc_p0 * (c.acc_v0 / gas_volume) ** c.acc_kappa)
 
 
 def evaluate(c: Circuit, x: float, v: float, p_a: float, p_b: float, p_acc: float,

@@ -4,7 +4,7 @@
 torque T_p (twin.hydraulics.pump_torque_Nm)::
 
     2 pi J dn/dt = T_m - T_p - b 2 pi n
-    T_m = sat(K_p 2 pi (n_c - n) + K_i 2 pi z, +-T_max),   dz/dt = n_c - n  (frozen while it winds up)
+    T_m = sat(K_p 2 pi (n_c - n) + K_i 2 pi z, +-T_max),   dz/dt = n_c - n  (frozen in windup)
     n_c = sat(n_cmd, +-n_max)
 
 with K_p = J w_bw and K_i = J w_bw^2 / 4 (w_bw = 2 pi f_bw): the loop 1/(J s) closed by this PI has

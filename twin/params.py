@@ -41,7 +41,8 @@ def range_text(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
 def check_value(name: str, value: object, lo: float, hi: float, lo_open: bool, hi_open: bool,
                 unit: str = "") -> float:
     """Return ``value`` as float if it is a finite real number in the range, else ConfigError."""
-    allowed = f"a finite number in {range_text(lo, hi, lo_open, hi_open)}" + (f" {unit}" if unit else "")
+    allowed = (f"a finite number in {range_text(lo, hi, lo_open, hi_open)}"
+               + (f" {unit}" if unit else ""))
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(f"{name}: got {value!r} ({type(value).__name__}); allowed: {allowed}")
     v = float(value)
@@ -63,8 +64,9 @@ class _Validated:
             rng = f.metadata.get("range")
             if rng is None:
                 continue
-            v = check_value(f"{prefix}.{f.name}", getattr(self, f.name), *rng,
-                            unit=f.metadata.get("unit", ""))
+            lo, hi, lo_open, hi_open = rng
+            v = check_value(f"{prefix}.{f.name}", getattr(self, f.name), lo, hi, lo_open, hi_open,
+                            f.metadata.get("unit", ""))
             object.__setattr__(self, f.name, v)
         self._check_relations()
 
@@ -172,8 +174,8 @@ class Accumulator(_Validated):
 
     @property
     def initial_gas_volume_m3(self) -> float:
-        return self.volume_m3 * (self.precharge_Pa / self.initial_pressure_Pa) ** (
-            1.0 / self.polytropic_index)
+        return float(self.volume_m3 * (self.precharge_Pa / self.initial_pressure_Pa) ** (
+            1.0 / self.polytropic_index))
 
 
 @dataclass(frozen=True)

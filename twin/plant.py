@@ -1,4 +1,4 @@
-"""The MuJoCo coupling: the MJCF mechanics plus the hydraulic and motor steps, one physics step at a time.
+"""The MuJoCo coupling: the MJCF mechanics plus the hydraulic and motor steps, one step at a time.
 
 Coupling scheme (one physics step of length dt, from t_k to t_k+1):
 
@@ -206,7 +206,8 @@ class Plant:
 
     @property
     def circuit_state(self) -> tuple[float, float, float, float, float]:
-        """(p_A [Pa], p_B [Pa], accumulator gas volume [m^3], n [rev/s], speed-loop integral [rev])."""
+        """(p_A [Pa], p_B [Pa], accumulator gas volume [m^3], n [rev/s], speed-loop integral
+        [rev])."""
         return self._p_a, self._p_b, self._gas, self._n, self._z
 
     def mujoco_warnings(self) -> dict[str, int]:

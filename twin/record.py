@@ -85,9 +85,17 @@ def channel_values(result: Result, channel: str) -> np.ndarray | None:
     return result[channel] if channel in result else None
 
 
+def _values(result: Result, channel: str) -> np.ndarray:
+    v = channel_values(result, channel)
+    if v is None:
+        raise KeyError(f"no channel {channel!r} in this result")
+    return v
+
+
 def series_for(result: Result) -> dict[str, list[tuple[str, str, float]]]:
     """The series this result has: the plant's (a reference adds y_d and e), then whatever the
-    controller declared (``result.meta["controller_channels"]``, :class:`twin.control.base.Channel`):
+    controller declared (``result.meta["controller_channels"]``, each a
+    :class:`twin.control.base.Channel`):
     one panel ``controller/<panel>`` per declared panel, and each estimate beside its nominal
     value in ``controller/estimates/<name>``."""
     out: dict[str, list[tuple[str, str, float]]] = {}
@@ -202,6 +210,7 @@ def _log_geoms(rec: rr.RecordingStream, model: mujoco.MjModel) -> None:
                 static=True)
         size = model.geom_size[g]
         kind = int(model.geom_type[g])
+        prim: rr.Cylinders3D | rr.Capsules3D | rr.Boxes3D
         if kind == mujoco.mjtGeom.mjGEOM_CYLINDER:
             prim = rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], colors=[color],
                                   fill_mode="solid")
@@ -215,7 +224,8 @@ def _log_geoms(rec: rr.RecordingStream, model: mujoco.MjModel) -> None:
         rec.log(path, prim, static=True)
 
 
-def _body_poses(model: mujoco.MjModel, xs: np.ndarray) -> dict[str, tuple[np.ndarray, list]]:
+def _body_poses(model: mujoco.MjModel, xs: np.ndarray
+                ) -> dict[str, tuple[np.ndarray, list[Any]]]:
     """World pose of every body as a function of the slide position x (it is affine in x)."""
     data = mujoco.MjData(model)
     poses = {}
@@ -232,7 +242,7 @@ def _body_poses(model: mujoco.MjModel, xs: np.ndarray) -> dict[str, tuple[np.nda
 
 
 def _chamber_geometry(model: mujoco.MjModel) -> tuple[float, float, float, float, float]:
-    """(cap face, head face, piston half-thickness, piston offset, bore radius) in the barrel frame."""
+    """(cap face, head face, piston half-thickness, piston offset, bore radius), barrel frame."""
     tube = model.geom("barrel_tube")
     disc = model.geom("piston_disc")
     cap = float(tube.pos[0] - tube.size[1])
@@ -306,7 +316,7 @@ def _log_scene(rec: rr.RecordingStream, model: mujoco.MjModel, result: Result, s
 
 def blueprint(series: dict[str, list[tuple[str, str, float]]]) -> rrb.Blueprint:
     """The layout stored in the file: the scene and events left, one panel per quantity right."""
-    panels = [
+    panels: list[rrb.TimeSeriesView | rrb.Tabs] = [
         rrb.TimeSeriesView(name="Position [mm]", origin="/signals/position"),
         rrb.TimeSeriesView(name="Tracking error [mm]", origin="/signals/error"),
         rrb.TimeSeriesView(name="Pressures [bar]", origin="/signals/pressure"),
@@ -371,7 +381,7 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
         idx = [rr.TimeColumn("sim_time", duration=t)]
         for ent, items in series.items():
             rec.log(ent, rr.SeriesLines(names=[it[0] for it in items]), static=True)
-            cols = np.column_stack([channel_values(result, ch)[::s] * f for _, ch, f in items])
+            cols = np.column_stack([_values(result, ch)[::s] * f for _, ch, f in items])
             rec.send_columns(ent, indexes=idx, columns=rr.Scalars.columns(
                 scalars=cols if cols.shape[1] > 1 else cols[:, 0]))
         if rated_torque_Nm is not None:
@@ -459,8 +469,10 @@ def write_figure(path: str | Path, figure: int, cases: Sequence[str],
                 rec.log(f"{base}/position/y_d", rr.SeriesLines(names=["y_d [mm]"],
                                                                colors=[[200, 200, 200]]),
                         static=True)
-        views += [rrb.TimeSeriesView(name=f"Fig. {figure}, {label}: position", origin=f"/{base}/position"),
-                  rrb.TimeSeriesView(name=f"Fig. {figure}, {label}: error", origin=f"/{base}/error")]
+        views += [rrb.TimeSeriesView(name=f"Fig. {figure}, {label}: position",
+                                     origin=f"/{base}/position"),
+                  rrb.TimeSeriesView(name=f"Fig. {figure}, {label}: error",
+                                     origin=f"/{base}/error")]
     rec.save(str(path), default_blueprint=rrb.Blueprint(
         rrb.Grid(*views, grid_columns=2), rrb.TimePanel(timeline="sim_time", play_state="paused")))
     rec.log("meta", rr.AnyValues(figure=figure, fidelity=fidelity, cases=", ".join(cases),

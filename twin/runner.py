@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -52,7 +53,7 @@ class Result:
 
     names: tuple[str, ...]
     data: np.ndarray
-    meta: dict = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
     steps: np.ndarray | None = None
 
     def __post_init__(self) -> None:
@@ -82,7 +83,7 @@ class Result:
         return self["t"]
 
     def __len__(self) -> int:
-        return self.data.shape[0]
+        return int(self.data.shape[0])
 
 
 def steps_per(period_s: float, dt: float, name: str) -> int:
@@ -96,11 +97,11 @@ def steps_per(period_s: float, dt: float, name: str) -> int:
 
 def simulate(plant: Plant, controller: Controller, load: Callable[[float], float],
              duration_s: float, *,
-             reference: object | None = None,
+             reference: Any = None,
              control_period_s: float | None = None,
              record_every: int = 1,
              x0: float | None = None,
-             sensor: object | None = None,
+             sensor: Any = None,
              ) -> Result:
     """Run ``controller`` on ``plant`` for ``duration_s`` under the load force ``load(t)`` [N].
 
@@ -171,7 +172,7 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
             row = step(u, f_load)
             x = row[0]
             if derivs is not None:
-                y_d = ref[0] if control else reference(t)     # type: ignore[index,operator]
+                y_d = ref[0] if control else reference(t)     # type: ignore[index]
             e = x - y_d
             steps[k] = (e, x, row[1], u, row[i_n], row[i_tm], row[i_pa], row[i_pb], row[i_pacc],
                         row[i_pw], row[i_f])

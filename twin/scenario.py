@@ -111,13 +111,14 @@ Schema = Mapping[str, tuple[Any, Any]]      # key -> (spec, default or REQUIRED)
 
 
 def take(table: object, schema: Schema, where: str) -> dict[str, Any]:
-    """Validate ``table`` against ``schema``: unknown keys, missing keys and bad values are errors."""
+    """Validate ``table`` against ``schema``: unknown, missing keys and bad values are errors."""
     if not isinstance(table, dict):
         raise ConfigError(f"{where or 'scenario'}: got {table!r}; allowed: a table")
     prefix = f"{where}." if where else ""
     unknown = sorted(set(table) - set(schema))
     if unknown:
-        raise ConfigError(f"{prefix}{unknown[0]}: unknown key; allowed: {', '.join(sorted(schema))}")
+        raise ConfigError(f"{prefix}{unknown[0]}: unknown key; allowed: "
+                          f"{', '.join(sorted(schema))}")
     out: dict[str, Any] = {}
     for key, (spec, default) in schema.items():
         if key in table:

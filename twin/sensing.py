@@ -22,11 +22,11 @@ axis would measure or estimate. In this order, per sample:
 
      with l1 = 4 w_o, l2 = 6 w_o^2, l3 = 4 M w_o^3, l4 = M w_o^4 (a fourfold pole at -w_o,
      w_o = 2 pi f_o), integrated by explicit Euler at T. Why this and not differentiation:
-     differentiating a 1 um encoder twice at 2 kHz gives an acceleration noise of about q / T^2 = 4 m/s^2 before any
-     filter, and a filter slow enough to remove it lags the 90-170 Hz hydraulic mode; Newton's law
-     on the pressures alone sees that mode without lag but misses the load (F1 = 10 kN on 100 kg
-     is 100 m/s^2). The observer takes the fast part from the pressures and only the slow load
-     from the encoder.
+     differentiating a 1 um encoder twice at 2 kHz gives an acceleration noise of about
+     q / T^2 = 4 m/s^2 before any filter, and a filter slow enough to remove it lags the
+     90-170 Hz hydraulic mode; Newton's law on the pressures alone sees that mode without lag
+     but misses the load (F1 = 10 kN on 100 kg is 100 m/s^2). The observer takes the fast part
+     from the pressures and only the slow load from the encoder.
 4. delay: the controller receives the sample taken ``delay_samples`` sample periods earlier
    (conversion and bus time; one sample is the usual assumption of a digital drive).
 
@@ -119,7 +119,7 @@ class Sensor:
         self._dh = -(p_a * self._area_a - p_b * self._area_b - self._damping * v
                      - self._spring * x)          # the load that holds the axis at rest
         self._rh = 0.0
-        self._queue = [tuple(y0)] * p.delay_samples
+        self._queue: list[tuple[float, ...]] = [tuple(y0)] * p.delay_samples
 
     def __call__(self, t: float, y: tuple[float, float, float, float, float]
                  ) -> tuple[float, float, float, float, float]:
@@ -152,5 +152,5 @@ class Sensor:
         sample = (x, v, a, p_a, p_b)
         if self._queue:
             self._queue.append(sample)
-            return self._queue.pop(0)
+            return self._queue.pop(0)     # type: ignore[return-value]
         return sample

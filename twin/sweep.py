@@ -350,7 +350,8 @@ def execute(sweep: Sweep, results_csv: Path, *, workers: int = 1, scheduler: str
     return rows
 
 
-def _execute_pool(sweep: Sweep, pending: Sequence[Run], journal: Callable[[Run, dict], None],
+def _execute_pool(sweep: Sweep, pending: Sequence[Run],
+                  journal: Callable[[Run, dict[str, Any]], None],
                   workers: int, scheduler: str | None, rrd_dir: str | None) -> None:
     client = None
     if scheduler is not None:
@@ -360,15 +361,15 @@ def _execute_pool(sweep: Sweep, pending: Sequence[Run], journal: Callable[[Run, 
             raise ConfigError("--scheduler: needs Dask; allowed after "
                               "pip install 'ddh-twin[dask]'") from None
         try:
-            client = Client(scheduler, timeout=10)
+            client = Client(scheduler, timeout=10)  # type: ignore[no-untyped-call]
         except OSError as err:
             raise ConfigError(f"--scheduler: cannot reach {scheduler}: {err}") from None
-        executor: cf.Executor = client.get_executor()
+        executor: cf.Executor = client.get_executor()  # type: ignore[no-untyped-call]
     else:
         import multiprocessing
         executor = cf.ProcessPoolExecutor(max_workers=workers,
                                           mp_context=multiprocessing.get_context("spawn"))
-    futures: dict[cf.Future, Run] = {}
+    futures: dict[cf.Future[dict[str, Any]], Run] = {}
     try:
         futures = {executor.submit(run_one, sweep, run, rrd_dir): run for run in pending}
         for fut in cf.as_completed(futures):
@@ -378,7 +379,7 @@ def _execute_pool(sweep: Sweep, pending: Sequence[Run], journal: Callable[[Run, 
             fut.cancel()
         if client is not None:
             executor.shutdown(wait=False)          # Dask's executor has no cancel_futures
-            client.close()
+            client.close()  # type: ignore[no-untyped-call]
         else:
             executor.shutdown(wait=False, cancel_futures=True)
 

@@ -1,4 +1,4 @@
-"""Adaptive backstepping sliding mode control (ABSMC), paper section 3, with DESIGN.md's corrections.
+"""Adaptive backstepping sliding mode control (ABSMC), paper section 3, DESIGN.md's corrections.
 
 Plant model (eq. 9): x1' = x2, x2' = x3, x3' = a1 x1 + a2 x2 + a3 x3 + b u + d, with u the motor
 speed n [rev/s]. From eq. 8 (corrected): a1 = -k/M, a2 = r_2 = -(beta/M)(A_A^2/V_A + A_B^2/V_B),
@@ -213,7 +213,7 @@ class ABSMC:
         est = (t1 + r1 * s * x1, t2 + r2 * s * x2, t3 + r3 * s * x3, t4 + r4 * s,
                a4 + r5 * s * (g - dy2))
         if self.projection:
-            est = tuple(lo if v < lo else (hi if v > hi else v)
+            est = tuple(lo if v < lo else (hi if v > hi else v)     # type: ignore[assignment]
                         for v, (lo, hi) in zip(est, self.ranges, strict=True))
         self.est = est
         self.signals = (e1, e2, e3, y1, y2, s, u, t1, t2, t3, t4, a4)

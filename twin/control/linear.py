@@ -74,8 +74,9 @@ def closed_loop(params: PlantParams, x0: float, ctl: LinearController, g: float 
 def eigenvalues(params: PlantParams, x0: float, ctl: LinearController, g: float = 1.0
                 ) -> np.ndarray:
     """Closed-loop eigenvalues without the structural zero of the leak-free plant."""
-    eig = np.linalg.eigvals(closed_loop(params, x0, ctl, g))
-    return eig[np.abs(eig) > 1e-6]
+    eig: np.ndarray = np.linalg.eigvals(closed_loop(params, x0, ctl, g))
+    kept: np.ndarray = eig[np.abs(eig) > 1e-6]
+    return kept
 
 
 def stable(params: PlantParams, x0: float, ctl: LinearController, g: float = 1.0) -> bool:
@@ -128,4 +129,5 @@ def damping_ratios(params: PlantParams, x0: float, ctl: LinearController, g: flo
                    ) -> np.ndarray:
     """zeta = -Re/|lambda| of each closed-loop eigenvalue (structural zero left out)."""
     eig = eigenvalues(params, x0, ctl, g)
-    return -eig.real / np.abs(eig)
+    out: np.ndarray = -eig.real / np.abs(eig)
+    return out

@@ -1,4 +1,4 @@
-"""Position-only PID baseline: motor speed from the position error, filtered derivative, anti-windup.
+"""Position-only PID baseline: motor speed from the position error, filtered D, anti-windup.
 
     e = y_d - x
     n = Kp e + Ki z + Kd e_f',    e_f' = (e - w)/T_f,  w' = (e - w)/T_f     (first-order filter)

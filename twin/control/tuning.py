@@ -9,6 +9,7 @@ twin/control/baseline_gains.json; the tests check them against these procedures.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 from twin.control import linear
 from twin.control.pff import PFF
@@ -43,7 +44,7 @@ def _piad(params: PlantParams, kp: float, kpl: float) -> PIAD:
                 nominal=params)
 
 
-def _largest(ok, lo: float, hi: float, rel: float = 1e-4) -> float:
+def _largest(ok: Callable[[float], bool], lo: float, hi: float, rel: float = 1e-4) -> float:
     """Largest value in [lo, hi] for which ok(v) holds, ok monotone (bisection in log)."""
     if not ok(lo):
         return 0.0
