@@ -3,7 +3,13 @@
      rod and load move together on one slide joint whose range is the stroke. The hydraulic force and
      the external load force are applied by two actuators whose ctrl is the force in N. The hydraulic
      circuit itself (pumps, chambers, valves, accumulator) is not in this file: it is the Python step in
-     twin/hydraulics.py. Sources of every number: model/README.md. -->
+     twin/hydraulics.py. Sources of every number: model/README.md.
+
+     The plant (twin/plant.py, Plant._configure_model) replaces these values from its parameters
+     (twin/params.py) after compiling, so the parameters are the one source: option timestep (the
+     physics step dt), the slide joint's damping (cylinder.damping_N_s_per_m), stiffness
+     (cylinder.spring_N_per_m) and range (0 to cylinder.stroke_m), and the moving bodies' masses
+     and inertias (scaled together to cylinder.mass_kg). Everything else is used as written. -->
 <mujoco model="ddh">
   <compiler angle="radian" autolimits="true"/>
 

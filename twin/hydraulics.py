@@ -59,6 +59,10 @@ FLOW_NAMES = (
 )
 
 
+#: Positions in the tuple :func:`evaluate` returns (the flows follow from FLOWS on).
+DP_A, DP_B, DGAS, J_A, J_B, P_ACC, FLOWS = range(7)
+
+
 class Circuit:
     """Coefficients of the circuit for one fidelity, as plain floats (read in the hot path)."""
 

@@ -35,7 +35,7 @@ import mujoco
 
 from twin import hydraulics, motor
 from twin.errors import ConfigError, DivergenceError
-from twin.hydraulics import FLOW_NAMES
+from twin.hydraulics import DGAS, DP_A, DP_B, FLOW_NAMES, FLOWS, J_A, J_B
 from twin.params import PlantParams, check_fidelity, check_value
 
 #: Values the plant reports for each step, in this order (SI; see README "Result channels").
@@ -172,9 +172,9 @@ class Plant:
         f_stop = self._qfrc_constraint.item(self._dof)
         # 3. pressures, linearly implicit in each chamber's own conductance (module doc)
         r = hydraulics.evaluate(c, x1, v1, p_a, p_b, p_acc, n)
-        p_a1 = p_a + dt * r[0] / (1.0 - dt * r[3])
-        p_b1 = p_b + dt * r[1] / (1.0 - dt * r[4])
-        gas1 = self._gas + dt * r[2]
+        p_a1 = p_a + dt * r[DP_A] / (1.0 - dt * r[J_A])
+        p_b1 = p_b + dt * r[DP_B] / (1.0 - dt * r[J_B])
+        gas1 = self._gas + dt * r[DGAS]
         if not (-PRESSURE_BOUND_PA < p_a1 < PRESSURE_BOUND_PA
                 and -PRESSURE_BOUND_PA < p_b1 < PRESSURE_BOUND_PA and -1e3 < v1 < 1e3):
             raise DivergenceError(float(self.data.time),
@@ -185,7 +185,7 @@ class Plant:
             self._p_acc = hydraulics.accumulator_pressure(c, gas1)
         self._n = n
         return (x, v, a, p_a, p_b, p_acc, n, t_m, t_p, t_m * motor.TWO_PI * n, f_hyd,
-                f_stop) + r[6:]
+                f_stop) + r[FLOWS:]
 
     # -- observers ------------------------------------------------------------------------------
     def outputs(self, load: float) -> tuple[float, float, float, float, float]:

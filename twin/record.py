@@ -232,7 +232,7 @@ def _body_poses(model: mujoco.MjModel, xs: np.ndarray
     mujoco.mj_kinematics(model, data)
     p0 = data.xpos.copy()
     q0 = data.xquat.copy()
-    data.qpos[0] = 1.0
+    data.qpos[int(model.joint("slide").qposadr[0])] = 1.0
     mujoco.mj_kinematics(model, data)
     axis = data.xpos - p0
     for b in range(1, model.nbody):
