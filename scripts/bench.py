@@ -38,7 +38,7 @@ import mujoco
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from twin import hydraulics, motor, record, scenario, signals
+from twin import assembly, hydraulics, motor, record, scenario, signals
 from twin.control.absmc import NominalModel
 from twin.params import PlantParams
 from twin.plant import Plant, model_path
@@ -62,7 +62,7 @@ def time_twin(fidelity: str, recording: bool) -> float:
     model = mujoco.MjModel.from_xml_path(str(model_path()))
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        result, _ = scenario.execute(scn)
+        result, _ = assembly.execute(scn)
         if recording:
             record.write(Path(tmp) / "r.rrd", result, model=model,
                          metadata=record.scenario_metadata(scn),
@@ -132,7 +132,7 @@ def twin_halving_error(fidelity: str, duration: float) -> float:
     for dt in (1e-4, 5e-5):
         scn = scenario.load(CASE, (f"fidelity={fidelity}", f"duration_s={duration}",
                                    f"dt_s={dt}"))
-        r, _ = scenario.execute(scn)
+        r, _ = assembly.execute(scn)
         xs.append(r["x"][:: round(1e-4 / dt)])
     return float(np.sqrt(np.mean((xs[0] - xs[1]) ** 2)))
 
@@ -158,8 +158,8 @@ def peak_rss_mb(duration: float) -> tuple[float, float]:
     Read from VmHWM in /proc/self/status: ru_maxrss would carry over this (large) parent's
     peak through fork and exec on Linux.
     """
-    code = ("from twin import scenario; "
-            f"r, _ = scenario.execute(scenario.load('{CASE}', ('fidelity=full', "
+    code = ("from twin import assembly, scenario; "
+            f"r, _ = assembly.execute(scenario.load('{CASE}', ('fidelity=full', "
             f"'duration_s={duration}'))); "
             "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]; "
             "print(int(hwm.split()[1]) / 1024, r.data.nbytes / 2**20)")

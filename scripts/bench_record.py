@@ -16,7 +16,7 @@ from pathlib import Path
 
 import mujoco
 
-from twin import record, scenario
+from twin import assembly, record, scenario
 from twin.plant import model_path
 
 
@@ -32,7 +32,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(args.repeats):
             t0 = time.perf_counter()
-            result, _ = scenario.execute(scn)
+            result, _ = assembly.execute(scn)
             t1 = time.perf_counter()
             out = Path(tmp) / f"run{i}.rrd"
             record.write(out, result, model=model, metadata=record.scenario_metadata(scn),

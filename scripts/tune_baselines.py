@@ -28,9 +28,9 @@ from scipy.optimize import differential_evolution
 
 from twin import signals
 from twin.control import linear, tuning
-from twin.control.pff import PFF
-from twin.control.piad import PIAD
-from twin.control.pid import PID
+from twin.control.pff import PFF, PFFConfig
+from twin.control.piad import PIAD, PIADConfig
+from twin.control.pid import PID, PIDConfig
 from twin.params import PlantParams
 from twin.plant import Plant
 from twin.runner import simulate
@@ -51,7 +51,7 @@ def pid_objective(logk: np.ndarray) -> float:
     if not tuning.pid_margin_ok(PlantParams(), kp, ki, kd, TF_S):
         return 1.0 + float(np.sum(np.asarray(logk) ** 2))    # rejected: worse than any stable
     try:
-        return rms_error(PID(kp=kp, ki=ki, kd=kd, tf_s=TF_S))
+        return rms_error(PID(PIDConfig(kp=kp, ki=ki, kd=kd, tf_s=TF_S)))
     except Exception:                                         # diverged: rejected as well
         return 1.0
 
@@ -90,17 +90,17 @@ def main() -> None:
     for which in args.which:
         if which == "pid":
             gains = tune_pid(args.workers)
-            ctl = PID(**gains)
+            ctl = PID(PIDConfig(**gains))
             how = ("differential evolution over log10 (Kp, Ki, Kd), seed 1, 18 x 13 "
                    "evaluations, RMS error of the undisturbed simple sine over 10 s, paper "
                    "fidelity; 6 dB gain margin at 21 positions over the stroke")
         elif which == "p-ff":
             gains = tuning.design_pff(params)
-            ctl = PFF(**gains, nominal=params)
+            ctl = PFF(PFFConfig(**gains), params)
             how = "Kp = plain-P stability limit over the stroke / 2 (6 dB), Ki = 0"
         else:
             gains = tuning.design_piad(params)
-            ctl = PIAD(**gains, nominal=params)
+            ctl = PIAD(PIADConfig(**gains), params)
             how = ("at the lowest-eigenfrequency position: pressure gain maximising the Kp "
                    "that keeps 6 dB, that Kp, Ki = Kp w_c / 5; margin checked over the stroke")
         print(f"{which}: " + ", ".join(f"{k} = {v:.6g}" for k, v in gains.items()))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from twin import paper, scenario, signals
+from twin import assembly, paper, scenario, signals
 from twin.control.absmc import ABSMC, NominalModel, stability_check
 from twin.params import PlantParams
 from twin.plant import Plant
@@ -49,12 +49,12 @@ def test_nominal_estimates_and_stability_report() -> None:
 
 
 @pytest.mark.parametrize("sets", [
-    ("perturb.cylinder.mass_kg=2.0",),
-    ("perturb.fluid.bulk_modulus_Pa=0.5",),
-    ("plant.cylinder.internal_leakage_m3_per_s_Pa=1e-13",
-     "plant.cylinder.external_leakage_m3_per_s_Pa=1e-14"),
+    {"perturb.cylinder.mass_kg": 2.0},
+    {"perturb.fluid.bulk_modulus_Pa": 0.5},
+    {"plant.cylinder.internal_leakage_m3_per_s_Pa": 1e-13,
+     "plant.cylinder.external_leakage_m3_per_s_Pa": 1e-14},
 ], ids=["mass-x2", "bulk-modulus-x0.5", "leakage"])
-def test_robustness_to_parameter_changes(sets: tuple[str, ...]) -> None:
+def test_robustness_to_parameter_changes(sets: dict[str, float]) -> None:
     """The same ABSMC settings on a changed plant stay stable with max |e| <= 0.1 mm
     (measured: 8.2 / 13.6 / 8.1 um)."""
     m = paper.run_case("simple-sine-f1", "absmc", "paper", sets)
@@ -65,7 +65,7 @@ def test_robustness_to_parameter_changes(sets: tuple[str, ...]) -> None:
 def test_zero_initial_estimates_diverge_as_a_typed_error() -> None:
     """Free adaptation from zero estimates diverges within 0.05 s (DESIGN.md): a DivergenceError
     with its time, not NaN."""
-    m = paper.run_case("simple-sine", "absmc", "paper", ('controller.initial_estimates="zero"',))
+    m = paper.run_case("simple-sine", "absmc", "paper", {"controller.initial_estimates": "zero"})
     assert m["status"] == "diverged"
     assert 0.0 < m["diverged_at_s"] < 0.05
 
@@ -76,7 +76,7 @@ def test_projection_from_zero_estimates_converges() -> None:
     0.76 mm after 5 s, 0.46 mm after 10 s, 0.25 mm after 15 s)."""
     scn = scenario.load("simple-sine", ('controller.initial_estimates="zero"',
                                         "controller.projection=true"))
-    r, m = scenario.execute(scn)
+    r, m = assembly.execute(scn)
     e = np.abs(r["e"])
     after = [float(e[r.t >= t0].max()) for t0 in (5.0, 10.0, 15.0)]
     assert after[0] > after[1] > after[2]
@@ -84,8 +84,8 @@ def test_projection_from_zero_estimates_converges() -> None:
     assert m["max_abs_error_m"] < 5e-3
 
 
-LEAKAGE_1E_12 = ("plant.cylinder.internal_leakage_m3_per_s_Pa=1e-12",
-                 "plant.cylinder.external_leakage_m3_per_s_Pa=1e-14")
+LEAKAGE_1E_12 = {"plant.cylinder.internal_leakage_m3_per_s_Pa": 1e-12,
+                 "plant.cylinder.external_leakage_m3_per_s_Pa": 1e-14}
 
 
 def test_large_leakage_fails_free_and_projection_fixes_it() -> None:
@@ -95,5 +95,5 @@ def test_large_leakage_fails_free_and_projection_fixes_it() -> None:
     free = paper.run_case("simple-sine-f1", "absmc", "paper", LEAKAGE_1E_12)
     assert free["status"] == "diverged" and free["diverged_at_s"] < 0.05
     proj = paper.run_case("simple-sine-f1", "absmc", "paper",
-                          LEAKAGE_1E_12 + ("controller.projection=true",))
+                          {**LEAKAGE_1E_12, "controller.projection": True})
     assert proj["status"] == "ok" and proj["max_abs_error_m"] <= 3e-4

@@ -8,7 +8,7 @@ import pytest
 from test_plant import EXTEND_THEN_RETRACT, LEAKY, run
 
 from twin import hydraulics, signals
-from twin.control.absmc import ABSMC
+from twin.control.absmc import ABSMC, ABSMCConfig
 from twin.hydraulics import net_port_flows
 from twin.params import PlantParams
 from twin.signals import Constant
@@ -45,7 +45,7 @@ def test_chamber_jacobian_against_finite_differences() -> None:
 def test_adaptive_law_eq29_one_update() -> None:
     """One update moves each estimate by dt/lambda_i times its eq. 29 rate, computed by hand."""
     lam = (1.0, 2.0, 0.5, 0.3, 100.0)
-    ctl = ABSMC(lam=lam)
+    ctl = ABSMC(ABSMCConfig(lam=lam))
     dt = 2e-4
     ctl.reset(None, dt)
     before = ctl.est

@@ -17,9 +17,9 @@ from twin import scenario, signals
 from twin.control import linear, tuning
 from twin.control.absmc import ABSMC
 from twin.control.base import tuned_gains
-from twin.control.pff import PFF
-from twin.control.piad import PIAD
-from twin.control.pid import PID
+from twin.control.pff import PFF, PFFConfig
+from twin.control.piad import PIAD, PIADConfig
+from twin.control.pid import PID, PIDConfig
 from twin.metrics import summarize
 from twin.params import PlantParams
 from twin.plant import Plant
@@ -157,9 +157,9 @@ def test_committed_gains_follow_their_procedures_and_margins() -> None:
         assert pff[k] == pytest.approx(v, rel=1e-9, abs=1e-12), k
     for k, v in tuning.design_piad(P).items():
         assert piad[k] == pytest.approx(v, rel=1e-6), k
-    gm_pff = linear.worst_margin(P, PFF(**pff).linear())[0]
-    gm_piad = linear.worst_margin(P, PIAD(**piad).linear())[0]
-    gm_pid = linear.worst_margin(P, PID(**pid).linear())[0]
+    gm_pff = linear.worst_margin(P, PFF(PFFConfig(**pff)).linear())[0]
+    gm_piad = linear.worst_margin(P, PIAD(PIADConfig(**piad)).linear())[0]
+    gm_pid = linear.worst_margin(P, PID(PIDConfig(**pid)).linear())[0]
     assert gm_pff == pytest.approx(2.0, rel=1e-5)          # designed exactly at 6 dB
     assert 2.0 <= gm_piad < 2.05                          # 6 dB at x*, at least 6 dB elsewhere
     assert gm_pid >= 2.0
@@ -189,12 +189,13 @@ def test_pi_ad_simulated_growth_rate_matches_the_linear_analysis() -> None:
     25 % of the rate, measured: about 5 %)."""
     x_star = linear.lowest_frequency_position(P)
     g = tuned_gains("pi-ad")
-    base = PIAD(**g)
+    base = PIAD(PIADConfig(**g))
     gm = linear.gain_margin(P, x_star, base.linear())
     assert gm == pytest.approx(2.0, rel=1e-3)
     for f in (0.9, 1.1):
         s = f * gm
-        scaled = PIAD(kp=s * g["kp"], ki=s * g["ki"], kpl=s * g["kpl"], tau_hp_s=g["tau_hp_s"])
+        scaled = PIAD(PIADConfig(kp=s * g["kp"], ki=s * g["ki"], kpl=s * g["kpl"],
+                                 tau_hp_s=g["tau_hp_s"]))
         want = float(np.max(linear.eigenvalues(P, x_star, base.linear(), s).real))
         got = _growth_rate(_regulate(scaled, x_star, 1.2), 1e-4, 0.3)
         assert np.sign(got) == np.sign(want)
@@ -205,10 +206,11 @@ def test_plain_p_stable_below_and_unstable_above_its_limit() -> None:
     """Plain P at x = 0.2 m: 0.5 x the limit decays, 1.5 x grows (rates of +-0.25 1/s, slow
     because the hydraulic mode has almost no damping), as the eigenvalues say."""
     x0 = 0.2
-    lim = linear.gain_margin(P, x0, PFF(kp=1.0).linear())
+    unit_p = PFF(PFFConfig(kp=1.0, ki=0.0)).linear()
+    lim = linear.gain_margin(P, x0, unit_p)
     for f in (0.5, 1.5):
-        want = float(np.max(linear.eigenvalues(P, x0, PFF(kp=1.0).linear(), f * lim).real))
-        got = _growth_rate(_regulate(PFF(kp=f * lim), x0, 4.0), 1e-4, 0.5)
+        want = float(np.max(linear.eigenvalues(P, x0, unit_p, f * lim).real))
+        got = _growth_rate(_regulate(PFF(PFFConfig(kp=f * lim, ki=0.0)), x0, 4.0), 1e-4, 0.5)
         assert np.sign(got) == np.sign(want) and abs(want) > 0.1
         assert got == pytest.approx(want, rel=0.3), (f, got, want)
 

@@ -108,6 +108,6 @@ def test_full_fidelity_runs_complete(full_results) -> None:
 def test_full_fidelity_projection_tames_the_drift() -> None:
     """Measured: with free adaptation the full-fidelity ABSMC sits at the torque limit all the
     time (34 mm RMS on the simple sine); projection brings it to under 1 mm RMS."""
-    m = paper.run_case("simple-sine", "absmc", "full", ("controller.projection=true",))
+    m = paper.run_case("simple-sine", "absmc", "full", {"controller.projection": True})
     assert m["status"] == "ok" and m["rms_error_m"] < 1e-3
     assert m["share_above_rated_torque"] < 0.05

@@ -14,7 +14,7 @@ import pytest
 import rerun as rr
 from rerun.chunk import RrdReader
 
-from twin import record, scenario
+from twin import assembly, record, scenario
 from twin.control.base import Channel
 from twin.plant import model_path
 
@@ -56,7 +56,7 @@ def entity_paths(path: Path) -> set[str]:
 @pytest.fixture(scope="module")
 def run_and_recording(tmp_path_factory):
     scn = scenario.load("simple-sine-f1", ("fidelity=full", "duration_s=0.5"))
-    result, _ = scenario.execute(scn)
+    result, _ = assembly.execute(scn)
     out = tmp_path_factory.mktemp("rec") / "run.rrd"
     rr.set_strict_mode(True)
     record.write(out, result, model=mujoco.MjModel.from_xml_path(str(model_path())),
@@ -176,7 +176,7 @@ def test_paper_figure_recording_has_both_controllers(tmp_path: Path) -> None:
     traces = paper.Traces(rate_hz=1000.0)
     for case in ("simple-sine-f1", "simple-sine-f2"):
         for ctl in ("absmc", "pid"):
-            paper.run_case(case, ctl, "paper", ("duration_s=0.2",), on_result=traces)
+            paper.run_case(case, ctl, "paper", {"duration_s": 0.2}, on_result=traces)
     out = record.write_figure(tmp_path / "fig6.rrd", 6, paper.FIGURES[6], traces.data,
                               fidelity="paper")
     assert subprocess.run([str(RERUN_CLI), "rrd", "verify", str(out)], capture_output=True,

@@ -60,13 +60,13 @@ def test_good_scenario_runs_and_writes_json(tmp_path: Path) -> None:
 
 
 def test_csv_load_and_sensing(tmp_path: Path) -> None:
-    from twin import scenario
+    from twin import assembly, scenario
     (tmp_path / "load.csv").write_text("t_s,force_N\n0,0\n0.05,2000\n")
     f = tmp_path / "s.toml"
     f.write_text(GOOD.replace('kind = "F1"', 'kind = "table"\nfile = "load.csv"')
                  + "[sensing]\nposition_resolution_m = 1e-6\n")
     scn = scenario.load(f)
-    res, m = scenario.execute(scn)
+    res, m = assembly.execute(scn)
     assert res["load"][-1] == pytest.approx(2000.0, rel=1e-2)
     assert m["max_abs_error_m"] < 1e-3
 

@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 from typing import Any, NoReturn
 
-from twin import scenario
+from twin import assembly, scenario
 from twin.errors import ConfigError, DivergenceError, SweepInterruptedError
 
 EXIT_BAD_INPUT = 2
@@ -63,7 +63,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     _check_rate(args.scene_hz, "--scene-hz")
     scn = scenario.load(args.scenario, sets)
     try:
-        result, metrics = scenario.execute(scn)
+        result, metrics = assembly.execute(scn)
     except DivergenceError as err:
         if args.rrd and err.partial is not None:
             _record(Path(args.rrd), err.partial, scn, args, diverged=str(err),
@@ -71,7 +71,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise
     if args.rrd:
         _record(Path(args.rrd), result, scn, args)
-    print(f"{scn.name}  ({scn.fidelity} fidelity, {scn.controller['kind']}, "
+    print(f"{scn.name}  ({scn.fidelity} fidelity, {scn.controller.kind}, "
           f"{scn.duration_s:g} s at dt = {scn.dt_s:g} s)")
     if "stability" in result.meta:
         print("  " + result.meta["stability"])

@@ -18,11 +18,11 @@ from __future__ import annotations
 
 import math
 import multiprocessing
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
-from twin import scenario
+from twin import assembly, scenario
 from twin.errors import DivergenceError
 
 CASES = ("simple-sine", "simple-sine-f1", "simple-sine-f2",
@@ -33,30 +33,35 @@ BASELINES = CONTROLLERS[1:]
 FIGURES = {5: ("simple-sine",), 6: ("simple-sine-f1", "simple-sine-f2"),
            7: ("multi-sine",), 8: ("multi-sine-f1", "multi-sine-f2")}
 
-REALISTIC_SENSING = (
-    "controller.period_s=5e-4",
-    "sensing.position_resolution_m=1e-6",
-    "sensing.pressure_noise_Pa=25e3",
-    "sensing.pressure_bandwidth_Hz=1000.0",
-    "sensing.estimator=\"observer\"",
-    "sensing.observer_bandwidth_Hz=100.0",
-    "sensing.delay_samples=1",
-)
-SENSINGS = {"ideal": (), "realistic": REALISTIC_SENSING}
+#: Typed changes (twin.scenario.with_changes) that make a case's sensing realistic.
+REALISTIC_SENSING: dict[str, Any] = {
+    "controller.period_s": 5e-4,
+    "sensing.position_resolution_m": 1e-6,
+    "sensing.pressure_noise_Pa": 25e3,
+    "sensing.pressure_bandwidth_Hz": 1000.0,
+    "sensing.estimator": "observer",
+    "sensing.observer_bandwidth_Hz": 100.0,
+    "sensing.delay_samples": 1,
+}
+SENSINGS: dict[str, dict[str, Any]] = {"ideal": {}, "realistic": REALISTIC_SENSING}
 
 OnResult = Callable[[str, str, Any], None]
 
 
 def run_case(case: str, controller: str, fidelity: str = "paper",
-             sets: tuple[str, ...] = (), on_result: OnResult | None = None) -> dict[str, Any]:
+             changes: Mapping[str, Any] | None = None, on_result: OnResult | None = None
+             ) -> dict[str, Any]:
     """Metrics of one shipped case, or {"status": "diverged", "diverged_at_s": t}.
 
-    ``on_result(case, controller, result)`` sees the full result (the partial one if it
-    diverged) before it is dropped: that is how figures are made without keeping every run.
+    ``changes`` are typed values by dotted key (twin.scenario.with_changes), applied after the
+    controller kind and the fidelity. ``on_result(case, controller, result)`` sees the full
+    result (the partial one if it diverged) before it is dropped: that is how figures are made
+    without keeping every run.
     """
-    scn = scenario.load(case, (f"controller.kind={controller}", f"fidelity={fidelity}", *sets))
+    scn = scenario.with_changes(scenario.load(case), {"controller.kind": controller,
+                                                      "fidelity": fidelity, **(changes or {})})
     try:
-        result, metrics = scenario.execute(scn)
+        result, metrics = assembly.execute(scn)
     except DivergenceError as err:
         if on_result is not None and err.partial is not None:
             on_result(case, controller, err.partial)
@@ -66,15 +71,15 @@ def run_case(case: str, controller: str, fidelity: str = "paper",
     return {"status": "ok", **metrics}
 
 
-def _run_job(job: tuple[str, str, str, tuple[str, ...], float | None]
+def _run_job(job: tuple[str, str, str, dict[str, Any], float | None]
              ) -> tuple[dict[str, Any], dict[str, Any] | None]:
-    case, ctl, fidelity, sets, trace_hz = job
+    case, ctl, fidelity, changes, trace_hz = job
     traces = Traces(trace_hz) if trace_hz else None
-    metrics = run_case(case, ctl, fidelity, sets, traces)
+    metrics = run_case(case, ctl, fidelity, changes, traces)
     return metrics, (traces.data.get((case, ctl)) if traces is not None else None)
 
 
-def run_all(fidelity: str = "paper", sets: tuple[str, ...] = (),
+def run_all(fidelity: str = "paper", changes: Mapping[str, Any] | None = None,
             on_result: OnResult | None = None, *, workers: int = 1,
             controllers: tuple[str, ...] = CONTROLLERS, trace_hz: float | None = None,
             traces_out: dict[tuple[str, str], dict[str, Any]] | None = None,
@@ -85,7 +90,8 @@ def run_all(fidelity: str = "paper", sets: tuple[str, ...] = (),
     ``on_result`` is not available: with ``trace_hz`` each run's decimated x, y_d, e (as
     :class:`Traces` keeps them) are put into ``traces_out`` instead.
     """
-    jobs = [(case, c, fidelity, tuple(sets), trace_hz) for case in CASES for c in controllers]
+    jobs = [(case, c, fidelity, dict(changes or {}), trace_hz)
+            for case in CASES for c in controllers]
     if workers > 1:
         if on_result is not None:
             raise ValueError("run_all: on_result needs workers = 1; use trace_hz")
@@ -96,7 +102,7 @@ def run_all(fidelity: str = "paper", sets: tuple[str, ...] = (),
         outs = []
         for job in jobs:
             if on_result is not None:
-                outs.append((run_case(job[0], job[1], fidelity, tuple(sets), on_result), None))
+                outs.append((run_case(job[0], job[1], fidelity, job[3], on_result), None))
             else:
                 outs.append(_run_job(job))
     results: dict[str, dict[str, Any]] = {case: {} for case in CASES}

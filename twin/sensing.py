@@ -40,45 +40,31 @@ import math
 import random
 from dataclasses import dataclass
 
-from twin.errors import ConfigError
-from twin.params import PlantParams, check_value
+from twin.config import Config, choice, integer, num
+from twin.params import PlantParams
 
 ESTIMATORS = ("true", "observer")
 #: Channels the runner records of what the controller saw, when the sensing is not ideal.
 MEASURED_CHANNELS = ("x_meas", "v_meas", "a_meas", "p_a_meas", "p_b_meas")
 
 
-@dataclass(frozen=True)
-class SensingParams:
+@dataclass(frozen=True, kw_only=True)
+class SensingParams(Config):
     """The sensor model's settings (SI). Defaults: ideal sensing."""
 
-    position_resolution_m: float = 0.0      # encoder resolution q (0: continuous)
-    position_noise_m: float = 0.0           # encoder noise sigma_x
-    pressure_noise_Pa: float = 0.0          # transducer noise sigma_p, each chamber
-    pressure_bandwidth_Hz: float = math.inf  # transducer + anti-aliasing low-pass (inf: none)
-    estimator: str = "true"                 # "true" | "observer" (module doc)
-    observer_bandwidth_Hz: float = 50.0     # f_o of the observer
-    delay_samples: int = 0                  # samples between measuring and using a value
-
-    def __post_init__(self) -> None:
-        check_value("sensing.position_resolution_m", self.position_resolution_m, 0.0, 1e-2,
-                    False, False, "m")
-        check_value("sensing.position_noise_m", self.position_noise_m, 0.0, 1e-2, False, False,
-                    "m")
-        check_value("sensing.pressure_noise_Pa", self.pressure_noise_Pa, 0.0, 1e7, False, False,
-                    "Pa")
-        bw = self.pressure_bandwidth_Hz
-        if not (isinstance(bw, float) and math.isinf(bw) and bw > 0):
-            check_value("sensing.pressure_bandwidth_Hz (inf for no filter)", bw, 0.0, 1e6,
-                        True, False, "Hz")
-        if self.estimator not in ESTIMATORS:
-            raise ConfigError(f"sensing.estimator: got {self.estimator!r}; allowed: "
-                              f"{', '.join(ESTIMATORS)}")
-        check_value("sensing.observer_bandwidth_Hz", self.observer_bandwidth_Hz, 0.0, 1e5, True,
-                    False, "Hz")
-        d = self.delay_samples
-        if isinstance(d, bool) or not isinstance(d, int) or not 0 <= d <= 100:
-            raise ConfigError(f"sensing.delay_samples: got {d!r}; allowed: an integer 0-100")
+    where = "sensing"
+    position_resolution_m: float = num(0.0, "m", "encoder resolution q (0: continuous)", 0.0,
+                                       1e-2, False, False)
+    position_noise_m: float = num(0.0, "m", "encoder noise sigma_x", 0.0, 1e-2, False, False)
+    pressure_noise_Pa: float = num(0.0, "Pa", "transducer noise sigma_p, each chamber", 0.0,
+                                   1e7, False, False)
+    pressure_bandwidth_Hz: float = num(math.inf, "Hz", "transducer + anti-aliasing low-pass "
+                                       "(inf, the default: none)", 0.0, 1e6, True, False,
+                                       allow_inf=True)
+    estimator: str = choice("true", ESTIMATORS, "velocity and acceleration: true (the paper) | "
+                            "observer (module doc)")
+    observer_bandwidth_Hz: float = num(50.0, "Hz", "f_o of the observer", 0.0, 1e5, True, False)
+    delay_samples: int = integer(0, "samples between measuring and using a value", 0, 100)
 
     @property
     def ideal(self) -> bool:

@@ -55,12 +55,12 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from twin import scenario
+from twin import assembly, scenario
+from twin.config import Config, from_fields, from_table, integer, num
 from twin.errors import ConfigError, DivergenceError, SweepInterruptedError, TwinError
 from twin.metrics import METRIC_KEYS
 
 STATUS_COLUMNS = ("run_id", "key", "status", "message", "wall_s")
-DISTRIBUTIONS = ("uniform", "normal", "log-uniform")
 TOP_KEYS = ("name", "description", "base", "summary_by", "set", "grid", "monte_carlo")
 
 
@@ -107,29 +107,69 @@ def shipped() -> dict[str, Path]:
             if Path(str(p)).name.startswith("sweep-") and str(p).endswith(".toml")}
 
 
+@dataclass(frozen=True, kw_only=True)
+class Uniform(Config):
+    where = "monte_carlo.parameters"
+    kind = "uniform"
+    low: float = num(doc="lower bound")
+    high: float = num(doc="upper bound (> low)")
+
+    def check_relations(self) -> None:
+        if not self.low < self.high:
+            raise ConfigError(f"{self.where}.high: got {self.high:g} with low {self.low:g}; "
+                              "allowed: high > low")
+
+    def sampler(self, rng: np.random.Generator) -> Callable[[], float]:
+        return lambda: float(rng.uniform(self.low, self.high))
+
+
+@dataclass(frozen=True, kw_only=True)
+class LogUniform(Uniform):
+    kind = "log-uniform"
+
+    def check_relations(self) -> None:
+        super().check_relations()
+        if self.low <= 0.0:
+            raise ConfigError(f"{self.where}.low: got {self.low:g}; allowed: > 0 for "
+                              "log-uniform")
+
+    def sampler(self, rng: np.random.Generator) -> Callable[[], float]:
+        lo, hi = math.log(self.low), math.log(self.high)
+        return lambda: float(math.exp(rng.uniform(lo, hi)))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Normal(Config):
+    where = "monte_carlo.parameters"
+    kind = "normal"
+    mean: float = num(doc="mean")
+    std: float = num(doc="standard deviation", lo=0.0)
+
+    def sampler(self, rng: np.random.Generator) -> Callable[[], float]:
+        return lambda: float(rng.normal(self.mean, self.std))
+
+
+DISTRIBUTION_KINDS: dict[str, type[Uniform | Normal]] = {
+    "uniform": Uniform, "normal": Normal, "log-uniform": LogUniform}
+
+
+@dataclass(frozen=True, kw_only=True)
+class MonteCarlo(Config):
+    where = "monte_carlo"
+    samples: int = integer(doc="number of samples", lo=1)
+    seed: int = integer(0, "seed of the sampler")
+
+
 def _sample(rng: np.random.Generator, key: str, spec: object) -> Callable[[], float]:
     where = f"monte_carlo.parameters.{key}"
-    if not isinstance(spec, dict):
-        raise ConfigError(f"{where}: got {spec!r}; allowed: a table with a distribution key")
-    dist = scenario.Choice(DISTRIBUTIONS).check(f"{where}.distribution", spec.get("distribution"))
-    rest = {k: v for k, v in spec.items() if k != "distribution"}
-    num = scenario.Num()
-    if dist == "normal":
-        p = scenario.take(rest, {"mean": (num, scenario.REQUIRED),
-                                 "std": (scenario.Num(0.0, math.inf, True, True),
-                                         scenario.REQUIRED)}, where)
-        return lambda: float(rng.normal(p["mean"], p["std"]))
-    p = scenario.take(rest, {"low": (num, scenario.REQUIRED), "high": (num, scenario.REQUIRED)},
-                      where)
-    if not p["low"] < p["high"]:
-        raise ConfigError(f"{where}.high: got {p['high']:g} with low {p['low']:g}; "
-                          "allowed: high > low")
-    if dist == "uniform":
-        return lambda: float(rng.uniform(p["low"], p["high"]))
-    if p["low"] <= 0.0:
-        raise ConfigError(f"{where}.low: got {p['low']:g}; allowed: > 0 for log-uniform")
-    lo, hi = math.log(p["low"]), math.log(p["high"])
-    return lambda: float(math.exp(rng.uniform(lo, hi)))
+    try:
+        dist = from_table(DISTRIBUTION_KINDS, spec, where, kind_key="distribution")
+    except ConfigError as err:          # name the parameter, not only the distribution's field
+        msg = str(err)
+        if not msg.startswith(where):
+            msg = msg.replace("monte_carlo.parameters.", f"{where}.", 1)
+        raise ConfigError(msg) from None
+    return dist.sampler(rng)
 
 
 def parse(data: dict[str, Any], *, name: str, base_dir: Path) -> Sweep:
@@ -162,16 +202,15 @@ def parse(data: dict[str, Any], *, name: str, base_dir: Path) -> Sweep:
     if mc is not None:
         if not isinstance(mc, dict):
             raise ConfigError(f"monte_carlo: got {mc!r}; allowed: a table")
-        top = scenario.take({k: v for k, v in mc.items() if k != "parameters"},
-                            {"samples": (scenario.Int(1), scenario.REQUIRED),
-                             "seed": (scenario.Int(0), 0)}, "monte_carlo")
+        top = from_fields(MonteCarlo, {k: v for k, v in mc.items() if k != "parameters"},
+                          "monte_carlo")
         params = mc.get("parameters")
         if not isinstance(params, dict) or not params:
             raise ConfigError("monte_carlo.parameters: missing or empty; allowed: a table of "
                               "distributions")
-        rng = np.random.Generator(np.random.PCG64(top["seed"]))
+        rng = np.random.Generator(np.random.PCG64(top.seed))
         samplers = {k: _sample(rng, k, v) for k, v in params.items()}
-        n_samples = top["samples"]
+        n_samples = top.samples
         clash = sorted(set(samplers) & set(axes))
         if clash:
             raise ConfigError(f"monte_carlo.parameters.{clash[0]}: also a grid axis")
@@ -227,7 +266,7 @@ def run_one(sweep: Sweep, run: Run, rrd_dir: str | None = None) -> dict[str, Any
     row: dict[str, Any] = {"run_id": run.run_id, "key": run.key, "message": ""}
     try:
         scn = sweep.scenario_of(run)
-        result, metrics = scenario.execute(scn)
+        result, metrics = assembly.execute(scn)
         row.update(status="ok", **metrics)
         if rrd_dir:
             from twin import record

@@ -31,11 +31,13 @@ for the gains in use and reports it (a warning in the report, never a refusal).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
 
-from twin.control.base import Channel, command_channel
+from twin.config import choice, flag, num, numbers
+from twin.control.base import Channel, ControllerConfig, command_channel
 from twin.params import PlantParams
 
 ESTIMATES = ("tau1_hat", "tau2_hat", "tau3_hat", "tau4_hat", "a4_hat")
@@ -143,6 +145,32 @@ def stability_check(k1: float, k2: float, c1: float, c2: float, h1: float, h2: f
     return StabilityReport(eig, conds)  # type: ignore[arg-type]
 
 
+@dataclass(frozen=True, kw_only=True)
+class ABSMCConfig(ControllerConfig):
+    """ABSMC's settings; the defaults are the paper's gains (section 4.3, DESIGN.md)."""
+
+    kind = "absmc"
+    k1: float = num(200.0, "1/s", "backstepping gain of e1 (eq. 14)", 0.0, math.inf)
+    k2: float = num(200.0, "1/s", "backstepping gain of e2 (eq. 18)", 0.0, math.inf)
+    c1: float = num(0.5, "1/s^2", "sliding surface weight of e1 (eq. 20)", 0.0, math.inf)
+    c2: float = num(0.5, "1/s", "sliding surface weight of e2 (eq. 20)", 0.0, math.inf)
+    h1: float = num(0.01, "rev/s per m/s^2", "gain of s in eq. 27", 0.0, math.inf, False)
+    h2: float = num(0.01, "rev/s", "switching gain of sgn(s) in eq. 27", 0.0, math.inf, False)
+    lam: tuple[float, float, float, float, float] = numbers(
+        (1.0, 1.0, 0.5, 0.3, 100.0), 5, "", "adaptation weights lambda_1..5 (eq. 29)", 0.0,
+        key="lambda")
+    initial_estimates: str = choice("nominal", ("nominal", "zero"),
+                                    "start of the estimates: the nominal model at mid-stroke, "
+                                    "or zero")
+    switching: str = choice("sign", ("sign", "boundary-layer"),
+                            "sgn(s) (the paper) or sat(s / boundary_layer)")
+    boundary_layer: float = num(1e-3, "m/s^2", "phi of the boundary layer", 0.0, math.inf)
+    projection: bool = flag(False, "clamp every estimate to projection_ranges()")
+
+    def build(self, nominal: PlantParams) -> ABSMC:
+        return ABSMC(self, nominal)
+
+
 class ABSMC:
     """The controller. ``signals`` after each update: e1, e2, e3, y1, y2, s, u and the five
     estimates (ESTIMATES order) used for that u; ``meta`` holds their constant nominal values."""
@@ -156,27 +184,25 @@ class ABSMC:
         ESTIMATES, ("rev/s per m", "rev/s per m/s", "rev/s per m/s^2", "rev/s",
                     "rev/s per m/s^3"), strict=True))
 
-    def __init__(self, *, k1: float = 200.0, k2: float = 200.0, c1: float = 0.5, c2: float = 0.5,
-                 h1: float = 0.01, h2: float = 0.01,
-                 lam: tuple[float, float, float, float, float] = (1.0, 1.0, 0.5, 0.3, 100.0),
-                 initial: tuple[float, float, float, float, float] | None = None,
-                 nominal: PlantParams | None = None,
-                 switching: str = "sign", boundary_layer: float = 1e-3,
-                 projection: bool = False) -> None:
+    def __init__(self, config: ABSMCConfig | None = None, nominal: PlantParams | None = None
+                 ) -> None:
+        cfg = config if config is not None else ABSMCConfig()
+        self.config = cfg
+        k1, k2, c1, c2, h1, h2 = cfg.k1, cfg.k2, cfg.c1, cfg.c2, cfg.h1, cfg.h2
         self.k1, self.k2, self.c1, self.c2, self.h1, self.h2 = k1, k2, c1, c2, h1, h2
-        self.inv_lam = tuple(1.0 / v for v in lam)
+        self.inv_lam = tuple(1.0 / v for v in cfg.lam)
         params = nominal if nominal is not None else PlantParams()
         self.nominal_values = NominalModel.of(params).estimates
         self.meta = {"nominal_estimates": dict(zip(ESTIMATES, self.nominal_values, strict=True))}
-        self.initial = tuple(self.nominal_values if initial is None else initial)
-        self.switching = switching
-        self.phi = boundary_layer
-        self.projection = projection
+        self.initial = (self.nominal_values if cfg.initial_estimates == "nominal"
+                        else (0.0,) * 5)
+        self.phi = cfg.boundary_layer
+        self.projection = cfg.projection
         self.ranges = projection_ranges(params)
         self.report = stability_check(k1, k2, c1, c2, h1, h2)
         # read once per update: the gains (and, from reset, dt/lambda_i)
         self._gains = (k1, k2, c1, c2, h1, h2)
-        self._sign = switching == "sign"
+        self._sign = cfg.switching == "sign"
 
     def reset(self, plant: object, period_s: float) -> None:
         """Start from the initial estimates; the adaptive laws integrate over ``period_s``."""

@@ -14,10 +14,12 @@ runner never reads anything else from it, and the recorder draws whatever a cont
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, replace
 from importlib import resources
-from typing import Protocol
+from typing import Any, Protocol, Self
 
+from twin.config import Config, num
 from twin.params import PlantParams
 
 #: How an SI unit is shown in recordings: (display unit, factor).
@@ -88,3 +90,54 @@ def limit_and_integrate(u_free: float, e: float, z: float, dt: float, lim: float
     if u == u_free or (u_free > 0.0) != (e > 0.0):
         z += dt * e
     return u, z
+
+
+@dataclass(frozen=True, kw_only=True)
+class ControllerConfig(Config):
+    """What every controller's config has: its sample period. Subclasses add their own keys and
+    ``build(nominal)``, which makes the controller set up with the nominal plant."""
+
+    where = "controller"
+    period_s: float | None = num(None, "s", "controller period, a whole number of physics steps "
+                                 "(default: the physics step)", 0.0, math.inf, True, True,
+                                 optional=True)
+
+    def resolve(self, nominal: PlantParams) -> Self:
+        """The config with every value decided elsewhere made explicit (default: itself)."""
+        return self
+
+    def build(self, nominal: PlantParams) -> Any:
+        raise NotImplementedError
+
+
+@dataclass(frozen=True, kw_only=True)
+class BaselineConfig(ControllerConfig):
+    """A baseline's keys left out (None) take the committed tuned gains
+    (baseline_gains.json); its speed limit defaults to the drive's."""
+
+    limit_rpm: float | None = num(None, "rpm", "speed command limit (default: "
+                                  "motor.speed_limit_rpm)", 0.0, math.inf, True, True,
+                                  optional=True)
+
+    def resolve(self, nominal: PlantParams) -> Self:
+        tuned = tuned_gains(self.kind)
+        changes: dict[str, float] = {k: v for k, v in tuned.items() if getattr(self, k) is None}
+        if self.limit_rpm is None:
+            changes["limit_rpm"] = nominal.motor.speed_limit_rpm
+        return replace(self, **changes) if changes else self
+
+    def gains(self, *names: str) -> tuple[float, ...]:
+        """The named gains as floats; a gain still left to the committed ones is an error."""
+        out = []
+        for n in names:
+            v = getattr(self, n)
+            if v is None:
+                raise ValueError(f"{self.kind}.{n}: resolve() the config before building")
+            out.append(float(v))
+        return tuple(out)
+
+    @property
+    def limit_rev_per_s(self) -> float:
+        if self.limit_rpm is None:
+            raise ValueError(f"{self.kind}: resolve() the config before building")
+        return self.limit_rpm / 60.0

@@ -3,8 +3,27 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
-from twin.control.base import Channel
+from twin.config import nested
+from twin.control.base import Channel, ControllerConfig
+from twin.params import PlantParams
+
+
+def _speeds() -> Any:
+    from twin.signal_configs import SPEEDS
+    return SPEEDS
+
+
+@dataclass(frozen=True, kw_only=True)
+class OpenLoopConfig(ControllerConfig):
+    kind = "open-loop"
+    speed: Any = nested(_speeds, "controller.speed", "the speed profile: constant | step | "
+                        "sine | table")
+
+    def build(self, nominal: PlantParams) -> OpenLoop:
+        return OpenLoop(self.speed.build())
 
 
 class OpenLoop:

@@ -16,9 +16,14 @@ margin (the feed-forward does not move the poles); Ki = 0, the library default.
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 
+from twin.config import num
 from twin.control.base import (
+    BaselineConfig,
     Channel,
     command_channel,
     limit_and_integrate,
@@ -28,6 +33,18 @@ from twin.control.linear import LinearController
 from twin.params import PlantParams
 
 
+@dataclass(frozen=True, kw_only=True)
+class PFFConfig(BaselineConfig):
+    kind = "p-ff"
+    kp: float | None = num(None, "rev/s per m", "proportional gain", 0.0, math.inf, False,
+                           optional=True)
+    ki: float | None = num(None, "rev/s per m*s", "integral gain (0: P only)", 0.0, math.inf,
+                           False, optional=True)
+
+    def build(self, nominal: PlantParams) -> PFF:
+        return PFF(self.resolve(nominal), nominal)
+
+
 class PFF:
     name = "p-ff"
     channels = (
@@ -35,12 +52,13 @@ class PFF:
         Channel("pff_integral", "m*s", "p-ff", "integral"),
         Channel("n_ff", "rev/s", "p-ff", "feed-forward n_ff"), command_channel())
 
-    def __init__(self, *, kp: float, ki: float = 0.0, nominal: PlantParams | None = None,
-                 limit_rev_per_s: float = 50.0) -> None:
-        self.kp, self.ki = kp, ki
-        self.kff = velocity_feedforward_rev_per_m(nominal if nominal is not None
-                                                  else PlantParams())
-        self.limit = limit_rev_per_s
+    def __init__(self, config: PFFConfig, nominal: PlantParams | None = None) -> None:
+        nominal = nominal if nominal is not None else PlantParams()
+        cfg = config.resolve(nominal) if None in (config.kp, config.ki) else config
+        self.config = cfg
+        self.kp, self.ki = cfg.gains("kp", "ki")
+        self.kff = velocity_feedforward_rev_per_m(nominal)
+        self.limit = cfg.limit_rev_per_s if cfg.limit_rpm is not None else math.inf
 
     def reset(self, plant: object, period_s: float) -> None:
         self.period_s = period_s

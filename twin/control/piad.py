@@ -21,9 +21,14 @@ position-loop crossover w_c = Kp D_A eta_A / A_A (the PI corner a factor 5 below
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 
+from twin.config import flag, num
 from twin.control.base import (
+    BaselineConfig,
     Channel,
     command_channel,
     limit_and_integrate,
@@ -31,6 +36,23 @@ from twin.control.base import (
 )
 from twin.control.linear import LinearController
 from twin.params import PlantParams
+
+
+@dataclass(frozen=True, kw_only=True)
+class PIADConfig(BaselineConfig):
+    kind = "pi-ad"
+    kp: float | None = num(None, "rev/s per m", "proportional gain", 0.0, math.inf, False,
+                           optional=True)
+    ki: float | None = num(None, "rev/s per m*s", "integral gain", 0.0, math.inf, False,
+                           optional=True)
+    kpl: float | None = num(None, "rev/s per Pa", "load-pressure feedback gain K_L", 0.0,
+                            math.inf, False, optional=True)
+    tau_hp_s: float | None = num(None, "s", "high-pass time constant", 0.0, math.inf,
+                                 optional=True)
+    feedforward: bool = flag(True, "100 % velocity feed-forward")
+
+    def build(self, nominal: PlantParams) -> PIAD:
+        return PIAD(self.resolve(nominal), nominal)
 
 
 class PIAD:
@@ -41,14 +63,15 @@ class PIAD:
         Channel("p_load_hp", "Pa", "pi-ad", "high-passed load pressure"),
         Channel("n_ff", "rev/s", "pi-ad", "feed-forward n_ff"), command_channel())
 
-    def __init__(self, *, kp: float, ki: float, kpl: float, tau_hp_s: float,
-                 feedforward: bool = True, nominal: PlantParams | None = None,
-                 limit_rev_per_s: float = 50.0) -> None:
+    def __init__(self, config: PIADConfig, nominal: PlantParams | None = None) -> None:
         nominal = nominal if nominal is not None else PlantParams()
-        self.kp, self.ki, self.kpl, self.tau = kp, ki, kpl, tau_hp_s
-        self.kff = velocity_feedforward_rev_per_m(nominal) if feedforward else 0.0
+        cfg = (config.resolve(nominal) if None in (config.kp, config.ki, config.kpl,
+                                                   config.tau_hp_s) else config)
+        self.config = cfg
+        self.kp, self.ki, self.kpl, self.tau = cfg.gains("kp", "ki", "kpl", "tau_hp_s")
+        self.kff = velocity_feedforward_rev_per_m(nominal) if cfg.feedforward else 0.0
         self.alpha = nominal.cylinder.area_b_m2 / nominal.cylinder.area_a_m2
-        self.limit = limit_rev_per_s
+        self.limit = cfg.limit_rev_per_s if cfg.limit_rpm is not None else math.inf
 
     def reset(self, plant: object, period_s: float) -> None:
         self.period_s = period_s

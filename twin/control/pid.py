@@ -13,10 +13,31 @@ sine, subject to a 6 dB gain margin over the whole stroke (:mod:`twin.control.li
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 
-from twin.control.base import Channel, command_channel, limit_and_integrate
+from twin.config import num
+from twin.control.base import BaselineConfig, Channel, command_channel, limit_and_integrate
 from twin.control.linear import LinearController
+from twin.params import PlantParams
+
+
+@dataclass(frozen=True, kw_only=True)
+class PIDConfig(BaselineConfig):
+    kind = "pid"
+    kp: float | None = num(None, "rev/s per m", "proportional gain", 0.0, math.inf, False,
+                           optional=True)
+    ki: float | None = num(None, "rev/s per m*s", "integral gain", 0.0, math.inf, False,
+                           optional=True)
+    kd: float | None = num(None, "rev per m", "derivative gain", 0.0, math.inf, False,
+                           optional=True)
+    tf_s: float | None = num(None, "s", "derivative filter time constant", 0.0, math.inf,
+                             optional=True)
+
+    def build(self, nominal: PlantParams) -> PID:
+        return PID(self.resolve(nominal))
 
 
 class PID:
@@ -26,10 +47,12 @@ class PID:
         Channel("pid_integral", "m*s", "pid", "integral"),
         Channel("pid_derivative", "m/s", "pid", "derivative"), command_channel())
 
-    def __init__(self, *, kp: float, ki: float, kd: float, tf_s: float = 2e-3,
-                 limit_rev_per_s: float = 50.0) -> None:
-        self.kp, self.ki, self.kd, self.tf = kp, ki, kd, tf_s
-        self.limit = limit_rev_per_s
+    def __init__(self, config: PIDConfig) -> None:
+        cfg = config.resolve(PlantParams()) if None in (config.kp, config.ki, config.kd,
+                                                         config.tf_s) else config
+        self.config = cfg
+        self.kp, self.ki, self.kd, self.tf = cfg.gains("kp", "ki", "kd", "tf_s")
+        self.limit = cfg.limit_rev_per_s if cfg.limit_rpm is not None else math.inf
 
     def reset(self, plant: object, period_s: float) -> None:
         self.period_s = period_s

@@ -12,9 +12,9 @@ import math
 from collections.abc import Callable
 
 from twin.control import linear
-from twin.control.pff import PFF
-from twin.control.piad import PIAD
-from twin.control.pid import PID
+from twin.control.pff import PFF, PFFConfig
+from twin.control.piad import PIAD, PIADConfig
+from twin.control.pid import PID, PIDConfig
 from twin.params import PlantParams
 
 #: The gain margin every baseline is designed for: 6 dB, the controller output may double.
@@ -28,7 +28,7 @@ PIAD_PI_CORNER_RATIO = 5.0
 
 def plain_p_limit(params: PlantParams) -> tuple[float, float]:
     """(Kp at which a plain P position loop goes unstable [rev/s per m], worst position [m])."""
-    return linear.worst_margin(params, PFF(kp=1.0, nominal=params).linear())
+    return linear.worst_margin(params, PFF(PFFConfig(kp=1.0, ki=0.0), params).linear())
 
 
 def design_pff(params: PlantParams) -> dict[str, float]:
@@ -40,8 +40,8 @@ def design_pff(params: PlantParams) -> dict[str, float]:
 def _piad(params: PlantParams, kp: float, kpl: float) -> PIAD:
     pumps, cyl = params.pumps, params.cylinder
     w_c = kp * pumps.displacement_a_m3_per_rev * pumps.efficiency_a / cyl.area_a_m2
-    return PIAD(kp=kp, ki=kp * w_c / PIAD_PI_CORNER_RATIO, kpl=kpl, tau_hp_s=PIAD_TAU_HP_S,
-                nominal=params)
+    return PIAD(PIADConfig(kp=kp, ki=kp * w_c / PIAD_PI_CORNER_RATIO, kpl=kpl,
+                           tau_hp_s=PIAD_TAU_HP_S), params)
 
 
 def _largest(ok: Callable[[float], bool], lo: float, hi: float, rel: float = 1e-4) -> float:
@@ -78,5 +78,5 @@ def design_piad(params: PlantParams) -> dict[str, float]:
 
 def pid_margin_ok(params: PlantParams, kp: float, ki: float, kd: float, tf_s: float) -> bool:
     """The PID's constraint: the 6 dB gain margin at every position of the stroke."""
-    ctl = PID(kp=kp, ki=ki, kd=kd, tf_s=tf_s).linear()
+    ctl = PID(PIDConfig(kp=kp, ki=ki, kd=kd, tf_s=tf_s)).linear()
     return linear.worst_margin(params, ctl)[0] >= GAIN_MARGIN
