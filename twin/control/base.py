@@ -110,6 +110,15 @@ class ControllerConfig(Config):
         raise NotImplementedError
 
 
+def gain(unit: str, doc: str) -> Any:
+    """A baseline's gain field: >= 0, or None for the committed tuned value."""
+    return num(None, unit, doc, 0.0, math.inf, False, optional=True)
+
+
+KP_DOC = ("rev/s per m", "proportional gain")
+KI_DOC = ("rev/s per m*s", "integral gain")
+
+
 @dataclass(frozen=True, kw_only=True)
 class BaselineConfig(ControllerConfig):
     """A baseline's keys left out (None) take the committed tuned gains

@@ -21,11 +21,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from twin.config import num
 from twin.control.base import (
+    KI_DOC,
+    KP_DOC,
     BaselineConfig,
     Channel,
     command_channel,
+    gain,
     limit_and_integrate,
     velocity_feedforward_rev_per_m,
 )
@@ -36,10 +38,8 @@ from twin.params import PlantParams
 @dataclass(frozen=True, kw_only=True)
 class PFFConfig(BaselineConfig):
     kind = "p-ff"
-    kp: float | None = num(None, "rev/s per m", "proportional gain", 0.0, math.inf, False,
-                           optional=True)
-    ki: float | None = num(None, "rev/s per m*s", "integral gain (0: P only)", 0.0, math.inf,
-                           False, optional=True)
+    kp: float | None = gain(*KP_DOC)
+    ki: float | None = gain(KI_DOC[0], "integral gain (0: P only)")
 
     def build(self, nominal: PlantParams) -> PFF:
         return PFF(self.resolve(nominal), nominal)

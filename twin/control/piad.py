@@ -28,9 +28,12 @@ import numpy as np
 
 from twin.config import flag, num
 from twin.control.base import (
+    KI_DOC,
+    KP_DOC,
     BaselineConfig,
     Channel,
     command_channel,
+    gain,
     limit_and_integrate,
     velocity_feedforward_rev_per_m,
 )
@@ -41,12 +44,9 @@ from twin.params import PlantParams
 @dataclass(frozen=True, kw_only=True)
 class PIADConfig(BaselineConfig):
     kind = "pi-ad"
-    kp: float | None = num(None, "rev/s per m", "proportional gain", 0.0, math.inf, False,
-                           optional=True)
-    ki: float | None = num(None, "rev/s per m*s", "integral gain", 0.0, math.inf, False,
-                           optional=True)
-    kpl: float | None = num(None, "rev/s per Pa", "load-pressure feedback gain K_L", 0.0,
-                            math.inf, False, optional=True)
+    kp: float | None = gain(*KP_DOC)
+    ki: float | None = gain(*KI_DOC)
+    kpl: float | None = gain("rev/s per Pa", "load-pressure feedback gain K_L")
     tau_hp_s: float | None = num(None, "s", "high-pass time constant", 0.0, math.inf,
                                  optional=True)
     feedforward: bool = flag(True, "100 % velocity feed-forward")

@@ -19,7 +19,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from twin.config import num
-from twin.control.base import BaselineConfig, Channel, command_channel, limit_and_integrate
+from twin.control.base import (
+    KI_DOC,
+    KP_DOC,
+    BaselineConfig,
+    Channel,
+    command_channel,
+    gain,
+    limit_and_integrate,
+)
 from twin.control.linear import LinearController
 from twin.params import PlantParams
 
@@ -27,12 +35,9 @@ from twin.params import PlantParams
 @dataclass(frozen=True, kw_only=True)
 class PIDConfig(BaselineConfig):
     kind = "pid"
-    kp: float | None = num(None, "rev/s per m", "proportional gain", 0.0, math.inf, False,
-                           optional=True)
-    ki: float | None = num(None, "rev/s per m*s", "integral gain", 0.0, math.inf, False,
-                           optional=True)
-    kd: float | None = num(None, "rev per m", "derivative gain", 0.0, math.inf, False,
-                           optional=True)
+    kp: float | None = gain(*KP_DOC)
+    ki: float | None = gain(*KI_DOC)
+    kd: float | None = gain("rev per m", "derivative gain")
     tf_s: float | None = num(None, "s", "derivative filter time constant", 0.0, math.inf,
                              optional=True)
 
