@@ -1,0 +1,91 @@
+"""One home for every fact: a new controller is one config + one registry line, and shows up in
+scenarios, typed changes, ``paper`` runs and recordings; typed changes are validated."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import pytest
+
+from twin import assembly, paper, record, scenario
+from twin.config import num
+from twin.control import CONTROLLERS
+from twin.control.base import Channel, ControllerConfig, command_channel
+from twin.errors import ConfigError
+from twin.params import PlantParams
+
+
+@dataclass(frozen=True, kw_only=True)
+class HoldConfig(ControllerConfig):
+    """A user's controller: a P loop on position, its gain with a unit and a range."""
+
+    kind = "hold"
+    kp: float = num(100.0, "rev/s per m", "position gain", 0.0, math.inf)
+
+    def build(self, nominal: PlantParams) -> Hold:
+        return Hold(self)
+
+
+class Hold:
+    name = "hold"
+    channels = (Channel("hold_error", "m", "hold", "error"), command_channel())
+
+    def __init__(self, config: HoldConfig) -> None:
+        self.kp = config.kp
+
+    def reset(self, plant: object, period_s: float) -> None:
+        self.signals = (0.0, 0.0)
+
+    def update(self, t, y, ref):
+        e = ref[0] - y[0]
+        u = self.kp * e
+        self.signals = (e, u)
+        return u
+
+
+@pytest.fixture
+def registered(monkeypatch):
+    monkeypatch.setitem(CONTROLLERS, "hold", HoldConfig)
+
+
+def test_a_new_controller_runs_from_a_scenario_and_is_recorded(registered, tmp_path) -> None:
+    scn = scenario.load("simple-sine", ["controller.kind=\"hold\"", "controller.kp=50.0",
+                                        "duration_s=0.5"])
+    assert isinstance(scn.controller, HoldConfig) and scn.controller.kp == 50.0
+    result, metrics = assembly.execute(scn)
+    assert metrics["rms_error_m"] > 0.0
+    assert record.series_for(result)["controller/hold"][0] == ("error [mm]", "hold_error", 1e3)
+    with pytest.raises(ConfigError, match=r"^controller\.kp: got -1"):
+        scenario.load("simple-sine", ["controller.kind=\"hold\"", "controller.kp=-1.0"])
+
+
+def test_a_new_controller_runs_in_the_paper_cases(registered) -> None:
+    m = paper.run_case("simple-sine", "hold", "paper", {"duration_s": 0.3})
+    assert m["status"] == "ok" and m["duration_s"] == pytest.approx(0.3)
+
+
+def test_typed_changes_are_validated_and_name_the_key() -> None:
+    scn = scenario.load("simple-sine-f1")
+    assert scenario.with_changes(scn, {"controller.projection": True}).controller.projection
+    for changes, key in (({"controller.k1": 0.0}, "controller.k1"),
+                         ({"controller.colour": 1.0}, "controller.colour"),
+                         ({"controller.kind": "lqr"}, "controller.kind"),
+                         ({"sensing.delay_samples": -1}, "sensing.delay_samples"),
+                         ({"plant.cylinder.mass_kg": 0.0}, "plant.cylinder.mass_kg"),
+                         ({"load.kind": "step"}, "load.after_N"),
+                         ({"reference.kind": "none"}, "reference.kind"),
+                         ({"controller.period_s": 1.5e-4}, "controller.period_s"),
+                         ({"duration": 1.0}, "duration")):
+        with pytest.raises(ConfigError) as info:
+            scenario.with_changes(scn, changes)
+        msg = str(info.value)
+        assert msg.startswith(key) and "\n" not in msg, (changes, msg)
+
+
+def test_changing_the_kind_keeps_the_period_and_takes_defaults() -> None:
+    scn = scenario.with_changes(scenario.load("simple-sine-f1"), {"controller.period_s": 2e-4})
+    pid = scenario.with_changes(scn, {"controller.kind": "pid"})
+    assert pid.controller.kind == "pid" and pid.controller.period_s == 2e-4
+    resolved = pid.controller.resolve(pid.nominal)
+    assert resolved.kp is not None and resolved.limit_rpm == pid.nominal.motor.speed_limit_rpm
