@@ -1,4 +1,4 @@
-"""Regenerate the README's pictures in scripts/pictures/ from real runs.
+"""Regenerate the pictures of the README and docs/ in scripts/pictures/ from real runs.
 
     pip install -e ".[plots]"     # matplotlib, for the figure plots
     python scripts/make_pictures.py

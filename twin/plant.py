@@ -38,7 +38,7 @@ from twin.errors import ConfigError, DivergenceError
 from twin.hydraulics import DGAS, DP_A, DP_B, FLOW_NAMES, FLOWS, J_A, J_B
 from twin.params import PlantParams, check_fidelity, check_value
 
-#: Values the plant reports for each step, in this order (SI; see README "Result channels").
+#: Values the plant reports for each step, in this order (SI; docs/usage.md "Results and channels").
 PLANT_CHANNELS = (
     "x", "v", "a", "p_a", "p_b", "p_acc", "n", "torque_motor", "torque_pumps", "power_shaft",
     "force_hydraulic", "force_end_stop",
