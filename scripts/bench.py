@@ -39,7 +39,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from twin import assembly, hydraulics, motor, record, scenario, signals
-from twin.control.absmc import NominalModel
+from twin.control.absmc import ABSMCConfig, NominalModel
 from twin.params import PlantParams
 from twin.plant import Plant, model_path
 
@@ -78,10 +78,8 @@ def scipy_rhs(fidelity: str):
     p = PlantParams()
     c, dr, cyl = hydraulics.circuit(p, fidelity), motor.Drive(p, fidelity), p.cylinder
     ref, load = signals.simple_sine(), signals.load_f1()
-    k1 = k2 = 200.0
-    c1 = c2 = 0.5
-    h1 = h2 = 0.01
-    lam = (1.0, 1.0, 0.5, 0.3, 100.0)
+    g = ABSMCConfig()                       # the paper's gains, from their one home
+    k1, k2, c1, c2, h1, h2, lam = g.k1, g.k2, g.c1, g.c2, g.h1, g.h2, g.lam
 
     def rhs(t, y):
         x, v, pa, pb, gas, n, z, t1, t2, t3, t4, a4 = y

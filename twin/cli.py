@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 from typing import Any, NoReturn
 
-from twin import assembly, scenario
+from twin import assembly, paper, scenario
 from twin.errors import ConfigError, DivergenceError, SweepInterruptedError
 
 EXIT_BAD_INPUT = 2
@@ -92,7 +92,6 @@ def _check_rate(value: float, what: str) -> None:
 
 
 def cmd_paper(args: argparse.Namespace) -> int:
-    from twin import paper
     out = Path(args.json)
     _check_writable(out, "--json")
     if args.workers is not None and args.workers < 1:
@@ -103,6 +102,13 @@ def cmd_paper(args: argparse.Namespace) -> int:
         if rrd_dir.parent.is_dir():
             rrd_dir.mkdir(exist_ok=True)
         _check_writable(rrd_dir / "fig5_paper.rrd", "--rrd-dir")
+    from twin.control import CONTROLLERS
+    controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+    allowed = [k for k in CONTROLLERS if k != "open-loop"]
+    bad = [c for c in controllers if c not in allowed]
+    if bad or not controllers:
+        raise ConfigError(f"--controllers: got {args.controllers!r}; allowed: a comma-separated "
+                          f"list of {', '.join(allowed)}")
     fidelities = ("paper", "full") if args.fidelity == "both" else (args.fidelity,)
     sensings = tuple(paper.SENSINGS) if args.sensing == "both" else (args.sensing,)
     results: dict[str, dict[str, Any]] = {}
@@ -114,6 +120,7 @@ def cmd_paper(args: argparse.Namespace) -> int:
             traces: dict[tuple[str, str], dict[str, Any]] = {}
             want = rrd_dir is not None and sensing == "ideal"
             res = paper.run_all(fid, paper.SENSINGS[sensing], workers=workers,
+                                controllers=controllers,
                                 trace_hz=1000.0 if want else None, traces_out=traces)
             results[f"{fid}/{sensing}"] = res
             print(paper.table(res))
@@ -121,7 +128,7 @@ def cmd_paper(args: argparse.Namespace) -> int:
                 from twin import record
                 for fig, cases in paper.FIGURES.items():
                     p = record.write_figure(rrd_dir / f"fig{fig}_{fid}.rrd", fig, cases,
-                                            traces, fidelity=fid)
+                                            traces, fidelity=fid, controllers=controllers)
                     print(f"figure {fig} ({fid}) written to {p}")
     out.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
     print(f"metrics of every run written to {out}")
@@ -150,8 +157,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_list(args: argparse.Namespace) -> int:
-    import tomllib
-
     from twin import sweep
     print("scenarios:")
     for name, path in sorted(scenario.shipped().items()):
@@ -159,7 +164,7 @@ def cmd_list(args: argparse.Namespace) -> int:
         print(f"  {name:26s} {data.get('description', '')}")
     print("sweeps:")
     for name, path in sorted(sweep.shipped().items()):
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        data = scenario.read_toml_file(path, "sweep")
         print(f"  {name:26s} {data.get('description', '')}")
     return 0
 
@@ -200,6 +205,9 @@ def build_parser() -> argparse.ArgumentParser:
     pp.add_argument("--sensing", choices=("ideal", "realistic", "both"), default="both",
                     help="ideal (the paper's) or realistic sensing (twin.paper), or both")
     pp.add_argument("--workers", type=int, help="processes (default: the cores, at most 4)")
+    pp.add_argument("--controllers", default=",".join(paper.CONTROLLERS),
+                    help="comma-separated controller kinds (default: %(default)s; any "
+                         "registered in twin.control.CONTROLLERS)")
     pp.add_argument("--json", default="paper-results.json", help="metrics file to write")
     pp.add_argument("--rrd-dir", help="write one recording per paper figure (5-8) here")
     pp.set_defaults(func=cmd_paper)

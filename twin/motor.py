@@ -68,9 +68,8 @@ def step(dr: Drive, dt: float, n_cmd: float, n: float, z: float, pump_torque: fl
          ) -> tuple[float, float, float]:
     """Advance the shaft by ``dt`` (explicit Euler; w_bw dt = 0.13 at the defaults).
 
-    Returns (n+, z+, T_m). The ideal drive returns (n_cmd, 0, pump_torque).
+    Returns (n+, z+, T_m). For the non-ideal drive: the plant decides once that an ideal drive
+    (``paper`` fidelity) takes the command, n = n_cmd, and never calls this.
     """
-    if dr.ideal:
-        return n_cmd, 0.0, pump_torque
     dn, dz, torque = rates(dr, n_cmd, n, z, pump_torque)
     return n + dt * dn, z + dt * dz, torque

@@ -127,8 +127,9 @@ class Traces:
 
 
 def best_baseline(row: dict[str, Any], key: str = "rms_error_m") -> tuple[str | None, float]:
-    """(name, value) of the baseline with the smallest ``key`` that ran to the end."""
-    ok = [(row[b][key], b) for b in BASELINES if b in row and row[b]["status"] == "ok"]
+    """(name, value) of the baseline (every controller but ABSMC) with the smallest ``key`` that
+    ran to the end."""
+    ok = [(m[key], b) for b, m in row.items() if b != "absmc" and m["status"] == "ok"]
     if not ok:
         return None, math.nan
     v, b = min(ok)
@@ -144,7 +145,7 @@ def _mm(m: dict[str, Any], key: str) -> str:
 def table(results: dict[str, dict[str, Any]]) -> str:
     """Per case: RMS error of every controller [mm], ABSMC's and the best baseline's max |e|
     after 1 s [mm], and the ratio best baseline RMS / ABSMC RMS (< 1: the baseline is better)."""
-    ctls = [c for c in CONTROLLERS if any(c in row for row in results.values())]
+    ctls = list(dict.fromkeys(c for row in results.values() for c in row))
     head = (f"{'case':15s}" + "".join(f" {c + ' rms':>12s}" for c in ctls)
             + f" {'absmc max>1s':>12s} {'best':>6s} {'best max>1s':>11s} {'best/absmc':>10s}")
     lines = [head + "   [mm]", "-" * len(head)]

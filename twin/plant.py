@@ -35,7 +35,7 @@ import mujoco
 
 from twin import hydraulics, motor
 from twin.errors import ConfigError, DivergenceError
-from twin.hydraulics import DGAS, DP_A, DP_B, FLOW_NAMES, FLOWS, J_A, J_B
+from twin.hydraulics import DGAS, DP_A, DP_B, FLOW_NAMES, FLOWS, J_A, J_B, pump_torque_Nm
 from twin.params import PlantParams, check_fidelity, check_value
 
 #: Values the plant reports for each step, in this order (SI; docs/usage.md "Results and channels").
@@ -144,7 +144,6 @@ class Plant:
         """Everything step() reads, as plain floats and bound callables (decided once)."""
         c, cyl = self.circuit, self.params.cylinder
         self._c_area_a, self._c_area_b = c.area_a, c.area_b
-        self._c_da, self._c_db = c.d_a, c.d_b
         self._c_damping, self._c_spring = cyl.damping_N_s_per_m, cyl.spring_N_per_m
         self._c_mass = self.moving_mass_kg
         self._c_acc_dynamic = c.acc_dynamic
@@ -156,7 +155,7 @@ class Plant:
         c, dt = self.circuit, self.dt
         x, v = self._x, self._v
         p_a, p_b, p_acc = self._p_a, self._p_b, self._p_acc
-        t_p = (self._c_da * (p_a - p_acc) - self._c_db * (p_b - p_acc)) / motor.TWO_PI
+        t_p = pump_torque_Nm(c, p_a, p_b, p_acc)
         if self._c_ideal_motor:                       # paper fidelity: n follows the command
             n, t_m = n_cmd, t_p
         else:

@@ -276,13 +276,18 @@ def read_toml(source: str | Path) -> tuple[dict[str, Any], str, Path]:
         else:
             raise ConfigError(f"scenario: {str(source)!r} is neither a file nor a shipped scenario;"
                               f" shipped: {', '.join(sorted(table))}")
+    return read_toml_file(path, "scenario"), path.stem, path.parent
+
+
+def read_toml_file(path: Path, what: str) -> dict[str, Any]:
+    """The one way a TOML file (scenario or sweep) is read: a ConfigError naming ``what`` and
+    the file when it cannot be read or is not TOML."""
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"scenario: {path.name} is not valid TOML: {err}") from None
+        raise ConfigError(f"{what}: {path.name} is not valid TOML: {err}") from None
     except OSError as err:
-        raise ConfigError(f"scenario: cannot read {path}: {err.strerror}") from None
-    return data, path.stem, path.parent
+        raise ConfigError(f"{what}: cannot read {path}: {err.strerror}") from None
 
 
 def set_path(data: dict[str, Any], key: str, value: Any, where: str = "--set") -> None:

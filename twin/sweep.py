@@ -46,7 +46,6 @@ import os
 import statistics
 import sys
 import time
-import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from importlib import resources
@@ -250,10 +249,7 @@ def load(source: str | Path) -> Sweep:
             raise ConfigError(f"sweep: {str(source)!r} is neither a file nor a shipped sweep; "
                               f"shipped: {', '.join(sorted(table))}")
         path = table[str(source)]
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"sweep: {path.name} is not valid TOML: {err}") from None
+    data = scenario.read_toml_file(path, "sweep")
     name = path.stem[len("sweep-"):] if path.stem.startswith("sweep-") else path.stem
     return parse(data, name=name, base_dir=path.parent)
 
