@@ -202,7 +202,10 @@ def with_changes(scn: Scenario, changes: Mapping[str, Any]) -> Scenario:
     ``controller.projection``, ``controller.speed.after_rpm``, ``load.kind``,
     ``reference.kind``, ``sensing.delay_samples``, ``plant.cylinder.mass_kg``,
     ``perturb.cylinder.mass_kg`` (a factor), ... A table value replaces a whole section."""
-    for key, value in changes.items():
+    # a kind (or a whole section) first, so that the keys of that kind apply to it
+    ordered = sorted(changes.items(), key=lambda kv: not (
+        kv[0].endswith(".kind") or kv[0] in ("controller", "reference", "load")))
+    for key, value in ordered:
         scn = _change(scn, key, value)
     return scn
 

@@ -35,7 +35,6 @@ when the sweep ends. ``resume`` skips the runs whose rows are already in the jou
 from __future__ import annotations
 
 import concurrent.futures as cf
-import copy
 import csv
 import hashlib
 import io
@@ -47,7 +46,7 @@ import statistics
 import sys
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any, TextIO
@@ -79,9 +78,8 @@ class Run:
 class Sweep:
     name: str
     description: str
-    base_data: dict[str, Any]       # the base scenario with [set] applied
+    base: scenario.Scenario         # the base scenario with [set] applied
     base_name: str
-    base_dir: Path
     axes: dict[str, list[Any]]
     mc_keys: tuple[str, ...]
     summary_by: tuple[str, ...]
@@ -92,10 +90,9 @@ class Sweep:
         return tuple(self.axes) + self.mc_keys
 
     def scenario_of(self, run: Run) -> scenario.Scenario:
-        data = copy.deepcopy(self.base_data)
-        for k, v in run.inputs.items():
-            scenario.set_path(data, k, copy.deepcopy(v), "sweep")
-        return scenario.parse(data, name=f"{self.name}#{run.run_id}", base_dir=self.base_dir)
+        """The run's scenario: the base with the run's inputs as typed changes."""
+        scn = scenario.with_changes(self.base, run.inputs)
+        return replace(scn, name=f"{self.name}#{run.run_id}")
 
 
 # -- reading and validating --------------------------------------------------------------------
@@ -187,6 +184,7 @@ def parse(data: dict[str, Any], *, name: str, base_dir: Path) -> Sweep:
         raise ConfigError(f"set: got {fixed!r}; allowed: a table of dotted scenario keys")
     for k, v in fixed.items():
         scenario.set_path(base_data, k, v, "set")
+    base_scn = scenario.parse(base_data, name=base_name, base_dir=scn_dir)
     grid = data.get("grid", {})
     if not isinstance(grid, dict):
         raise ConfigError(f"grid: got {grid!r}; allowed: a table of axes")
@@ -227,7 +225,7 @@ def parse(data: dict[str, Any], *, name: str, base_dir: Path) -> Sweep:
         raise ConfigError(f"summary_by: got {by!r}; allowed: a list of grid axes "
                           f"({', '.join(axes) or 'none'})")
     sweep = Sweep(name=str(data.get("name", name)), description=str(data.get("description", "")),
-                  base_data=base_data, base_name=base_name, base_dir=scn_dir, axes=axes,
+                  base=base_scn, base_name=base_name, axes=axes,
                   mc_keys=tuple(samplers), summary_by=tuple(by), runs=tuple(runs))
     for run in sweep.runs:               # every run must be a valid scenario before we start
         sweep.scenario_of(run)
