@@ -32,7 +32,7 @@ def _golden(results: dict) -> dict:
 def main() -> None:
     golden = {"fidelity": "paper", "duration_s": 20.0}
     for sensing, sets in paper.SENSINGS.items():
-        results = paper.run_all("paper", sets, workers=2)
+        results = paper.run_all("paper", {**sets, **paper.METRICS_ONLY}, workers=2)
         golden[sensing] = _golden(results)
         print(sensing)
         print(paper.table(results))

@@ -21,3 +21,27 @@ def upward_crossing_period(t: np.ndarray, y: np.ndarray) -> float:
     i = np.nonzero((z[:-1] < 0.0) & (z[1:] >= 0.0))[0]
     tc = t[i] - z[i] * (t[i + 1] - t[i]) / (z[i + 1] - z[i])
     return float(np.mean(np.diff(tc)))
+
+
+class CliRun:
+    """What an in-process ``ddh-twin`` call returned: its exit code and what it printed."""
+
+    def __init__(self, returncode: int, stdout: str, stderr: str) -> None:
+        self.returncode, self.stdout, self.stderr = returncode, stdout, stderr
+
+
+def run_cli(*args: str) -> CliRun:
+    """``ddh-twin ARGS`` in this process (as the entry point calls ``twin.cli.main``): a second
+    faster than a subprocess, and an uncaught exception fails the test with its traceback.
+    The entry point itself is exercised by the subprocess tests."""
+    import contextlib
+    import io
+
+    from twin.cli import main
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            rc = main(list(args))
+        except SystemExit as exc:                  # argparse's own exits
+            rc = int(exc.code or 0)
+    return CliRun(rc, out.getvalue(), err.getvalue())

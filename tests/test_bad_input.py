@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import run_cli
 
 from twin.control.open_loop import OpenLoop
 from twin.errors import ConfigError
@@ -71,7 +72,7 @@ def _cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     (["--set", "duration=3"], "duration"),
 ])
 def test_cli_bad_input_is_one_line_and_exit_2(args: list[str], key: str) -> None:
-    r = _cli("run", "open-loop-step", *args)
+    r = run_cli("run", "open-loop-step", *args)
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and key in lines[0] and "Traceback" not in r.stderr, r.stderr

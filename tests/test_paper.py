@@ -21,12 +21,12 @@ REL_TOL = {"rms_error_m": 0.05, "max_abs_error_m": 0.10, "max_abs_error_after_se
 
 @pytest.fixture(scope="module")
 def ideal() -> dict:
-    return paper.run_all("paper", workers=2)
+    return paper.run_all("paper", paper.METRICS_ONLY, workers=2)
 
 
 @pytest.fixture(scope="module")
 def realistic() -> dict:
-    return paper.run_all("paper", paper.REALISTIC_SENSING, workers=2)
+    return paper.run_all("paper", {**paper.REALISTIC_SENSING, **paper.METRICS_ONLY}, workers=2)
 
 
 def test_absmc_error_after_first_second(ideal) -> None:
@@ -89,7 +89,7 @@ def test_golden_metrics(sensing, ideal, realistic) -> None:
 
 @pytest.fixture(scope="module")
 def full_results() -> dict:
-    return paper.run_all("full", workers=2)
+    return paper.run_all("full", paper.METRICS_ONLY, workers=2)
 
 
 def test_full_fidelity_runs_complete(full_results) -> None:

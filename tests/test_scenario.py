@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import run_cli
 
 GOOD = """\
 duration_s = 0.05
@@ -39,8 +40,7 @@ def test_malformed_scenario(tmp_path: Path, name: str) -> None:
     text, key = CASES[name]
     f = tmp_path / f"{name}.toml"
     f.write_text(text)
-    r = subprocess.run([sys.executable, "-m", "twin.cli", "run", str(f)], capture_output=True,
-                       text=True, timeout=120)
+    r = run_cli("run", str(f))
     assert r.returncode == 2, (r.returncode, r.stderr)
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and key in lines[0] and "Traceback" not in r.stderr, r.stderr
@@ -74,7 +74,6 @@ def test_csv_load_and_sensing(tmp_path: Path) -> None:
 def test_failing_eq31_is_a_warning_not_a_refusal(tmp_path: Path) -> None:
     f = tmp_path / "h1zero.toml"
     f.write_text(GOOD.replace('kind = "absmc"', 'kind = "absmc"\nh1 = 0.0'))
-    r = subprocess.run([sys.executable, "-m", "twin.cli", "run", str(f)], capture_output=True,
-                       text=True, timeout=120)
+    r = run_cli("run", str(f))
     assert r.returncode == 0, r.stderr
     assert "warning: eq. 31 not satisfied" in r.stdout

@@ -119,7 +119,9 @@ def cmd_paper(args: argparse.Namespace) -> int:
                   "committed tuned gains)")
             traces: dict[tuple[str, str], dict[str, Any]] = {}
             want = rrd_dir is not None and sensing == "ideal"
-            res = paper.run_all(fid, paper.SENSINGS[sensing], workers=workers,
+            # rows at 1 kHz for the figures, else only every 100th (the metrics use every step)
+            rows = {"record_every": 10} if want else paper.METRICS_ONLY
+            res = paper.run_all(fid, {**paper.SENSINGS[sensing], **rows}, workers=workers,
                                 controllers=controllers,
                                 trace_hz=1000.0 if want else None, traces_out=traces)
             results[f"{fid}/{sensing}"] = res

@@ -44,6 +44,9 @@ REALISTIC_SENSING: dict[str, Any] = {
     "sensing.delay_samples": 1,
 }
 SENSINGS: dict[str, dict[str, Any]] = {"ideal": {}, "realistic": REALISTIC_SENSING}
+#: Keep every 100th physics step in the result when only the metrics are wanted: the metrics
+#: come from every step whatever this is (twin.runner), and recording fewer rows is ~40 % faster.
+METRICS_ONLY: dict[str, Any] = {"record_every": 100}
 
 OnResult = Callable[[str, str, Any], None]
 
