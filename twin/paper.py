@@ -142,7 +142,8 @@ def best_baseline(row: dict[str, Any], key: str = "rms_error_m") -> tuple[str | 
 def _mm(m: dict[str, Any], key: str) -> str:
     if m["status"] != "ok":
         return f"div@{m['diverged_at_s']:.3g}s"
-    return f"{m[key] * 1e3:.4f}"
+    v = m[key] * 1e3
+    return f"{v:.4f}" if v >= 1e-3 or v == 0.0 else f"{v:.3g}"      # nanometres stay visible
 
 
 def table(results: dict[str, dict[str, Any]]) -> str:
