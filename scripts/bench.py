@@ -160,7 +160,7 @@ def peak_rss_mb(duration: float) -> tuple[float, float]:
             f"r, _ = assembly.execute(scenario.load('{CASE}', ('fidelity=full', "
             f"'duration_s={duration}'))); "
             "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]; "
-            "print(int(hwm.split()[1]) / 1024, r.data.nbytes / 2**20)")
+            "print(int(hwm.split()[1]) / 1024, (r.data.nbytes + r.steps.nbytes) / 2**20)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     rss, arrays = out.stdout.split()
     return float(rss), float(arrays)
