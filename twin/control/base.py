@@ -115,10 +115,6 @@ def gain(unit: str, doc: str) -> Any:
     return num(None, unit, doc, 0.0, math.inf, False, optional=True)
 
 
-KP_DOC = ("rev/s per m", "proportional gain")
-KI_DOC = ("rev/s per m*s", "integral gain")
-
-
 @dataclass(frozen=True, kw_only=True)
 class BaselineConfig(ControllerConfig):
     """A baseline's keys left out (None) take the committed tuned gains
@@ -127,6 +123,8 @@ class BaselineConfig(ControllerConfig):
     limit_rpm: float | None = num(None, "rpm", "speed command limit (default: "
                                   "motor.speed_limit_rpm)", 0.0, math.inf, True, True,
                                   optional=True)
+    kp: float | None = gain("rev/s per m", "proportional position gain")
+    ki: float | None = gain("rev/s per m*s", "integral position gain (0: none)")
 
     def resolve(self, nominal: PlantParams) -> Self:
         tuned = tuned_gains(self.kind)

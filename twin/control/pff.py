@@ -22,12 +22,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from twin.control.base import (
-    KI_DOC,
-    KP_DOC,
     BaselineConfig,
     Channel,
     command_channel,
-    gain,
     limit_and_integrate,
     velocity_feedforward_rev_per_m,
 )
@@ -38,8 +35,6 @@ from twin.params import PlantParams
 @dataclass(frozen=True, kw_only=True)
 class PFFConfig(BaselineConfig):
     kind = "p-ff"
-    kp: float | None = gain(*KP_DOC)
-    ki: float | None = gain(KI_DOC[0], "integral gain (0: P only)")
 
     def build(self, nominal: PlantParams) -> PFF:
         return PFF(self.resolve(nominal), nominal)

@@ -28,8 +28,6 @@ import numpy as np
 
 from twin.config import flag, num
 from twin.control.base import (
-    KI_DOC,
-    KP_DOC,
     BaselineConfig,
     Channel,
     command_channel,
@@ -44,8 +42,6 @@ from twin.params import PlantParams
 @dataclass(frozen=True, kw_only=True)
 class PIADConfig(BaselineConfig):
     kind = "pi-ad"
-    kp: float | None = gain(*KP_DOC)
-    ki: float | None = gain(*KI_DOC)
     kpl: float | None = gain("rev/s per Pa", "load-pressure feedback gain K_L")
     tau_hp_s: float | None = num(None, "s", "high-pass time constant", 0.0, math.inf,
                                  optional=True)

@@ -20,8 +20,6 @@ import numpy as np
 
 from twin.config import num
 from twin.control.base import (
-    KI_DOC,
-    KP_DOC,
     BaselineConfig,
     Channel,
     command_channel,
@@ -35,8 +33,6 @@ from twin.params import PlantParams
 @dataclass(frozen=True, kw_only=True)
 class PIDConfig(BaselineConfig):
     kind = "pid"
-    kp: float | None = gain(*KP_DOC)
-    ki: float | None = gain(*KI_DOC)
     kd: float | None = gain("rev per m", "derivative gain")
     tf_s: float | None = num(None, "s", "derivative filter time constant", 0.0, math.inf,
                              optional=True)
