@@ -37,7 +37,9 @@ def execute(scn: Scenario) -> tuple[Any, dict[str, float]]:
     try:
         result = simulate(plant, controller, scn.load.build(), scn.duration_s,
                           reference=reference, control_period_s=scn.controller_period_s,
-                          record_every=scn.record_every, x0=scn.x0_m, sensor=build_sensor(scn))
+                          record_every=scn.record_every, x0=scn.x0_m, sensor=build_sensor(scn),
+                          p_a0=None if scn.p_a0_bar is None else scn.p_a0_bar * 1e5,
+                          p_b0=None if scn.p_b0_bar is None else scn.p_b0_bar * 1e5)
     except DivergenceError as err:
         if report is not None and err.partial is not None:
             err.partial.meta["stability"] = report.message()

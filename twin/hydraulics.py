@@ -95,16 +95,25 @@ class Circuit:
         self.w_check = val.check_transition_Pa
         self.p_relief = val.relief_cracking_Pa
         self.w_relief = val.relief_transition_Pa
+        coefficient = pumps.leakage_from == "coefficient"
         if fidelity == "paper":
             self.e_a, self.e_b = pumps.efficiency_a, pumps.efficiency_b
             self.c_pump_a = self.c_pump_b = 0.0
+            if coefficient:                      # leakage given: geometric flow less leakage
+                self.e_a = self.e_b = 1.0
+                self.c_pump_a = pumps.leakage_coefficient_a_m3_per_s_Pa
+                self.c_pump_b = pumps.leakage_coefficient_b_m3_per_s_Pa
             self.k_check = self.k_relief = 0.0
             self.acc_dynamic = False
         else:
             n_rated = params.motor.rated_speed_rev_per_s
             self.e_a = self.e_b = 1.0
-            self.c_pump_a = pumps.leakage_a_m3_per_s_Pa(n_rated)
-            self.c_pump_b = pumps.leakage_b_m3_per_s_Pa(n_rated)
+            if coefficient:
+                self.c_pump_a = pumps.leakage_coefficient_a_m3_per_s_Pa
+                self.c_pump_b = pumps.leakage_coefficient_b_m3_per_s_Pa
+            else:
+                self.c_pump_a = pumps.leakage_a_m3_per_s_Pa(n_rated)
+                self.c_pump_b = pumps.leakage_b_m3_per_s_Pa(n_rated)
             self.k_check = val.check_conductance_m3_per_s_Pa
             self.k_relief = val.relief_conductance_m3_per_s_Pa
             self.acc_dynamic = True

@@ -12,7 +12,9 @@ a double pole at w_bw/2 (critically damped) and a bandwidth near w_bw. A load th
 hold saturates T_m at T_max and the speed droops below the command.
 
 ``paper`` fidelity: the motor is ideal, n = n_cmd (the paper neglects its dynamics), and the torque
-reported is the torque the pumps need.
+reported is the torque the pumps need. ``motor.drive`` chooses otherwise: ``ideal`` in either
+fidelity (the command within the speed limit and, optionally, a slew limit: :func:`ideal_speed`),
+``pi`` (the speed loop above) in either fidelity.
 """
 
 from __future__ import annotations
@@ -27,13 +29,17 @@ TWO_PI = 2.0 * math.pi
 class Drive:
     """Coefficients of the motor and its drive as plain floats."""
 
-    __slots__ = ("ideal", "inertia", "kp", "ki", "torque_limit", "speed_limit", "friction",
-                 "rated_torque")
+    __slots__ = ("ideal", "limited", "inertia", "kp", "ki", "torque_limit", "speed_limit",
+                 "slew_limit", "friction", "rated_torque")
 
     def __init__(self, params: PlantParams, fidelity: str) -> None:
         m = params.motor
         w_bw = TWO_PI * m.speed_loop_bandwidth_Hz
-        self.ideal = fidelity == "paper"
+        # motor.drive: auto (ideal in paper fidelity, as the paper; PI in full) | ideal | pi
+        self.ideal = m.drive == "ideal" or (m.drive == "auto" and fidelity == "paper")
+        # an explicitly ideal drive keeps the speed and slew limits; auto's is the paper's n = u
+        self.limited = m.drive == "ideal"
+        self.slew_limit = m.slew_limit_rpm_per_s / 60.0
         self.inertia = m.inertia_kg_m2
         self.kp = m.inertia_kg_m2 * w_bw
         self.ki = m.inertia_kg_m2 * w_bw * w_bw / 4.0
@@ -73,3 +79,14 @@ def step(dr: Drive, dt: float, n_cmd: float, n: float, z: float, pump_torque: fl
     """
     dn, dz, torque = rates(dr, n_cmd, n, z, pump_torque)
     return n + dt * dn, z + dt * dz, torque
+
+
+def ideal_speed(dr: Drive, dt: float, n_cmd: float, n: float) -> float:
+    """The explicitly ideal drive: the command within +-n_max, moved from n by at most
+    slew dt (no slew limit when it is 0)."""
+    lim = dr.speed_limit
+    n_c = lim if n_cmd > lim else (-lim if n_cmd < -lim else n_cmd)
+    s = dr.slew_limit * dt
+    if s > 0.0:
+        n_c = n + s if n_c > n + s else (n - s if n_c < n - s else n_c)
+    return n_c

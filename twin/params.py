@@ -31,6 +31,11 @@ def _p(default: float, unit: str, doc: str, lo: float, hi: float = math.inf,
         "unit": unit, "doc": doc, "range": (lo, hi, lo_open, hi_open)})
 
 
+def _choice(default: str, options: tuple[str, ...], doc: str) -> Any:
+    """A parameter that is one of several named options."""
+    return field(default=default, metadata={"unit": "", "doc": doc, "choices": options})
+
+
 def range_text(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
     left = "(" if lo_open else "["
     right = ")" if hi_open or math.isinf(hi) else "]"
@@ -61,6 +66,10 @@ class _Validated:
     def __post_init__(self) -> None:
         prefix = getattr(self, "_prefix", type(self).__name__.lower())
         for f in fields(self):  # type: ignore[arg-type]
+            options = f.metadata.get("choices")
+            if options is not None and getattr(self, f.name) not in options:
+                raise ConfigError(f"{prefix}.{f.name}: got {getattr(self, f.name)!r}; allowed: "
+                                  f"{', '.join(options)}")
             rng = f.metadata.get("range")
             if rng is None:
                 continue
@@ -142,6 +151,17 @@ class Pumps(_Validated):
     efficiency_b: float = _p(0.85, "-", "pump B efficiency (eta_B)", 0.0, 1.0)
     rated_pressure_difference_Pa: float = _p(
         100e5, "Pa", "full fidelity: pressure difference at which the efficiency holds", 0.0)
+    leakage_from: str = _choice(
+        "efficiency", ("efficiency", "coefficient"),
+        "efficiency: full fidelity derives each pump's laminar leakage from its efficiency at the "
+        "rated point (paper fidelity: q = n D eta, no leakage); coefficient: the two coefficients "
+        "below, in both fidelities, with q = n D less the leakage")
+    leakage_coefficient_a_m3_per_s_Pa: float = _p(
+        0.0, "m^3/(s*Pa)", "pump A internal leakage (leakage_from = coefficient)", 0.0,
+        lo_open=False)
+    leakage_coefficient_b_m3_per_s_Pa: float = _p(
+        0.0, "m^3/(s*Pa)", "pump B internal leakage (leakage_from = coefficient)", 0.0,
+        lo_open=False)
 
     def leakage_a_m3_per_s_Pa(self, rated_speed_rev_per_s: float) -> float:
         return ((1.0 - self.efficiency_a) * self.displacement_a_m3_per_rev
@@ -216,6 +236,13 @@ class Motor(_Validated):
     speed_loop_bandwidth_Hz: float = _p(200.0, "Hz", "PI speed loop bandwidth", 0.0)
     friction_Nm_s_per_rad: float = _p(0.0, "N*m*s/rad", "viscous shaft friction", 0.0,
                                       lo_open=False)
+    drive: str = _choice(
+        "auto", ("auto", "ideal", "pi"),
+        "auto: ideal in paper fidelity, PI speed loop in full; ideal: the speed follows the "
+        "command within speed_limit_rpm and slew_limit_rpm_per_s; pi: the PI speed loop with "
+        "its torque limit, in either fidelity")
+    slew_limit_rpm_per_s: float = _p(0.0, "rpm/s", "ideal drive: largest speed change per second "
+                                     "(0: none)", 0.0, lo_open=False)
 
     @property
     def rated_speed_rev_per_s(self) -> float:

@@ -110,11 +110,11 @@ class Plant:
         self.moving_mass_kg = float(sum(m.body_mass[i] for i in moving))
 
     def reset(self, x0: float = 0.0, load0: float = 0.0, n0: float = 0.0,
-              p_b0: float | None = None) -> None:
-        """Start at rest at x0 with the pressures balancing load0 (and the spring).
+              p_b0: float | None = None, p_a0: float | None = None) -> None:
+        """Start at rest at x0, by default with the pressures balancing load0 (and the spring).
 
-        p_B starts at ``p_b0`` (default: the accumulator's initial pressure) and p_A at
-        (load0 + k x0 + p_B A_B) / A_A, so a held load does not move.
+        p_B starts at ``p_b0`` (default: the accumulator's initial pressure) and p_A at ``p_a0``
+        (default: (load0 + k x0 + p_B A_B) / A_A, so a held load does not move).
         """
         cyl = self.params.cylinder
         x0 = check_value("x0", x0, 0.0, cyl.stroke_m, False, False, "m")
@@ -129,7 +129,10 @@ class Plant:
         c = self.circuit
         self._x, self._v = x0, 0.0
         self._p_b = p_b0
-        self._p_a = (load0 + cyl.spring_N_per_m * x0 + p_b0 * c.area_b) / c.area_a
+        if p_a0 is None:
+            self._p_a = (load0 + cyl.spring_N_per_m * x0 + p_b0 * c.area_b) / c.area_a
+        else:
+            self._p_a = check_value("p_a0", p_a0, -math.inf, math.inf, True, True, "Pa")
         self._gas = self.params.accumulator.initial_gas_volume_m3
         self._p_acc = hydraulics.accumulator_pressure(c, self._gas)
         self._n = n0
@@ -148,6 +151,7 @@ class Plant:
         self._c_mass = self.moving_mass_kg
         self._c_acc_dynamic = c.acc_dynamic
         self._c_ideal_motor = self.drive.ideal
+        self._c_limited = self.drive.limited
         self._mj_step = mujoco.mj_step
 
     def step(self, n_cmd: float, load: float) -> tuple[float, ...]:
@@ -156,8 +160,9 @@ class Plant:
         x, v = self._x, self._v
         p_a, p_b, p_acc = self._p_a, self._p_b, self._p_acc
         t_p = pump_torque_Nm(c, p_a, p_b, p_acc)
-        if self._c_ideal_motor:                       # paper fidelity: n follows the command
-            n, t_m = n_cmd, t_p
+        if self._c_ideal_motor:                       # the ideal drive: n follows the command
+            n = motor.ideal_speed(self.drive, dt, n_cmd, self._n) if self._c_limited else n_cmd
+            t_m = t_p
         else:
             n, self._z, t_m = motor.step(self.drive, dt, n_cmd, self._n, self._z, t_p)
         f_hyd = p_a * self._c_area_a - p_b * self._c_area_b

@@ -102,14 +102,17 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
              record_every: int = 1,
              x0: float | None = None,
              sensor: Any = None,
+             p_a0: float | None = None,
+             p_b0: float | None = None,
              ) -> Result:
     """Run ``controller`` on ``plant`` for ``duration_s`` under the load force ``load(t)`` [N].
 
     ``reference`` (callable, with ``derivatives(t)``) is passed to the controller and recorded as
     y_d and e = x - y_d at every row. The run starts at rest at ``x0`` (default: y_d(0), else 0)
-    with the pressures balancing load(0). ``sensor`` (a :class:`twin.sensing.Sensor`; default:
-    ideal) turns the plant's outputs into what the controller sees; the controller is reset with
-    the control period, which the runner owns. Raises DivergenceError (with
+    with the pressures balancing load(0), unless ``p_a0`` / ``p_b0`` [Pa] are given (p_B's
+    default: the accumulator's initial pressure). ``sensor`` (a :class:`twin.sensing.Sensor`;
+    default: ideal) turns the plant's outputs into what the controller sees; the controller is
+    reset with the control period, which the runner owns. Raises DivergenceError (with
     ``.partial`` holding the rows so far).
     """
     dt = plant.dt
@@ -129,7 +132,7 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
         raise ConfigError("reference: needs to be callable, with a derivatives(t) method")
     if x0 is None:
         x0 = min(max(derivs(0.0)[0], 0.0), plant.params.cylinder.stroke_m) if derivs else 0.0
-    plant.reset(x0=x0, load0=load(0.0))
+    plant.reset(x0=x0, load0=load(0.0), p_a0=p_a0, p_b0=p_b0)
     controller.reset(plant, period)              # the runner owns the control period
     if sensor is not None:
         sensor.reset(plant.outputs(load(0.0)), period)

@@ -80,6 +80,12 @@ class Scenario(Config):
     x0_m: float | None = num(None, "m", "start position (default: y_d(0), else 0)", 0.0,
                              math.inf, False, optional=True)
     record_every: int = integer(1, "keep every k-th physics step in the result", lo=1)
+    p_a0_bar: float | None = num(None, "bar", "initial chamber A pressure, absolute (default: "
+                                 "the one that holds load(0))", 0.0, 1e4, False, False,
+                                 optional=True)
+    p_b0_bar: float | None = num(None, "bar", "initial chamber B pressure, absolute (default: "
+                                 "the accumulator's initial pressure)", 0.0, 1e4, False, False,
+                                 optional=True)
     seed: int = integer(0, "seed of the sensor noise")
     nominal: PlantParams = field(default_factory=PlantParams)
     perturb: Mapping[str, float] = field(default_factory=dict)
@@ -111,7 +117,7 @@ class Scenario(Config):
 
 #: Top-level keys of a scenario file.
 TOP_KEYS = ("name", "description", "fidelity", "duration_s", "dt_s", "x0_m", "record_every",
-            "seed")
+            "seed", "p_a0_bar", "p_b0_bar")
 
 
 def _plant_params(table: object, where: str = "plant") -> PlantParams:
