@@ -85,3 +85,14 @@ def test_cli_divergence_is_one_line_with_the_time(tmp_path: Path) -> None:
     assert r.returncode == 3, r.stderr
     assert r.stderr.startswith("ddh-twin: simulation diverged at t = ")
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_output_into_a_closed_pipe_is_no_traceback() -> None:
+    """``ddh-twin list | head``: the reader is gone before the command writes (its read end is
+    closed at once, while the child still imports), so every write fails with EPIPE."""
+    proc = subprocess.Popen([sys.executable, "-m", "twin.cli", "list"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    proc.stdout.close()                              # type: ignore[union-attr]
+    _, err = proc.communicate(timeout=120)
+    assert "Traceback" not in err and "BrokenPipe" not in err, err
+    assert proc.returncode == 0

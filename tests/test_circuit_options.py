@@ -91,3 +91,19 @@ def test_initial_pressures_and_options_from_a_scenario_file(tmp_path) -> None:
     assert r["p_a"][0] == pytest.approx(30e5) and r["p_b"][0] == pytest.approx(12e5)
     with pytest.raises(ConfigError, match=r"^p_a0_bar: got -1"):
         scenario.load(f, ["p_a0_bar=-1.0"])
+
+
+def test_open_circuit_p_runs_without_workarounds() -> None:
+    """The shipped open-circuit-p: a tank at 1 bar, pump leakage 1e-12 each, an ideal speed
+    source under plain P. A plain P loop on the pumps' integrator lags the reference by
+    e = y_d' A_A / (D_A K_p): its max |e| is that at the largest y_d' = 0.15 pi/5 m/s, within 3 %
+    (measured 25.93 mm vs 25.70 mm, 0.9 %: leakage and compressibility add the rest); the
+    low side stays at the tank pressure and no chamber pressure goes below 0."""
+    scn = scenario.load("open-circuit-p")
+    r, m = assembly.execute(scn)
+    kp_rev_per_m = scn.controller.kp
+    lag = 0.15 * np.pi / 5.0 * CYL.area_a_m2 / (P.pumps.displacement_a_m3_per_rev * kp_rev_per_m)
+    assert m["max_abs_error_after_settle_m"] == pytest.approx(lag, rel=0.03)
+    assert m["min_p_acc_Pa"] == m["max_p_acc_Pa"] == 1e5
+    assert m["min_p_a_Pa"] > 0.0 and m["min_p_b_Pa"] > 0.0
+    assert r["q_check_b"].max() > 0.0                     # the tank feeds chamber B

@@ -242,6 +242,10 @@ def main(argv: list[str] | None = None) -> int:
     except SweepInterruptedError as err:     # says how to resume
         print(f"ddh-twin: {err}", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:                  # the reader went away (ddh-twin ... | head)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())   # no second error when Python flushes stdout
+        return 0
 
 
 if __name__ == "__main__":

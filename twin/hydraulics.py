@@ -117,6 +117,9 @@ class Circuit:
             self.k_check = val.check_conductance_m3_per_s_Pa
             self.k_relief = val.relief_conductance_m3_per_s_Pa
             self.acc_dynamic = True
+        if params.circuit.topology == "open":       # a tank: the low side at a fixed pressure
+            self.acc_dynamic = False
+            self.acc_p_fixed = params.circuit.tank_pressure_Pa
 
 
 def circuit(params: PlantParams, fidelity: str) -> Circuit:

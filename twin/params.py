@@ -254,6 +254,19 @@ class Motor(_Validated):
 
 
 @dataclass(frozen=True)
+class CircuitTopology(_Validated):
+    """Where the pumps draw from and return to: the accumulator of the paper's closed circuit,
+    or a tank at a stated pressure (open circuit; check valves and relief valves to the tank)."""
+
+    _prefix = "circuit"
+    topology: str = _choice("closed", ("closed", "open"),
+                            "closed: the gas accumulator of the paper's Figure 1 (full fidelity; "
+                            "paper fidelity holds it at its initial pressure); open: a tank at "
+                            "tank_pressure_Pa, in both fidelities")
+    tank_pressure_Pa: float = _p(1e5, "Pa", "open circuit: tank pressure, absolute", 0.0)
+
+
+@dataclass(frozen=True)
 class PlantParams:
     """Everything about the machine. ``dataclasses.replace`` makes variants."""
 
@@ -263,6 +276,7 @@ class PlantParams:
     accumulator: Accumulator = field(default_factory=Accumulator)
     valves: Valves = field(default_factory=Valves)
     motor: Motor = field(default_factory=Motor)
+    circuit: CircuitTopology = field(default_factory=CircuitTopology)
 
     def __post_init__(self) -> None:
         for f in fields(self):

@@ -120,8 +120,9 @@ class Plant:
         x0 = check_value("x0", x0, 0.0, cyl.stroke_m, False, False, "m")
         load0 = check_value("load0", load0, -math.inf, math.inf, True, True, "N")
         n0 = check_value("n0", n0, -math.inf, math.inf, True, True, "rev/s")
-        if p_b0 is None:
-            p_b0 = self.params.accumulator.initial_pressure_Pa
+        if p_b0 is None:                  # the low side: accumulator, or the open circuit's tank
+            p_b0 = (self.circuit.acc_p_fixed if self.params.circuit.topology == "open"
+                    else self.params.accumulator.initial_pressure_Pa)
         p_b0 = check_value("p_b0", p_b0, -math.inf, math.inf, True, True, "Pa")
         mujoco.mj_resetData(self.model, self.data)
         self._qpos[self._qpos_adr] = x0

@@ -167,7 +167,7 @@ def _perturb_table(table: object, nominal: PlantParams) -> dict[str, float]:
             else None
         if part is None or name not in {f.name for f in fields(part)}:
             raise ConfigError(f"perturb.{dotted}: unknown parameter; allowed: section.field of "
-                              "cylinder, fluid, pumps, accumulator, valves, motor")
+                              "cylinder, fluid, pumps, accumulator, valves, motor, circuit")
         out[dotted] = check_value(f"perturb.{dotted}", factor, 0.0, math.inf, False, True)
     return out
 
