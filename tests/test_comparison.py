@@ -186,7 +186,7 @@ def _growth_rate(e: np.ndarray, dt: float, t0: float) -> float:
 def test_pi_ad_simulated_growth_rate_matches_the_linear_analysis() -> None:
     """At x* the linearised loop with pi-ad's output x 0.9 / 1.1 of its gain margin decays /
     grows at the rate of its rightmost eigenvalue; the simulated loop does the same (within
-    25 % of the rate, measured: about 5 %)."""
+    20 % of the rate, measured 2.2 % and 0.4 %)."""
     x_star = linear.lowest_frequency_position(P)
     g = tuned_gains("pi-ad")
     base = PIAD(PIADConfig(**g))
@@ -199,12 +199,13 @@ def test_pi_ad_simulated_growth_rate_matches_the_linear_analysis() -> None:
         want = float(np.max(linear.eigenvalues(P, x_star, base.linear(), s).real))
         got = _growth_rate(_regulate(scaled, x_star, 1.2), 1e-4, 0.3)
         assert np.sign(got) == np.sign(want)
-        assert got == pytest.approx(want, rel=0.25), (f, got, want)
+        assert got == pytest.approx(want, rel=0.20), (f, got, want)
 
 
 def test_plain_p_stable_below_and_unstable_above_its_limit() -> None:
     """Plain P at x = 0.2 m: 0.5 x the limit decays, 1.5 x grows (rates of +-0.25 1/s, slow
-    because the hydraulic mode has almost no damping), as the eigenvalues say."""
+    because the hydraulic mode has almost no damping), as the eigenvalues say (within 10 %;
+    measured 1.2 % and 0.6 %)."""
     x0 = 0.2
     unit_p = PFF(PFFConfig(kp=1.0, ki=0.0)).linear()
     lim = linear.gain_margin(P, x0, unit_p)
@@ -212,7 +213,7 @@ def test_plain_p_stable_below_and_unstable_above_its_limit() -> None:
         want = float(np.max(linear.eigenvalues(P, x0, unit_p, f * lim).real))
         got = _growth_rate(_regulate(PFF(PFFConfig(kp=f * lim, ki=0.0)), x0, 4.0), 1e-4, 0.5)
         assert np.sign(got) == np.sign(want) and abs(want) > 0.1
-        assert got == pytest.approx(want, rel=0.3), (f, got, want)
+        assert got == pytest.approx(want, rel=0.10), (f, got, want)
 
 
 # -- the sensor model --------------------------------------------------------------------------
@@ -231,7 +232,7 @@ def _synthetic(t: float, d: float) -> tuple[float, float, float, float, float]:
 def test_observer_recovers_velocity_and_acceleration_under_a_ramp_load() -> None:
     """Exact x and pressures of a 2 Hz motion under a load ramping at 10 kN/s: after 0.1 s the
     observer's v and x'' match the analytic ones (v: 1 %, x'': 3 % of their amplitudes; measured
-    0.02 % and 1.4 %)."""
+    0.38 % and 1.4 %)."""
     sensor = Sensor(SensingParams(estimator="observer", observer_bandwidth_Hz=100.0), P)
     T = 2e-4
     sensor.reset(_synthetic(0.0, -6000.0), T)
