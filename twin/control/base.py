@@ -134,7 +134,8 @@ class BaselineConfig(ControllerConfig):
         return replace(self, **changes) if changes else self
 
     def gains(self, *names: str) -> tuple[float, ...]:
-        """The named gains as floats; a gain still left to the committed ones is an error."""
+        """The named gains as floats; a gain still left to the committed ones is an error (a
+        controller is built from a config as given; ``build`` resolves it first)."""
         out = []
         for n in names:
             v = getattr(self, n)
@@ -145,6 +146,6 @@ class BaselineConfig(ControllerConfig):
 
     @property
     def limit_rev_per_s(self) -> float:
-        if self.limit_rpm is None:
-            raise ValueError(f"{self.kind}: resolve() the config before building")
-        return self.limit_rpm / 60.0
+        """The speed command limit [rev/s]; none (inf) while limit_rpm is None, which ``build``
+        (through ``resolve``) replaces by the drive's limit."""
+        return math.inf if self.limit_rpm is None else self.limit_rpm / 60.0

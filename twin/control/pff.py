@@ -16,7 +16,6 @@ margin (the feed-forward does not move the poles); Ki = 0, the library default.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,11 +48,10 @@ class PFF:
 
     def __init__(self, config: PFFConfig, nominal: PlantParams | None = None) -> None:
         nominal = nominal if nominal is not None else PlantParams()
-        cfg = config.resolve(nominal) if None in (config.kp, config.ki) else config
-        self.config = cfg
-        self.kp, self.ki = cfg.gains("kp", "ki")
+        self.config = config
+        self.kp, self.ki = config.gains("kp", "ki")
         self.kff = velocity_feedforward_rev_per_m(nominal)
-        self.limit = cfg.limit_rev_per_s if cfg.limit_rpm is not None else math.inf
+        self.limit = config.limit_rev_per_s
 
     def reset(self, plant: object, period_s: float) -> None:
         self.period_s = period_s

@@ -61,13 +61,11 @@ class PIAD:
 
     def __init__(self, config: PIADConfig, nominal: PlantParams | None = None) -> None:
         nominal = nominal if nominal is not None else PlantParams()
-        cfg = (config.resolve(nominal) if None in (config.kp, config.ki, config.kpl,
-                                                   config.tau_hp_s) else config)
-        self.config = cfg
-        self.kp, self.ki, self.kpl, self.tau = cfg.gains("kp", "ki", "kpl", "tau_hp_s")
-        self.kff = velocity_feedforward_rev_per_m(nominal) if cfg.feedforward else 0.0
+        self.config = config
+        self.kp, self.ki, self.kpl, self.tau = config.gains("kp", "ki", "kpl", "tau_hp_s")
+        self.kff = velocity_feedforward_rev_per_m(nominal) if config.feedforward else 0.0
         self.alpha = nominal.cylinder.area_b_m2 / nominal.cylinder.area_a_m2
-        self.limit = cfg.limit_rev_per_s if cfg.limit_rpm is not None else math.inf
+        self.limit = config.limit_rev_per_s
 
     def reset(self, plant: object, period_s: float) -> None:
         self.period_s = period_s

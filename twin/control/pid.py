@@ -49,11 +49,9 @@ class PID:
         Channel("pid_derivative", "m/s", "pid", "derivative"), command_channel())
 
     def __init__(self, config: PIDConfig) -> None:
-        cfg = config.resolve(PlantParams()) if None in (config.kp, config.ki, config.kd,
-                                                         config.tf_s) else config
-        self.config = cfg
-        self.kp, self.ki, self.kd, self.tf = cfg.gains("kp", "ki", "kd", "tf_s")
-        self.limit = cfg.limit_rev_per_s if cfg.limit_rpm is not None else math.inf
+        self.config = config
+        self.kp, self.ki, self.kd, self.tf = config.gains("kp", "ki", "kd", "tf_s")
+        self.limit = config.limit_rev_per_s
 
     def reset(self, plant: object, period_s: float) -> None:
         self.period_s = period_s
