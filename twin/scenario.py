@@ -120,10 +120,12 @@ TOP_KEYS = ("name", "description", "fidelity", "duration_s", "dt_s", "x0_m", "re
             "seed", "p_a0_bar", "p_b0_bar")
 
 
-def _plant_params(table: object, where: str = "plant") -> PlantParams:
+def _plant_params(table: object, where: str = "plant", base: PlantParams | None = None
+                  ) -> PlantParams:
+    """``base`` (default: the paper's machine) with the ``[plant.<section>]`` tables applied."""
     if not isinstance(table, dict):
         raise ConfigError(f"{where}: got {table!r}; allowed: a table of parameter sections")
-    base = PlantParams()
+    base = base if base is not None else PlantParams()
     parts: dict[str, Any] = {}
     sections = {f.name: f for f in fields(PlantParams)}
     for sec, values in table.items():
@@ -224,11 +226,7 @@ def _change(scn: Scenario, key: str, value: Any) -> Scenario:
     if head in TOP_KEYS and not rest:
         return replace(scn, **{head: value})
     if head == "plant" and len(rest) == 2:
-        data = {rest[0]: {rest[1]: value}}
-        sec = _plant_params(data)                     # checks section and key
-        part = replace(getattr(scn.nominal, rest[0]), **{rest[1]: getattr(
-            getattr(sec, rest[0]), rest[1])})
-        return replace(scn, nominal=replace(scn.nominal, **{rest[0]: part}))
+        return replace(scn, nominal=_plant_params({rest[0]: {rest[1]: value}}, base=scn.nominal))
     if head == "perturb" and rest:
         factors = {**scn.perturb, **_perturb_table({".".join(rest): value}, scn.nominal)}
         return replace(scn, perturb=factors)
