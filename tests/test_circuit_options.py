@@ -1,18 +1,20 @@
-"""Circuit options (issue 11, first part): pump leakage as a coefficient, the drive in either
-fidelity, initial chamber pressures independent of the load."""
+"""Circuit options (issue 11): pump leakage as a coefficient and case drains, the drive in either
+fidelity, initial chamber pressures independent of the load, the open circuit, the entrained-air
+fluid with cavitation, seal friction, datasheet units at the edge."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
 import pytest
 from conftest import LoadStep
 
-from twin import assembly, scenario
+from twin import assembly, hydraulics, scenario
 from twin.control.open_loop import OpenLoop
 from twin.errors import ConfigError
-from twin.params import Motor, PlantParams, Pumps
+from twin.params import Cylinder, Fluid, Motor, PlantParams, Pumps
 from twin.plant import Plant
 from twin.runner import simulate
 from twin.signals import Constant, Step
@@ -107,3 +109,203 @@ def test_open_circuit_p_runs_without_workarounds() -> None:
     assert m["min_p_acc_Pa"] == m["max_p_acc_Pa"] == 1e5
     assert m["min_p_a_Pa"] > 0.0 and m["min_p_b_Pa"] > 0.0
     assert r["q_check_b"].max() > 0.0                     # the tank feeds chamber B
+
+
+# -- the entrained-air fluid ----------------------------------------------------------------------
+
+def _simscape_bulk_modulus(p: float, alpha: float, n: float, beta_l: float, p0: float) -> float:
+    """Simscape's isothermal-liquid mixture bulk modulus (constant entrained air, no
+    dissolution), as its documentation writes it: beta_L (1 + a (p0/p)^(1/n) e^((p-p0)/beta_L))
+    / (1 + a beta_L p0^(1/n) e^((p-p0)/beta_L) / (n p^((n+1)/n))), a = alpha / (1 - alpha)."""
+    a = alpha / (1.0 - alpha)
+    e = math.exp((p - p0) / beta_l)
+    return beta_l * (1.0 + a * (p0 / p) ** (1.0 / n) * e) / (
+        1.0 + a * beta_l * p0 ** (1.0 / n) * e / (n * p ** ((n + 1.0) / n)))
+
+
+@pytest.mark.parametrize("alpha", [0.0, 1e-3, 0.01, 0.1])
+@pytest.mark.parametrize("n", [1.0, 1.4])
+def test_bulk_modulus_against_its_closed_form(alpha: float, n: float) -> None:
+    """beta(p) against Simscape's closed form at 0.05 to 400 bar (measured: 1e-15 relative);
+    pressure() inverts v(p) (1e-12, or 1 uPa: v is known to 1e-16 and dp = beta dv); the
+    linear model's is the constant."""
+    fl = Fluid(model="entrained-air", air_fraction=alpha, air_polytropic_index=n)
+    c = hydraulics.circuit(replace(P, fluid=fl), "paper")
+    for p in (5e3, 2e4, 1e5, 5e5, 2e6, 1e7, 4e7):
+        want = _simscape_bulk_modulus(p, alpha, n, fl.bulk_modulus_Pa,
+                                      fl.air_reference_pressure_Pa)
+        assert hydraulics.bulk_modulus(c, p) == pytest.approx(want, rel=1e-12)
+        v = hydraulics.specific_volume(c, p)
+        assert hydraulics.pressure(c, v, 1e5) == pytest.approx(p, rel=1e-12, abs=1e-6)
+    betas = [hydraulics.bulk_modulus(c, p) for p in (5e3, 2e4, 1e5, 5e5, 2e6, 1e7, 4e7)]
+    assert all(b0 <= b1 for b0, b1 in zip(betas, betas[1:], strict=False))  # stiffens with p
+    assert betas[-1] > 0.5 * fl.bulk_modulus_Pa                 # at 400 bar nearly the liquid
+    assert hydraulics.pressure(c, 1.01 * c.v_vapour, 1e5) == fl.vapour_pressure_Pa
+    linear = hydraulics.circuit(P, "paper")
+    assert hydraulics.bulk_modulus(linear, 2e3) == P.fluid.bulk_modulus_Pa
+
+
+def _forced_motion(fluid: Fluid) -> tuple[Plant, object]:
+    """Chamber A sealed (no pump flow or leakage) while a 1e5 kg piston is driven through
+    x = 0.2 + 0.05 (1 - cos 4 pi t) m by its load: A expands by 45 % and is compressed back
+    (B leaks freely to a 1 bar tank)."""
+    m, x_amp, w = 1e5, 0.05, 4.0 * math.pi
+    params = replace(
+        P, fluid=fluid, cylinder=replace(CYL, mass_kg=m, damping_N_s_per_m=0.0),
+        circuit=replace(P.circuit, topology="open"),
+        pumps=replace(P.pumps, leakage_from="coefficient",
+                      leakage_coefficient_b_m3_per_s_Pa=1e-8))
+    plant = Plant(params, "paper")
+    r = simulate(plant, OpenLoop(Constant(0.0)), lambda t: -m * x_amp * w * w * math.cos(w * t),
+                 0.5, x0=0.2, p_a0=7.5e5, p_b0=1e5)
+    return plant, r
+
+
+def test_forced_piston_motion_conserves_oil_and_never_goes_below_vapour_pressure() -> None:
+    """Entrained air (0.2 %): pulled out, chamber A cavitates at the vapour pressure and refills;
+    its oil, V_A(x) / v(p_A) with v from the closed form, is the same at every step it is not
+    cavitating (measured 4e-16; bound 1e-9), and the plant's oil content never changes. The
+    linear model of the same run goes to a negative pressure."""
+    fluid = Fluid(model="entrained-air", air_fraction=0.002)
+    plant, r = _forced_motion(fluid)
+    c = plant.circuit
+    p_a = r["p_a"]
+    assert r["x"].max() > 0.29                                 # the motion was forced
+    assert p_a.min() >= fluid.vapour_pressure_Pa
+    cavitated = p_a == fluid.vapour_pressure_Pa
+    assert 1000 < cavitated.sum() < len(p_a) - 1000            # it cavitates and recovers
+    oil = (c.v0_a + c.area_a * r["x"]) / np.array([hydraulics.specific_volume(c, p)
+                                                   for p in p_a])
+    liquid = ~cavitated
+    assert np.max(np.abs(oil[liquid] / oil[0] - 1.0)) < 1e-9
+    assert plant.oil_content_m3[0] == oil[0]
+    _, linear = _forced_motion(Fluid())
+    assert linear["p_a"].min() < 0.0
+
+
+def test_entrained_air_start_below_the_vapour_pressure_is_refused() -> None:
+    params = replace(P, fluid=Fluid(model="entrained-air"))
+    with pytest.raises(ConfigError, match=r"^p_a0: got 1000 Pa below fluid\.vapour_pressure_Pa"):
+        Plant(params, "paper").reset(0.2, p_a0=1e3)
+
+
+# -- open circuit, case drain --------------------------------------------------------------------
+
+@pytest.mark.parametrize("fidelity", ["paper", "full"])
+def test_open_circuit_quasi_static_velocity(fidelity: str) -> None:
+    """Open circuit, ideal drive at n = 20 rev/s, pump leakage c = 1e-11 each, 3 kN: at steady
+    state A_A v = n D_A - c (p_A - p_t), A_B v = n D_B + c (p_B - p_t) and
+    p_A A_A - p_B A_B = F + B v, so v = (n (D_A A_A + D_B A_B) + c (p_t (A_A - A_B) - F))
+    / (A_A^2 + A_B^2 + B c). Over the last 0.2 s of 1 s within 2e-7 (measured 1.8e-8)."""
+    c, n, f, p_t = 1e-11, 20.0, 3000.0, 1e5
+    params = replace(P, circuit=replace(P.circuit, topology="open", tank_pressure_Pa=p_t),
+                     motor=replace(P.motor, drive="ideal"),
+                     pumps=replace(P.pumps, leakage_from="coefficient",
+                                   leakage_coefficient_a_m3_per_s_Pa=c,
+                                   leakage_coefficient_b_m3_per_s_Pa=c))
+    r = simulate(Plant(params, fidelity), OpenLoop(Constant(n)), Constant(f), 1.0, x0=0.05)
+    a_a, a_b = CYL.area_a_m2, CYL.area_b_m2
+    d_a, d_b = P.pumps.displacement_a_m3_per_rev, P.pumps.displacement_b_m3_per_rev
+    v = (n * (d_a * a_a + d_b * a_b) + c * (p_t * (a_a - a_b) - f)) / (
+        a_a**2 + a_b**2 + CYL.damping_N_s_per_m * c)
+    late = r.t > 0.8
+    assert np.max(np.abs(r["v"][late] / v - 1.0)) < 2e-7
+    assert r["p_a"][-1] == pytest.approx(p_t + (n * d_a - a_a * v) / c, rel=1e-6)
+
+
+@pytest.mark.parametrize("fidelity", ["paper", "full"])
+def test_case_drain_is_c_times_dp_and_leaves_the_circuit(fidelity: str) -> None:
+    """pumps.case_drain_*: q = c_d (p_chamber - p_case) with the case at the tank pressure, and
+    the net port flows sum to minus all flows out (cylinder external leakage and drains)."""
+    pumps = replace(P.pumps, case_drain_a_m3_per_s_Pa=2e-12, case_drain_b_m3_per_s_Pa=3e-12)
+    params = replace(P, pumps=pumps)
+    r = simulate(Plant(params, fidelity), OpenLoop(Step(0.0, 8.0, 0.05, 0.05)),
+                 Constant(5000.0), 0.3, x0=0.1)
+    p_case = P.circuit.tank_pressure_Pa
+    assert np.allclose(r["q_drain_a"], 2e-12 * (r["p_a"] - p_case), rtol=1e-12, atol=0.0)
+    assert np.allclose(r["q_drain_b"], 3e-12 * (r["p_b"] - p_case), rtol=1e-12, atol=0.0)
+    assert r["q_drain_a"].max() > 1e-6
+    flows = [r[name] for name in hydraulics.FLOW_NAMES]
+    total = sum(hydraulics.net_port_flows(flows))
+    out = r["q_leak_external_a"] + r["q_leak_external_b"] + r["q_drain_a"] + r["q_drain_b"]
+    assert np.allclose(total, -out, rtol=0.0, atol=1e-12 * np.max(np.abs(r["q_pump_a"])))
+
+
+# -- seal friction --------------------------------------------------------------------------------
+
+def _friction_run(force: float, duration: float) -> object:
+    """F_c = 500 N, F_s = 800 N, v_s = 10 mm/s, no viscous part; both chambers held at a 1 bar
+    tank by very leaky pumps, so the net force is the load plus a small hydraulic residual."""
+    params = replace(
+        P, cylinder=replace(CYL, coulomb_friction_N=500.0, breakaway_friction_N=800.0,
+                            stribeck_velocity_m_per_s=0.01, damping_N_s_per_m=0.0),
+        circuit=replace(P.circuit, topology="open"),
+        pumps=replace(P.pumps, leakage_from="coefficient", leakage_coefficient_a_m3_per_s_Pa=1e-6,
+                      leakage_coefficient_b_m3_per_s_Pa=1e-6))
+    return simulate(Plant(params, "paper"), OpenLoop(Constant(0.0)), Constant(-force), duration,
+                    x0=0.1, p_a0=1e5, p_b0=1e5)
+
+
+def test_static_friction_holds_a_force_below_break_away() -> None:
+    """770 N net (above F_c, below F_s) for 1 s: the piston moves less than 1 um (measured
+    0.08 um: MuJoCo's friction constraint, made nearly hard) and friction balances the force."""
+    r = _friction_run(700.0, 1.0)
+    assert np.max(np.abs(r["x"] - 0.1)) < 1e-6
+    net = r["force_hydraulic"][-1] + 700.0
+    assert net > 500.0
+    assert r["force_friction"][-1] == pytest.approx(-net, rel=1e-6)
+
+
+def test_sliding_friction_is_coulomb_above_the_stribeck_velocity() -> None:
+    """1 kN pulls through break-away; once v >> v_s the piston accelerates by (F - F_c)/M:
+    within 1e-4 (measured 3e-6; the issue asks 1 %)."""
+    r = _friction_run(1000.0, 0.2)
+    fast = r["v"] > 0.05
+    accel = np.polyfit(r.t[fast], r["v"][fast], 1)[0]
+    net = np.mean(r["force_hydraulic"][fast]) + 1000.0
+    assert accel == pytest.approx((net - 500.0) / CYL.mass_kg, rel=1e-4)
+    assert np.allclose(r["force_friction"][fast], -500.0, rtol=1e-9)
+    assert r["force_friction"][:50].min() < -790.0       # break-away: F_s before it slides
+
+
+def test_friction_parameters_are_checked() -> None:
+    with pytest.raises(ConfigError, match=r"^cylinder\.breakaway_friction_N: got 100 N below"):
+        Cylinder(coulomb_friction_N=200.0, breakaway_friction_N=100.0)
+    assert Cylinder(coulomb_friction_N=200.0).friction_N(0.0) == 200.0
+
+
+# -- datasheet units at the edge -------------------------------------------------------------------
+
+def test_datasheet_units_at_the_edge(tmp_path) -> None:
+    """bar, cm^3/rev, L/(min*bar), L, cm^3, mm keys set their SI fields; both spellings of
+    one parameter are an error; a bad value is reported in the key's own unit; --set replaces
+    the file's key in either spelling."""
+    f = tmp_path / "s.toml"
+    f.write_text('duration_s = 0.01\n[plant.circuit]\ntank_pressure_bar = 2.0\n'
+                 '[plant.pumps]\ndisplacement_a_cm3_per_rev = 14.0\n'
+                 'leakage_coefficient_a_L_per_min_bar = 0.006\n'
+                 '[plant.accumulator]\nvolume_L = 1.5\n[plant.cylinder]\nbore_mm = 63.0\n'
+                 'dead_volume_a_cm3 = 60.0\n')
+    nom = scenario.load(f).nominal
+    assert nom.circuit.tank_pressure_Pa == 2e5
+    assert nom.pumps.displacement_a_m3_per_rev == pytest.approx(14e-6, rel=1e-15)
+    assert nom.pumps.leakage_coefficient_a_m3_per_s_Pa == pytest.approx(1e-12, rel=1e-15)
+    assert nom.accumulator.volume_m3 == pytest.approx(1.5e-3, rel=1e-15)
+    assert nom.cylinder.bore_m == pytest.approx(0.063, rel=1e-15)
+    assert nom.cylinder.dead_volume_a_m3 == pytest.approx(60e-6, rel=1e-15)
+    assert scenario.load(f, ["plant.circuit.tank_pressure_Pa=3e5"]).nominal.circuit \
+        .tank_pressure_Pa == 3e5
+    with pytest.raises(ConfigError, match=r"^plant\.circuit\.tank_pressure_bar: got -1; "
+                       r"allowed: a finite number in \(0, inf\) bar$"):
+        scenario.load(f, ["plant.circuit.tank_pressure_bar=-1"])
+    g = tmp_path / "both.toml"
+    g.write_text('duration_s = 0.01\n[plant.circuit]\ntank_pressure_bar = 2.0\n'
+                 'tank_pressure_Pa = 2e5\n')
+    with pytest.raises(ConfigError, match=r"tank_pressure_Pa is already set by "
+                       r"tank_pressure_bar; allowed: one of the two"):
+        scenario.load(g)
+    with pytest.raises(ConfigError, match=r"^plant\.circuit\.tank_pres_bar: unknown key; "
+                       r"allowed: tank_pressure_Pa, tank_pressure_bar, topology$"):
+        scenario.load(f, ["plant.circuit.tank_pres_bar=1"])
+    changed = scenario.with_changes(scenario.load(f), {"plant.cylinder.rod_mm": 40.0})
+    assert changed.nominal.cylinder.rod_m == pytest.approx(0.04, rel=1e-15)

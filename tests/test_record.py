@@ -14,7 +14,7 @@ import pytest
 import rerun as rr
 from rerun.chunk import RrdReader
 
-from twin import assembly, record, scenario
+from twin import assembly, hydraulics, record, scenario
 from twin.control.base import Channel
 from twin.plant import model_path
 
@@ -87,7 +87,7 @@ def test_every_series_is_present_and_equals_the_result(run_and_recording) -> Non
         for j, (_, ch, factor) in enumerate(items):
             want = record.channel_values(result, ch)[::stride] * factor
             assert np.allclose(v[:, j], want, rtol=1e-12, atol=1e-12), (entity, ch)
-    assert len(series["signals/flows"]) == 11
+    assert len(series["signals/flows"]) == len(hydraulics.FLOW_NAMES) == 13
     nominal = [it for it in series["controller/estimates/a4_hat"] if it[1] == "nominal:a4_hat"]
     assert nominal and result.meta["nominal_estimates"]["a4_hat"] > 0.0
 

@@ -14,13 +14,14 @@ All pressures absolute [Pa]. With the port flows (all [m^3/s])
     q_relief_x = K_rv ramp(p_x - p_acc - p_crack,rv)  chamber x -> accumulator
     q_leak_internal = c_i (p_A - p_B)                 A -> B
     q_leak_external_x = c_e p_x                        chamber x -> outside
+    q_drain_x = c_dx (p_x - p_case)                    pump x's case drain, chamber x -> outside
 
 the chamber pressures obey (paper eqs. 1-4 with DESIGN.md's corrections)
 
     V_A(x)/beta dp_A/dt =  q_pump_a + q_check_a - q_relief_a - q_leak_internal
-                          - q_leak_external_a - A_A v
+                          - q_leak_external_a - q_drain_a - A_A v
     V_B(x)/beta dp_B/dt = -q_pump_b + q_check_b - q_relief_b + q_leak_internal
-                          - q_leak_external_b + A_B v
+                          - q_leak_external_b - q_drain_b + A_B v
     V_A = V_0A + A_A x,   V_B = V_0B + A_B (L - x)
 
 and the accumulator gas volume V_g (p_acc = p_0 (V_0 / V_g)^kappa) shrinks by the net flow into it
@@ -32,6 +33,21 @@ Fidelities (chosen by name, :func:`circuit`):
     cylinder leakage only when given. These are exactly the corrected paper equations.
   * ``full``: e = 1 with laminar pump leakage from the stated volumetric efficiency, check and
     relief valves, a polytropic accumulator.
+
+The oil (``fluid.model``): ``linear`` keeps beta constant, as the paper. ``entrained-air`` is
+the isothermal-liquid mixture of Simscape's Isothermal Liquid library (constant amount of
+undissolved air) and of the Aalborg formula (Gholizadeh, Burton, Schoenau 2011) without
+dissolution: a unit volume at the reference pressure p0 holds liquid (1 - alpha) and air alpha,
+and at pressure p it fills
+
+    v(p) = (1 - alpha) exp(-(p - p0)/beta_L) + alpha (p0/p)^(1/n)          (specific_volume)
+
+so beta(p) = -v / (dv/dp) (bulk_modulus) falls from about beta_L at high pressure to about n p
+near vacuum. Each chamber then carries its oil content s [m^3 at p0] (mass / density at p0) as
+the state, ds/dt = q_net / v(p), and its pressure is the root of v(p) = V / s (pressure); when
+V / s exceeds v(p_vap), the oil has cavitated and p = p_vap: a chamber pulled towards vacuum
+neither stiffens nor falls below the vapour pressure, and oil mass is conserved exactly. Port
+flows are volumetric at the chamber's pressure.
 
 ``ramp(d, w)`` is 0 for d <= 0, d^2/(2w) for 0 < d < w and d - w/2 beyond: continuous with a
 continuous slope, zero when closed, so a valve is smooth enough to integrate and exactly shut.
@@ -56,6 +72,8 @@ FLOW_NAMES = (
     "q_leak_internal",     # cylinder, A -> B
     "q_leak_external_a",   # cylinder, A -> outside
     "q_leak_external_b",   # cylinder, B -> outside
+    "q_drain_a",           # pump A case drain, chamber A -> outside
+    "q_drain_b",           # pump B case drain, chamber B -> outside
 )
 
 
@@ -71,6 +89,8 @@ class Circuit:
         "d_a", "d_b", "e_a", "e_b", "c_pump_a", "c_pump_b", "c_i", "c_e",
         "k_check", "p_check", "w_check", "k_relief", "p_relief", "w_relief",
         "acc_dynamic", "acc_p0", "acc_v0", "acc_kappa", "acc_p_fixed",
+        "c_drain_a", "c_drain_b", "p_case",
+        "air", "air_ratio", "air_p0", "air_inv_n", "p_vapour", "v_vapour",
     )
 
     def __init__(self, params: PlantParams, fidelity: str) -> None:
@@ -120,11 +140,64 @@ class Circuit:
         if params.circuit.topology == "open":       # a tank: the low side at a fixed pressure
             self.acc_dynamic = False
             self.acc_p_fixed = params.circuit.tank_pressure_Pa
+        self.c_drain_a = pumps.case_drain_a_m3_per_s_Pa
+        self.c_drain_b = pumps.case_drain_b_m3_per_s_Pa
+        self.p_case = params.circuit.tank_pressure_Pa
+        fl = params.fluid
+        self.air = fl.model == "entrained-air"
+        self.air_ratio = fl.air_fraction / (1.0 - fl.air_fraction)   # air : liquid at p0
+        self.air_p0 = fl.air_reference_pressure_Pa
+        self.air_inv_n = 1.0 / fl.air_polytropic_index
+        self.p_vapour = fl.vapour_pressure_Pa
+        self.v_vapour = specific_volume(self, self.p_vapour) if self.air else 0.0
 
 
 def circuit(params: PlantParams, fidelity: str) -> Circuit:
     """The coefficients of ``params`` at ``fidelity`` ('paper' or 'full')."""
     return Circuit(params, fidelity)
+
+
+def specific_volume(c: Circuit, p: float) -> float:
+    """v(p): the volume [m^3] that oil filling 1 m^3 at the reference pressure p0 fills at p
+    (entrained-air model, module doc), normalised to liquid 1 at p0:
+    exp(-(p - p0)/beta_L) + R (p0/p)^(1/n), R = alpha / (1 - alpha)."""
+    return math.exp(-(p - c.air_p0) / c.beta) + c.air_ratio * math.pow(c.air_p0 / p, c.air_inv_n)
+
+
+def bulk_modulus(c: Circuit, p: float) -> float:
+    """Effective bulk modulus beta(p) = -v / (dv/dp) [Pa]; the constant beta in the linear model.
+
+    -dv/dp = exp(-(p - p0)/beta_L) / beta_L + R p0^(1/n) / (n p^(1 + 1/n)).
+    """
+    if not c.air:
+        return c.beta
+    liquid = math.exp(-(p - c.air_p0) / c.beta)
+    air = c.air_ratio * math.pow(c.air_p0 / p, c.air_inv_n)
+    return (liquid + air) / (liquid / c.beta + air * c.air_inv_n / p)
+
+
+def pressure(c: Circuit, v: float, p_guess: float) -> float:
+    """The pressure [Pa] at which the oil fills v times its volume at p0: the root of
+    specific_volume(p) = v, or the vapour pressure when v >= v(p_vapour) (cavitated).
+
+    Newton's method from ``p_guess``; v(p) is convex and decreasing, so from below the root it
+    converges monotonically, and a step that would land at or below p_vapour is halved back.
+    It stops at 1e-13 relative or 1e-15 beta_L (what v, known to machine precision, fixes).
+    """
+    if v >= c.v_vapour:
+        return c.p_vapour
+    p = p_guess if p_guess > c.p_vapour else 2.0 * c.p_vapour
+    for _ in range(100):
+        liquid = math.exp(-(p - c.air_p0) / c.beta)
+        air = c.air_ratio * math.pow(c.air_p0 / p, c.air_inv_n)
+        step = (liquid + air - v) / (liquid / c.beta + air * c.air_inv_n / p)
+        p_new = p + step
+        if p_new <= c.p_vapour:
+            p_new = 0.5 * (p + c.p_vapour)
+        if abs(p_new - p) <= 1e-13 * p_new + 1e-15 * c.beta:   # (v is known to eps)
+            return p_new
+        p = p_new
+    return p
 
 
 def ramp(d: float, w: float) -> tuple[float, float]:
@@ -173,33 +246,41 @@ def evaluate(c: Circuit, x: float, v: float, p_a: float, p_b: float, p_acc: floa
     q_leak_internal = c.c_i * (p_a - p_b)
     q_leak_external_a = c.c_e * p_a
     q_leak_external_b = c.c_e * p_b
+    q_drain_a = c.c_drain_a * (p_a - c.p_case)
+    q_drain_b = c.c_drain_b * (p_b - c.p_case)
 
-    k_a = c.beta / (c.v0_a + c.area_a * x)
-    k_b = c.beta / (c.v0_b + c.area_b * (c.stroke - x))
+    if c.air:
+        beta_a, beta_b = bulk_modulus(c, p_a), bulk_modulus(c, p_b)
+    else:
+        beta_a = beta_b = c.beta
+    k_a = beta_a / (c.v0_a + c.area_a * x)
+    k_b = beta_b / (c.v0_b + c.area_b * (c.stroke - x))
     dp_a = k_a * (q_pump_a + q_check_a - q_relief_a - q_leak_internal - q_leak_external_a
-                  - c.area_a * v)
+                  - q_drain_a - c.area_a * v)
     dp_b = k_b * (-q_pump_b + q_check_b - q_relief_b + q_leak_internal - q_leak_external_b
-                  + c.area_b * v)
-    j_a = -k_a * (c.c_pump_a + g_a + c.c_i + c.c_e)
-    j_b = -k_b * (c.c_pump_b + g_b + c.c_i + c.c_e)
+                  - q_drain_b + c.area_b * v)
+    j_a = -k_a * (c.c_pump_a + g_a + c.c_i + c.c_e + c.c_drain_a)
+    j_b = -k_b * (c.c_pump_b + g_b + c.c_i + c.c_e + c.c_drain_b)
     if c.acc_dynamic:
         dgas = -(q_pump_b - q_pump_a + q_relief_a + q_relief_b - q_check_a - q_check_b)
     else:
         dgas = 0.0
     return (dp_a, dp_b, dgas, j_a, j_b, p_acc,
             q_pump_a, q_pump_b, q_pump_leak_a, q_pump_leak_b, q_check_a, q_check_b,
-            q_relief_a, q_relief_b, q_leak_internal, q_leak_external_a, q_leak_external_b)
+            q_relief_a, q_relief_b, q_leak_internal, q_leak_external_a, q_leak_external_b,
+            q_drain_a, q_drain_b)
 
 
 def net_port_flows(flows: tuple[float, ...] | list[float]) -> tuple[float, float, float]:
     """Net port flow into chamber A, chamber B and the accumulator [m^3/s] from FLOW_NAMES values.
 
-    Their sum is minus the external leakage: the bookkeeping identity tested in the suite.
+    Their sum is minus the external leakage and the case drains: the bookkeeping identity tested
+    in the suite.
     """
     (q_pump_a, q_pump_b, _la, _lb, q_check_a, q_check_b, q_relief_a, q_relief_b,
-     q_li, q_lea, q_leb) = flows
-    into_a = q_pump_a + q_check_a - q_relief_a - q_li - q_lea
-    into_b = -q_pump_b + q_check_b - q_relief_b + q_li - q_leb
+     q_li, q_lea, q_leb, q_da, q_db) = flows
+    into_a = q_pump_a + q_check_a - q_relief_a - q_li - q_lea - q_da
+    into_b = -q_pump_b + q_check_b - q_relief_b + q_li - q_leb - q_db
     into_acc = -q_pump_a + q_pump_b + q_relief_a + q_relief_b - q_check_a - q_check_b
     return into_a, into_b, into_acc
 

@@ -102,12 +102,29 @@ class Cylinder(_Validated):
         0.0, "m^3/(s*Pa)", "leakage A->B across the piston (c_i; paper: none)", 0.0, lo_open=False)
     external_leakage_m3_per_s_Pa: float = _p(
         0.0, "m^3/(s*Pa)", "leakage out of each chamber to the outside (c_e)", 0.0, lo_open=False)
+    coulomb_friction_N: float = _p(0.0, "N", "seal friction while sliding (F_c; MuJoCo "
+                                   "frictionloss)", 0.0, lo_open=False)
+    breakaway_friction_N: float = _p(0.0, "N", "seal friction at rest (F_s >= F_c; 0: equal to "
+                                     "F_c, no Stribeck effect)", 0.0, lo_open=False)
+    stribeck_velocity_m_per_s: float = _p(0.01, "m/s", "Stribeck velocity v_s: friction "
+                                          "F_c + (F_s - F_c) exp(-(v/v_s)^2)", 0.0)
 
     def _check_relations(self) -> None:
         if self.rod_m >= self.bore_m:
             raise ConfigError(
                 f"cylinder.rod_m: got {self.rod_m:g} m with bore {self.bore_m:g} m; "
                 "allowed: rod_m < bore_m")
+        if 0.0 < self.breakaway_friction_N < self.coulomb_friction_N:
+            raise ConfigError(
+                f"cylinder.breakaway_friction_N: got {self.breakaway_friction_N:g} N below "
+                f"coulomb_friction_N {self.coulomb_friction_N:g} N; allowed: 0 or >= it")
+
+    def friction_N(self, v: float) -> float:
+        """Magnitude of the seal friction at speed v [m/s] (viscous part: damping_N_s_per_m):
+        F_c + (F_s - F_c) exp(-(v/v_s)^2), F_s = max(breakaway, coulomb)."""
+        f_s = max(self.breakaway_friction_N, self.coulomb_friction_N)
+        r = v / self.stribeck_velocity_m_per_s
+        return self.coulomb_friction_N + (f_s - self.coulomb_friction_N) * math.exp(-r * r)
 
     @property
     def area_a_m2(self) -> float:
@@ -130,8 +147,27 @@ class Cylinder(_Validated):
 
 @dataclass(frozen=True)
 class Fluid(_Validated):
+    """The oil. ``linear``: a constant effective bulk modulus (the paper's beta_e), pressures may
+    go anywhere. ``entrained-air``: the liquid (bulk modulus ``bulk_modulus_Pa``) carries a volume
+    fraction ``air_fraction`` of undissolved air at ``air_reference_pressure_Pa``, compressed
+    polytropically, so the effective bulk modulus falls at low pressure (twin/hydraulics.py,
+    ``bulk_modulus``), and below ``vapour_pressure_Pa`` the oil cavitates at that pressure; each
+    chamber then carries its oil mass as its state, so mass is conserved by construction."""
+
     _prefix = "fluid"
-    bulk_modulus_Pa: float = _p(1.4e9, "Pa", "effective bulk modulus (beta_e)", 0.0)
+    bulk_modulus_Pa: float = _p(1.4e9, "Pa", "effective bulk modulus (beta_e); entrained-air: "
+                                "the pure liquid's", 0.0)
+    model: str = _choice("linear", ("linear", "entrained-air"),
+                         "linear: constant bulk modulus (the paper); entrained-air: "
+                         "pressure-dependent bulk modulus with air and a vapour pressure")
+    air_fraction: float = _p(0.005, "-", "entrained-air: air volume fraction at the reference "
+                             "pressure", 0.0, 1.0, lo_open=False, hi_open=True)
+    air_reference_pressure_Pa: float = _p(1.01325e5, "Pa", "entrained-air: pressure at which "
+                                          "air_fraction holds, absolute", 0.0)
+    air_polytropic_index: float = _p(1.0, "-", "entrained-air: 1 isothermal, 1.4 adiabatic",
+                                     1.0, 1.67, lo_open=False)
+    vapour_pressure_Pa: float = _p(2000.0, "Pa", "entrained-air: the oil cavitates at this "
+                                   "absolute pressure", 0.0)
 
 
 @dataclass(frozen=True)
@@ -162,6 +198,11 @@ class Pumps(_Validated):
     leakage_coefficient_b_m3_per_s_Pa: float = _p(
         0.0, "m^3/(s*Pa)", "pump B internal leakage (leakage_from = coefficient)", 0.0,
         lo_open=False)
+    case_drain_a_m3_per_s_Pa: float = _p(
+        0.0, "m^3/(s*Pa)", "pump A external leakage from its chamber port to the case at "
+        "circuit.tank_pressure_Pa, lost from the circuit (both fidelities)", 0.0, lo_open=False)
+    case_drain_b_m3_per_s_Pa: float = _p(
+        0.0, "m^3/(s*Pa)", "pump B external leakage, as pump A's", 0.0, lo_open=False)
 
     def leakage_a_m3_per_s_Pa(self, rated_speed_rev_per_s: float) -> float:
         return ((1.0 - self.efficiency_a) * self.displacement_a_m3_per_rev
@@ -263,7 +304,8 @@ class CircuitTopology(_Validated):
                             "closed: the gas accumulator of the paper's Figure 1 (full fidelity; "
                             "paper fidelity holds it at its initial pressure); open: a tank at "
                             "tank_pressure_Pa, in both fidelities")
-    tank_pressure_Pa: float = _p(1e5, "Pa", "open circuit: tank pressure, absolute", 0.0)
+    tank_pressure_Pa: float = _p(1e5, "Pa", "open circuit: tank pressure, absolute; both "
+                                 "circuits: the pumps' case (case drain) pressure", 0.0)
 
 
 @dataclass(frozen=True)

@@ -41,13 +41,15 @@ from twin.params import PlantParams, check_fidelity, check_value
 #: Values the plant reports for each step, in this order (SI; docs/usage.md "Results and channels").
 PLANT_CHANNELS = (
     "x", "v", "a", "p_a", "p_b", "p_acc", "n", "torque_motor", "torque_pumps", "power_shaft",
-    "force_hydraulic", "force_end_stop",
+    "force_hydraulic", "force_end_stop", "force_friction",
 ) + FLOW_NAMES
 
 #: A pressure beyond this magnitude [Pa] (100 000 bar) is taken as divergence.
 PRESSURE_BOUND_PA = 1e10
 
 DEFAULT_DT_S = 1e-4
+
+_FRICTION_DOF = int(mujoco.mjtConstraint.mjCNSTR_FRICTION_DOF)
 
 _WARNINGS = tuple((name, int(getattr(mujoco.mjtWarning, name)))
                   for name in dir(mujoco.mjtWarning) if name.startswith("mjWARN_"))
@@ -102,6 +104,15 @@ class Plant:
             m.body_mass[i] *= scale
             m.body_inertia[i] *= scale
         m.dof_damping[self._dof] = cyl.damping_N_s_per_m
+        # Seal friction: MuJoCo's frictionloss is the dry friction, an implicit constraint that
+        # sticks; made nearly hard (impedance 0.99999, time constant 2 dt) so a held force below
+        # break-away creeps by about F * 1e-10 m/(N*s). The Stribeck part is its level, set from
+        # v at every step (step()): F_c + (F_s - F_c) exp(-(v/v_s)^2).
+        self._friction = cyl.coulomb_friction_N > 0.0 or cyl.breakaway_friction_N > 0.0
+        if self._friction:
+            m.dof_frictionloss[self._dof] = cyl.friction_N(0.0)
+            m.dof_solref[self._dof] = (2.0 * self.dt, 1.0)
+            m.dof_solimp[self._dof] = (0.99999, 0.99999, 0.001, 0.5, 2.0)
         m.jnt_stiffness[joint.id] = cyl.spring_N_per_m
         m.qpos_spring[int(joint.qposadr[0])] = 0.0
         m.jnt_range[joint.id] = (0.0, cyl.stroke_m)
@@ -134,10 +145,20 @@ class Plant:
             self._p_a = (load0 + cyl.spring_N_per_m * x0 + p_b0 * c.area_b) / c.area_a
         else:
             self._p_a = check_value("p_a0", p_a0, -math.inf, math.inf, True, True, "Pa")
+        if c.air:                       # the oil contents [m^3 at p0] are the chamber states
+            for name, p0 in (("p_a0", self._p_a), ("p_b0", self._p_b)):
+                if p0 < c.p_vapour:
+                    raise ConfigError(f"{name}: got {p0:g} Pa below fluid.vapour_pressure_Pa "
+                                      f"{c.p_vapour:g} Pa; allowed: at or above it")
+            self._s_a = self._volume_a(x0) / hydraulics.specific_volume(c, self._p_a)
+            self._s_b = self._volume_b(x0) / hydraulics.specific_volume(c, self._p_b)
         self._gas = self.params.accumulator.initial_gas_volume_m3
         self._p_acc = hydraulics.accumulator_pressure(c, self._gas)
         self._n = n0
         self._f_stop = 0.0
+        self._f_friction = 0.0
+        if self._friction:
+            self.model.dof_frictionloss[self._dof] = self.params.cylinder.friction_N(0.0)
         # Preload the speed-loop integrator so the drive already holds the pumps' torque.
         t_p = hydraulics.pump_torque_Nm(c, self._p_a, self._p_b, self._p_acc)
         dr = self.drive
@@ -153,7 +174,16 @@ class Plant:
         self._c_acc_dynamic = c.acc_dynamic
         self._c_ideal_motor = self.drive.ideal
         self._c_limited = self.drive.limited
+        self._c_air = c.air
         self._mj_step = mujoco.mj_step
+        self._frictionloss = self.model.dof_frictionloss
+
+    def _volume_a(self, x: float) -> float:
+        return self.circuit.v0_a + self.circuit.area_a * x
+
+    def _volume_b(self, x: float) -> float:
+        c = self.circuit
+        return c.v0_b + c.area_b * (c.stroke - x)
 
     def step(self, n_cmd: float, load: float) -> tuple[float, ...]:
         """Advance one physics step under the command n_cmd [rev/s] and the load F(t_k) [N]."""
@@ -171,26 +201,45 @@ class Plant:
         ctrl = self._ctrl
         ctrl[self._act_hydraulic] = f_hyd
         ctrl[self._act_load] = load
+        if self._friction:                            # the Stribeck level at v_k
+            self._frictionloss[self._dof] = self.params.cylinder.friction_N(v)
         self._mj_step(self.model, self.data)
         x1 = self._qpos.item(self._qpos_adr)
         v1 = self._qvel.item(self._dof)
         f_stop = self._qfrc_constraint.item(self._dof)
+        f_friction = 0.0
+        if self._friction:                            # split friction from the end stops
+            d = self.data                             # (efc arrays are sized per step)
+            for i in range(d.nefc):
+                if d.efc_type[i] == _FRICTION_DOF:
+                    f_friction += d.efc_force.item(i)
+            f_stop -= f_friction
         # 3. pressures, linearly implicit in each chamber's own conductance (module doc)
         r = hydraulics.evaluate(c, x1, v1, p_a, p_b, p_acc, n)
-        p_a1 = p_a + dt * r[DP_A] / (1.0 - dt * r[J_A])
-        p_b1 = p_b + dt * r[DP_B] / (1.0 - dt * r[J_B])
+        if self._c_air:      # oil contents, then pressures from them (twin/hydraulics.py)
+            into_a, into_b, _ = hydraulics.net_port_flows(r[FLOWS:])
+            s_a1 = self._s_a + dt * into_a / hydraulics.specific_volume(c, p_a) / (
+                1.0 - dt * r[J_A])
+            s_b1 = self._s_b + dt * into_b / hydraulics.specific_volume(c, p_b) / (
+                1.0 - dt * r[J_B])
+            p_a1 = hydraulics.pressure(c, self._volume_a(x1) / s_a1, p_a + dt * r[DP_A])
+            p_b1 = hydraulics.pressure(c, self._volume_b(x1) / s_b1, p_b + dt * r[DP_B])
+            self._s_a, self._s_b = s_a1, s_b1
+        else:
+            p_a1 = p_a + dt * r[DP_A] / (1.0 - dt * r[J_A])
+            p_b1 = p_b + dt * r[DP_B] / (1.0 - dt * r[J_B])
         gas1 = self._gas + dt * r[DGAS]
         if not (-PRESSURE_BOUND_PA < p_a1 < PRESSURE_BOUND_PA
                 and -PRESSURE_BOUND_PA < p_b1 < PRESSURE_BOUND_PA and -1e3 < v1 < 1e3):
             raise DivergenceError(float(self.data.time),
                                   f"p_A = {p_a1:.4g} Pa, p_B = {p_b1:.4g} Pa, v = {v1:.4g} m/s")
         self._x, self._v, self._p_a, self._p_b, self._gas = x1, v1, p_a1, p_b1, gas1
-        self._f_stop = f_stop
+        self._f_stop, self._f_friction = f_stop, f_friction
         if self._c_acc_dynamic:
             self._p_acc = hydraulics.accumulator_pressure(c, gas1)
         self._n = n
         return (x, v, a, p_a, p_b, p_acc, n, t_m, t_p, t_m * motor.TWO_PI * n, f_hyd,
-                f_stop) + r[FLOWS:]
+                f_stop, f_friction) + r[FLOWS:]
 
     # -- observers ------------------------------------------------------------------------------
     def outputs(self, load: float) -> tuple[float, float, float, float, float]:
@@ -199,15 +248,27 @@ class Plant:
         return self._x, self._v, self._acceleration(load), self._p_a, self._p_b
 
     def _acceleration(self, load: float) -> float:
-        """Newton's law now: (p_A A_A - p_B A_B - B v - k x - F + F_stop) / M [m/s^2]."""
+        """Newton's law now: (p_A A_A - p_B A_B - B v - k x - F + F_stop + F_friction) / M
+        [m/s^2], the constraint forces (end stops, seal friction) those of the last step."""
         return (self._p_a * self._c_area_a - self._p_b * self._c_area_b
                 - self._c_damping * self._v - self._c_spring * self._x - load
-                + self._f_stop) / self._c_mass
+                + self._f_stop + self._f_friction) / self._c_mass
 
     @property
     def pressures(self) -> tuple[float, float, float]:
         """(p_A, p_B, p_acc) [Pa] now."""
         return self._p_a, self._p_b, self._p_acc
+
+    @property
+    def oil_content_m3(self) -> tuple[float, float]:
+        """Oil in chambers A and B as the volume it fills at fluid.air_reference_pressure_Pa
+        [m^3] (its mass over the density there): the chambers' states in the entrained-air
+        model; V / v(p) from the pressures in the linear model."""
+        c = self.circuit
+        if c.air:
+            return self._s_a, self._s_b
+        return (self._volume_a(self._x) * math.exp((self._p_a - c.air_p0) / c.beta),
+                self._volume_b(self._x) * math.exp((self._p_b - c.air_p0) / c.beta))
 
     @property
     def circuit_state(self) -> tuple[float, float, float, float, float]:

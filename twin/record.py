@@ -49,7 +49,8 @@ FLOW_LABELS = {
     "q_pump_leak_b": "pump B leakage", "q_check_a": "check valve -> A",
     "q_check_b": "check valve -> B", "q_relief_a": "relief A ->", "q_relief_b": "relief B ->",
     "q_leak_internal": "leakage A -> B", "q_leak_external_a": "leakage A -> out",
-    "q_leak_external_b": "leakage B -> out",
+    "q_leak_external_b": "leakage B -> out", "q_drain_a": "pump A case drain",
+    "q_drain_b": "pump B case drain",
 }
 
 #: Time-series entities: path -> [(series name, channel, factor)], in display units.
@@ -66,7 +67,8 @@ SERIES: dict[str, list[tuple[str, str, float]]] = {
     "signals/power": [("P_shaft [W]", "power_shaft", 1.0)],
     "signals/flows": [(f"{label} [L/min]", ch, L_PER_MIN) for ch, label in FLOW_LABELS.items()],
     "signals/load": [("F [kN]", "load", KN), ("F_hydraulic [kN]", "force_hydraulic", KN),
-                     ("F_end_stop [kN]", "force_end_stop", KN)],
+                     ("F_end_stop [kN]", "force_end_stop", KN),
+                     ("F_friction [kN]", "force_friction", KN)],
     # what the controller saw (only with a non-ideal sensor model)
     "signals/measured/position": [("x [mm]", "x", MM), ("x measured [mm]", "x_meas", MM)],
     "signals/measured/velocity": [("v [mm/s]", "v", MM), ("v estimated [mm/s]", "v_meas", MM)],

@@ -120,6 +120,44 @@ TOP_KEYS = ("name", "description", "fidelity", "duration_s", "dt_s", "x0_m", "re
             "seed", "p_a0_bar", "p_b0_bar")
 
 
+#: Datasheet units a plant key may be given in at the edge: a key ending in the first suffix
+#: sets the SI field ending in the second, times the factor (``tank_pressure_bar = 1`` sets
+#: ``tank_pressure_Pa = 1e5``). Longest suffixes first.
+EDGE_UNITS = (
+    ("_L_per_min_bar", "_m3_per_s_Pa", 1e-3 / 60.0 / 1e5, "L/(min*bar)"),   # leakage
+    ("_cm3_per_rev", "_m3_per_rev", 1e-6, "cm^3/rev"),                      # displacement
+    ("_bar", "_Pa", 1e5, "bar"),                                            # pressure
+    ("_cm3", "_m3", 1e-6, "cm^3"),                                          # volume
+    ("_L", "_m3", 1e-3, "L"),
+    ("_mm", "_m", 1e-3, "mm"),                                              # length
+)
+
+
+def plant_field(names: set[str] | frozenset[str], key: str) -> tuple[str, float, str] | None:
+    """The SI field a plant key sets, the factor to SI and the key's unit: (key, 1.0, "") for an
+    SI name, the converted name for a datasheet unit (EDGE_UNITS), None when it is neither."""
+    if key in names:
+        return key, 1.0, ""
+    for edge, si, factor, unit in EDGE_UNITS:
+        if key.endswith(edge) and key[: -len(edge)] + si in names:
+            return key[: -len(edge)] + si, factor, unit
+    return None
+
+
+def _field(section: Any, name: str) -> Any:
+    return next(f for f in fields(section) if f.name == name)
+
+
+def _edge_keys(names: set[str]) -> list[str]:
+    """Every key a section accepts: its SI fields and their datasheet-unit spellings."""
+    out = set(names)
+    for name in names:
+        for edge, si, _, _ in EDGE_UNITS:
+            if name.endswith(si):
+                out.add(name[: -len(si)] + edge)
+    return sorted(out)
+
+
 def _plant_params(table: object, where: str = "plant", base: PlantParams | None = None
                   ) -> PlantParams:
     """``base`` (default: the paper's machine) with the ``[plant.<section>]`` tables applied."""
@@ -135,12 +173,25 @@ def _plant_params(table: object, where: str = "plant", base: PlantParams | None 
             raise ConfigError(f"{where}.{sec}: got {values!r}; allowed: a table")
         current = getattr(base, sec)
         names = {f.name for f in fields(current) if not f.name.startswith("_")}
-        for key in values:
-            if key not in names:
+        si_values: dict[str, Any] = {}
+        given: dict[str, str] = {}
+        for key, value in values.items():
+            target = plant_field(names, key)
+            if target is None:
                 raise ConfigError(f"{where}.{sec}.{key}: unknown key; allowed: "
-                                  f"{', '.join(sorted(names))}")
+                                  f"{', '.join(_edge_keys(names))}")
+            name, factor, unit = target
+            if name in given:
+                raise ConfigError(f"{where}.{sec}.{key}: {name} is already set by "
+                                  f"{given[name]}; allowed: one of the two")
+            given[name] = key
+            if factor != 1.0:          # the range in the key's own unit
+                lo, hi, lo_open, hi_open = _field(current, name).metadata["range"]
+                value = check_value(f"{where}.{sec}.{key}", value, lo / factor, hi / factor,
+                                    lo_open, hi_open, unit) * factor
+            si_values[name] = value
         try:
-            parts[sec] = replace(current, **values)
+            parts[sec] = replace(current, **si_values)
         except ConfigError as err:
             raise ConfigError(f"{where}.{err}") from None
     return replace(base, **parts)
@@ -167,10 +218,14 @@ def _perturb_table(table: object, nominal: PlantParams) -> dict[str, float]:
         sec, _, name = dotted.partition(".")
         part = getattr(nominal, sec, None) if sec in {f.name for f in fields(PlantParams)} \
             else None
-        if part is None or name not in {f.name for f in fields(part)}:
-            raise ConfigError(f"perturb.{dotted}: unknown parameter; allowed: section.field of "
-                              "cylinder, fluid, pumps, accumulator, valves, motor, circuit")
-        out[dotted] = check_value(f"perturb.{dotted}", factor, 0.0, math.inf, False, True)
+        target = None if part is None else plant_field(
+            {f.name for f in fields(part) if "range" in f.metadata}, name)
+        if target is None:
+            raise ConfigError(f"perturb.{dotted}: unknown parameter; allowed: section.field (a "
+                              "number) of cylinder, fluid, pumps, accumulator, valves, motor, "
+                              "circuit")
+        out[f"{sec}.{target[0]}"] = check_value(f"perturb.{dotted}", factor, 0.0, math.inf,
+                                                False, True)
     return out
 
 
@@ -310,6 +365,14 @@ def set_path(data: dict[str, Any], key: str, value: Any, where: str = "--set") -
         if not isinstance(nxt, dict):
             raise ConfigError(f"{where} {key}: {p} is not a table")
         node = nxt
+    if parts[0] == "plant" and len(parts) == 3:     # replaces the key in any unit spelling
+        section = getattr(PlantParams(), parts[1], None)
+        if section is not None:
+            names = {f.name for f in fields(section)}
+            target = plant_field(names, parts[2])
+            for other in [k for k in node if target and plant_field(names, k) is not None
+                          and plant_field(names, k)[0] == target[0]]:  # type: ignore[index]
+                del node[other]
     node[parts[-1]] = value
 
 
