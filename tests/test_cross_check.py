@@ -27,7 +27,7 @@ LOAD = Step(0.0, 5000.0, 1.0, 0.02)       # 0 -> 5 kN at 1.0 s
 
 def reference_solution(params: PlantParams, fidelity: str, x0: float, state0, t_eval):
     c = hydraulics.circuit(params, fidelity)
-    dr = motor.Drive(params, fidelity)
+    dr = motor.drive(params, fidelity)
     cyl = params.cylinder
 
     def rhs(t, y):

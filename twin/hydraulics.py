@@ -56,7 +56,9 @@ continuous slope, zero when closed, so a valve is smooth enough to integrate and
 from __future__ import annotations
 
 import math
+from typing import Any, NamedTuple
 
+from twin.jit import njit
 from twin.params import PlantParams, check_fidelity
 
 #: Port flows reported by :func:`evaluate`, in this order [m^3/s].
@@ -81,82 +83,99 @@ FLOW_NAMES = (
 DP_A, DP_B, DGAS, J_A, J_B, P_ACC, FLOWS = range(7)
 
 
-class Circuit:
-    """Coefficients of the circuit for one fidelity, as plain floats (read in the hot path)."""
+class Circuit(NamedTuple):
+    """Coefficients of the circuit for one fidelity, as plain floats (read in the hot path;
+    a named tuple, so compiled code reads them by name too). Made by :func:`circuit`."""
 
-    __slots__ = (
-        "fidelity", "beta", "area_a", "area_b", "v0_a", "v0_b", "stroke",
-        "d_a", "d_b", "e_a", "e_b", "c_pump_a", "c_pump_b", "c_i", "c_e",
-        "k_check", "p_check", "w_check", "k_relief", "p_relief", "w_relief",
-        "acc_dynamic", "acc_p0", "acc_v0", "acc_kappa", "acc_p_fixed",
-        "c_drain_a", "c_drain_b", "p_case",
-        "air", "air_ratio", "air_p0", "air_inv_n", "p_vapour", "v_vapour",
-    )
-
-    def __init__(self, params: PlantParams, fidelity: str) -> None:
-        fidelity = check_fidelity(fidelity)
-        cyl, pumps, acc, val = params.cylinder, params.pumps, params.accumulator, params.valves
-        self.fidelity = fidelity
-        self.beta = params.fluid.bulk_modulus_Pa
-        self.area_a = cyl.area_a_m2
-        self.area_b = cyl.area_b_m2
-        self.v0_a = cyl.dead_volume_a_m3
-        self.v0_b = cyl.dead_volume_b_m3
-        self.stroke = cyl.stroke_m
-        self.d_a = pumps.displacement_a_m3_per_rev
-        self.d_b = pumps.displacement_b_m3_per_rev
-        self.c_i = cyl.internal_leakage_m3_per_s_Pa
-        self.c_e = cyl.external_leakage_m3_per_s_Pa
-        self.acc_p0 = acc.precharge_Pa
-        self.acc_v0 = acc.volume_m3
-        self.acc_kappa = acc.polytropic_index
-        self.acc_p_fixed = acc.initial_pressure_Pa
-        self.p_check = val.check_cracking_Pa
-        self.w_check = val.check_transition_Pa
-        self.p_relief = val.relief_cracking_Pa
-        self.w_relief = val.relief_transition_Pa
-        coefficient = pumps.leakage_from == "coefficient"
-        if fidelity == "paper":
-            self.e_a, self.e_b = pumps.efficiency_a, pumps.efficiency_b
-            self.c_pump_a = self.c_pump_b = 0.0
-            if coefficient:                      # leakage given: geometric flow less leakage
-                self.e_a = self.e_b = 1.0
-                self.c_pump_a = pumps.leakage_coefficient_a_m3_per_s_Pa
-                self.c_pump_b = pumps.leakage_coefficient_b_m3_per_s_Pa
-            self.k_check = self.k_relief = 0.0
-            self.acc_dynamic = False
-        else:
-            n_rated = params.motor.rated_speed_rev_per_s
-            self.e_a = self.e_b = 1.0
-            if coefficient:
-                self.c_pump_a = pumps.leakage_coefficient_a_m3_per_s_Pa
-                self.c_pump_b = pumps.leakage_coefficient_b_m3_per_s_Pa
-            else:
-                self.c_pump_a = pumps.leakage_a_m3_per_s_Pa(n_rated)
-                self.c_pump_b = pumps.leakage_b_m3_per_s_Pa(n_rated)
-            self.k_check = val.check_conductance_m3_per_s_Pa
-            self.k_relief = val.relief_conductance_m3_per_s_Pa
-            self.acc_dynamic = True
-        if params.circuit.topology == "open":       # a tank: the low side at a fixed pressure
-            self.acc_dynamic = False
-            self.acc_p_fixed = params.circuit.tank_pressure_Pa
-        self.c_drain_a = pumps.case_drain_a_m3_per_s_Pa
-        self.c_drain_b = pumps.case_drain_b_m3_per_s_Pa
-        self.p_case = params.circuit.tank_pressure_Pa
-        fl = params.fluid
-        self.air = fl.model == "entrained-air"
-        self.air_ratio = fl.air_fraction / (1.0 - fl.air_fraction)   # air : liquid at p0
-        self.air_p0 = fl.air_reference_pressure_Pa
-        self.air_inv_n = 1.0 / fl.air_polytropic_index
-        self.p_vapour = fl.vapour_pressure_Pa
-        self.v_vapour = specific_volume(self, self.p_vapour) if self.air else 0.0
+    beta: float
+    area_a: float
+    area_b: float
+    v0_a: float
+    v0_b: float
+    stroke: float
+    d_a: float
+    d_b: float
+    e_a: float
+    e_b: float
+    c_pump_a: float
+    c_pump_b: float
+    c_i: float
+    c_e: float
+    k_check: float
+    p_check: float
+    w_check: float
+    k_relief: float
+    p_relief: float
+    w_relief: float
+    acc_dynamic: bool
+    acc_p0: float
+    acc_v0: float
+    acc_kappa: float
+    acc_p_fixed: float
+    c_drain_a: float
+    c_drain_b: float
+    p_case: float
+    air: bool
+    air_ratio: float
+    air_p0: float
+    air_inv_n: float
+    p_vapour: float
+    v_vapour: float
 
 
 def circuit(params: PlantParams, fidelity: str) -> Circuit:
     """The coefficients of ``params`` at ``fidelity`` ('paper' or 'full')."""
-    return Circuit(params, fidelity)
+    fidelity = check_fidelity(fidelity)
+    cyl, pumps, acc, val = params.cylinder, params.pumps, params.accumulator, params.valves
+    coefficient = pumps.leakage_from == "coefficient"
+    acc_p_fixed = acc.initial_pressure_Pa
+    if fidelity == "paper":
+        e_a, e_b = pumps.efficiency_a, pumps.efficiency_b
+        c_pump_a = c_pump_b = 0.0
+        if coefficient:                      # leakage given: geometric flow less leakage
+            e_a = e_b = 1.0
+            c_pump_a = pumps.leakage_coefficient_a_m3_per_s_Pa
+            c_pump_b = pumps.leakage_coefficient_b_m3_per_s_Pa
+        k_check = k_relief = 0.0
+        acc_dynamic = False
+    else:
+        n_rated = params.motor.rated_speed_rev_per_s
+        e_a = e_b = 1.0
+        if coefficient:
+            c_pump_a = pumps.leakage_coefficient_a_m3_per_s_Pa
+            c_pump_b = pumps.leakage_coefficient_b_m3_per_s_Pa
+        else:
+            c_pump_a = pumps.leakage_a_m3_per_s_Pa(n_rated)
+            c_pump_b = pumps.leakage_b_m3_per_s_Pa(n_rated)
+        k_check = val.check_conductance_m3_per_s_Pa
+        k_relief = val.relief_conductance_m3_per_s_Pa
+        acc_dynamic = True
+    if params.circuit.topology == "open":       # a tank: the low side at a fixed pressure
+        acc_dynamic = False
+        acc_p_fixed = params.circuit.tank_pressure_Pa
+    fl = params.fluid
+    c = Circuit(
+        beta=fl.bulk_modulus_Pa, area_a=cyl.area_a_m2, area_b=cyl.area_b_m2,
+        v0_a=cyl.dead_volume_a_m3, v0_b=cyl.dead_volume_b_m3, stroke=cyl.stroke_m,
+        d_a=pumps.displacement_a_m3_per_rev, d_b=pumps.displacement_b_m3_per_rev,
+        e_a=e_a, e_b=e_b, c_pump_a=c_pump_a, c_pump_b=c_pump_b,
+        c_i=cyl.internal_leakage_m3_per_s_Pa, c_e=cyl.external_leakage_m3_per_s_Pa,
+        k_check=k_check, p_check=val.check_cracking_Pa, w_check=val.check_transition_Pa,
+        k_relief=k_relief, p_relief=val.relief_cracking_Pa, w_relief=val.relief_transition_Pa,
+        acc_dynamic=acc_dynamic, acc_p0=acc.precharge_Pa, acc_v0=acc.volume_m3,
+        acc_kappa=acc.polytropic_index, acc_p_fixed=acc_p_fixed,
+        c_drain_a=pumps.case_drain_a_m3_per_s_Pa, c_drain_b=pumps.case_drain_b_m3_per_s_Pa,
+        p_case=params.circuit.tank_pressure_Pa,
+        air=fl.model == "entrained-air",
+        air_ratio=fl.air_fraction / (1.0 - fl.air_fraction),     # air : liquid at p0
+        air_p0=fl.air_reference_pressure_Pa, air_inv_n=1.0 / fl.air_polytropic_index,
+        p_vapour=fl.vapour_pressure_Pa, v_vapour=0.0)
+    if c.air:
+        c = c._replace(v_vapour=float(specific_volume(c, c.p_vapour)))
+    return c
 
 
+@njit
 def specific_volume(c: Circuit, p: float) -> float:
     """v(p): the volume [m^3] that oil filling 1 m^3 at the reference pressure p0 fills at p
     (entrained-air model, module doc), normalised to liquid 1 at p0:
@@ -164,6 +183,7 @@ def specific_volume(c: Circuit, p: float) -> float:
     return math.exp(-(p - c.air_p0) / c.beta) + c.air_ratio * math.pow(c.air_p0 / p, c.air_inv_n)
 
 
+@njit
 def bulk_modulus(c: Circuit, p: float) -> float:
     """Effective bulk modulus beta(p) = -v / (dv/dp) [Pa]; the constant beta in the linear model.
 
@@ -176,6 +196,7 @@ def bulk_modulus(c: Circuit, p: float) -> float:
     return (liquid + air) / (liquid / c.beta + air * c.air_inv_n / p)
 
 
+@njit
 def pressure(c: Circuit, v: float, p_guess: float) -> float:
     """The pressure [Pa] at which the oil fills v times its volume at p0: the root of
     specific_volume(p) = v, or the vapour pressure when v >= v(p_vapour) (cavitated).
@@ -200,6 +221,7 @@ def pressure(c: Circuit, v: float, p_guess: float) -> float:
     return p
 
 
+@njit
 def ramp(d: float, w: float) -> tuple[float, float]:
     """C1 valve opening ramp and its slope: 0 | d^2/(2w) | d - w/2 (see module doc)."""
     if d <= 0.0:
@@ -209,13 +231,15 @@ def ramp(d: float, w: float) -> tuple[float, float]:
     return d - 0.5 * w, 1.0
 
 
+@njit
 def accumulator_pressure(c: Circuit, gas_volume: float) -> float:
     """p_acc = p_0 (V_0 / V_g)^kappa; constant in ``paper`` fidelity."""
     if not c.acc_dynamic:
         return c.acc_p_fixed
-    return float(c.acc_p0 * (c.acc_v0 / gas_volume) ** c.acc_kappa)
+    return c.acc_p0 * math.pow(c.acc_v0 / gas_volume, c.acc_kappa)
 
 
+@njit
 def evaluate(c: Circuit, x: float, v: float, p_a: float, p_b: float, p_acc: float,
              n: float) -> tuple[float, ...]:
     """Right-hand side of the circuit at one state (p_acc from :func:`accumulator_pressure`).
@@ -271,7 +295,13 @@ def evaluate(c: Circuit, x: float, v: float, p_a: float, p_b: float, p_acc: floa
             q_drain_a, q_drain_b)
 
 
-def net_port_flows(flows: tuple[float, ...] | list[float]) -> tuple[float, float, float]:
+def net_port_flows(flows: Any) -> tuple[Any, Any, Any]:
+    """:func:`port_flows` of any sequence of FLOW_NAMES values (floats or arrays)."""
+    return port_flows(tuple(flows))  # type: ignore[no-any-return]
+
+
+@njit
+def port_flows(flows: Any) -> tuple[float, float, float]:
     """Net port flow into chamber A, chamber B and the accumulator [m^3/s] from FLOW_NAMES values.
 
     Their sum is minus the external leakage and the case drains: the bookkeeping identity tested
@@ -285,6 +315,7 @@ def net_port_flows(flows: tuple[float, ...] | list[float]) -> tuple[float, float
     return into_a, into_b, into_acc
 
 
+@njit
 def pump_torque_Nm(c: Circuit, p_a: float, p_b: float, p_acc: float) -> float:
     """Shaft torque the two pumps need [N*m]: (D_A (p_A - p_acc) - D_B (p_B - p_acc)) / 2 pi.
 

@@ -20,35 +20,46 @@ fidelity (the command within the speed limit and, optionally, a slew limit: :fun
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
+from twin.jit import njit
 from twin.params import PlantParams
 
 TWO_PI = 2.0 * math.pi
 
 
-class Drive:
-    """Coefficients of the motor and its drive as plain floats."""
+class Drive(NamedTuple):
+    """Coefficients of the motor and its drive as plain floats (a named tuple, read by name in
+    compiled code too). Made by :func:`drive`."""
 
-    __slots__ = ("ideal", "limited", "inertia", "kp", "ki", "torque_limit", "speed_limit",
-                 "slew_limit", "friction", "rated_torque")
+    ideal: bool          # n follows the command (no speed loop)
+    limited: bool        # the ideal drive keeps its speed and slew limits
+    inertia: float
+    kp: float
+    ki: float
+    torque_limit: float
+    speed_limit: float
+    slew_limit: float
+    friction: float
+    rated_torque: float
 
-    def __init__(self, params: PlantParams, fidelity: str) -> None:
-        m = params.motor
-        w_bw = TWO_PI * m.speed_loop_bandwidth_Hz
+
+def drive(params: PlantParams, fidelity: str) -> Drive:
+    """The drive of ``params`` at ``fidelity`` (module doc)."""
+    m = params.motor
+    w_bw = TWO_PI * m.speed_loop_bandwidth_Hz
+    return Drive(
         # motor.drive: auto (ideal in paper fidelity, as the paper; PI in full) | ideal | pi
-        self.ideal = m.drive == "ideal" or (m.drive == "auto" and fidelity == "paper")
+        ideal=m.drive == "ideal" or (m.drive == "auto" and fidelity == "paper"),
         # an explicitly ideal drive keeps the speed and slew limits; auto's is the paper's n = u
-        self.limited = m.drive == "ideal"
-        self.slew_limit = m.slew_limit_rpm_per_s / 60.0
-        self.inertia = m.inertia_kg_m2
-        self.kp = m.inertia_kg_m2 * w_bw
-        self.ki = m.inertia_kg_m2 * w_bw * w_bw / 4.0
-        self.torque_limit = m.torque_limit_Nm
-        self.speed_limit = m.speed_limit_rev_per_s
-        self.friction = m.friction_Nm_s_per_rad
-        self.rated_torque = m.rated_torque_Nm
+        limited=m.drive == "ideal",
+        inertia=m.inertia_kg_m2, kp=m.inertia_kg_m2 * w_bw,
+        ki=m.inertia_kg_m2 * w_bw * w_bw / 4.0, torque_limit=m.torque_limit_Nm,
+        speed_limit=m.speed_limit_rev_per_s, slew_limit=m.slew_limit_rpm_per_s / 60.0,
+        friction=m.friction_Nm_s_per_rad, rated_torque=m.rated_torque_Nm)
 
 
+@njit
 def rates(dr: Drive, n_cmd: float, n: float, z: float, pump_torque: float
           ) -> tuple[float, float, float]:
     """(dn/dt [rev/s^2], dz/dt [rev/s], T_m [N*m]) of the non-ideal drive (module doc)."""
@@ -70,6 +81,7 @@ def rates(dr: Drive, n_cmd: float, n: float, z: float, pump_torque: float
     return dn, dz, torque
 
 
+@njit
 def step(dr: Drive, dt: float, n_cmd: float, n: float, z: float, pump_torque: float
          ) -> tuple[float, float, float]:
     """Advance the shaft by ``dt`` (explicit Euler; w_bw dt = 0.13 at the defaults).
@@ -81,6 +93,7 @@ def step(dr: Drive, dt: float, n_cmd: float, n: float, z: float, pump_torque: fl
     return n + dt * dn, z + dt * dz, torque
 
 
+@njit
 def ideal_speed(dr: Drive, dt: float, n_cmd: float, n: float) -> float:
     """The explicitly ideal drive: the command within +-n_max, moved from n by at most
     slew dt (no slew limit when it is 0)."""

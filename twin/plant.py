@@ -30,12 +30,26 @@ from __future__ import annotations
 import math
 from importlib import resources
 from pathlib import Path
+from typing import Any, NamedTuple
 
 import mujoco
+import numpy as np
 
-from twin import hydraulics, motor
+from twin import hydraulics, jit, motor
 from twin.errors import ConfigError, DivergenceError
-from twin.hydraulics import DGAS, DP_A, DP_B, FLOW_NAMES, FLOWS, J_A, J_B, pump_torque_Nm
+from twin.hydraulics import (
+    DGAS,
+    DP_A,
+    DP_B,
+    FLOW_NAMES,
+    FLOWS,
+    J_A,
+    J_B,
+    Circuit,
+    pump_torque_Nm,
+)
+from twin.jit import njit
+from twin.motor import TWO_PI, Drive
 from twin.params import PlantParams, check_fidelity, check_value
 
 #: Values the plant reports for each step, in this order (SI; docs/usage.md "Results and channels").
@@ -49,8 +63,6 @@ PRESSURE_BOUND_PA = 1e10
 
 DEFAULT_DT_S = 1e-4
 
-_FRICTION_DOF = int(mujoco.mjtConstraint.mjCNSTR_FRICTION_DOF)
-
 _WARNINGS = tuple((name, int(getattr(mujoco.mjtWarning, name)))
                   for name in dir(mujoco.mjtWarning) if name.startswith("mjWARN_"))
 
@@ -63,12 +75,189 @@ def model_path(name: str = "ddh.xml") -> Path:
     return p
 
 
+#: The plant's state vector (``Plant.state``), by position: position [m], velocity [m/s],
+#: pressures [Pa], accumulator gas volume [m^3], shaft speed [rev/s], speed-loop integral [rev],
+#: the last step's end-stop and friction forces [N], the oil contents [m^3 at p0] (entrained-air
+#: fluid), and the values a step rejected as divergence (p_A, p_B [Pa], v [m/s]).
+(S_X, S_V, S_PA, S_PB, S_PACC, S_GAS, S_N, S_Z, S_FSTOP, S_FFRIC, S_SA, S_SB,
+ S_BAD_PA, S_BAD_PB, S_BAD_V) = range(15)
+N_STATE = 15
+N_PLANT = len(PLANT_CHANNELS)
+
+
+class Mechanics(NamedTuple):
+    """What the compiled step needs of the mechanics: Newton's law, the seal friction and where
+    MuJoCo keeps the joint and the actuators."""
+
+    area_a: float
+    area_b: float
+    damping: float
+    spring: float
+    mass: float
+    stroke: float
+    friction: bool
+    coulomb: float
+    static: float            # F_s = max(break-away, Coulomb)
+    stribeck_v: float
+    qpos_adr: int
+    dof: int
+    act_hydraulic: int
+    act_load: int
+    model_ptr: int           # mjModel*, mjData*: the MjModel / MjData must stay alive
+    data_ptr: int
+
+
+@njit
+def acceleration(m: Mechanics, state: Any, load: float) -> float:
+    """Newton's law now: (p_A A_A - p_B A_B - B v - k x - F + F_stop + F_friction) / M
+    [m/s^2], the constraint forces (end stops, seal friction) those of the last step."""
+    return (state[S_PA] * m.area_a - state[S_PB] * m.area_b - m.damping * state[S_V]
+            - m.spring * state[S_X] - load + state[S_FSTOP] + state[S_FFRIC]) / m.mass
+
+
+@njit
+def plant_step(m: Mechanics, c: Circuit, dr: Drive, dt: float, qpos: Any, qvel: Any, ctrl: Any,
+               qfrc: Any, frictionloss: Any, state: Any, n_cmd: float, load: float,
+               row: Any) -> bool:
+    """One physics step from t_k (module doc): writes the row of PLANT_CHANNELS for t_k into
+    ``row``, advances ``state``; False (and the rejected values in state[S_BAD_*]) when a
+    pressure leaves +-PRESSURE_BOUND_PA or |v| exceeds 1e3 m/s.
+
+    Seal friction: MuJoCo's frictionloss at the Stribeck level F_c + (F_s - F_c) exp(-(v/v_s)^2)
+    of v_k. MuJoCo adds the joint-limit row only when x_k is beyond a limit; off the limits the
+    whole constraint force is friction, at a limit it is reported as the end stop's.
+    """
+    x, v = state[S_X], state[S_V]
+    p_a, p_b, p_acc = state[S_PA], state[S_PB], state[S_PACC]
+    n_old = state[S_N]
+    t_p = pump_torque_Nm(c, p_a, p_b, p_acc)
+    if dr.ideal:                                   # the ideal drive: n follows the command
+        n = motor.ideal_speed(dr, dt, n_cmd, n_old) if dr.limited else n_cmd
+        t_m = t_p
+    else:
+        n, z, t_m = motor.step(dr, dt, n_cmd, n_old, state[S_Z], t_p)
+        state[S_Z] = z
+    f_hyd = p_a * m.area_a - p_b * m.area_b
+    a = acceleration(m, state, load)               # x'' at t_k with the load of t_k
+    ctrl[m.act_hydraulic] = f_hyd
+    ctrl[m.act_load] = load
+    if m.friction:                                 # the Stribeck level at v_k
+        r_v = v / m.stribeck_v
+        frictionloss[m.dof] = m.coulomb + (m.static - m.coulomb) * math.exp(-r_v * r_v)
+    jit.mj_step(m.model_ptr, m.data_ptr)
+    x1 = qpos[m.qpos_adr]
+    v1 = qvel[m.dof]
+    f_stop = qfrc[m.dof]
+    f_friction = 0.0
+    if m.friction and 0.0 <= x <= m.stroke:       # no limit row: all of it is friction
+        f_friction = f_stop
+        f_stop = 0.0
+    # 3. pressures, linearly implicit in each chamber's own conductance (module doc)
+    r = hydraulics.evaluate(c, x1, v1, p_a, p_b, p_acc, n)
+    if c.air:            # oil contents, then pressures from them (twin/hydraulics.py)
+        into_a, into_b, _ = hydraulics.port_flows(r[FLOWS:])
+        s_a1 = state[S_SA] + dt * into_a / hydraulics.specific_volume(c, p_a) / (
+            1.0 - dt * r[J_A])
+        s_b1 = state[S_SB] + dt * into_b / hydraulics.specific_volume(c, p_b) / (
+            1.0 - dt * r[J_B])
+        p_a1 = hydraulics.pressure(c, (c.v0_a + c.area_a * x1) / s_a1, p_a + dt * r[DP_A])
+        p_b1 = hydraulics.pressure(c, (c.v0_b + c.area_b * (c.stroke - x1)) / s_b1,
+                                   p_b + dt * r[DP_B])
+        state[S_SA] = s_a1
+        state[S_SB] = s_b1
+    else:
+        p_a1 = p_a + dt * r[DP_A] / (1.0 - dt * r[J_A])
+        p_b1 = p_b + dt * r[DP_B] / (1.0 - dt * r[J_B])
+    gas1 = state[S_GAS] + dt * r[DGAS]
+    if not (-PRESSURE_BOUND_PA < p_a1 < PRESSURE_BOUND_PA
+            and -PRESSURE_BOUND_PA < p_b1 < PRESSURE_BOUND_PA and -1e3 < v1 < 1e3):
+        state[S_BAD_PA] = p_a1
+        state[S_BAD_PB] = p_b1
+        state[S_BAD_V] = v1
+        return False
+    row[0] = x
+    row[1] = v
+    row[2] = a
+    row[3] = p_a
+    row[4] = p_b
+    row[5] = p_acc
+    row[6] = n
+    row[7] = t_m
+    row[8] = t_p
+    row[9] = t_m * TWO_PI * n
+    row[10] = f_hyd
+    row[11] = f_stop
+    row[12] = f_friction
+    for i in range(len(FLOW_NAMES)):
+        row[13 + i] = r[FLOWS + i]
+    state[S_X] = x1
+    state[S_V] = v1
+    state[S_PA] = p_a1
+    state[S_PB] = p_b1
+    state[S_GAS] = gas1
+    state[S_FSTOP] = f_stop
+    state[S_FFRIC] = f_friction
+    if c.acc_dynamic:
+        state[S_PACC] = hydraulics.accumulator_pressure(c, gas1)
+    state[S_N] = n
+    return True
+
+
+#: Channels kept at every physics step (``Result.steps``); the metrics are computed from these.
+STEP_CHANNELS = ("e", "x", "v", "n_cmd", "n", "torque_motor", "p_a", "p_b", "p_acc",
+                 "power_shaft", "force_hydraulic")
+
+
+@njit
+def advance(m: Mechanics, c: Circuit, dr: Drive, dt: float, qpos: Any, qvel: Any, ctrl: Any,
+            qfrc: Any, frictionloss: Any, state: Any, n_cmd: float, loads: Any, yd: Any,
+            k0: int, n_steps: int, row: Any, steps: Any, out: Any, record_every: int,
+            col_plant: int) -> int:
+    """``n_steps`` physics steps from step k0 under the command n_cmd and the loads[k] [N],
+    recording as the runner does (twin/runner.py): every step's STEP_CHANNELS into ``steps[k]``
+    (e = x - yd[k]); every ``record_every``-th step's (t, n_cmd, F[, y_d, e]) and plant row into
+    ``out[k // record_every]``, the plant row from column ``col_plant`` (5 with a reference, 3
+    without). ``row`` is scratch for one plant row. Returns the steps done: fewer than n_steps
+    when one diverged (its rejected values in state[S_BAD_*])."""
+    for i in range(n_steps):
+        k = k0 + i
+        if not plant_step(m, c, dr, dt, qpos, qvel, ctrl, qfrc, frictionloss, state, n_cmd,
+                          loads[k], row):
+            return i
+        x = row[0]
+        e = x - yd[k]
+        st = steps[k]
+        st[0] = e
+        st[1] = x
+        st[2] = row[1]
+        st[3] = n_cmd
+        st[4] = row[6]
+        st[5] = row[7]
+        st[6] = row[3]
+        st[7] = row[4]
+        st[8] = row[5]
+        st[9] = row[9]
+        st[10] = row[10]
+        if k % record_every == 0:
+            rec = out[k // record_every]
+            rec[0] = k * dt
+            rec[1] = n_cmd
+            rec[2] = loads[k]
+            if col_plant == 5:
+                rec[3] = yd[k]
+                rec[4] = e
+            for j in range(N_PLANT):
+                rec[col_plant + j] = row[j]
+    return n_steps
+
+
 class Plant:
     """One DDH actuator: MuJoCo mechanics + hydraulic circuit + motor.
 
     ``step(n_cmd, load)`` applies a motor speed command [rev/s] and a load force [N] for one
     physics step and returns the row of :data:`PLANT_CHANNELS` for the start of that step: the
-    state at t_k, and the speed, torques and flows used over [t_k, t_k+1].
+    state at t_k, and the speed, torques and flows used over [t_k, t_k+1]. The runner calls the
+    compiled :func:`advance` for many steps at once (:meth:`hot_args`).
     """
 
     def __init__(self, params: PlantParams | None = None, fidelity: str = "paper",
@@ -77,17 +266,37 @@ class Plant:
         self.fidelity = check_fidelity(fidelity)
         self.dt = check_value("dt", dt, 0.0, 1e-2, True, False, "s")
         self.circuit = hydraulics.circuit(self.params, self.fidelity)
-        self.drive = motor.Drive(self.params, self.fidelity)
+        self.drive = motor.drive(self.params, self.fidelity)
         self.model = mujoco.MjModel.from_xml_path(str(model_path()))
         self._configure_model()
         self.data = mujoco.MjData(self.model)
         mujoco.mj_setConst(self.model, self.data)   # derived constants after the edits above
-        self._cache_hot_path()
-        self._qpos = self.data.qpos
-        self._qvel = self.data.qvel
-        self._ctrl = self.data.ctrl
-        self._qfrc_constraint = self.data.qfrc_constraint
+        cyl = self.params.cylinder
+        self.mechanics = Mechanics(
+            area_a=self.circuit.area_a, area_b=self.circuit.area_b,
+            damping=cyl.damping_N_s_per_m, spring=cyl.spring_N_per_m, mass=self.moving_mass_kg,
+            stroke=cyl.stroke_m, friction=self._friction, coulomb=cyl.coulomb_friction_N,
+            static=max(cyl.breakaway_friction_N, cyl.coulomb_friction_N),
+            stribeck_v=cyl.stribeck_velocity_m_per_s, qpos_adr=self._qpos_adr, dof=self._dof,
+            act_hydraulic=self._act_hydraulic, act_load=self._act_load,
+            model_ptr=int(self.model._address), data_ptr=int(self.data._address))
+        self.state = np.zeros(N_STATE)
+        self._row = np.zeros(N_PLANT)
+        self._one_load = np.zeros(1)
+        self._no_ref = np.full(1, math.nan)
+        self._one_step = np.zeros((1, len(STEP_CHANNELS)))
+        self._one_out = np.zeros((1, 3 + N_PLANT))
         self.reset()
+        self._advance = jit.entry(advance, *self.hot_args(), 0.0, self._one_load, self._no_ref,
+                                  0, 1, self._row, self._one_step, self._one_out, 1, 3)
+        self._acceleration = jit.entry(acceleration, self.mechanics, self.state, 0.0)
+
+    def hot_args(self) -> tuple[Any, ...]:
+        """The first arguments of :func:`advance` and :func:`plant_step`: the coefficients,
+        MuJoCo's arrays and the state vector (all live views)."""
+        d = self.data
+        return (self.mechanics, self.circuit, self.drive, self.dt, d.qpos, d.qvel, d.ctrl,
+                d.qfrc_constraint, self.model.dof_frictionloss, self.state)
 
     def _configure_model(self) -> None:
         """Write the parameters into the compiled model: mass, damping, spring, stroke, dt."""
@@ -136,47 +345,32 @@ class Plant:
                     else self.params.accumulator.initial_pressure_Pa)
         p_b0 = check_value("p_b0", p_b0, -math.inf, math.inf, True, True, "Pa")
         mujoco.mj_resetData(self.model, self.data)
-        self._qpos[self._qpos_adr] = x0
+        self.data.qpos[self._qpos_adr] = x0
         mujoco.mj_forward(self.model, self.data)
-        c = self.circuit
-        self._x, self._v = x0, 0.0
-        self._p_b = p_b0
+        c, st = self.circuit, self.state
+        st[:] = 0.0
+        st[S_X] = x0
+        st[S_PB] = p_b0
         if p_a0 is None:
-            self._p_a = (load0 + cyl.spring_N_per_m * x0 + p_b0 * c.area_b) / c.area_a
+            st[S_PA] = (load0 + cyl.spring_N_per_m * x0 + p_b0 * c.area_b) / c.area_a
         else:
-            self._p_a = check_value("p_a0", p_a0, -math.inf, math.inf, True, True, "Pa")
+            st[S_PA] = check_value("p_a0", p_a0, -math.inf, math.inf, True, True, "Pa")
         if c.air:                       # the oil contents [m^3 at p0] are the chamber states
-            for name, p0 in (("p_a0", self._p_a), ("p_b0", self._p_b)):
+            for name, p0 in (("p_a0", float(st[S_PA])), ("p_b0", float(st[S_PB]))):
                 if p0 < c.p_vapour:
                     raise ConfigError(f"{name}: got {p0:g} Pa below fluid.vapour_pressure_Pa "
                                       f"{c.p_vapour:g} Pa; allowed: at or above it")
-            self._s_a = self._volume_a(x0) / hydraulics.specific_volume(c, self._p_a)
-            self._s_b = self._volume_b(x0) / hydraulics.specific_volume(c, self._p_b)
-        self._gas = self.params.accumulator.initial_gas_volume_m3
-        self._p_acc = hydraulics.accumulator_pressure(c, self._gas)
-        self._n = n0
-        self._f_stop = 0.0
-        self._f_friction = 0.0
+            st[S_SA] = self._volume_a(x0) / hydraulics.specific_volume(c, float(st[S_PA]))
+            st[S_SB] = self._volume_b(x0) / hydraulics.specific_volume(c, float(st[S_PB]))
+        st[S_GAS] = self.params.accumulator.initial_gas_volume_m3
+        st[S_PACC] = hydraulics.accumulator_pressure(c, float(st[S_GAS]))
+        st[S_N] = n0
         if self._friction:
             self.model.dof_frictionloss[self._dof] = self.params.cylinder.friction_N(0.0)
         # Preload the speed-loop integrator so the drive already holds the pumps' torque.
-        t_p = hydraulics.pump_torque_Nm(c, self._p_a, self._p_b, self._p_acc)
+        t_p = hydraulics.pump_torque_Nm(c, float(st[S_PA]), float(st[S_PB]), float(st[S_PACC]))
         dr = self.drive
-        self._z = 0.0 if dr.ideal else t_p / (motor.TWO_PI * dr.ki)
-
-    # -- the hot path -----------------------------------------------------------------------
-    def _cache_hot_path(self) -> None:
-        """Everything step() reads, as plain floats and bound callables (decided once)."""
-        c, cyl = self.circuit, self.params.cylinder
-        self._c_area_a, self._c_area_b = c.area_a, c.area_b
-        self._c_damping, self._c_spring = cyl.damping_N_s_per_m, cyl.spring_N_per_m
-        self._c_mass = self.moving_mass_kg
-        self._c_acc_dynamic = c.acc_dynamic
-        self._c_ideal_motor = self.drive.ideal
-        self._c_limited = self.drive.limited
-        self._c_air = c.air
-        self._mj_step = mujoco.mj_step
-        self._frictionloss = self.model.dof_frictionloss
+        st[S_Z] = 0.0 if dr.ideal else t_p / (motor.TWO_PI * dr.ki)
 
     def _volume_a(self, x: float) -> float:
         return self.circuit.v0_a + self.circuit.area_a * x
@@ -185,96 +379,56 @@ class Plant:
         c = self.circuit
         return c.v0_b + c.area_b * (c.stroke - x)
 
+    # -- the hot path: twin.plant.advance; these are for one step at a time from Python -------
     def step(self, n_cmd: float, load: float) -> tuple[float, ...]:
-        """Advance one physics step under the command n_cmd [rev/s] and the load F(t_k) [N]."""
-        c, dt = self.circuit, self.dt
-        x, v = self._x, self._v
-        p_a, p_b, p_acc = self._p_a, self._p_b, self._p_acc
-        t_p = pump_torque_Nm(c, p_a, p_b, p_acc)
-        if self._c_ideal_motor:                       # the ideal drive: n follows the command
-            n = motor.ideal_speed(self.drive, dt, n_cmd, self._n) if self._c_limited else n_cmd
-            t_m = t_p
-        else:
-            n, self._z, t_m = motor.step(self.drive, dt, n_cmd, self._n, self._z, t_p)
-        f_hyd = p_a * self._c_area_a - p_b * self._c_area_b
-        a = self._acceleration(load)                  # x'' at t_k with the load of t_k
-        ctrl = self._ctrl
-        ctrl[self._act_hydraulic] = f_hyd
-        ctrl[self._act_load] = load
-        if self._friction:                            # the Stribeck level at v_k
-            self._frictionloss[self._dof] = self.params.cylinder.friction_N(v)
-        self._mj_step(self.model, self.data)
-        x1 = self._qpos.item(self._qpos_adr)
-        v1 = self._qvel.item(self._dof)
-        f_stop = self._qfrc_constraint.item(self._dof)
-        f_friction = 0.0
-        if self._friction:                            # split friction from the end stops
-            d = self.data                             # (efc arrays are sized per step)
-            for i in range(d.nefc):
-                if d.efc_type[i] == _FRICTION_DOF:
-                    f_friction += d.efc_force.item(i)
-            f_stop -= f_friction
-        # 3. pressures, linearly implicit in each chamber's own conductance (module doc)
-        r = hydraulics.evaluate(c, x1, v1, p_a, p_b, p_acc, n)
-        if self._c_air:      # oil contents, then pressures from them (twin/hydraulics.py)
-            into_a, into_b, _ = hydraulics.net_port_flows(r[FLOWS:])
-            s_a1 = self._s_a + dt * into_a / hydraulics.specific_volume(c, p_a) / (
-                1.0 - dt * r[J_A])
-            s_b1 = self._s_b + dt * into_b / hydraulics.specific_volume(c, p_b) / (
-                1.0 - dt * r[J_B])
-            p_a1 = hydraulics.pressure(c, self._volume_a(x1) / s_a1, p_a + dt * r[DP_A])
-            p_b1 = hydraulics.pressure(c, self._volume_b(x1) / s_b1, p_b + dt * r[DP_B])
-            self._s_a, self._s_b = s_a1, s_b1
-        else:
-            p_a1 = p_a + dt * r[DP_A] / (1.0 - dt * r[J_A])
-            p_b1 = p_b + dt * r[DP_B] / (1.0 - dt * r[J_B])
-        gas1 = self._gas + dt * r[DGAS]
-        if not (-PRESSURE_BOUND_PA < p_a1 < PRESSURE_BOUND_PA
-                and -PRESSURE_BOUND_PA < p_b1 < PRESSURE_BOUND_PA and -1e3 < v1 < 1e3):
-            raise DivergenceError(float(self.data.time),
-                                  f"p_A = {p_a1:.4g} Pa, p_B = {p_b1:.4g} Pa, v = {v1:.4g} m/s")
-        self._x, self._v, self._p_a, self._p_b, self._gas = x1, v1, p_a1, p_b1, gas1
-        self._f_stop, self._f_friction = f_stop, f_friction
-        if self._c_acc_dynamic:
-            self._p_acc = hydraulics.accumulator_pressure(c, gas1)
-        self._n = n
-        return (x, v, a, p_a, p_b, p_acc, n, t_m, t_p, t_m * motor.TWO_PI * n, f_hyd,
-                f_stop, f_friction) + r[FLOWS:]
+        """Advance one physics step under the command n_cmd [rev/s] and the load F(t_k) [N];
+        the row of PLANT_CHANNELS for t_k."""
+        self._one_load[0] = load
+        if self._advance(*self.hot_args(), n_cmd, self._one_load, self._no_ref, 0, 1,
+                         self._row, self._one_step, self._one_out, 1, 3) < 1:
+            raise self.divergence()
+        return tuple(self._row.tolist())
+
+    def divergence(self) -> DivergenceError:
+        """The error for the step :func:`advance` rejected (its values are in the state)."""
+        st = self.state
+        return DivergenceError(float(self.data.time),
+                               f"p_A = {st[S_BAD_PA]:.4g} Pa, p_B = {st[S_BAD_PB]:.4g} Pa, "
+                               f"v = {st[S_BAD_V]:.4g} m/s")
 
     # -- observers ------------------------------------------------------------------------------
     def outputs(self, load: float) -> tuple[float, float, float, float, float]:
         """(x [m], v [m/s], x'' [m/s^2], p_A [Pa], p_B [Pa]) now, x'' with the load ``load``
         acting now [N]: what an ideal sensor reads."""
-        return self._x, self._v, self._acceleration(load), self._p_a, self._p_b
-
-    def _acceleration(self, load: float) -> float:
-        """Newton's law now: (p_A A_A - p_B A_B - B v - k x - F + F_stop + F_friction) / M
-        [m/s^2], the constraint forces (end stops, seal friction) those of the last step."""
-        return (self._p_a * self._c_area_a - self._p_b * self._c_area_b
-                - self._c_damping * self._v - self._c_spring * self._x - load
-                + self._f_stop + self._f_friction) / self._c_mass
+        st = self.state
+        return (float(st[S_X]), float(st[S_V]), float(self._acceleration(self.mechanics, st, load)),
+                float(st[S_PA]), float(st[S_PB]))
 
     @property
     def pressures(self) -> tuple[float, float, float]:
         """(p_A, p_B, p_acc) [Pa] now."""
-        return self._p_a, self._p_b, self._p_acc
+        st = self.state
+        return float(st[S_PA]), float(st[S_PB]), float(st[S_PACC])
 
     @property
     def oil_content_m3(self) -> tuple[float, float]:
         """Oil in chambers A and B as the volume it fills at fluid.air_reference_pressure_Pa
         [m^3] (its mass over the density there): the chambers' states in the entrained-air
         model; V / v(p) from the pressures in the linear model."""
-        c = self.circuit
+        c, st = self.circuit, self.state
         if c.air:
-            return self._s_a, self._s_b
-        return (self._volume_a(self._x) * math.exp((self._p_a - c.air_p0) / c.beta),
-                self._volume_b(self._x) * math.exp((self._p_b - c.air_p0) / c.beta))
+            return float(st[S_SA]), float(st[S_SB])
+        x = float(st[S_X])
+        return (self._volume_a(x) * math.exp((st[S_PA] - c.air_p0) / c.beta),
+                self._volume_b(x) * math.exp((st[S_PB] - c.air_p0) / c.beta))
 
     @property
     def circuit_state(self) -> tuple[float, float, float, float, float]:
         """(p_A [Pa], p_B [Pa], accumulator gas volume [m^3], n [rev/s], speed-loop integral
         [rev])."""
-        return self._p_a, self._p_b, self._gas, self._n, self._z
+        st = self.state
+        return (float(st[S_PA]), float(st[S_PB]), float(st[S_GAS]), float(st[S_N]),
+                float(st[S_Z]))
 
     def mujoco_warnings(self) -> dict[str, int]:
         """MuJoCo's warning counters that are not zero (instabilities are not raised by MuJoCo)."""

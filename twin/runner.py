@@ -30,14 +30,21 @@ import numpy as np
 from twin.control.base import Controller
 from twin.errors import ConfigError, DivergenceError
 from twin.params import check_value
-from twin.plant import PLANT_CHANNELS, Plant
+from twin import jit
+from twin.jit import njit
+from twin.plant import (
+    PLANT_CHANNELS,
+    S_PA,
+    S_PB,
+    S_V,
+    S_X,
+    STEP_CHANNELS,
+    Plant,
+    acceleration,
+    advance,
+)
 from twin.sensing import MEASURED_CHANNELS
 
-#: Channels kept at every physics step (``Result.steps``); the metrics are computed from these.
-STEP_CHANNELS = ("e", "x", "v", "n_cmd", "n", "torque_motor", "p_a", "p_b", "p_acc",
-                 "power_shaft", "force_hydraulic")
-_PLANT_INDEX = {n: i for i, n in enumerate(PLANT_CHANNELS)}
-_STEP_FROM_ROW = tuple(_PLANT_INDEX[n] for n in STEP_CHANNELS[4:])
 
 #: How often MuJoCo's instability counters are polled [physics steps].
 WARNING_POLL_STEPS = 1000
@@ -84,6 +91,62 @@ class Result:
 
     def __len__(self) -> int:
         return int(self.data.shape[0])
+
+
+@njit
+def closed_loop(law: Any, cp: Any, cs: Any, csig: Any, m: Any, c: Any, dr: Any, dt: float,
+                qpos: Any, qvel: Any, ctrl: Any, qfrc: Any, frictionloss: Any, state: Any,
+                loads: Any, refs: Any, yd: Any, k0: int, k1: int, n_steps: int, ctrl_every: int,
+                row: Any, steps: Any, out: Any, record_every: int, col_plant: int,
+                col_sig: int, status: Any) -> int:
+    """Steps k0 to k1 of the run, compiled: at every control instant k (a multiple of
+    ctrl_every) the controller's ``law`` (a cfunc of KERNEL_SIGNATURE, twin/control/base.py)
+    gets y = (x, v, x'' under F(t_k), p_A, p_B) and refs[k // ctrl_every], and its command is
+    held for ctrl_every physics steps (:func:`twin.plant.advance`, which records); the rows
+    recorded in that period get its signals from column col_sig. Returns the step reached;
+    status[0] = 1 when the command left +-1e9 rev/s (status[1]: the command), 2 when the plant
+    diverged."""
+    k = k0
+    while k < k1:
+        i = k // ctrl_every
+        u = law(cp.ctypes, cs.ctypes, csig.ctypes, i, k * dt, state[S_X], state[S_V],
+                acceleration(m, state, loads[k]), state[S_PA], state[S_PB],
+                refs[i, 0], refs[i, 1], refs[i, 2], refs[i, 3])
+        if not -1e9 < u < 1e9:
+            status[0] = 1.0
+            status[1] = u
+            return k
+        n = min(ctrl_every, n_steps - k)
+        done = advance(m, c, dr, dt, qpos, qvel, ctrl, qfrc, frictionloss, state, u, loads, yd,
+                       k, n, row, steps, out, record_every, col_plant)
+        for j in range((k + record_every - 1) // record_every,
+                       (k + done + record_every - 1) // record_every):
+            for q in range(len(csig)):
+                out[j, col_sig + q] = csig[q]
+        if done < n:
+            status[0] = 2.0
+            return k + done
+        k += n
+    return k
+
+
+def sample(signal: Any, times: np.ndarray) -> np.ndarray:
+    """signal(t) at every time: its vectorised ``sample(times)`` when it has one, else one call
+    per time (the signals of twin/signals.py have one)."""
+    vectorised = getattr(signal, "sample", None)
+    if vectorised is not None:
+        return np.ascontiguousarray(vectorised(times), dtype=float)
+    return np.array([signal(float(t)) for t in times], dtype=float)
+
+
+def sample_derivatives(reference: Any, times: np.ndarray) -> np.ndarray:
+    """y_d and its first three derivatives at every time, shape (len(times), 4): the reference's
+    vectorised ``sample_derivatives`` when it has one, else one ``derivatives`` call per time."""
+    vectorised = getattr(reference, "sample_derivatives", None)
+    if vectorised is not None:
+        return np.asarray(vectorised(times), dtype=float).reshape(len(times), 4)
+    return np.array([reference.derivatives(float(t)) for t in times], dtype=float).reshape(
+        len(times), 4)
 
 
 def steps_per(period_s: float, dt: float, name: str) -> int:
@@ -144,62 +207,124 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
     n_rec = (n_steps + record_every - 1) // record_every
     out = np.full((n_rec, len(names)), np.nan)
     steps = np.full((n_steps, len(STEP_CHANNELS)), np.nan)
-    i_n, i_tm, i_pa, i_pb, i_pacc, i_pw, i_f = _STEP_FROM_ROW
+    col_plant = 3 + len(ref_names)
+    col_meas = col_plant + len(PLANT_CHANNELS)
+    col_sig = col_meas + len(meas_names)
 
-    step = plant.step
+    times = np.arange(n_steps) * dt                     # t_k = k dt, never accumulated
+    loads = sample(load, times)
+    yd = sample(reference, times) if derivs is not None else np.full(n_steps, math.nan)
+    control_times = times[::ctrl_every]
+    refs = (sample_derivatives(reference, control_times) if derivs is not None
+            else np.zeros((len(control_times), 4)))
+    hot = plant.hot_args()
+    kernel = getattr(controller, "kernel", None)
+    if kernel is not None and sensor is None:
+        compiled = kernel(control_times)
+        return _run_compiled(plant, controller, compiled, hot, loads, refs, yd, n_steps,
+                             ctrl_every, record_every, names, out, steps, col_plant, col_sig,
+                             _meta(plant, controller, n_steps, ctrl_every, record_every))
+    advance = plant._advance
+    row = np.zeros(len(PLANT_CHANNELS))
     outputs = plant.outputs
     update = controller.update
-    u = 0.0
-    sig: tuple[float, ...] = ()
-    meas: tuple[float, ...] = ()
     ref = None
-    y_d = math.nan
-    j = 0
     k = 0
+    jit.announce(closed_loop)
     try:
-        for k in range(n_steps):
+        for k in range(0, n_steps, ctrl_every):
+            # a control instant: the plant's outputs at t_k (x'' under F(t_k)) through the
+            # sensor to the controller, whose command is held for ctrl_every physics steps
             t = k * dt
-            f_load = load(t)
-            control = k % ctrl_every == 0
-            if control:
-                y = outputs(f_load)
-                if sensor is not None:
-                    y = sensor(t, y)
-                    meas = y
-                if derivs is not None:
-                    ref = derivs(t)
-                u = update(t, y, ref)
-                if not -1e9 < u < 1e9:
-                    raise DivergenceError(t, f"controller command n = {u!r} rev/s")
-                sig = controller.signals
-            row = step(u, f_load)
-            x = row[0]
+            y = outputs(float(loads[k]))
+            if sensor is not None:
+                y = sensor(t, y)
             if derivs is not None:
-                y_d = ref[0] if control else reference(t)     # type: ignore[index]
-            e = x - y_d
-            steps[k] = (e, x, row[1], u, row[i_n], row[i_tm], row[i_pa], row[i_pb], row[i_pacc],
-                        row[i_pw], row[i_f])
-            if k % record_every == 0:
-                # one assignment of the whole row (cheaper than several slice writes)
-                if derivs is not None:
-                    out[j] = (t, u, f_load, y_d, e) + row + meas + sig
-                else:
-                    out[j] = (t, u, f_load) + row + meas + sig
-                j += 1
-            if k % WARNING_POLL_STEPS == 0:
+                ref = tuple(refs[k // ctrl_every].tolist())
+            u = update(t, y, ref)
+            if not -1e9 < u < 1e9:
+                raise DivergenceError(t, f"controller command n = {u!r} rev/s")
+            m = min(ctrl_every, n_steps - k)
+            done = advance(*hot, u, loads, yd, k, m, row, steps, out, record_every, col_plant)
+            j0, j1 = -(-k // record_every), -(-(k + done) // record_every)
+            if j1 > j0:                                   # the rows recorded in this period
+                if sensor is not None:
+                    out[j0:j1, col_meas:col_sig] = y
+                if ctl_names:
+                    out[j0:j1, col_sig:] = controller.signals
+            if done < m:
+                k += done
+                raise plant.divergence()
+            if (k + m) // WARNING_POLL_STEPS > k // WARNING_POLL_STEPS or k == 0:
                 warn = plant.mujoco_warnings()
                 if warn:
                     raise DivergenceError(t, f"MuJoCo warnings {warn}")
     except DivergenceError as err:
+        j = -(-k // record_every)
         err.partial = Result(names, out[:j].copy(),
                              {"dt": dt, "diverged_at_s": err.time_s,
                               "controller_channels": tuple(controller.channels),
                               **getattr(controller, "meta", {})},
                              steps[:k].copy())
         raise
-    meta = {"dt": dt, "n_steps": n_steps, "control_every": ctrl_every,
+    return Result(names, out, _meta(plant, controller, n_steps, ctrl_every, record_every),
+                  steps)
+
+
+def _meta(plant: Plant, controller: Controller, n_steps: int, ctrl_every: int,
+          record_every: int) -> dict[str, Any]:
+    return {"dt": plant.dt, "n_steps": n_steps, "control_every": ctrl_every,
             "record_every": record_every, "fidelity": plant.fidelity,
             "controller": controller.name, "mujoco_warnings": plant.mujoco_warnings(),
             "controller_channels": tuple(controller.channels),
             **getattr(controller, "meta", {})}
+
+
+def _run_compiled(plant: Plant, controller: Controller, kernel: Any, hot: tuple[Any, ...],
+                  loads: np.ndarray, refs: np.ndarray, yd: np.ndarray, n_steps: int,
+                  ctrl_every: int, record_every: int, names: tuple[str, ...], out: np.ndarray,
+                  steps: np.ndarray, col_plant: int, col_sig: int, meta: dict[str, Any]
+                  ) -> Result:
+    """The whole run in :func:`closed_loop`, in blocks of about WARNING_POLL_STEPS steps
+    between which MuJoCo's warning counters are read."""
+    dt = plant.dt
+    for name, a in (("params", kernel.params), ("state", kernel.state),
+                    ("signals", kernel.signals)):
+        if not (isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous):
+            raise ConfigError(f"controller {controller.name}: kernel {name} must be a "
+                              "C-contiguous float64 numpy array (the cfunc reads it by pointer)")
+    if len(kernel.signals) != len(controller.channels):
+        raise ConfigError(f"controller {controller.name}: kernel signals has "
+                          f"{len(kernel.signals)} values for {len(controller.channels)} channels")
+    row = np.zeros(len(PLANT_CHANNELS))
+    status = np.zeros(2)
+    block = ctrl_every * max(1, -(-WARNING_POLL_STEPS // ctrl_every))
+    run = jit.entry(closed_loop, kernel.function, kernel.params, kernel.state, kernel.signals,
+                    *hot, loads, refs, yd, 0, 0, n_steps, ctrl_every, row, steps, out,
+                    record_every, col_plant, col_sig, status)
+    k = 0
+    try:
+        while k < n_steps:
+            k1 = min(k + block, n_steps)
+            k = run(kernel.function, kernel.params, kernel.state, kernel.signals, *hot, loads,
+                    refs, yd, k, k1, n_steps, ctrl_every, row, steps, out, record_every,
+                    col_plant, col_sig, status)
+            if status[0] == 1.0:
+                raise DivergenceError(k * dt, f"controller command n = {float(status[1])!r} "
+                                      "rev/s")
+            if status[0] == 2.0:
+                raise plant.divergence()
+            warn = plant.mujoco_warnings()
+            if warn:
+                raise DivergenceError(k * dt, f"MuJoCo warnings {warn}")
+    except DivergenceError as err:
+        j = -(-k // record_every)
+        err.partial = Result(names, out[:j].copy(),
+                             {"dt": dt, "diverged_at_s": err.time_s,
+                              "controller_channels": tuple(controller.channels),
+                              **getattr(controller, "meta", {})},
+                             steps[:k].copy())
+        raise
+    meta["mujoco_warnings"] = plant.mujoco_warnings()
     return Result(names, out, meta, steps)
+

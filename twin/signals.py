@@ -1,5 +1,9 @@
 """Time signals: references (with analytic derivatives), load forces and motor speed profiles.
 
+``s.sample(times)`` and ``s.sample_derivatives(times)`` give the values for many times at once
+(compiled loops over the same formulas: bit for bit the scalar values), which the runner uses; a
+signal without them is called once per time.
+
 Every signal is a callable ``s(t) -> float``; references also give ``s.derivatives(t) ->
 (y, y', y'', y''')``, exact for the analytic ones (tests check them against central differences).
 
@@ -17,8 +21,33 @@ from __future__ import annotations
 import bisect
 import math
 from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
 
 from twin.errors import ConfigError
+from twin.jit import njit
+
+
+@njit
+def _sine_sum(offset: float, terms: Any, times: Any) -> Any:
+    """(y, y', y'', y''') of offset + sum A sin(w t + phi) at every time (SineSum)."""
+    out = np.empty((len(times), 4))
+    for i in range(len(times)):
+        t = times[i]
+        y, y1, y2, y3 = offset, 0.0, 0.0, 0.0
+        for j in range(terms.shape[0]):
+            a, w, p = terms[j, 0], terms[j, 1], terms[j, 2]
+            s, c = math.sin(w * t + p), math.cos(w * t + p)
+            y += a * s
+            y1 += a * w * c
+            y2 -= a * w * w * s
+            y3 -= a * w * w * w * c
+        out[i, 0] = y
+        out[i, 1] = y1
+        out[i, 2] = y2
+        out[i, 3] = y3
+    return out
 
 
 class SineSum:
@@ -33,6 +62,13 @@ class SineSum:
         for a, w, p in self.terms:
             y += a * math.sin(w * t + p)
         return y
+
+    def sample(self, times: Any) -> Any:
+        return self.sample_derivatives(times)[:, 0]
+
+    def sample_derivatives(self, times: Any) -> Any:
+        terms = np.array(self.terms, dtype=float).reshape(-1, 3)
+        return _sine_sum(self.offset, terms, np.asarray(times, dtype=float))
 
     def derivatives(self, t: float) -> tuple[float, float, float, float]:
         y, y1, y2, y3 = self.offset, 0.0, 0.0, 0.0
@@ -58,6 +94,7 @@ class SineSum:
         return math.inf
 
 
+@njit
 def _smoothstep(u: float) -> tuple[float, float, float, float]:
     """Septic smoothstep on [0, 1] and its first three derivatives in u (C3 at both ends)."""
     if u <= 0.0:
@@ -85,12 +122,33 @@ class Step:
         return self.derivatives(t)[0]
 
     def derivatives(self, t: float) -> tuple[float, float, float, float]:
-        h = self.after - self.before
-        if self.rise == 0.0:
-            return (self.after if t >= self.t0 else self.before), 0.0, 0.0, 0.0
-        s, s1, s2, s3 = _smoothstep((t - self.t0) / self.rise)
-        r = self.rise
-        return self.before + h * s, h * s1 / r, h * s2 / r**2, h * s3 / r**3
+        return _step(self.before, self.after, self.t0, self.rise, t)  # type: ignore[no-any-return]
+
+    def sample(self, times: Any) -> Any:
+        return self.sample_derivatives(times)[:, 0]
+
+    def sample_derivatives(self, times: Any) -> Any:
+        return _steps(self.before, self.after, self.t0, self.rise,
+                      np.asarray(times, dtype=float))
+
+
+@njit
+def _step(before: float, after: float, t0: float, rise: float, t: float
+          ) -> tuple[float, float, float, float]:
+    """(y, y', y'', y''') of Step at t: a jump at t0, or the septic smoothstep over rise."""
+    h = after - before
+    if rise == 0.0:
+        return (after if t >= t0 else before), 0.0, 0.0, 0.0
+    s, s1, s2, s3 = _smoothstep((t - t0) / rise)
+    return before + h * s, h * s1 / rise, h * s2 / rise**2, h * s3 / rise**3
+
+
+@njit
+def _steps(before: float, after: float, t0: float, rise: float, times: Any) -> Any:
+    out = np.empty((len(times), 4))
+    for i in range(len(times)):
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = _step(before, after, t0, rise, times[i])
+    return out
 
 
 class Triangle:
@@ -102,10 +160,26 @@ class Triangle:
         self.low, self.high, self.period = float(low), float(high), float(period)
 
     def __call__(self, t: float) -> float:
-        u = t / self.period
-        f = u - math.floor(u)
-        tri = 2.0 * f if f < 0.5 else 2.0 - 2.0 * f
-        return self.low + (self.high - self.low) * tri
+        return _triangle(self.low, self.high, self.period, t)  # type: ignore[no-any-return]
+
+    def sample(self, times: Any) -> Any:
+        return _triangles(self.low, self.high, self.period, np.asarray(times, dtype=float))
+
+
+@njit
+def _triangle(low: float, high: float, period: float, t: float) -> float:
+    u = t / period
+    f = u - math.floor(u)
+    tri = 2.0 * f if f < 0.5 else 2.0 - 2.0 * f
+    return low + (high - low) * tri
+
+
+@njit
+def _triangles(low: float, high: float, period: float, times: Any) -> Any:
+    out = np.empty(len(times))
+    for i in range(len(times)):
+        out[i] = _triangle(low, high, period, times[i])
+    return out
 
 
 class Table:
@@ -142,6 +216,14 @@ class Constant:
 
     def derivatives(self, t: float) -> tuple[float, float, float, float]:
         return self.value, 0.0, 0.0, 0.0
+
+    def sample(self, times: Any) -> Any:
+        return np.full(len(times), self.value)
+
+    def sample_derivatives(self, times: Any) -> Any:
+        out = np.zeros((len(times), 4))
+        out[:, 0] = self.value
+        return out
 
 
 # -- the paper's signals -------------------------------------------------------------------------

@@ -33,11 +33,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
+from numba import carray
 
+from twin import jit
 from twin.config import choice, flag, num, numbers
-from twin.control.base import Channel, ControllerConfig, command_channel
+from twin.control.base import Channel, ControllerConfig, Kernel, command_channel, kernel_function
+from twin.jit import njit
 from twin.params import PlantParams
 
 ESTIMATES = ("tau1_hat", "tau2_hat", "tau3_hat", "tau4_hat", "a4_hat")
@@ -171,6 +175,73 @@ class ABSMCConfig(ControllerConfig):
         return ABSMC(self, nominal)
 
 
+#: The law's parameter array: k1, k2, c1, c2, h1, h2, sign (1: sgn, 0: sat), phi, projection
+#: (1/0), the rates dt/lambda_1..5, the projection's lower bounds 1..5 and upper bounds 1..5.
+N_PARAMS = 24
+N_SIGNALS = 12
+
+
+@njit
+def absmc_law(p: Any, est: Any, sig: Any, x1: float, x2: float, x3: float, yd: float,
+              yd1: float, yd2: float, yd3: float) -> float:
+    """One update of eqs. 10-29 (module doc) at x = x1, x' = x2, x'' = x3 and the reference
+    (yd and its derivatives yd1, yd2, yd3): returns u (eq. 27), advances the estimates ``est`` (tau1..4, a4) by
+    eq. 29 and writes e1, e2, e3, y1, y2, s, u and the estimates used into ``sig``."""
+    k1, k2, c1, c2, h1, h2 = p[0], p[1], p[2], p[3], p[4], p[5]
+    t1, t2, t3, t4, a4 = est[0], est[1], est[2], est[3], est[4]
+    e1 = x1 - yd                                        # eq. 10
+    y1 = -k1 * e1 + yd1                                 # eq. 14
+    e2 = x2 - y1                                        # eq. 10
+    dy1 = -k1 * (x2 - yd1) + yd2                        # y1'
+    ddy1 = -k1 * (x3 - yd2) + yd3                       # y1''
+    y2 = -k2 * e2 + dy1 - e1                            # eq. 18
+    e3 = x3 - y2                                        # eq. 10
+    dy2 = -k2 * (x3 - dy1) + ddy1 - (x2 - yd1)          # y2'
+    s = c1 * e1 + c2 * e2 + e3                          # eq. 20
+    if p[6] > 0.5:
+        sw = 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
+    else:
+        r = s / p[7]
+        sw = 1.0 if r > 1.0 else (-1.0 if r < -1.0 else r)
+    g = c1 * (x2 - yd1) + c2 * (x3 - dy1)
+    u = (-a4 * g - t1 * x1 - t2 * x2 - t3 * x3 - t4 + a4 * dy2
+         - h1 * s - h2 * sw)                            # eq. 27
+    # adaptive laws, eq. 29, explicit Euler over the controller period (r_i = dt / lambda_i)
+    est[0] = t1 + p[9] * s * x1
+    est[1] = t2 + p[10] * s * x2
+    est[2] = t3 + p[11] * s * x3
+    est[3] = t4 + p[12] * s
+    est[4] = a4 + p[13] * s * (g - dy2)
+    if p[8] > 0.5:                                      # projection onto [lo_i, hi_i]
+        for i in range(5):
+            lo, hi = p[14 + i], p[19 + i]
+            v = est[i]
+            est[i] = lo if v < lo else (hi if v > hi else v)
+    sig[0] = e1
+    sig[1] = e2
+    sig[2] = e3
+    sig[3] = y1
+    sig[4] = y2
+    sig[5] = s
+    sig[6] = u
+    sig[7] = t1
+    sig[8] = t2
+    sig[9] = t3
+    sig[10] = t4
+    sig[11] = a4
+    return u
+
+
+def _absmc_kernel(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float, a: float,
+                  p_a: float, p_b: float, yd: float, yd1: float, yd2: float, yd3: float
+                  ) -> float:
+    return absmc_law(carray(p, N_PARAMS, np.float64), carray(st, 5, np.float64),  # type: ignore[no-any-return]
+                     carray(sig, N_SIGNALS, np.float64), x, v, a, yd, yd1, yd2, yd3)
+
+
+ABSMC_KERNEL = kernel_function(_absmc_kernel)
+
+
 class ABSMC:
     """The controller. ``signals`` after each update: e1, e2, e3, y1, y2, s, u and the five
     estimates (ESTIMATES order) used for that u; ``meta`` holds their constant nominal values."""
@@ -196,51 +267,41 @@ class ABSMC:
         self.meta = {"nominal_estimates": dict(zip(ESTIMATES, self.nominal_values, strict=True))}
         self.initial = (self.nominal_values if cfg.initial_estimates == "nominal"
                         else (0.0,) * 5)
-        self.phi = cfg.boundary_layer
         self.projection = cfg.projection
         self.ranges = projection_ranges(params)
         self.report = stability_check(k1, k2, c1, c2, h1, h2)
-        # read once per update: the gains (and, from reset, dt/lambda_i)
-        self._gains = (k1, k2, c1, c2, h1, h2)
-        self._sign = cfg.switching == "sign"
+        self._p = np.zeros(N_PARAMS)
+        self._p[:6] = (k1, k2, c1, c2, h1, h2)
+        self._p[6] = 1.0 if cfg.switching == "sign" else 0.0
+        self._p[7] = cfg.boundary_layer
+        self._p[8] = 1.0 if cfg.projection else 0.0
+        self._p[14:19] = [lo for lo, _ in self.ranges]
+        self._p[19:24] = [hi for _, hi in self.ranges]
+        self._est = np.array(self.initial, dtype=float)
+        self._sig = np.zeros(N_SIGNALS)
+        self._law = jit.entry(absmc_law, self._p, self._est, self._sig, *(0.0,) * 7)
 
     def reset(self, plant: object, period_s: float) -> None:
         """Start from the initial estimates; the adaptive laws integrate over ``period_s``."""
         self.period_s = period_s
-        self._rates = tuple(period_s * il for il in self.inv_lam)   # dt * (1/lambda_i)
-        self.est = tuple(self.initial)
-        self.signals = (0.0,) * len(self.channels)
+        self._p[9:14] = [period_s * il for il in self.inv_lam]   # dt * (1/lambda_i)
+        self._est[:] = self.initial
+        self._sig[:] = 0.0
+
+    @property
+    def est(self) -> tuple[float, ...]:
+        """The estimates (tau1..4, a4) for the next update."""
+        return tuple(self._est.tolist())
+
+    @property
+    def signals(self) -> tuple[float, ...]:
+        return tuple(self._sig.tolist())
+
+    def kernel(self, control_times: Any) -> Kernel:
+        return Kernel(ABSMC_KERNEL, self._p, self._est, self._sig)
 
     def update(self, t: float, y: tuple[float, ...],
                ref: tuple[float, float, float, float] | None) -> float:
-        x1, x2, x3 = y[0], y[1], y[2]                       # x, x', x'' (eq. 9)
         yd, yd1, yd2, yd3 = ref  # type: ignore[misc]
-        k1, k2, c1, c2, h1, h2 = self._gains
-        t1, t2, t3, t4, a4 = self.est
-        e1 = x1 - yd                                        # eq. 10
-        y1 = -k1 * e1 + yd1                                 # eq. 14
-        e2 = x2 - y1                                        # eq. 10
-        dy1 = -k1 * (x2 - yd1) + yd2                        # y1'
-        ddy1 = -k1 * (x3 - yd2) + yd3                       # y1''
-        y2 = -k2 * e2 + dy1 - e1                            # eq. 18
-        e3 = x3 - y2                                        # eq. 10
-        dy2 = -k2 * (x3 - dy1) + ddy1 - (x2 - yd1)          # y2'
-        s = c1 * e1 + c2 * e2 + e3                          # eq. 20
-        if self._sign:
-            sw = 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
-        else:
-            r = s / self.phi
-            sw = 1.0 if r > 1.0 else (-1.0 if r < -1.0 else r)
-        g = c1 * (x2 - yd1) + c2 * (x3 - dy1)
-        u = (-a4 * g - t1 * x1 - t2 * x2 - t3 * x3 - t4 + a4 * dy2
-             - h1 * s - h2 * sw)                            # eq. 27
-        # adaptive laws, eq. 29, explicit Euler over the controller period (r_i = dt / lambda_i)
-        r1, r2, r3, r4, r5 = self._rates
-        est = (t1 + r1 * s * x1, t2 + r2 * s * x2, t3 + r3 * s * x3, t4 + r4 * s,
-               a4 + r5 * s * (g - dy2))
-        if self.projection:
-            est = tuple(lo if v < lo else (hi if v > hi else v)     # type: ignore[assignment]
-                        for v, (lo, hi) in zip(est, self.ranges, strict=True))
-        self.est = est
-        self.signals = (e1, e2, e3, y1, y2, s, u, t1, t2, t3, t4, a4)
-        return u
+        return self._law(self._p, self._est, self._sig, y[0], y[1], y[2],  # type: ignore[no-any-return]
+                         yd, yd1, yd2, yd3)

@@ -9,6 +9,14 @@ uses what its law needs), and, for tracking controllers, ``ref = (y_d, y_d', y_d
 (None in open loop). After each update ``signals`` holds the controller's internal values, named
 by ``channels`` (:class:`Channel`: name, unit, recording panel, display), for recording; the
 runner never reads anything else from it, and the recorder draws whatever a controller declares.
+
+Compiled controllers (all shipped ones) also give ``kernel(control_times)`` after ``reset``: a
+:class:`Kernel`, the same control law as a numba ``cfunc`` of :data:`KERNEL_SIGNATURE` over its
+own parameter, state and signal arrays. With an ideal sensor the runner then runs the whole loop
+compiled (twin/runner.py, ``closed_loop``); ``update`` calls the same law from Python, so both
+paths give the same numbers. A user's controller needs only ``reset`` and ``update`` (the
+runner calls it at every control instant around the compiled plant); one written as a cfunc of
+this signature and returned by ``kernel`` runs at compiled speed.
 """
 
 from __future__ import annotations
@@ -17,10 +25,41 @@ import json
 import math
 from dataclasses import dataclass, replace
 from importlib import resources
-from typing import Any, Protocol, Self
+from typing import Any, NamedTuple, Protocol, Self
+
+import numba
+import numpy as np
+from numba import types
 
 from twin.config import Config, num
 from twin.params import PlantParams
+
+_F8 = types.float64
+_PTR = types.CPointer(types.float64)
+
+#: u [rev/s] = kernel(params*, state*, signals*, i, t, x, v, a, p_A, p_B, y_d, y_d1, y_d2,
+#: y_d3): y_d and its derivatives; i is the index of the control instant, t its time [s]; the
+#: rest as ``update``'s y and ref (zeros without a reference). It updates state and signals in
+#: place.
+KERNEL_SIGNATURE = _F8(_PTR, _PTR, _PTR, types.int64, _F8, _F8, _F8, _F8, _F8, _F8, _F8, _F8,
+                       _F8, _F8)
+
+
+class Kernel(NamedTuple):
+    """A compiled control law and the arrays it works on (owned by the controller object, so
+    its state after a compiled run is the controller's)."""
+
+    function: Any            # a numba cfunc of KERNEL_SIGNATURE
+    params: np.ndarray
+    state: np.ndarray
+    signals: np.ndarray      # len(channels) values, the controller's ``signals``
+
+
+def kernel_function(law: Any) -> Any:
+    """The cfunc of KERNEL_SIGNATURE (cached on disk) for a law written as a Python function
+    of the same arguments, pointers read as arrays (``numba.carray``); the law itself under
+    NUMBA_DISABLE_JIT."""
+    return numba.cfunc(KERNEL_SIGNATURE, cache=True)(law)
 
 #: How an SI unit is shown in recordings: (display unit, factor).
 DISPLAY_UNITS = {"m": ("mm", 1e3), "m/s": ("mm/s", 1e3), "m/s^2": ("mm/s^2", 1e3),

@@ -6,8 +6,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+from numba import carray
+
 from twin.config import nested
-from twin.control.base import Channel, ControllerConfig
+from twin.control.base import Channel, ControllerConfig, Kernel, kernel_function
 from twin.params import PlantParams
 
 
@@ -39,3 +42,18 @@ class OpenLoop:
 
     def update(self, t: float, y: object, ref: object) -> float:
         return self.profile(t)
+
+    def kernel(self, control_times: Any) -> Kernel:
+        """The profile sampled at the control instants, played back by index."""
+        from twin.runner import sample
+        return Kernel(OPEN_LOOP_KERNEL, sample(self.profile, control_times), np.zeros(0),
+                      np.zeros(0))
+
+
+def _open_loop_kernel(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float,
+                      a: float, p_a: float, p_b: float, yd: float, yd1: float, yd2: float,
+                      yd3: float) -> float:
+    return carray(p, i + 1, np.float64)[i]  # type: ignore[no-any-return]
+
+
+OPEN_LOOP_KERNEL = kernel_function(_open_loop_kernel)

@@ -1,0 +1,85 @@
+"""The compiled hot path: numba's ``njit`` with an on-disk cache, and MuJoCo's ``mj_step`` callable
+from compiled code.
+
+One implementation: the circuit, the drive, the plant step and the compiled controllers are plain
+Python functions decorated with :func:`njit`. With ``NUMBA_DISABLE_JIT=1`` numba leaves them as
+they are and the same code runs as Python (the suite runs a case both ways and compares).
+
+``mj_step`` is MuJoCo's C function from the shared library next to the bindings: compiled code
+calls it by name (numba ``ExternalFunction``, resolved when the code is linked, so the compiled
+code can be cached on disk); plain Python calls it through ctypes. Both take the raw
+``mjModel*`` and ``mjData*`` addresses (``MjModel._address``, ``MjData._address``); the Python
+objects must stay alive while they are used.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numba
+from numba import types
+
+#: True when NUMBA_DISABLE_JIT=1: the decorated functions run as plain Python.
+DISABLED = bool(numba.config.DISABLE_JIT)
+
+
+def njit(fn: Callable[..., Any]) -> Any:
+    """numba.njit with the on-disk cache (``cache=True``); the function itself when disabled."""
+    return numba.njit(cache=True)(fn)
+
+
+def _mujoco_library() -> Path:
+    here = Path(mujoco.__file__).parent
+    for pattern in ("libmujoco.so*", "libmujoco*.dylib", "mujoco*.dll"):
+        found = sorted(here.glob(pattern))
+        if found:
+            return found[0]
+    raise ImportError(f"ddh-twin: MuJoCo's shared library not found next to {mujoco.__file__}")
+
+
+_LIB = _mujoco_library()
+if DISABLED:
+    _c = ctypes.CDLL(str(_LIB))
+    mj_step = _c.mj_step
+    mj_step.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    mj_step.restype = None
+else:
+    import llvmlite.binding as _llvm
+
+    _llvm.load_library_permanently(str(_LIB))
+    mj_step = types.ExternalFunction("mj_step", types.void(types.intp, types.intp))
+
+
+def entry(dispatcher: Any, *args: Any) -> Callable[..., Any]:
+    """The compiled function for ``args``' types, callable without numba's per-call type
+    dispatch (0.8 us instead of about 5 us for a call with named-tuple arguments). The first
+    call compiles (or loads the cache); :func:`announce` says so on the terminal."""
+    if DISABLED:
+        return dispatcher   # type: ignore[no-any-return]
+    announce(dispatcher)
+    sig = tuple(numba.typeof(a) for a in args)
+    dispatcher.compile(sig)
+    return dispatcher.overloads[sig].entry_point  # type: ignore[no-any-return]
+
+
+_said = [False]
+
+
+def announce(dispatcher: Any) -> None:
+    """Print one line to stderr (once per process) before a function is compiled that has no
+    cache on this machine yet; later runs load the cache silently."""
+    if DISABLED or _said[0] or dispatcher.signatures:
+        return
+    cache_file = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
+    index = getattr(cache_file, "_index_path", None)      # numba's cache index of the function
+    if index is not None and os.path.exists(index):
+        return
+    _said[0] = True
+    print("ddh-twin: compiling the hot loop (first use; cached for later runs) ...",
+          file=sys.stderr, flush=True)
