@@ -36,9 +36,9 @@ Fidelities (chosen by name, :func:`circuit`):
 
 The oil (``fluid.model``): ``linear`` keeps beta constant, as the paper. ``entrained-air`` is
 the isothermal-liquid mixture of Simscape's Isothermal Liquid library (constant amount of
-undissolved air) and of the Aalborg formula (Gholizadeh, Burton, Schoenau, Int. J. Fluid Power 13(1), 2012) without
-dissolution: a unit volume at the reference pressure p0 holds liquid (1 - alpha) and air alpha,
-and at pressure p it fills
+undissolved air) and of the Aalborg formula (Gholizadeh, Burton, Schoenau, Int. J. Fluid Power
+13(1), 2012) without dissolution: a unit volume at the reference pressure p0 holds liquid
+(1 - alpha) and air alpha, and at pressure p it fills
 
     v(p) = (1 - alpha) exp(-(p - p0)/beta_L) + alpha (p0/p)^(1/n)          (specific_volume)
 

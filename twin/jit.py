@@ -25,8 +25,11 @@ import mujoco
 import numba
 from numba import types
 
+#: numba.carray: an array view of a pointer (what a controller kernel reads its arrays with).
+carray: Any = numba.carray  # type: ignore[attr-defined]
+
 #: True when NUMBA_DISABLE_JIT=1: the decorated functions run as plain Python.
-DISABLED = bool(numba.config.DISABLE_JIT)
+DISABLED = bool(numba.config.DISABLE_JIT)  # type: ignore[attr-defined]
 
 
 def njit(fn: Callable[..., Any]) -> Any:
@@ -44,13 +47,14 @@ def _mujoco_library() -> Path:
 
 
 _LIB = _mujoco_library()
+mj_step: Any
 if DISABLED:
     _c = ctypes.CDLL(str(_LIB))
     mj_step = _c.mj_step
     mj_step.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
     mj_step.restype = None
 else:
-    import llvmlite.binding as _llvm
+    import llvmlite.binding as _llvm  # type: ignore[import-untyped]
 
     _llvm.load_library_permanently(str(_LIB))
     mj_step = types.ExternalFunction("mj_step", types.void(types.intp, types.intp))
@@ -63,7 +67,7 @@ def entry(dispatcher: Any, *args: Any) -> Callable[..., Any]:
     if DISABLED:
         return dispatcher   # type: ignore[no-any-return]
     announce(dispatcher)
-    sig = tuple(numba.typeof(a) for a in args)
+    sig = tuple(numba.typeof(a) for a in args)  # type: ignore[no-untyped-call]
     dispatcher.compile(sig)
     return dispatcher.overloads[sig].entry_point  # type: ignore[no-any-return]
 

@@ -111,8 +111,8 @@ class Mechanics(NamedTuple):
 def acceleration(m: Mechanics, state: Any, load: float) -> float:
     """Newton's law now: (p_A A_A - p_B A_B - B v - k x - F + F_stop + F_friction) / M
     [m/s^2], the constraint forces (end stops, seal friction) those of the last step."""
-    return (state[S_PA] * m.area_a - state[S_PB] * m.area_b - m.damping * state[S_V]
-            - m.spring * state[S_X] - load + state[S_FSTOP] + state[S_FFRIC]) / m.mass
+    return float((state[S_PA] * m.area_a - state[S_PB] * m.area_b - m.damping * state[S_V]
+                  - m.spring * state[S_X] - load + state[S_FSTOP] + state[S_FFRIC]) / m.mass)
 
 
 @njit

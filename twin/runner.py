@@ -27,11 +27,11 @@ from typing import Any
 
 import numpy as np
 
+from twin import jit
 from twin.control.base import Controller
 from twin.errors import ConfigError, DivergenceError
-from twin.params import check_value
-from twin import jit
 from twin.jit import njit
+from twin.params import check_value
 from twin.plant import (
     PLANT_CHANNELS,
     S_PA,
@@ -44,7 +44,6 @@ from twin.plant import (
     advance,
 )
 from twin.sensing import MEASURED_CHANNELS
-
 
 #: How often MuJoCo's instability counters are polled [physics steps].
 WARNING_POLL_STEPS = 1000
@@ -125,9 +124,9 @@ def closed_loop(law: Any, cp: Any, cs: Any, csig: Any, m: Any, c: Any, dr: Any, 
                 out[j, col_sig + q] = csig[q]
         if done < n:
             status[0] = 2.0
-            return k + done
+            return int(k + done)
         k += n
-    return k
+    return int(k)
 
 
 def sample(signal: Any, times: np.ndarray) -> np.ndarray:

@@ -36,12 +36,11 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-from numba import carray
 
 from twin import jit
 from twin.config import choice, flag, num, numbers
 from twin.control.base import Channel, ControllerConfig, Kernel, command_channel, kernel_function
-from twin.jit import njit
+from twin.jit import carray, njit
 from twin.params import PlantParams
 
 ESTIMATES = ("tau1_hat", "tau2_hat", "tau3_hat", "tau4_hat", "a4_hat")
@@ -185,8 +184,9 @@ N_SIGNALS = 12
 def absmc_law(p: Any, est: Any, sig: Any, x1: float, x2: float, x3: float, yd: float,
               yd1: float, yd2: float, yd3: float) -> float:
     """One update of eqs. 10-29 (module doc) at x = x1, x' = x2, x'' = x3 and the reference
-    (yd and its derivatives yd1, yd2, yd3): returns u (eq. 27), advances the estimates ``est`` (tau1..4, a4) by
-    eq. 29 and writes e1, e2, e3, y1, y2, s, u and the estimates used into ``sig``."""
+    (yd and its derivatives yd1, yd2, yd3): returns u (eq. 27), advances the estimates ``est``
+    (tau1..4, a4) by eq. 29 and writes e1, e2, e3, y1, y2, s, u and the estimates used into
+    ``sig``."""
     k1, k2, c1, c2, h1, h2 = p[0], p[1], p[2], p[3], p[4], p[5]
     t1, t2, t3, t4, a4 = est[0], est[1], est[2], est[3], est[4]
     e1 = x1 - yd                                        # eq. 10
@@ -229,7 +229,7 @@ def absmc_law(p: Any, est: Any, sig: Any, x1: float, x2: float, x3: float, yd: f
     sig[9] = t3
     sig[10] = t4
     sig[11] = a4
-    return u
+    return float(u)
 
 
 def _absmc_kernel(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float, a: float,

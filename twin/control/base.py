@@ -31,11 +31,13 @@ import numba
 import numpy as np
 from numba import types
 
+from twin import jit
 from twin.config import Config, num
+from twin.jit import njit
 from twin.params import PlantParams
 
 _F8 = types.float64
-_PTR = types.CPointer(types.float64)
+_PTR = types.CPointer(types.float64)  # type: ignore[no-untyped-call]
 
 #: u [rev/s] = kernel(params*, state*, signals*, i, t, x, v, a, p_A, p_B, y_d, y_d1, y_d2,
 #: y_d3): y_d and its derivatives; i is the index of the control instant, t its time [s]; the
@@ -59,6 +61,8 @@ def kernel_function(law: Any) -> Any:
     """The cfunc of KERNEL_SIGNATURE (cached on disk) for a law written as a Python function
     of the same arguments, pointers read as arrays (``numba.carray``); the law itself under
     NUMBA_DISABLE_JIT."""
+    if jit.DISABLED:
+        return law
     return numba.cfunc(KERNEL_SIGNATURE, cache=True)(law)
 
 #: How an SI unit is shown in recordings: (display unit, factor).
@@ -106,6 +110,35 @@ class Controller(Protocol):
                ref: tuple[float, float, float, float] | None) -> float: ...
 
 
+class CompiledController:
+    """What a controller with a compiled law shares: its parameter, state and signal arrays
+    (``_p``, ``_st``, ``_sig``, set by the subclass), its ``signals`` and its ``kernel``; the
+    subclass's ``update`` calls the same law from Python (through ``_law``)."""
+
+    _p: np.ndarray
+    _st: np.ndarray
+    _sig: np.ndarray
+    _kernel_fn: Any
+    _law: Any
+
+    def _compile(self, law: Any) -> None:
+        """The Python entry of ``law(p, st, sig, x, v, a, p_A, p_B, y_d, y_d')``."""
+        self._law = jit.entry(law, self._p, self._st, self._sig, *(0.0,) * 7)
+
+    @property
+    def signals(self) -> tuple[float, ...]:
+        return tuple(self._sig.tolist())
+
+    def kernel(self, control_times: Any) -> Kernel:
+        return Kernel(self._kernel_fn, self._p, self._st, self._sig)
+
+    def update(self, t: float, y: tuple[float, ...],
+               ref: tuple[float, float, float, float] | None) -> float:
+        r0, r1 = (0.0, 0.0) if ref is None else (ref[0], ref[1])
+        return self._law(self._p, self._st, self._sig, y[0], y[1], y[2],  # type: ignore[no-any-return]
+                         y[3], y[4], r0, r1)
+
+
 def velocity_feedforward_rev_per_m(nominal: PlantParams) -> float:
     """K_ff = A_A / (D_A eta_A) [rev/m]: the speed n_ff = K_ff y_d' at which pump A's flow fills
     chamber A as fast as the reference moves (100 % velocity feed-forward, nominal model)."""
@@ -121,6 +154,7 @@ def tuned_gains(kind: str) -> dict[str, float]:
     return {k: float(v) for k, v in entry["gains"].items()}
 
 
+@njit
 def limit_and_integrate(u_free: float, e: float, z: float, dt: float, lim: float
                         ) -> tuple[float, float]:
     """(u, z+): the command limited to +-lim, and the error integral z advanced by e dt unless

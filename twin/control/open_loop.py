@@ -7,10 +7,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numba import carray
 
 from twin.config import nested
 from twin.control.base import Channel, ControllerConfig, Kernel, kernel_function
+from twin.jit import carray
 from twin.params import PlantParams
 
 

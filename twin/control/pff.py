@@ -17,18 +17,48 @@ margin (the feed-forward does not move the poles); Ki = 0, the library default.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from twin.control.base import (
     BaselineConfig,
     Channel,
+    CompiledController,
     command_channel,
+    kernel_function,
     limit_and_integrate,
     velocity_feedforward_rev_per_m,
 )
 from twin.control.linear import LinearController
+from twin.jit import carray, njit
 from twin.params import PlantParams
+
+
+@njit
+def pff_law(p: Any, st: Any, sig: Any, x: float, v: float, a: float, p_a: float, p_b: float,
+            yd: float, yd1: float) -> float:
+    """P(I) + feed-forward (module doc), one update. p = (Kp, Ki, K_ff, dt, n_max); st = (z,);
+    sig = (e, z, n_ff, u)."""
+    kp, ki, kff, dt, lim = p[0], p[1], p[2], p[3], p[4]
+    e = yd - x
+    n_ff = kff * yd1
+    u_free = n_ff + kp * e + ki * st[0]
+    u, st[0] = limit_and_integrate(u_free, e, st[0], dt, lim)
+    sig[0] = e
+    sig[1] = st[0]
+    sig[2] = n_ff
+    sig[3] = u
+    return float(u)
+
+
+def _pff_kernel(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float, a: float,
+                p_a: float, p_b: float, yd: float, yd1: float, yd2: float, yd3: float) -> float:
+    return pff_law(carray(p, 5, np.float64), carray(st, 1, np.float64),  # type: ignore[no-any-return]
+                   carray(sig, 4, np.float64), x, v, a, p_a, p_b, yd, yd1)
+
+
+PFF_KERNEL = kernel_function(_pff_kernel)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -39,7 +69,7 @@ class PFFConfig(BaselineConfig):
         return PFF(self.resolve(nominal), nominal)
 
 
-class PFF:
+class PFF(CompiledController):
     name = "p-ff"
     channels = (
         Channel("pff_error", "m", "p-ff", "error"),
@@ -52,20 +82,17 @@ class PFF:
         self.kp, self.ki = config.gains("kp", "ki")
         self.kff = velocity_feedforward_rev_per_m(nominal)
         self.limit = config.limit_rev_per_s
+        self._p = np.array([self.kp, self.ki, self.kff, 0.0, self.limit])
+        self._st = np.zeros(1)
+        self._sig = np.zeros(4)
+        self._kernel_fn = PFF_KERNEL
+        self._compile(pff_law)
 
     def reset(self, plant: object, period_s: float) -> None:
         self.period_s = period_s
-        self.z = 0.0
-        self.signals = (0.0, 0.0, 0.0, 0.0)
-
-    def update(self, t: float, y: tuple[float, ...],
-               ref: tuple[float, float, float, float] | None) -> float:
-        e = ref[0] - y[0]  # type: ignore[index]
-        n_ff = self.kff * ref[1]  # type: ignore[index]
-        u_free = n_ff + self.kp * e + self.ki * self.z
-        u, self.z = limit_and_integrate(u_free, e, self.z, self.period_s, self.limit)
-        self.signals = (e, self.z, n_ff, u)
-        return u
+        self._p[3] = period_s
+        self._st[:] = 0.0
+        self._sig[:] = 0.0
 
     def linear(self) -> LinearController:
         """Feedback part for :mod:`twin.control.linear`: state z, e = -x."""

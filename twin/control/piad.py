@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -30,13 +31,51 @@ from twin.config import flag, num
 from twin.control.base import (
     BaselineConfig,
     Channel,
+    CompiledController,
     command_channel,
     gain,
+    kernel_function,
     limit_and_integrate,
     velocity_feedforward_rev_per_m,
 )
 from twin.control.linear import LinearController
+from twin.jit import carray, njit
 from twin.params import PlantParams
+
+
+@njit
+def piad_law(p: Any, st: Any, sig: Any, x: float, v: float, a: float, p_a: float, p_b: float,
+             yd: float, yd1: float) -> float:
+    """PI + feed-forward + high-passed load-pressure feedback (module doc), one update.
+    p = (Kp, Ki, K_L, tau, K_ff, A_B/A_A, dt, n_max); st = (z, w, started);
+    sig = (e, z, p_L - w, n_ff, u). The high-pass starts at the first load pressure."""
+    kp, ki, kpl, tau, kff, alpha, dt, lim = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7]
+    e = yd - x
+    p_l = p_a - alpha * p_b
+    if st[2] == 0.0:
+        st[1] = p_l
+        st[2] = 1.0
+    hp = p_l - st[1]
+    st[1] += dt * hp / tau
+    n_ff = kff * yd1
+    u_free = n_ff + kp * e + ki * st[0] - kpl * hp
+    u, st[0] = limit_and_integrate(u_free, e, st[0], dt, lim)
+    sig[0] = e
+    sig[1] = st[0]
+    sig[2] = hp
+    sig[3] = n_ff
+    sig[4] = u
+    return float(u)
+
+
+def _piad_kernel(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float, a: float,
+                 p_a: float, p_b: float, yd: float, yd1: float, yd2: float, yd3: float
+                 ) -> float:
+    return piad_law(carray(p, 8, np.float64), carray(st, 3, np.float64),  # type: ignore[no-any-return]
+                    carray(sig, 5, np.float64), x, v, a, p_a, p_b, yd, yd1)
+
+
+PIAD_KERNEL = kernel_function(_piad_kernel)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -51,7 +90,7 @@ class PIADConfig(BaselineConfig):
         return PIAD(self.resolve(nominal), nominal)
 
 
-class PIAD:
+class PIAD(CompiledController):
     name = "pi-ad"
     channels = (
         Channel("piad_error", "m", "pi-ad", "error"),
@@ -66,26 +105,18 @@ class PIAD:
         self.kff = velocity_feedforward_rev_per_m(nominal) if config.feedforward else 0.0
         self.alpha = nominal.cylinder.area_b_m2 / nominal.cylinder.area_a_m2
         self.limit = config.limit_rev_per_s
+        self._p = np.array([self.kp, self.ki, self.kpl, self.tau, self.kff, self.alpha, 0.0,
+                            self.limit])
+        self._st = np.zeros(3)
+        self._sig = np.zeros(5)
+        self._kernel_fn = PIAD_KERNEL
+        self._compile(piad_law)
 
     def reset(self, plant: object, period_s: float) -> None:
         self.period_s = period_s
-        self.z = 0.0
-        self.w: float | None = None
-        self.signals = (0.0,) * len(self.channels)
-
-    def update(self, t: float, y: tuple[float, ...],
-               ref: tuple[float, float, float, float] | None) -> float:
-        e = ref[0] - y[0]  # type: ignore[index]
-        p_l = y[3] - self.alpha * y[4]
-        if self.w is None:
-            self.w = p_l
-        hp = p_l - self.w
-        self.w += self.period_s * hp / self.tau
-        n_ff = self.kff * ref[1]  # type: ignore[index]
-        u_free = n_ff + self.kp * e + self.ki * self.z - self.kpl * hp
-        u, self.z = limit_and_integrate(u_free, e, self.z, self.period_s, self.limit)
-        self.signals = (e, self.z, hp, n_ff, u)
-        return u
+        self._p[6] = period_s
+        self._st[:] = 0.0
+        self._sig[:] = 0.0
 
     def linear(self) -> LinearController:
         """Feedback part for :mod:`twin.control.linear`: states (z, w), e = -x."""

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -22,12 +23,45 @@ from twin.config import num
 from twin.control.base import (
     BaselineConfig,
     Channel,
+    CompiledController,
     command_channel,
     gain,
+    kernel_function,
     limit_and_integrate,
 )
 from twin.control.linear import LinearController
+from twin.jit import carray, njit
 from twin.params import PlantParams
+
+
+@njit
+def pid_law(p: Any, st: Any, sig: Any, x: float, v: float, a: float, p_a: float, p_b: float,
+            yd: float, yd1: float) -> float:
+    """The PID of the module doc, one update. p = (Kp, Ki, Kd, T_f, dt, n_max); st = (z, w,
+    started); sig = (e, z, e_f', u). The filter starts at the first error (no kick)."""
+    kp, ki, kd, tf, dt, lim = p[0], p[1], p[2], p[3], p[4], p[5]
+    e = yd - x
+    if st[2] == 0.0:
+        st[1] = e
+        st[2] = 1.0
+    de = (e - st[1]) / tf
+    st[1] += dt * de
+    u_free = kp * e + ki * st[0] + kd * de
+    u, st[0] = limit_and_integrate(u_free, e, st[0], dt, lim)
+    sig[0] = e
+    sig[1] = st[0]
+    sig[2] = de
+    sig[3] = u
+    return float(u)
+
+
+def _pid_kernel(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float, a: float,
+                p_a: float, p_b: float, yd: float, yd1: float, yd2: float, yd3: float) -> float:
+    return pid_law(carray(p, 6, np.float64), carray(st, 3, np.float64),  # type: ignore[no-any-return]
+                   carray(sig, 4, np.float64), x, v, a, p_a, p_b, yd, yd1)
+
+
+PID_KERNEL = kernel_function(_pid_kernel)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -41,7 +75,7 @@ class PIDConfig(BaselineConfig):
         return PID(self.resolve(nominal))
 
 
-class PID:
+class PID(CompiledController):
     name = "pid"
     channels = (
         Channel("pid_error", "m", "pid", "error"),
@@ -52,24 +86,17 @@ class PID:
         self.config = config
         self.kp, self.ki, self.kd, self.tf = config.gains("kp", "ki", "kd", "tf_s")
         self.limit = config.limit_rev_per_s
+        self._p = np.array([self.kp, self.ki, self.kd, self.tf, 0.0, self.limit])
+        self._st = np.zeros(3)
+        self._sig = np.zeros(4)
+        self._kernel_fn = PID_KERNEL
+        self._compile(pid_law)
 
     def reset(self, plant: object, period_s: float) -> None:
         self.period_s = period_s
-        self.z = 0.0
-        self.w: float | None = None
-        self.signals = (0.0, 0.0, 0.0, 0.0)
-
-    def update(self, t: float, y: tuple[float, ...],
-               ref: tuple[float, float, float, float] | None) -> float:
-        e = ref[0] - y[0]  # type: ignore[index]
-        if self.w is None:
-            self.w = e
-        de = (e - self.w) / self.tf
-        self.w += self.period_s * de
-        u_free = self.kp * e + self.ki * self.z + self.kd * de
-        u, self.z = limit_and_integrate(u_free, e, self.z, self.period_s, self.limit)
-        self.signals = (e, self.z, de, u)
-        return u
+        self._p[4] = period_s
+        self._st[:] = 0.0
+        self._sig[:] = 0.0
 
     def linear(self) -> LinearController:
         """Feedback part for :mod:`twin.control.linear`: states (z, w), e = -x."""

@@ -1,0 +1,160 @@
+"""The compiled hot loop (twin/jit.py): one implementation, so the same code runs compiled and as
+plain Python (NUMBA_DISABLE_JIT=1) with the same numbers; the compiled closed loop and the Python
+path around the compiled plant agree; a user's controller runs on either path."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from twin import assembly, scenario
+from twin.control.base import Channel, Kernel, kernel_function, velocity_feedforward_rev_per_m
+from twin.jit import carray
+from twin.params import PlantParams
+from twin.plant import Plant
+from twin.runner import simulate
+from twin.signals import load_f1, simple_sine
+
+#: Short runs covering every compiled part: each controller kernel, both fidelities, the
+#: entrained-air fluid, seal friction, the open circuit with case drains, and a controller
+#: period of 3 physics steps with record_every 7.
+CASES = {
+    "absmc": ["simple-sine-f1"],
+    "pid-full": ["simple-sine-f2", "--set", "fidelity=full", "--set", "controller.kind=pid"],
+    "pff-period": ["multi-sine-f1", "--set", "controller.kind=p-ff", "--set",
+                   "controller.period_s=3e-4", "--set", "record_every=7"],
+    "piad-air-friction": ["simple-sine-f1", "--set", "fidelity=full", "--set",
+                          "controller.kind=pi-ad", "--set", "plant.fluid.model=entrained-air",
+                          "--set", "plant.cylinder.coulomb_friction_N=200",
+                          "--set", "plant.cylinder.breakaway_friction_N=300"],
+    "open-loop": ["open-loop-step"],
+    "open-circuit": ["open-circuit-p", "--set", "plant.pumps.case_drain_a_m3_per_s_Pa=1e-12"],
+}
+
+SCRIPT = r"""
+import json, sys
+import numpy as np
+from twin import assembly, scenario
+cases = json.loads(sys.argv[1])
+out = {}
+for name, args in cases.items():
+    sets = [args[i + 1] for i in range(1, len(args) - 1, 2)]
+    scn = scenario.load(args[0], sets + ["duration_s=0.3"])
+    r, _ = assembly.execute(scn)
+    out[name] = {"names": list(r.names), "data": r.data.tolist(), "steps": r.steps.tolist()}
+json.dump(out, open(sys.argv[2], "w"))
+"""
+
+
+def _run(tmp_path: Path, disable_jit: bool) -> dict[str, Any]:
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1" if disable_jit else "0"}
+    path = tmp_path / f"out-{int(disable_jit)}.json"
+    subprocess.run([sys.executable, "-c", SCRIPT, json.dumps(CASES), str(path)], env=env,
+                   check=True, capture_output=True, text=True)
+    return json.loads(path.read_text())  # type: ignore[no-any-return]
+
+
+def test_the_same_code_runs_compiled_and_as_plain_python(tmp_path: Path) -> None:
+    """Every recorded value of six short runs is bit for bit the same with NUMBA_DISABLE_JIT=1
+    (the functions run as Python, mj_step through ctypes) as compiled."""
+    plain = _run(tmp_path, True)
+    compiled = _run(tmp_path, False)
+    for name in CASES:
+        assert plain[name]["names"] == compiled[name]["names"]
+        a, b = np.array(plain[name]["data"]), np.array(compiled[name]["data"])
+        assert a.shape == b.shape and a.shape[0] > 0, name
+        assert np.array_equal(a, b, equal_nan=True), name
+        assert np.array_equal(np.array(plain[name]["steps"]), np.array(compiled[name]["steps"]),
+                              equal_nan=True), name
+
+
+class _PythonOnly:
+    """Wraps a shipped controller and hides its kernel: the runner's Python path."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner = inner
+        self.name, self.channels = inner.name, inner.channels
+        self.meta = getattr(inner, "meta", {})
+
+    def reset(self, plant: object, period_s: float) -> None:
+        self.inner.reset(plant, period_s)
+
+    def update(self, t: float, y: Any, ref: Any) -> float:
+        return self.inner.update(t, y, ref)  # type: ignore[no-any-return]
+
+    @property
+    def signals(self) -> tuple[float, ...]:
+        return self.inner.signals  # type: ignore[no-any-return]
+
+
+@pytest.mark.parametrize("kind", ["absmc", "pid", "p-ff", "pi-ad"])
+def test_compiled_closed_loop_equals_the_python_path(kind: str) -> None:
+    """The compiled closed loop and the Python loop around the compiled plant (a controller
+    without a kernel, called at every control instant) record the same numbers, bit for bit."""
+    scn = scenario.with_changes(scenario.load("simple-sine-f1"),
+                                {"controller.kind": kind, "duration_s": 0.5,
+                                 "controller.period_s": 2e-4, "record_every": 3})
+    compiled, _ = assembly.execute(scn)
+    ctl = assembly.build_controller(scn)
+    plant = Plant(scn.plant, scn.fidelity, scn.dt_s)
+    python = simulate(plant, _PythonOnly(ctl), load_f1(), 0.5, reference=simple_sine(),
+                      control_period_s=2e-4, record_every=3)
+    assert compiled.names == python.names
+    assert np.array_equal(compiled.data, python.data, equal_nan=True)
+    assert np.array_equal(compiled.steps, python.steps, equal_nan=True)
+
+
+def _user_law(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float, a: float,
+              p_a: float, p_b: float, yd: float, yd1: float, yd2: float, yd3: float) -> float:
+    """A user's P + feed-forward written as a kernel: u = K_ff y_d' + Kp (y_d - x)."""
+    prm = carray(p, 2, np.float64)
+    out = carray(sig, 1, np.float64)
+    u = prm[1] * yd1 + prm[0] * (yd - x)
+    out[0] = u
+    return float(u)
+
+
+USER_KERNEL = kernel_function(_user_law)
+
+
+class _UserController:
+    name = "user-pff"
+    channels = (Channel("u", "rev/s", "u"),)
+
+    def __init__(self, compiled: bool) -> None:
+        self._p = np.array([127.84, velocity_feedforward_rev_per_m(PlantParams())])
+        self._st = np.zeros(0)
+        self._sig = np.zeros(1)
+        if compiled:
+            self.kernel = lambda control_times: Kernel(USER_KERNEL, self._p, self._st, self._sig)
+
+    def reset(self, plant: object, period_s: float) -> None:
+        self._sig[:] = 0.0
+
+    def update(self, t: float, y: Any, ref: Any) -> float:
+        u = self._p[1] * ref[1] + self._p[0] * (ref[0] - y[0])
+        self._sig[0] = u
+        return float(u)
+
+    @property
+    def signals(self) -> tuple[float, ...]:
+        return (float(self._sig[0]),)
+
+
+def test_a_users_controller_runs_in_python_and_as_a_kernel() -> None:
+    """A controller with only reset/update runs (Python path); the same law as a cfunc kernel
+    runs compiled; both give the same run."""
+    runs = []
+    for compiled in (False, True):
+        plant = Plant()
+        runs.append(simulate(plant, _UserController(compiled), load_f1(), 0.5,
+                             reference=simple_sine()))
+    assert np.allclose(runs[0].data, runs[1].data, rtol=1e-12, atol=1e-12, equal_nan=True)
+    assert np.max(np.abs(runs[1]["e"])) < 1e-4     # it tracks (measured 49 um in 0.5 s)
