@@ -1,32 +1,37 @@
-"""Benchmark of the twin against the physical floor and the usual alternative.
+"""Benchmark of the twin against the physical floor, the compiled loop's start-up, batches of
+runs, and the usual alternative.
 
-    python scripts/bench.py [--repeats 3] [--scipy-duration 2.0]
+    python scripts/bench.py [--repeats 3] [--scipy-duration 2.0] [--mc-runs 200] [--no-scipy]
 
 In one process, on the same MJCF model, 20 s of the simple sine with F1 (200 000 physics steps):
 
-* floor: a bare ``mujoco.mj_step`` loop over the same number of steps -- the cost below which a
-  Python-coupled twin cannot go;
-* twin, full fidelity, ABSMC, recording on (scenario.execute + record.write);
-* twin, paper fidelity, recording on;
-* twin, full fidelity, no recording;
+* floor: a bare ``mujoco.mj_step`` loop over the same number of steps from Python, and the same
+  loop compiled (numba, mj_step called from compiled code as the twin calls it);
+* twin, full fidelity, ABSMC: metrics only (one recorded row; the per-step metric channels are
+  always kept), every step recorded into the result arrays, and with the .rrd written;
+* twin, paper fidelity, every step recorded (the paper's case, ``ddh-twin run simple-sine-f1``);
+* the first compile: a fresh process with an empty numba cache running 0.01 s, less the same
+  with the cache warm;
+* a Monte-Carlo batch: ``--mc-runs`` samples of the shipped sweep-monte-carlo (ABSMC with
+  projection only) on 2 threads, runs per minute, and five of its runs repeated alone
+  (identical metrics);
 * scipy alternative, for each fidelity: the same plant equations (twin.hydraulics.evaluate,
   twin.motor.rates, Newton's law) and the same ABSMC (eqs. 10-29, continuous in time) as one
   ``solve_ivp`` right-hand side, the way a Python user would write it without this project (no
-  MuJoCo, so no end stops). Method RK45: on 0.2 s of the full case it needed 0.41 s against
-  0.53 s (LSODA), 0.90 s (Radau) and 2.0 s (BDF), all at rtol 1e-5. Accuracy is matched on each
-  one's own error estimate: the twin's is the RMS change of x(t) when its step is halved;
-  scipy's rtol goes down by decades until the RMS change of x(t) from rtol to rtol/10 is no
-  larger. Timed over ``--scipy-duration`` seconds (a quarter of it for the slower full
-  fidelity) and scaled to the case's 20 s.
+  MuJoCo, so no end stops). Method RK45. Accuracy is matched on each one's own error estimate:
+  the twin's is the RMS change of x(t) when its step is halved; scipy's rtol goes down by decades
+  until the RMS change of x(t) from rtol to rtol/10 is no larger. Timed over
+  ``--scipy-duration`` seconds (a quarter of it for the slower full fidelity) and scaled.
 
-Prints the median and spread of each (µs per physics step, real-time factor, ratio to the floor),
-the twin's speed-up over scipy, and peak memory of 20 s and 100 s runs in fresh processes.
+Prints the median and spread of each (us per physics step, real-time factor, ratio to both
+floors), the twin's speed-up over scipy, and peak memory of 20 s and 100 s runs.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import statistics
 import subprocess
 import sys
@@ -38,7 +43,7 @@ import mujoco
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from twin import assembly, hydraulics, motor, record, scenario, signals
+from twin import assembly, hydraulics, jit, motor, record, scenario, signals, sweep
 from twin.control.absmc import ABSMCConfig, NominalModel
 from twin.params import PlantParams
 from twin.plant import Plant, model_path
@@ -46,9 +51,14 @@ from twin.plant import Plant, model_path
 CASE = "simple-sine-f1"
 
 
+def _floor_model() -> tuple[mujoco.MjModel, mujoco.MjData]:
+    """The MJCF as the plant configures it (same options, e.g. collision detection off)."""
+    m = Plant(scenario.load(CASE).plant, "full").model
+    return m, mujoco.MjData(m)
+
+
 def time_floor(n_steps: int) -> float:
-    m = mujoco.MjModel.from_xml_path(str(model_path()))
-    d = mujoco.MjData(m)
+    m, d = _floor_model()
     d.qpos[0] = 0.2
     step = mujoco.mj_step
     t0 = time.perf_counter()
@@ -57,17 +67,73 @@ def time_floor(n_steps: int) -> float:
     return time.perf_counter() - t0
 
 
-def time_twin(fidelity: str, recording: bool) -> float:
+def time_floor_compiled(n_steps: int) -> float:
+    m, d = _floor_model()
+    d.qpos[0] = 0.2
+    _mj_loop(m._address, d._address, 10)
+    t0 = time.perf_counter()
+    _mj_loop(m._address, d._address, n_steps)
+    return time.perf_counter() - t0
+
+
+@jit.njit
+def _mj_loop(model_ptr: int, data_ptr: int, n: int) -> None:
+    for _ in range(n):
+        jit.mj_step(model_ptr, data_ptr)
+
+
+def time_twin(fidelity: str, record_every: int | None, rrd: bool = False) -> float:
+    """One 20 s run; record_every None: one row (metrics only)."""
     scn = scenario.load(CASE, (f"fidelity={fidelity}",))
+    n = round(scn.duration_s / scn.dt_s)
+    scn = scenario.with_changes(scn, {"record_every": n if record_every is None
+                                      else record_every})
     model = mujoco.MjModel.from_xml_path(str(model_path()))
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         result, _ = assembly.execute(scn)
-        if recording:
+        if rrd:
             record.write(Path(tmp) / "r.rrd", result, model=model,
                          metadata=record.scenario_metadata(scn),
                          stability=result.meta.get("stability"))
         return time.perf_counter() - t0
+
+
+def first_compile_s() -> tuple[float, float]:
+    """(first run with an empty numba cache, the same with it warm) [s], fresh processes."""
+    cmd = [sys.executable, "-m", "twin.cli", "run", CASE, "--set", "duration_s=0.01"]
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        out = []
+        for _ in range(2):
+            t0 = time.perf_counter()
+            subprocess.run(cmd, env=env, check=True, capture_output=True)
+            out.append(time.perf_counter() - t0)
+    return out[0], out[1]
+
+
+def monte_carlo(runs: int, workers: int) -> tuple[float, float]:
+    """(runs per minute on ``workers`` threads, largest relative metric difference of five runs
+    repeated alone)."""
+    text = sweep.shipped()["monte-carlo"].read_text()
+    text = text.replace('controller = [{kind = "absmc"}, {kind = "absmc", projection = true}, '
+                        '{kind = "pi-ad"}]', 'controller = [{kind = "absmc", projection = true}]')
+    text = text.replace("samples = 200", f"samples = {runs}")
+    with tempfile.TemporaryDirectory() as tmp:
+        f = Path(tmp) / "mc.toml"
+        f.write_text(text)
+        sw = sweep.load(f)
+        t0 = time.perf_counter()
+        rows = sweep.execute(sw, Path(tmp) / "mc.csv", workers=workers, progress=None)
+        wall = time.perf_counter() - t0
+        by_id = {int(r["run_id"]): r for r in rows}
+        worst = 0.0
+        for run in sw.runs[:5]:
+            alone = sweep.run_one(sw, run)
+            for key in ("rms_error_m", "max_abs_error_m", "peak_speed_rpm"):
+                a, b = float(by_id[run.run_id][key]), float(alone[key])
+                worst = max(worst, abs(a - b) / max(abs(b), 1e-300))
+    return 60.0 * len(sw.runs) / wall, worst
 
 
 # -- the scipy alternative: plant and controller in one right-hand side ------------------------
@@ -170,41 +236,60 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--scipy-duration", type=float, default=2.0)
+    ap.add_argument("--mc-runs", type=int, default=200)
+    ap.add_argument("--no-scipy", action="store_true", help="skip the scipy comparison")
     args = ap.parse_args()
     scn = scenario.load(CASE)
     n = round(scn.duration_s / scn.dt_s)
+    time_twin("full", None)                      # compile (or load the cache) first
     rows: dict[str, list[float]] = {
-        "floor: bare mj_step": [time_floor(n) for _ in range(args.repeats)],
-        "twin full, ABSMC, recording": [time_twin("full", True) for _ in range(args.repeats)],
-        "twin paper, ABSMC, recording": [time_twin("paper", True) for _ in range(args.repeats)],
-        "twin full, ABSMC, no recording": [time_twin("full", False)
-                                           for _ in range(args.repeats)],
+        "floor: bare mj_step loop (Python)": [time_floor(n) for _ in range(args.repeats)],
+        "floor: mj_step loop, compiled": [time_floor_compiled(n) for _ in range(args.repeats)],
+        "twin full, ABSMC, metrics only": [time_twin("full", None) for _ in range(args.repeats)],
+        "twin full, ABSMC, every step recorded": [time_twin("full", 1)
+                                                  for _ in range(args.repeats)],
+        "twin full, ABSMC, recorded + .rrd": [time_twin("full", 1, True)
+                                              for _ in range(args.repeats)],
+        "twin paper, ABSMC, every step recorded": [time_twin("paper", 1)
+                                                   for _ in range(args.repeats)],
     }
-    # scipy at matched accuracy, timed over a shorter run and scaled to the case's length
     matched = {}
-    for fidelity, d in (("paper", args.scipy_duration), ("full", args.scipy_duration / 4)):
-        rtol, target = matched_rtol(fidelity, d)
-        t_eval = np.arange(round(d / 1e-4)) * 1e-4
-        matched[fidelity] = (rtol, target, d)
-        rows[f"scipy RK45 {fidelity}, rtol {rtol:.0e} ({d:g} s scaled)"] = [
-            scipy_run(fidelity, d, rtol, t_eval)[1] * (scn.duration_s / d)
-            for _ in range(args.repeats)]
-    floor = statistics.median(rows["floor: bare mj_step"])
+    if not args.no_scipy:       # at matched accuracy, over a shorter run, scaled to 20 s
+        for fidelity, d in (("paper", args.scipy_duration), ("full", args.scipy_duration / 4)):
+            rtol, target = matched_rtol(fidelity, d)
+            t_eval = np.arange(round(d / 1e-4)) * 1e-4
+            matched[fidelity] = (rtol, target, d)
+            rows[f"scipy RK45 {fidelity}, rtol {rtol:.0e} ({d:g} s scaled)"] = [
+                scipy_run(fidelity, d, rtol, t_eval)[1] * (scn.duration_s / d)
+                for _ in range(args.repeats)]
+    floor = statistics.median(rows["floor: bare mj_step loop (Python)"])
+    floor_c = statistics.median(rows["floor: mj_step loop, compiled"])
     print(f"{CASE}, {scn.duration_s:g} s, dt = {scn.dt_s:g} s ({n} physics steps), "
           f"{args.repeats} repeats; median (min-max)")
-    print(f"{'':44s} {'us/step':>18s} {'real-time factor':>17s} {'x floor':>8s}")
+    print(f"{'':44s} {'us/step':>18s} {'real-time':>10s} {'x floor':>8s} {'x compiled':>10s}")
     for name, ts in rows.items():
         med = statistics.median(ts)
         print(f"{name:44s} {med / n * 1e6:7.2f} ({min(ts) / n * 1e6:.2f}-{max(ts) / n * 1e6:.2f})"
-              f" {scn.duration_s / med:17.2f} {med / floor:8.2f}")
+              f" {scn.duration_s / med:10.1f} {med / floor:8.2f} {med / floor_c:10.2f}")
+    paper_wall = statistics.median(rows["twin paper, ABSMC, every step recorded"])
+    print(f"the 20 s paper case: {paper_wall:.3f} s wall (compile excluded)")
     for fidelity, (rtol, target, d) in matched.items():
-        twin_key = f"twin {fidelity}, ABSMC, recording"
+        twin_key = "twin paper, ABSMC, every step recorded" if fidelity == "paper" else \
+            "twin full, ABSMC, every step recorded"
         sc_key = f"scipy RK45 {fidelity}, rtol {rtol:.0e} ({d:g} s scaled)"
         speedup = statistics.median(rows[sc_key]) / statistics.median(rows[twin_key])
         print(f"{fidelity}: accuracy matched over {d:g} s (twin step-halving RMS change of x "
               f"{target:.2g} m; scipy rtol {rtol:.0e} -> rtol/10 changes x by no more); "
               f"twin speed-up over scipy {speedup:.1f}x")
-    for dur in (5.0, 20.0, 100.0):
+    cold, warm = first_compile_s()
+    print(f"first compile: a 0.01 s run takes {cold:.1f} s with an empty numba cache, "
+          f"{warm:.1f} s with it warm: compiling costs {cold - warm:.1f} s once")
+    for workers in (1, 2):
+        rate, worst = monte_carlo(args.mc_runs if workers == 2 else max(args.mc_runs // 10, 4),
+                                  workers)
+        print(f"Monte-Carlo of the 20 s case on {workers} thread(s): {rate:.0f} runs per minute; "
+              f"five runs repeated alone differ by {worst:.1g} (relative)")
+    for dur in (20.0, 100.0):
         rss, arrays = peak_rss_mb(dur)
         print(f"peak memory, {dur:g} s full-fidelity run: {rss:.0f} MB = recorded arrays "
               f"{arrays:.0f} MB + {rss - arrays:.0f} MB")

@@ -158,3 +158,30 @@ def test_a_users_controller_runs_in_python_and_as_a_kernel() -> None:
                              reference=simple_sine()))
     assert np.allclose(runs[0].data, runs[1].data, rtol=1e-12, atol=1e-12, equal_nan=True)
     assert np.max(np.abs(runs[1]["e"])) < 1e-4     # it tracks (measured 49 um in 0.5 s)
+
+
+def test_step_by_step_advance_equals_the_runner() -> None:
+    """An environment loop from Python: every 1 ms (10 physics steps) read the plant, compute a
+    command and hold it with Plant.advance; the same law in the runner (Python path, same
+    period) gives the same rows. Bad arguments are one-line errors."""
+    from twin.errors import ConfigError
+    ref, load = simple_sine(), load_f1()
+    kp, kff = 127.84, velocity_feedforward_rev_per_m(PlantParams())
+    plant = Plant()
+    plant.reset(x0=ref(0.0), load0=load(0.0))
+    rows = []
+    for k in range(0, 2000, 10):
+        t = k * 1e-4
+        yd, yd1 = ref.derivatives(t)[:2]
+        u = kff * yd1 + kp * (yd - plant.outputs(load(t))[0])
+        rows.append(plant.advance(u, np.array([load((k + i) * 1e-4) for i in range(10)]), 10))
+    env = np.vstack(rows)
+    ctl = _UserController(False)
+    ctl._p[:] = (kp, kff)
+    r = simulate(Plant(), ctl, load, 0.2, reference=ref, control_period_s=1e-3)
+    plant_cols = [r.names.index("x"), r.names.index("p_a"), r.names.index("n")]
+    assert np.array_equal(env[:, [0, 3, 6]], r.data[:, plant_cols])
+    with pytest.raises(ConfigError, match=r"^n_steps: got 2\.5; allowed: an integer >= 1$"):
+        plant.advance(0.0, 0.0, 2.5)  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match=r"^load: got shape \(3,\); allowed"):
+        plant.advance(0.0, np.zeros(3), 2)

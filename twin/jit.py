@@ -33,8 +33,9 @@ DISABLED = bool(numba.config.DISABLE_JIT)  # type: ignore[attr-defined]
 
 
 def njit(fn: Callable[..., Any]) -> Any:
-    """numba.njit with the on-disk cache (``cache=True``); the function itself when disabled."""
-    return numba.njit(cache=True)(fn)
+    """numba.njit with the on-disk cache (``cache=True``), releasing the GIL while it runs
+    (``nogil=True``: runs on threads proceed in parallel); the function itself when disabled."""
+    return numba.njit(cache=True, nogil=True)(fn)
 
 
 def _mujoco_library() -> Path:

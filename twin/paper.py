@@ -17,9 +17,8 @@ Sensings:
 from __future__ import annotations
 
 import math
-import multiprocessing
 from collections.abc import Callable, Mapping
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 from twin import assembly, scenario
@@ -89,7 +88,7 @@ def run_all(fidelity: str = "paper", changes: Mapping[str, Any] | None = None,
             ) -> dict[str, dict[str, Any]]:
     """Every case with every controller: {case: {controller: metrics}}.
 
-    ``workers`` > 1 runs them in that many processes (results identical to one); then
+    ``workers`` > 1 runs them on that many threads (results identical to one); then
     ``on_result`` is not available: with ``trace_hz`` each run's decimated x, y_d, e (as
     :class:`Traces` keeps them) are put into ``traces_out`` instead.
     """
@@ -98,8 +97,7 @@ def run_all(fidelity: str = "paper", changes: Mapping[str, Any] | None = None,
     if workers > 1:
         if on_result is not None:
             raise ValueError("run_all: on_result needs workers = 1; use trace_hz")
-        with ProcessPoolExecutor(max_workers=workers,
-                                 mp_context=multiprocessing.get_context("spawn")) as pool:
+        with ThreadPoolExecutor(max_workers=workers) as pool:    # the compiled loop is nogil
             outs = list(pool.map(_run_job, jobs))
     else:
         outs = []

@@ -302,6 +302,9 @@ class Plant:
         """Write the parameters into the compiled model: mass, damping, spring, stroke, dt."""
         m, cyl = self.model, self.params.cylinder
         m.opt.timestep = self.dt
+        if not (m.geom_contype.any() or m.geom_conaffinity.any()):
+            # no geom can collide (all visual): skip collision detection, 15 % of mj_step
+            m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         joint = m.joint("slide")
         self._dof = int(joint.dofadr[0])
         self._qpos_adr = int(joint.qposadr[0])
@@ -388,6 +391,29 @@ class Plant:
                          self._row, self._one_step, self._one_out, 1, 3) < 1:
             raise self.divergence()
         return tuple(self._row.tolist())
+
+    def advance(self, n_cmd: float, load: Any, n_steps: int = 1) -> np.ndarray:
+        """Hold the command n_cmd [rev/s] for ``n_steps`` physics steps under ``load`` [N] (one
+        value, or one per step) in one compiled call: the step-by-step use from Python (an
+        environment loop calling the plant every control period). Returns the rows of
+        PLANT_CHANNELS, shape (n_steps, len(PLANT_CHANNELS)); raises DivergenceError."""
+        if isinstance(n_steps, bool) or not isinstance(n_steps, int) or n_steps < 1:
+            raise ConfigError(f"n_steps: got {n_steps!r}; allowed: an integer >= 1")
+        loads = np.asarray(load, dtype=float)
+        if loads.ndim == 0:
+            loads = np.full(n_steps, float(loads))
+        elif loads.shape != (n_steps,) or not np.isfinite(loads).all():
+            raise ConfigError(f"load: got shape {loads.shape}; allowed: one finite number or "
+                              f"{n_steps} of them (one per physics step)")
+        loads = np.ascontiguousarray(loads)
+        out = np.empty((n_steps, 3 + N_PLANT))
+        steps = np.empty((n_steps, len(STEP_CHANNELS)))
+        yd = np.full(n_steps, math.nan)
+        done = self._advance(*self.hot_args(), float(n_cmd), loads, yd, 0, n_steps, self._row,
+                             steps, out, 1, 3)
+        if done < n_steps:
+            raise self.divergence()
+        return out[:, 3:]
 
     def divergence(self) -> DivergenceError:
         """The error for the step :func:`advance` rejected (its values are in the state)."""

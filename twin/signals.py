@@ -30,6 +30,19 @@ from twin.jit import njit
 
 
 @njit
+def _sine_sum_values(offset: float, terms: Any, times: Any) -> Any:
+    """offset + sum A sin(w t + phi) at every time (SineSum.__call__'s sum, in its order)."""
+    out = np.empty(len(times))
+    for i in range(len(times)):
+        t = times[i]
+        y = offset
+        for j in range(terms.shape[0]):
+            y += terms[j, 0] * math.sin(terms[j, 1] * t + terms[j, 2])
+        out[i] = y
+    return out
+
+
+@njit
 def _sine_sum(offset: float, terms: Any, times: Any) -> Any:
     """(y, y', y'', y''') of offset + sum A sin(w t + phi) at every time (SineSum)."""
     out = np.empty((len(times), 4))
@@ -64,7 +77,8 @@ class SineSum:
         return y
 
     def sample(self, times: Any) -> Any:
-        return self.sample_derivatives(times)[:, 0]
+        terms = np.array(self.terms, dtype=float).reshape(-1, 3)
+        return _sine_sum_values(self.offset, terms, np.asarray(times, dtype=float))
 
     def sample_derivatives(self, times: Any) -> Any:
         terms = np.array(self.terms, dtype=float).reshape(-1, 3)

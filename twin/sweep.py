@@ -58,6 +58,9 @@ from twin.config import Config, from_fields, from_table, integer, num
 from twin.errors import ConfigError, DivergenceError, SweepInterruptedError, TwinError
 from twin.metrics import METRIC_KEYS
 
+#: Without recordings a sweep keeps every 100th row (the metrics use every step regardless).
+METRICS_RECORD_EVERY = 100
+
 STATUS_COLUMNS = ("run_id", "key", "status", "message", "wall_s")
 TOP_KEYS = ("name", "description", "base", "summary_by", "set", "grid", "monte_carlo")
 
@@ -260,6 +263,8 @@ def run_one(sweep: Sweep, run: Run, rrd_dir: str | None = None) -> dict[str, Any
     row: dict[str, Any] = {"run_id": run.run_id, "key": run.key, "message": ""}
     try:
         scn = sweep.scenario_of(run)
+        if not rrd_dir:         # only the metrics are kept: they come from every step anyway
+            scn = replace(scn, record_every=max(scn.record_every, METRICS_RECORD_EVERY))
         result, metrics = assembly.execute(scn)
         row.update(status="ok", **metrics)
         if rrd_dir:
@@ -398,10 +403,8 @@ def _execute_pool(sweep: Sweep, pending: Sequence[Run],
         except OSError as err:
             raise ConfigError(f"--scheduler: cannot reach {scheduler}: {err}") from None
         executor: cf.Executor = client.get_executor()  # type: ignore[no-untyped-call]
-    else:
-        import multiprocessing
-        executor = cf.ProcessPoolExecutor(max_workers=workers,
-                                          mp_context=multiprocessing.get_context("spawn"))
+    else:       # threads: the compiled loop releases the GIL (no start-up, no pickling)
+        executor = cf.ThreadPoolExecutor(max_workers=workers)
     futures: dict[cf.Future[dict[str, Any]], Run] = {}
     try:
         futures = {executor.submit(run_one, sweep, run, rrd_dir): run for run in pending}
