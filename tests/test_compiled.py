@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from twin import assembly, scenario
+from twin import assembly, paper, scenario
 from twin.control.base import Channel, Kernel, kernel_function, velocity_feedforward_rev_per_m
 from twin.jit import carray
 from twin.params import PlantParams
@@ -36,12 +36,16 @@ CASES = {
                           "--set", "plant.cylinder.breakaway_friction_N=300"],
     "open-loop": ["open-loop-step"],
     "open-circuit": ["open-circuit-p", "--set", "plant.pumps.case_drain_a_m3_per_s_Pa=1e-12"],
+    "piad-sensed": ["multi-sine-f2", "--set", "controller.kind=pi-ad", "--set", "seed=3",
+                    "--set", "sensing.position_noise_m=2e-7",
+                    *[a for k, v in paper.REALISTIC_SENSING.items()
+                      for a in ("--set", f"{k}={json.dumps(v)}")]],
 }
 
 SCRIPT = r"""
 import json, sys
 import numpy as np
-from twin import assembly, scenario
+from twin import assembly, paper, scenario
 cases = json.loads(sys.argv[1])
 out = {}
 for name, args in cases.items():
@@ -62,7 +66,7 @@ def _run(tmp_path: Path, disable_jit: bool) -> dict[str, Any]:
 
 
 def test_the_same_code_runs_compiled_and_as_plain_python(tmp_path: Path) -> None:
-    """Every recorded value of six short runs is bit for bit the same with NUMBA_DISABLE_JIT=1
+    """Every recorded value of seven short runs is bit for bit the same with NUMBA_DISABLE_JIT=1
     (the functions run as Python, mj_step through ctypes) as compiled."""
     plain = _run(tmp_path, True)
     compiled = _run(tmp_path, False)
@@ -94,18 +98,23 @@ class _PythonOnly:
         return self.inner.signals  # type: ignore[no-any-return]
 
 
-@pytest.mark.parametrize("kind", ["absmc", "pid", "p-ff", "pi-ad"])
+@pytest.mark.parametrize("kind", ["absmc", "pid", "p-ff", "pi-ad", "pi-ad-sensed"])
 def test_compiled_closed_loop_equals_the_python_path(kind: str) -> None:
     """The compiled closed loop and the Python loop around the compiled plant (a controller
-    without a kernel, called at every control instant) record the same numbers, bit for bit."""
-    scn = scenario.with_changes(scenario.load("simple-sine-f1"),
-                                {"controller.kind": kind, "duration_s": 0.5,
-                                 "controller.period_s": 2e-4, "record_every": 3})
+    without a kernel, called at every control instant; the sensor model called from Python)
+    record the same numbers, bit for bit."""
+    changes: dict[str, Any] = {"controller.kind": kind.removesuffix("-sensed"),
+                               "duration_s": 0.5, "controller.period_s": 2e-4,
+                               "record_every": 3}
+    if kind.endswith("-sensed"):
+        changes.update({**paper.REALISTIC_SENSING, "controller.period_s": 2e-4,
+                        "sensing.position_noise_m": 2e-7})
+    scn = scenario.with_changes(scenario.load("simple-sine-f1"), changes)
     compiled, _ = assembly.execute(scn)
     ctl = assembly.build_controller(scn)
     plant = Plant(scn.plant, scn.fidelity, scn.dt_s)
     python = simulate(plant, _PythonOnly(ctl), load_f1(), 0.5, reference=simple_sine(),
-                      control_period_s=2e-4, record_every=3)
+                      control_period_s=2e-4, record_every=3, sensor=assembly.build_sensor(scn))
     assert compiled.names == python.names
     assert np.array_equal(compiled.data, python.data, equal_nan=True)
     assert np.array_equal(compiled.steps, python.steps, equal_nan=True)

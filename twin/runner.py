@@ -43,7 +43,7 @@ from twin.plant import (
     acceleration,
     advance,
 )
-from twin.sensing import MEASURED_CHANNELS
+from twin.sensing import MEASURED_CHANNELS, N_SENSOR_PARAMS, N_SENSOR_STATE, sense
 
 #: How often MuJoCo's instability counters are polled [physics steps].
 WARNING_POLL_STEPS = 1000
@@ -97,19 +97,26 @@ def closed_loop(law: Any, cp: Any, cs: Any, csig: Any, m: Any, c: Any, dr: Any, 
                 qpos: Any, qvel: Any, ctrl: Any, qfrc: Any, frictionloss: Any, state: Any,
                 loads: Any, refs: Any, yd: Any, k0: int, k1: int, n_steps: int, ctrl_every: int,
                 row: Any, steps: Any, out: Any, record_every: int, col_plant: int,
-                col_sig: int, status: Any) -> int:
+                col_sig: int, sensed: bool, sp: Any, ss: Any, noise: Any, col_meas: int,
+                status: Any) -> int:
     """Steps k0 to k1 of the run, compiled: at every control instant k (a multiple of
-    ctrl_every) the controller's ``law`` (a cfunc of KERNEL_SIGNATURE, twin/control/base.py)
-    gets y = (x, v, x'' under F(t_k), p_A, p_B) and refs[k // ctrl_every], and its command is
-    held for ctrl_every physics steps (:func:`twin.plant.advance`, which records); the rows
-    recorded in that period get its signals from column col_sig. Returns the step reached;
+    ctrl_every) the plant's y = (x, v, x'' under F(t_k), p_A, p_B) goes, when ``sensed``,
+    through the sensor law (twin.sensing.sense, with the draws noise[i]) and then with
+    refs[i] (i = k // ctrl_every) to the controller's ``law`` (a cfunc of KERNEL_SIGNATURE,
+    twin/control/base.py), whose command is held for ctrl_every physics steps
+    (:func:`twin.plant.advance`, which records); the rows recorded in that period get what the
+    controller saw from column col_meas and its signals from col_sig. Returns the step reached;
     status[0] = 1 when the command left +-1e9 rev/s (status[1]: the command), 2 when the plant
     diverged."""
     k = k0
     while k < k1:
         i = k // ctrl_every
-        u = law(cp.ctypes, cs.ctypes, csig.ctypes, i, k * dt, state[S_X], state[S_V],
-                acceleration(m, state, loads[k]), state[S_PA], state[S_PB],
+        x, v, a = state[S_X], state[S_V], acceleration(m, state, loads[k])
+        p_a, p_b = state[S_PA], state[S_PB]
+        if sensed:
+            x, v, a, p_a, p_b = sense(sp, ss, noise[i, 0], noise[i, 1], noise[i, 2], x, v, a,
+                                      p_a, p_b)
+        u = law(cp.ctypes, cs.ctypes, csig.ctypes, i, k * dt, x, v, a, p_a, p_b,
                 refs[i, 0], refs[i, 1], refs[i, 2], refs[i, 3])
         if not -1e9 < u < 1e9:
             status[0] = 1.0
@@ -120,6 +127,12 @@ def closed_loop(law: Any, cp: Any, cs: Any, csig: Any, m: Any, c: Any, dr: Any, 
                        k, n, row, steps, out, record_every, col_plant)
         for j in range((k + record_every - 1) // record_every,
                        (k + done + record_every - 1) // record_every):
+            if sensed:
+                out[j, col_meas] = x
+                out[j, col_meas + 1] = v
+                out[j, col_meas + 2] = a
+                out[j, col_meas + 3] = p_a
+                out[j, col_meas + 4] = p_b
             for q in range(len(csig)):
                 out[j, col_sig + q] = csig[q]
         if done < n:
@@ -218,10 +231,16 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
             else np.zeros((len(control_times), 4)))
     hot = plant.hot_args()
     kernel = getattr(controller, "kernel", None)
-    if kernel is not None and sensor is None:
+    if kernel is not None and (sensor is None or hasattr(sensor, "noise")):
         compiled = kernel(control_times)
+        if sensor is None:
+            sensing = (False, np.zeros(N_SENSOR_PARAMS), np.zeros(N_SENSOR_STATE),
+                       np.zeros((1, 3)))
+        else:
+            sensing = (True, sensor.sp, sensor.ss, sensor.noise(len(control_times)))
         return _run_compiled(plant, controller, compiled, hot, loads, refs, yd, n_steps,
                              ctrl_every, record_every, names, out, steps, col_plant, col_sig,
+                             sensing, col_meas,
                              _meta(plant, controller, n_steps, ctrl_every, record_every))
     advance = plant._advance
     row = np.zeros(len(PLANT_CHANNELS))
@@ -282,8 +301,9 @@ def _meta(plant: Plant, controller: Controller, n_steps: int, ctrl_every: int,
 def _run_compiled(plant: Plant, controller: Controller, kernel: Any, hot: tuple[Any, ...],
                   loads: np.ndarray, refs: np.ndarray, yd: np.ndarray, n_steps: int,
                   ctrl_every: int, record_every: int, names: tuple[str, ...], out: np.ndarray,
-                  steps: np.ndarray, col_plant: int, col_sig: int, meta: dict[str, Any]
-                  ) -> Result:
+                  steps: np.ndarray, col_plant: int, col_sig: int,
+                  sensing: tuple[bool, np.ndarray, np.ndarray, np.ndarray], col_meas: int,
+                  meta: dict[str, Any]) -> Result:
     """The whole run in :func:`closed_loop`, in blocks of about WARNING_POLL_STEPS steps
     between which MuJoCo's warning counters are read."""
     dt = plant.dt
@@ -300,14 +320,14 @@ def _run_compiled(plant: Plant, controller: Controller, kernel: Any, hot: tuple[
     block = ctrl_every * max(1, -(-WARNING_POLL_STEPS // ctrl_every))
     run = jit.entry(closed_loop, kernel.function, kernel.params, kernel.state, kernel.signals,
                     *hot, loads, refs, yd, 0, 0, n_steps, ctrl_every, row, steps, out,
-                    record_every, col_plant, col_sig, status)
+                    record_every, col_plant, col_sig, *sensing, col_meas, status)
     k = 0
     try:
         while k < n_steps:
             k1 = min(k + block, n_steps)
             k = run(kernel.function, kernel.params, kernel.state, kernel.signals, *hot, loads,
                     refs, yd, k, k1, n_steps, ctrl_every, row, steps, out, record_every,
-                    col_plant, col_sig, status)
+                    col_plant, col_sig, *sensing, col_meas, status)
             if status[0] == 1.0:
                 raise DivergenceError(k * dt, f"controller command n = {float(status[1])!r} "
                                       "rev/s")

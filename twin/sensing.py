@@ -7,7 +7,8 @@ axis would measure or estimate. In this order, per sample:
 1. pressure transducers: p + N(0, sigma_p), then a first-order low-pass of bandwidth f_p
    (transducer and anti-aliasing filter), discretised exactly at the sample period T:
    p_f += (1 - exp(-2 pi f_p T)) (p - p_f);
-2. encoder: x + N(0, sigma_x), quantised to the resolution q: x_m = q round(x / q);
+2. encoder: x + N(0, sigma_x), quantised to the resolution q: x_m = q rint(x / q) (ties to
+   even);
 3. velocity and acceleration (``estimator``):
    * ``"true"``: v and x'' pass through unchanged. Not measurable on a real axis; it is the
      paper's case (its ABSMC reads x, x', x'' exactly) and the default.
@@ -39,8 +40,13 @@ from __future__ import annotations
 import math
 import random
 from dataclasses import dataclass
+from typing import Any
 
+import numpy as np
+
+from twin import jit
 from twin.config import Config, choice, integer, num
+from twin.jit import njit
 from twin.params import PlantParams
 
 ESTIMATORS = ("true", "observer")
@@ -73,8 +79,54 @@ class SensingParams(Config):
                 and self.estimator == "true" and self.delay_samples == 0)
 
 
+#: The sensor law's parameter array: sigma_p, sigma_x, q, alpha, observer (1/0), l1..l4, A_A,
+#: A_B, M, B, k, T, delay_samples; its state: p_A,f, p_B,f, x^, v^, d^, r^, the delay line's
+#: head, then the delay line (delay_samples samples of 5 values).
+N_SENSOR_PARAMS = 16
+N_SENSOR_STATE = 7
+
+
+@njit
+def sense(sp: Any, ss: Any, n_pa: float, n_pb: float, n_x: float, x: float, v: float, a: float,
+          p_a: float, p_b: float) -> tuple[float, float, float, float, float]:
+    """One sample of the module doc's model, with the noise draws n_pa, n_pb, n_x already
+    scaled (zero where the noise is off): returns what the controller receives."""
+    p_a += n_pa
+    p_b += n_pb
+    al = sp[3]
+    ss[0] += al * (p_a - ss[0])
+    ss[1] += al * (p_b - ss[1])
+    p_a, p_b = ss[0], ss[1]
+    x += n_x
+    q = sp[2]
+    if q != 0.0:
+        x = q * np.rint(x / q)
+    if sp[4] > 0.5:                                   # the extended-state observer
+        area_a, area_b, m, damping, spring, T = sp[9], sp[10], sp[11], sp[12], sp[13], sp[14]
+        f = p_a * area_a - p_b * area_b - spring * x
+        eps = x - ss[2]
+        vh, dh = ss[3], ss[4]
+        acc = (f - damping * vh + dh) / m
+        ss[2] += T * (vh + sp[5] * eps)
+        ss[3] = vh + T * (acc + sp[6] * eps)
+        ss[4] = dh + T * (ss[5] + sp[7] * eps)
+        ss[5] += T * sp[8] * eps
+        v = ss[3]
+        a = (f - damping * v + ss[4]) / m
+    d = int(sp[15])
+    if d == 0:
+        return x, v, a, p_a, p_b
+    j = N_SENSOR_STATE + 5 * int(ss[6])               # the oldest sample leaves the delay line
+    out = (ss[j], ss[j + 1], ss[j + 2], ss[j + 3], ss[j + 4])
+    ss[j], ss[j + 1], ss[j + 2], ss[j + 3], ss[j + 4] = x, v, a, p_a, p_b
+    ss[6] = (ss[6] + 1.0) % d
+    return out
+
+
 class Sensor:
-    """The sensor model of the module doc; ``reset`` before a run, then one call per sample."""
+    """The sensor model of the module doc; ``reset`` before a run, then one call per sample
+    (:func:`sense`; the compiled closed loop calls the same law with the noise drawn ahead by
+    :meth:`noise`)."""
 
     def __init__(self, params: SensingParams, nominal: PlantParams, seed: int = 0) -> None:
         self.params = params
@@ -93,50 +145,44 @@ class Sensor:
         """Start from the true outputs y0 at rest (the axis is homed and at rest at power-up)."""
         p = self.params
         self._rng = random.Random(self._seed)
-        self._period = period_s
-        self._alpha = (1.0 if math.isinf(p.pressure_bandwidth_Hz)
-                       else 1.0 - math.exp(-2.0 * math.pi * p.pressure_bandwidth_Hz * period_s))
+        alpha = (1.0 if math.isinf(p.pressure_bandwidth_Hz)
+                 else 1.0 - math.exp(-2.0 * math.pi * p.pressure_bandwidth_Hz * period_s))
         w = 2.0 * math.pi * p.observer_bandwidth_Hz
         m = self._mass
-        self._l1, self._l2, self._l3, self._l4 = 4.0 * w, 6.0 * w * w, 4.0 * m * w**3, m * w**4
+        self.sp = np.array([
+            p.pressure_noise_Pa, p.position_noise_m, p.position_resolution_m, alpha,
+            1.0 if p.estimator == "observer" else 0.0,
+            4.0 * w, 6.0 * w * w, 4.0 * m * w**3, m * w**4,
+            self._area_a, self._area_b, m, self._damping, self._spring, period_s,
+            float(p.delay_samples)])
         x, v, _a, p_a, p_b = y0
-        self._pf_a, self._pf_b = p_a, p_b
-        self._xh, self._vh = x, v
-        self._dh = -(p_a * self._area_a - p_b * self._area_b - self._damping * v
-                     - self._spring * x)          # the load that holds the axis at rest
-        self._rh = 0.0
-        self._queue: list[tuple[float, ...]] = [tuple(y0)] * p.delay_samples
+        d0 = -(p_a * self._area_a - p_b * self._area_b - self._damping * v
+               - self._spring * x)               # the load that holds the axis at rest
+        self.ss = np.zeros(N_SENSOR_STATE + 5 * p.delay_samples)
+        self.ss[:6] = (p_a, p_b, x, v, d0, 0.0)
+        for k in range(p.delay_samples):
+            self.ss[N_SENSOR_STATE + 5 * k:N_SENSOR_STATE + 5 * k + 5] = y0
+        self._law = jit.entry(sense, self.sp, self.ss, *(0.0,) * 8)
+
+    def _draws(self) -> tuple[float, float, float]:
+        """This sample's noise, drawn in the model's order (p_A, p_B, then x; each only when
+        its noise is on)."""
+        p, g = self.params, self._rng.gauss
+        n_pa = n_pb = n_x = 0.0
+        if p.pressure_noise_Pa:
+            n_pa = g(0.0, p.pressure_noise_Pa)
+            n_pb = g(0.0, p.pressure_noise_Pa)
+        if p.position_noise_m:
+            n_x = g(0.0, p.position_noise_m)
+        return n_pa, n_pb, n_x
+
+    def noise(self, n_samples: int) -> np.ndarray:
+        """The draws of the next ``n_samples`` samples, shape (n_samples, 3)."""
+        return np.array([self._draws() for _ in range(n_samples)], dtype=float).reshape(
+            n_samples, 3)
 
     def __call__(self, t: float, y: tuple[float, float, float, float, float]
                  ) -> tuple[float, float, float, float, float]:
-        p = self.params
         x, v, a, p_a, p_b = y
-        g = self._rng.gauss
-        if p.pressure_noise_Pa:
-            p_a += g(0.0, p.pressure_noise_Pa)
-            p_b += g(0.0, p.pressure_noise_Pa)
-        al = self._alpha
-        self._pf_a += al * (p_a - self._pf_a)
-        self._pf_b += al * (p_b - self._pf_b)
-        p_a, p_b = self._pf_a, self._pf_b
-        if p.position_noise_m:
-            x += g(0.0, p.position_noise_m)
-        q = p.position_resolution_m
-        if q:
-            x = q * round(x / q)
-        if p.estimator == "observer":
-            f = p_a * self._area_a - p_b * self._area_b - self._spring * x
-            eps = x - self._xh
-            vh, dh, m, T = self._vh, self._dh, self._mass, self._period
-            acc = (f - self._damping * vh + dh) / m
-            self._xh += T * (vh + self._l1 * eps)
-            self._vh = vh + T * (acc + self._l2 * eps)
-            self._dh = dh + T * (self._rh + self._l3 * eps)
-            self._rh += T * self._l4 * eps
-            v = self._vh
-            a = (f - self._damping * v + self._dh) / m
-        sample = (x, v, a, p_a, p_b)
-        if self._queue:
-            self._queue.append(sample)
-            return self._queue.pop(0)     # type: ignore[return-value]
-        return sample
+        return self._law(self.sp, self.ss, *self._draws(), x, v, a,  # type: ignore[no-any-return]
+                         p_a, p_b)
