@@ -49,16 +49,21 @@ def _mujoco_library() -> Path:
 
 _LIB = _mujoco_library()
 mj_step: Any
+mj_forward: Any
 if DISABLED:
     _c = ctypes.CDLL(str(_LIB))
     mj_step = _c.mj_step
     mj_step.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
     mj_step.restype = None
+    mj_forward = _c.mj_forward
+    mj_forward.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    mj_forward.restype = None
 else:
     import llvmlite.binding as _llvm  # type: ignore[import-untyped]
 
     _llvm.load_library_permanently(str(_LIB))
     mj_step = types.ExternalFunction("mj_step", types.void(types.intp, types.intp))
+    mj_forward = types.ExternalFunction("mj_forward", types.void(types.intp, types.intp))
 
 
 def entry(dispatcher: Any, *args: Any) -> Callable[..., Any]:

@@ -309,6 +309,31 @@ class CircuitTopology(_Validated):
 
 
 @dataclass(frozen=True)
+class Mechanism(_Validated):
+    """What the cylinder drives: the paper's slide with its moving mass (model/ddh.xml), or the
+    boom of a small crane arm under gravity (model/boom.xml, twin/boom.py), whose load and
+    effective mass change with the angle and which can pick up a payload mid-run."""
+
+    _prefix = "mechanism"
+    model: str = _choice("cylinder", ("cylinder", "boom"),
+                         "cylinder: model/ddh.xml, the moving mass cylinder.mass_kg on a slide; "
+                         "boom: model/boom.xml (its masses are the MJCF's; cylinder.mass_kg "
+                         "stays the controllers' nominal mass)")
+    payload_kg: float = _p(100.0, "kg", "boom: the payload's mass", 0.0)
+    attach_s: float = _p(0.0, "s", "boom: the payload hangs on the boom from this time (0: "
+                         "from the start); before it waits on its stand", 0.0, lo_open=False)
+    release_s: float = _p(0.0, "s", "boom: the payload is set on the stand where it is at this "
+                          "time (0: never)", 0.0, lo_open=False)
+    pick_angle_deg: float = _p(0.0, "deg", "boom: the boom angle at which the payload waits "
+                               "on its stand (attach_s > 0)", -90.0, 90.0, lo_open=False)
+
+    def _check_relations(self) -> None:
+        if self.release_s and self.release_s <= self.attach_s:
+            raise ConfigError(f"mechanism.release_s: got {self.release_s:g} s, not after "
+                              f"attach_s {self.attach_s:g} s; allowed: 0 (never) or later")
+
+
+@dataclass(frozen=True)
 class PlantParams:
     """Everything about the machine. ``dataclasses.replace`` makes variants."""
 
@@ -319,6 +344,7 @@ class PlantParams:
     valves: Valves = field(default_factory=Valves)
     motor: Motor = field(default_factory=Motor)
     circuit: CircuitTopology = field(default_factory=CircuitTopology)
+    mechanism: Mechanism = field(default_factory=Mechanism)
 
     def __post_init__(self) -> None:
         for f in fields(self):

@@ -55,7 +55,7 @@ from twin.params import PlantParams, check_fidelity, check_value
 #: Values the plant reports for each step, in this order (SI; docs/usage.md "Results and channels").
 PLANT_CHANNELS = (
     "x", "v", "a", "p_a", "p_b", "p_acc", "n", "torque_motor", "torque_pumps", "power_shaft",
-    "force_hydraulic", "force_end_stop", "force_friction",
+    "force_hydraulic", "force_end_stop", "force_friction", "constraint_gap",
 ) + FLOW_NAMES
 
 #: A pressure beyond this magnitude [Pa] (100 000 bar) is taken as divergence.
@@ -105,20 +105,30 @@ class Mechanics(NamedTuple):
     act_load: int
     model_ptr: int           # mjModel*, mjData*: the MjModel / MjData must stay alive
     data_ptr: int
+    general: bool            # a mechanism MJCF: x'' from MuJoCo (mj_forward), not one mass
+    gap_a: int               # sites whose distance is the closed loop's gap (-1: none)
+    gap_b: int
 
 
 @njit
-def acceleration(m: Mechanics, state: Any, load: float) -> float:
-    """Newton's law now: (p_A A_A - p_B A_B - B v - k x - F + F_stop + F_friction) / M
-    [m/s^2], the constraint forces (end stops, seal friction) those of the last step."""
+def acceleration(m: Mechanics, ctrl: Any, qacc: Any, state: Any, load: float) -> float:
+    """x'' now [m/s^2] under the load ``load`` acting now. The slide (model/ddh.xml): Newton's
+    law (p_A A_A - p_B A_B - B v - k x - F + F_stop + F_friction) / M, the constraint forces
+    (end stops, seal friction) those of the last step. A mechanism: MuJoCo's forward dynamics
+    with the forces of now (mj_forward), the slide's qacc."""
+    if m.general:
+        ctrl[m.act_hydraulic] = state[S_PA] * m.area_a - state[S_PB] * m.area_b
+        ctrl[m.act_load] = load
+        jit.mj_forward(m.model_ptr, m.data_ptr)
+        return float(qacc[m.dof])
     return float((state[S_PA] * m.area_a - state[S_PB] * m.area_b - m.damping * state[S_V]
                   - m.spring * state[S_X] - load + state[S_FSTOP] + state[S_FFRIC]) / m.mass)
 
 
 @njit
 def plant_step(m: Mechanics, c: Circuit, dr: Drive, dt: float, qpos: Any, qvel: Any, ctrl: Any,
-               qfrc: Any, frictionloss: Any, state: Any, n_cmd: float, load: float,
-               row: Any) -> bool:
+               qfrc: Any, qacc: Any, site_xpos: Any, frictionloss: Any, state: Any,
+               n_cmd: float, load: float, row: Any) -> bool:
     """One physics step from t_k (module doc): writes the row of PLANT_CHANNELS for t_k into
     ``row``, advances ``state``; False (and the rejected values in state[S_BAD_*]) when a
     pressure leaves +-PRESSURE_BOUND_PA or |v| exceeds 1e3 m/s.
@@ -138,18 +148,29 @@ def plant_step(m: Mechanics, c: Circuit, dr: Drive, dt: float, qpos: Any, qvel: 
         n, z, t_m = motor.step(dr, dt, n_cmd, n_old, state[S_Z], t_p)
         state[S_Z] = z
     f_hyd = p_a * m.area_a - p_b * m.area_b
-    a = acceleration(m, state, load)               # x'' at t_k with the load of t_k
+    if m.general:                                  # x'' at t_k: what mj_step computes below
+        a = 0.0
+    else:
+        a = acceleration(m, ctrl, qacc, state, load)   # x'' at t_k with the load of t_k
     ctrl[m.act_hydraulic] = f_hyd
     ctrl[m.act_load] = load
     if m.friction:                                 # the Stribeck level at v_k
         r_v = v / m.stribeck_v
         frictionloss[m.dof] = m.coulomb + (m.static - m.coulomb) * math.exp(-r_v * r_v)
     jit.mj_step(m.model_ptr, m.data_ptr)
+    if m.general:
+        a = qacc[m.dof]
+    gap = 0.0
+    if m.gap_a >= 0:         # the closed loop's gap at t_k (site positions of mj_step's forward)
+        gx = site_xpos[m.gap_a, 0] - site_xpos[m.gap_b, 0]
+        gy = site_xpos[m.gap_a, 1] - site_xpos[m.gap_b, 1]
+        gz = site_xpos[m.gap_a, 2] - site_xpos[m.gap_b, 2]
+        gap = math.sqrt(gx * gx + gy * gy + gz * gz)
     x1 = qpos[m.qpos_adr]
     v1 = qvel[m.dof]
     f_stop = qfrc[m.dof]
     f_friction = 0.0
-    if m.friction and 0.0 <= x <= m.stroke:       # no limit row: all of it is friction
+    if m.friction and not m.general and 0.0 <= x <= m.stroke:   # no limit row: friction
         f_friction = f_stop
         f_stop = 0.0
     # 3. pressures, linearly implicit in each chamber's own conductance (module doc)
@@ -188,8 +209,9 @@ def plant_step(m: Mechanics, c: Circuit, dr: Drive, dt: float, qpos: Any, qvel: 
     row[10] = f_hyd
     row[11] = f_stop
     row[12] = f_friction
+    row[13] = gap
     for i in range(len(FLOW_NAMES)):
-        row[13 + i] = r[FLOWS + i]
+        row[14 + i] = r[FLOWS + i]
     state[S_X] = x1
     state[S_V] = v1
     state[S_PA] = p_a1
@@ -210,7 +232,8 @@ STEP_CHANNELS = ("e", "x", "v", "n_cmd", "n", "torque_motor", "p_a", "p_b", "p_a
 
 @njit
 def advance(m: Mechanics, c: Circuit, dr: Drive, dt: float, qpos: Any, qvel: Any, ctrl: Any,
-            qfrc: Any, frictionloss: Any, state: Any, n_cmd: float, loads: Any, yd: Any,
+            qfrc: Any, qacc: Any, site_xpos: Any, frictionloss: Any, state: Any, n_cmd: float,
+            loads: Any, yd: Any,
             k0: int, n_steps: int, row: Any, steps: Any, out: Any, record_every: int,
             col_plant: int) -> int:
     """``n_steps`` physics steps from step k0 under the command n_cmd and the loads[k] [N],
@@ -221,8 +244,8 @@ def advance(m: Mechanics, c: Circuit, dr: Drive, dt: float, qpos: Any, qvel: Any
     when one diverged (its rejected values in state[S_BAD_*])."""
     for i in range(n_steps):
         k = k0 + i
-        if not plant_step(m, c, dr, dt, qpos, qvel, ctrl, qfrc, frictionloss, state, n_cmd,
-                          loads[k], row):
+        if not plant_step(m, c, dr, dt, qpos, qvel, ctrl, qfrc, qacc, site_xpos, frictionloss,
+                          state, n_cmd, loads[k], row):
             return i
         x = row[0]
         e = x - yd[k]
@@ -261,16 +284,34 @@ class Plant:
     """
 
     def __init__(self, params: PlantParams | None = None, fidelity: str = "paper",
-                 dt: float = DEFAULT_DT_S) -> None:
+                 dt: float = DEFAULT_DT_S, mjcf: str | Path | None = None) -> None:
+        """``mjcf``: any MJCF in which the cylinder is the slide joint "slide" driven by the
+        force actuators "hydraulic_force" (and "load_force"); default: the mechanism's shipped
+        model (``params.mechanism.model``: model/ddh.xml or model/boom.xml)."""
         self.params = params if params is not None else PlantParams()
         self.fidelity = check_fidelity(fidelity)
         self.dt = check_value("dt", dt, 0.0, 1e-2, True, False, "s")
         self.circuit = hydraulics.circuit(self.params, self.fidelity)
         self.drive = motor.drive(self.params, self.fidelity)
-        self.model = mujoco.MjModel.from_xml_path(str(model_path()))
+        if mjcf is None:
+            mjcf = model_path("boom.xml" if self.params.mechanism.model == "boom" else "ddh.xml")
+        self.general = Path(mjcf).name != "ddh.xml"
+        try:
+            self.model = mujoco.MjModel.from_xml_path(str(mjcf))
+        except ValueError as err:
+            raise ConfigError(f"mjcf: cannot load {mjcf}: {str(err).splitlines()[0]}") from None
         self._configure_model()
         self.data = mujoco.MjData(self.model)
         mujoco.mj_setConst(self.model, self.data)   # derived constants after the edits above
+        self._site_xpos = self.data.site_xpos
+        self.geometry = None
+        if self.general and all(self._has(mujoco.mjtObj.mjOBJ_JOINT, j)
+                                for j in ("boom", "barrel")):
+            from twin.boom import BoomGeometry
+            self.geometry = BoomGeometry.of(self.model)
+        gap = (self._site_id("rod_end"), self._site_id("rod_pin"))
+        if min(gap) < 0:
+            gap = (-1, -1)
         cyl = self.params.cylinder
         self.mechanics = Mechanics(
             area_a=self.circuit.area_a, area_b=self.circuit.area_b,
@@ -279,7 +320,8 @@ class Plant:
             static=max(cyl.breakaway_friction_N, cyl.coulomb_friction_N),
             stribeck_v=cyl.stribeck_velocity_m_per_s, qpos_adr=self._qpos_adr, dof=self._dof,
             act_hydraulic=self._act_hydraulic, act_load=self._act_load,
-            model_ptr=int(self.model._address), data_ptr=int(self.data._address))
+            model_ptr=int(self.model._address), data_ptr=int(self.data._address),
+            general=self.general, gap_a=gap[0], gap_b=gap[1])
         self.state = np.zeros(N_STATE)
         self._row = np.zeros(N_PLANT)
         self._one_load = np.zeros(1)
@@ -289,32 +331,59 @@ class Plant:
         self.reset()
         self._advance = jit.entry(advance, *self.hot_args(), 0.0, self._one_load, self._no_ref,
                                   0, 1, self._row, self._one_step, self._one_out, 1, 3)
-        self._acceleration = jit.entry(acceleration, self.mechanics, self.state, 0.0)
+        d = self.data
+        self._acceleration = jit.entry(acceleration, self.mechanics, d.ctrl, d.qacc, self.state,
+                                       0.0)
 
     def hot_args(self) -> tuple[Any, ...]:
         """The first arguments of :func:`advance` and :func:`plant_step`: the coefficients,
         MuJoCo's arrays and the state vector (all live views)."""
         d = self.data
         return (self.mechanics, self.circuit, self.drive, self.dt, d.qpos, d.qvel, d.ctrl,
-                d.qfrc_constraint, self.model.dof_frictionloss, self.state)
+                d.qfrc_constraint, d.qacc, self._site_xpos, self.model.dof_frictionloss,
+                self.state)
+
+    def _has(self, kind: Any, name: str) -> bool:
+        return int(mujoco.mj_name2id(self.model, kind, name)) >= 0
+
+    def _site_id(self, name: str) -> int:
+        return int(mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, name))
 
     def _configure_model(self) -> None:
-        """Write the parameters into the compiled model: mass, damping, spring, stroke, dt."""
+        """Write the parameters into the compiled model: dt, the slide's damping, spring and
+        stroke; for model/ddh.xml the moving mass, for a mechanism its payload's mass."""
         m, cyl = self.model, self.params.cylinder
         m.opt.timestep = self.dt
         if not (m.geom_contype.any() or m.geom_conaffinity.any()):
             # no geom can collide (all visual): skip collision detection, 15 % of mj_step
             m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+        for kind, name in ((mujoco.mjtObj.mjOBJ_JOINT, "slide"),
+                           (mujoco.mjtObj.mjOBJ_ACTUATOR, "hydraulic_force"),
+                           (mujoco.mjtObj.mjOBJ_ACTUATOR, "load_force")):
+            if int(mujoco.mj_name2id(m, kind, name)) < 0:
+                raise ConfigError(f"mjcf: the model has no {name!r}; allowed: a model whose "
+                                  "cylinder is the slide joint 'slide' with the force actuators"
+                                  " 'hydraulic_force' and 'load_force'")
         joint = m.joint("slide")
         self._dof = int(joint.dofadr[0])
         self._qpos_adr = int(joint.qposadr[0])
-        moving = [i for i in range(m.nbody) if m.body_rootid[i] == m.body("barrel").id
-                  and i != m.body("barrel").id]
-        total = float(sum(m.body_mass[i] for i in moving))
-        scale = cyl.mass_kg / total
-        for i in moving:
-            m.body_mass[i] *= scale
-            m.body_inertia[i] *= scale
+        if self.general:
+            self.moving_mass_kg = cyl.mass_kg        # (unused: x'' comes from MuJoCo)
+            m.eq_solref[:] = (2.0 * self.dt, 1.0)    # the loop closed as hard as dt allows
+            pay = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "payload"))
+            if pay >= 0:
+                kg = self.params.mechanism.payload_kg
+                m.body_inertia[pay] *= kg / m.body_mass[pay]
+                m.body_mass[pay] = kg
+        else:
+            moving = [i for i in range(m.nbody) if m.body_rootid[i] == m.body("barrel").id
+                      and i != m.body("barrel").id]
+            total = float(sum(m.body_mass[i] for i in moving))
+            scale = cyl.mass_kg / total
+            for i in moving:
+                m.body_mass[i] *= scale
+                m.body_inertia[i] *= scale
+            self.moving_mass_kg = float(sum(m.body_mass[i] for i in moving))
         m.dof_damping[self._dof] = cyl.damping_N_s_per_m
         # Seal friction: MuJoCo's frictionloss is the dry friction, an implicit constraint that
         # sticks; made nearly hard (impedance 0.99999, time constant 2 dt) so a held force below
@@ -330,7 +399,6 @@ class Plant:
         m.jnt_range[joint.id] = (0.0, cyl.stroke_m)
         self._act_hydraulic = m.actuator("hydraulic_force").id
         self._act_load = m.actuator("load_force").id
-        self.moving_mass_kg = float(sum(m.body_mass[i] for i in moving))
 
     def reset(self, x0: float = 0.0, load0: float = 0.0, n0: float = 0.0,
               p_b0: float | None = None, p_a0: float | None = None) -> None:
@@ -349,12 +417,16 @@ class Plant:
         p_b0 = check_value("p_b0", p_b0, -math.inf, math.inf, True, True, "Pa")
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[self._qpos_adr] = x0
+        if self.geometry is not None:
+            self._pose_boom(x0)
         mujoco.mj_forward(self.model, self.data)
         c, st = self.circuit, self.state
         st[:] = 0.0
         st[S_X] = x0
         st[S_PB] = p_b0
-        if p_a0 is None:
+        if p_a0 is None and self.general:     # the force that holds the mechanism at rest
+            st[S_PA] = (self.holding_force_N(load0) + p_b0 * c.area_b) / c.area_a
+        elif p_a0 is None:
             st[S_PA] = (load0 + cyl.spring_N_per_m * x0 + p_b0 * c.area_b) / c.area_a
         else:
             st[S_PA] = check_value("p_a0", p_a0, -math.inf, math.inf, True, True, "Pa")
@@ -374,6 +446,115 @@ class Plant:
         t_p = hydraulics.pump_torque_Nm(c, float(st[S_PA]), float(st[S_PB]), float(st[S_PACC]))
         dr = self.drive
         st[S_Z] = 0.0 if dr.ideal else t_p / (motor.TWO_PI * dr.ki)
+
+    # -- a mechanism: pose, holding force, payload events -------------------------------------
+    def _pose_boom(self, x0: float) -> None:
+        """The boom's joints closed around the slide at x0, the payload on the hook (attached
+        from the start) or on its stand at the pick angle; the welds' poses from there."""
+        from twin import boom
+        m, d, mech = self.model, self.data, self.params.mechanism
+        geometry = self.geometry
+        assert geometry is not None
+        pay = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "payload"))
+        if pay >= 0:
+            theta_rest = 0.0
+            if mech.attach_s > 0.0:
+                theta_rest = math.radians(mech.pick_angle_deg)
+                x_rest = geometry.length(theta_rest) - geometry.l_min
+                boom.set_pose(m, d, geometry, min(max(x_rest, 0.0), self.params.cylinder.stroke_m))
+            mujoco.mj_kinematics(m, d)
+            self._hang_payload()
+        boom.set_pose(m, d, geometry, x0)
+        mujoco.mj_kinematics(m, d)
+        if pay >= 0 and mech.attach_s == 0.0:
+            self._hang_payload()
+            mujoco.mj_kinematics(m, d)
+        if pay >= 0:
+            attached = mech.attach_s == 0.0
+            self._set_weld("payload_hook", attached)
+            self._set_weld("payload_stand", not attached)
+
+    def _hang_payload(self) -> None:
+        """Put the payload on the boom's hook site (positions from the last kinematics)."""
+        m, d = self.model, self.data
+        adr = int(m.joint("payload").qposadr[0])
+        d.qpos[adr:adr + 3] = d.site("hook").xpos
+        d.qpos[adr + 3:adr + 7] = d.body("boom").xquat
+
+    def _set_weld(self, name: str, active: bool) -> None:
+        """Switch a weld on at the bodies' relative pose of now (eq_data: body2 in body1's
+        frame), or off."""
+        m, d = self.model, self.data
+        eq = m.equality(name)
+        i = eq.id
+        if active:
+            b1, b2 = int(m.eq_obj1id[i]), int(m.eq_obj2id[i])
+            p1, q1 = d.xpos[b1], d.xquat[b1]
+            p2, q2 = d.xpos[b2], d.xquat[b2]
+            q1_inv = np.zeros(4)
+            mujoco.mju_negQuat(q1_inv, q1)
+            rel_p = np.zeros(3)
+            mujoco.mju_rotVecQuat(rel_p, p2 - p1, q1_inv)
+            rel_q = np.zeros(4)
+            mujoco.mju_mulQuat(rel_q, q1_inv, q2)
+            m.eq_data[i, 3:6] = rel_p
+            m.eq_data[i, 6:10] = rel_q
+        d.eq_active[i] = active
+
+    def events(self) -> list[tuple[float, str]]:
+        """The mechanism's scheduled events: (time [s], "attach" | "release")."""
+        mech = self.params.mechanism
+        if self.geometry is None or int(mujoco.mj_name2id(
+                self.model, mujoco.mjtObj.mjOBJ_BODY, "payload")) < 0:
+            return []
+        out = []
+        if mech.attach_s > 0.0:
+            out.append((mech.attach_s, "attach"))
+        if mech.release_s > 0.0:
+            out.append((mech.release_s, "release"))
+        return out
+
+    def event(self, kind: str) -> None:
+        """Carry out a scheduled event now: hook the payload to the boom, or set it down."""
+        mujoco.mj_kinematics(self.model, self.data)
+        self._set_weld("payload_hook", kind == "attach")
+        self._set_weld("payload_stand", kind != "attach")
+
+    def holding_force_N(self, load: float = 0.0) -> float:
+        """The hydraulic force [N] that holds the mechanism at rest now under ``load``.
+
+        With a linkage (a boom): virtual work, F = dU/dx + load, U the potential energy of
+        every body in gravity from MuJoCo's kinematics, the loop closed at x +- h (central
+        difference, h = 1e-5 m). Otherwise: the force at which the slide's acceleration, affine
+        in it, is zero (two forward evaluations)."""
+        m, d = self.model, self.data
+        if self.geometry is not None:
+            from twin import boom
+            x0 = float(d.qpos[self._qpos_adr])
+            qpos = d.qpos.copy()
+            h = 1e-5
+            u = []
+            hooked = self._has(mujoco.mjtObj.mjOBJ_BODY, "payload") and bool(
+                d.eq_active[m.equality("payload_hook").id])
+            for x in (x0 - h, x0 + h):
+                boom.set_pose(m, d, self.geometry, x)
+                mujoco.mj_kinematics(m, d)
+                if hooked:                          # the payload moves with the boom
+                    self._hang_payload()
+                    mujoco.mj_kinematics(m, d)
+                u.append(-float(np.sum(m.body_mass[:, None] * d.xipos * m.opt.gravity)))
+            d.qpos[:] = qpos
+            mujoco.mj_forward(m, d)
+            return (u[1] - u[0]) / (2.0 * h) + load
+        d.qvel[:] = 0.0
+        d.ctrl[self._act_load] = load
+        acc = []
+        for f in (0.0, 1e4):
+            d.ctrl[self._act_hydraulic] = f
+            mujoco.mj_forward(m, d)
+            acc.append(float(d.qacc[self._dof]))
+        d.ctrl[:] = 0.0
+        return -acc[0] * 1e4 / (acc[1] - acc[0])
 
     def _volume_a(self, x: float) -> float:
         return self.circuit.v0_a + self.circuit.area_a * x
@@ -427,8 +608,8 @@ class Plant:
         """(x [m], v [m/s], x'' [m/s^2], p_A [Pa], p_B [Pa]) now, x'' with the load ``load``
         acting now [N]: what an ideal sensor reads."""
         st = self.state
-        return (float(st[S_X]), float(st[S_V]), float(self._acceleration(self.mechanics, st, load)),
-                float(st[S_PA]), float(st[S_PB]))
+        a = self._acceleration(self.mechanics, self.data.ctrl, self.data.qacc, st, load)
+        return float(st[S_X]), float(st[S_V]), float(a), float(st[S_PA]), float(st[S_PB])
 
     @property
     def pressures(self) -> tuple[float, float, float]:

@@ -94,7 +94,8 @@ class Result:
 
 @njit
 def closed_loop(law: Any, cp: Any, cs: Any, csig: Any, m: Any, c: Any, dr: Any, dt: float,
-                qpos: Any, qvel: Any, ctrl: Any, qfrc: Any, frictionloss: Any, state: Any,
+                qpos: Any, qvel: Any, ctrl: Any, qfrc: Any, qacc: Any, site_xpos: Any,
+                frictionloss: Any, state: Any,
                 loads: Any, refs: Any, yd: Any, k0: int, k1: int, n_steps: int, ctrl_every: int,
                 row: Any, steps: Any, out: Any, record_every: int, col_plant: int,
                 col_sig: int, sensed: bool, sp: Any, ss: Any, noise: Any, col_meas: int,
@@ -111,7 +112,7 @@ def closed_loop(law: Any, cp: Any, cs: Any, csig: Any, m: Any, c: Any, dr: Any, 
     k = k0
     while k < k1:
         i = k // ctrl_every
-        x, v, a = state[S_X], state[S_V], acceleration(m, state, loads[k])
+        x, v, a = state[S_X], state[S_V], acceleration(m, ctrl, qacc, state, loads[k])
         p_a, p_b = state[S_PA], state[S_PB]
         if sensed:
             x, v, a, p_a, p_b = sense(sp, ss, noise[i, 0], noise[i, 1], noise[i, 2], x, v, a,
@@ -123,8 +124,8 @@ def closed_loop(law: Any, cp: Any, cs: Any, csig: Any, m: Any, c: Any, dr: Any, 
             status[1] = u
             return k
         n = min(ctrl_every, n_steps - k)
-        done = advance(m, c, dr, dt, qpos, qvel, ctrl, qfrc, frictionloss, state, u, loads, yd,
-                       k, n, row, steps, out, record_every, col_plant)
+        done = advance(m, c, dr, dt, qpos, qvel, ctrl, qfrc, qacc, site_xpos, frictionloss,
+                       state, u, loads, yd, k, n, row, steps, out, record_every, col_plant)
         for j in range((k + record_every - 1) // record_every,
                        (k + done + record_every - 1) // record_every):
             if sensed:
@@ -140,6 +141,18 @@ def closed_loop(law: Any, cp: Any, cs: Any, csig: Any, m: Any, c: Any, dr: Any, 
             return int(k + done)
         k += n
     return int(k)
+
+
+def event_steps(plant: Plant, dt: float, ctrl_every: int, n_steps: int
+                ) -> list[tuple[int, str]]:
+    """The plant's scheduled events (a payload picked up or set down) as physics steps, each
+    at the first control instant at or after its time, in order; those after the run dropped."""
+    out = []
+    for t, kind in plant.events():
+        k = -(-round(t / dt) // ctrl_every) * ctrl_every
+        if k < n_steps:
+            out.append((k, kind))
+    return sorted(out)
 
 
 def sample(signal: Any, times: np.ndarray) -> np.ndarray:
@@ -249,8 +262,11 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
     ref = None
     k = 0
     jit.announce(closed_loop)
+    events = event_steps(plant, dt, ctrl_every, n_steps)
     try:
         for k in range(0, n_steps, ctrl_every):
+            while events and events[0][0] <= k:        # a mechanism event at this instant
+                plant.event(events.pop(0)[1])
             # a control instant: the plant's outputs at t_k (x'' under F(t_k)) through the
             # sensor to the controller, whose command is held for ctrl_every physics steps
             t = k * dt
@@ -322,9 +338,12 @@ def _run_compiled(plant: Plant, controller: Controller, kernel: Any, hot: tuple[
                     *hot, loads, refs, yd, 0, 0, n_steps, ctrl_every, row, steps, out,
                     record_every, col_plant, col_sig, *sensing, col_meas, status)
     k = 0
+    events = event_steps(plant, dt, ctrl_every, n_steps)
     try:
         while k < n_steps:
-            k1 = min(k + block, n_steps)
+            while events and events[0][0] <= k:        # a mechanism event at this instant
+                plant.event(events.pop(0)[1])
+            k1 = min(k + block, n_steps, events[0][0] if events else n_steps)
             k = run(kernel.function, kernel.params, kernel.state, kernel.signals, *hot, loads,
                     refs, yd, k, k1, n_steps, ctrl_every, row, steps, out, record_every,
                     col_plant, col_sig, *sensing, col_meas, status)

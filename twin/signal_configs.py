@@ -118,8 +118,47 @@ class TableReference(ReferenceConfig):
         return signals.SplineReference(ts, ys, self.smoothing)
 
 
+@dataclass(frozen=True, kw_only=True)
+class BoomAngleReference(ReferenceConfig):
+    """A boom angle from low_deg up to high_deg and back every period_s (a raised cosine,
+    starting at low_deg), tracked through the cylinder length of model/boom.xml's linkage
+    (twin/boom.py): the controllers get x_d(t) = L(theta_d(t)) - L_min and its derivatives."""
+
+    kind = "boom-angle"
+    low_deg: float = num(unit="deg", doc="lowest boom angle (the start)", lo=-90.0, hi=90.0,
+                         lo_open=False, hi_open=False)
+    high_deg: float = num(unit="deg", doc="highest boom angle", lo=-90.0, hi=90.0,
+                          lo_open=False, hi_open=False)
+    period_s: float = num(unit="s", doc="one lift and lower", lo=0.0)
+
+    def check_relations(self) -> None:
+        import mujoco
+
+        from twin.boom import BoomGeometry
+        from twin.plant import model_path
+        g = BoomGeometry.of(mujoco.MjModel.from_xml_path(str(model_path("boom.xml"))))
+        for name in ("low_deg", "high_deg"):
+            x = g.length(math.radians(getattr(self, name))) - g.l_min
+            if not 0.0 <= x <= 0.4:
+                raise ConfigError(f"reference.{name}: got {getattr(self, name):g} deg, a "
+                                  f"cylinder position of {x:.3f} m; allowed: angles whose "
+                                  "position is within the stroke (about -11 to 40 deg)")
+
+    def build(self) -> Any:
+        import mujoco
+
+        from twin.boom import BoomGeometry, BoomReference
+        from twin.plant import model_path
+        lo, hi = math.radians(self.low_deg), math.radians(self.high_deg)
+        angle = signals.SineSum(0.5 * (lo + hi), [(0.5 * (hi - lo), 2.0 * math.pi / self.period_s,
+                                                   -0.5 * math.pi)])
+        model = mujoco.MjModel.from_xml_path(str(model_path("boom.xml")))
+        return BoomReference(angle, BoomGeometry.of(model))
+
+
 REFERENCES: dict[str, type[ReferenceConfig]] = {
-    c.kind: c for c in (NoReference, SimpleSine, MultiSine, StepReference, TableReference)}
+    c.kind: c for c in (NoReference, SimpleSine, MultiSine, StepReference, TableReference,
+                        BoomAngleReference)}
 
 
 # -- loads (forces [N] on the piston, opposing extension) -----------------------------------------

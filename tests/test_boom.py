@@ -1,0 +1,146 @@
+"""The boom (model/boom.xml, twin/boom.py): the linkage against the law of cosines, the holding
+pressure against the analytic torque balance, the oscillation on the hydraulic spring against
+the effective-mass formula, the closed loop's gap, and the scenarios."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import mujoco
+import numpy as np
+import pytest
+from conftest import upward_crossing_period
+
+from twin import assembly, scenario
+from twin.boom import BoomGeometry, set_pose
+from twin.control.open_loop import OpenLoop
+from twin.params import PlantParams
+from twin.plant import Plant, model_path
+from twin.runner import simulate
+from twin.signals import Constant
+
+P = PlantParams()
+BOOM = replace(P, mechanism=replace(P.mechanism, model="boom"))
+G = 9.81
+# model/boom.xml's numbers, written out independently of the code under test
+PIVOT_O, B, D_PIN, L_MIN = np.array([0.0, 1.0]), np.array([0.2, 0.4]), 0.6, 0.62
+M_BOOM, COM_BOOM, I_BOOM_C = 40.0, 1.0, 13.35
+M_PAY, HOOK, I_PAY_C = 100.0, np.array([2.0, -0.26]), 0.667
+M_BARREL, COM_BARREL, I_BARREL_C = 6.0, 0.23, 0.11
+M_ROD, COM_ROD0, I_ROD_C = 3.0, 0.32, 0.09          # the rod's COM at 0.02 + 0.3 + x
+
+
+def _cosine_law(theta: float) -> float:
+    """|R - B| with R = O + d (cos theta, sin theta): c^2 + d^2 - 2 c d cos(angle at O)."""
+    c = float(np.hypot(*(PIVOT_O - B)))
+    angle_at_o = math.atan2(*(B - PIVOT_O)[::-1]) - theta       # between O->B and O->R
+    return math.sqrt(c * c + D_PIN**2 - 2.0 * c * D_PIN * math.cos(angle_at_o))
+
+
+def _rot(theta: float, v: np.ndarray) -> np.ndarray:
+    return np.array([math.cos(theta) * v[0] - math.sin(theta) * v[1],
+                     math.sin(theta) * v[0] + math.cos(theta) * v[1]])
+
+
+def test_cylinder_length_follows_the_law_of_cosines() -> None:
+    """Over the working range: MuJoCo's pin-to-pin distance with the pose of twin/boom.py equals
+    the law of cosines to 1e-9 m (measured 2e-16), the loop closes (gap < 1e-9 m) and the
+    inverse gives the angle back."""
+    m = mujoco.MjModel.from_xml_path(str(model_path("boom.xml")))
+    d = mujoco.MjData(m)
+    g = BoomGeometry.of(m)
+    for x in np.linspace(0.0, 0.4, 21):
+        set_pose(m, d, g, float(x))
+        mujoco.mj_kinematics(m, d)
+        theta = float(d.qpos[m.joint("boom").qposadr[0]])
+        pins = np.linalg.norm(d.site("rod_end").xpos - d.site("barrel_pivot").xpos)
+        assert pins == pytest.approx(_cosine_law(theta), abs=1e-9)
+        assert pins == pytest.approx(L_MIN + x, abs=1e-9)
+        assert np.linalg.norm(d.site("rod_end").xpos - d.site("rod_pin").xpos) < 1e-9
+        assert g.angle(g.length(theta)) == pytest.approx(theta, abs=1e-12)
+    # the derivatives against central differences
+    for theta in (-0.1, 0.2, 0.5):
+        h = 1e-4
+        ln, l1, l2, l3 = g.derivatives(theta)
+        f = [g.length(theta + k * h) for k in (-2, -1, 0, 1, 2)]
+        assert l1 == pytest.approx((f[3] - f[1]) / (2 * h), rel=1e-6)
+        assert l2 == pytest.approx((f[3] - 2 * f[2] + f[1]) / h**2, rel=1e-5)
+        h3 = 2e-3                      # (a larger step: the third difference loses digits)
+        f = [g.length(theta + k * h3) for k in (-2, -1, 0, 1, 2)]
+        assert l3 == pytest.approx((f[4] - 2 * f[3] + 2 * f[1] - f[0]) / (2 * h3**3), rel=1e-3)
+
+
+def _analytic(theta: float, x: float) -> tuple[float, float]:
+    """(holding force [N], inertia seen at the cylinder [kg]) from the torque balance and the
+    kinetic energy of the four bodies, by virtual work: F dL = sum m g dz."""
+    g = BoomGeometry.of(mujoco.MjModel.from_xml_path(str(model_path("boom.xml"))))
+    ln, l1, _, _ = g.derivatives(theta)
+    r = PIVOT_O + D_PIN * np.array([math.cos(theta), math.sin(theta)])
+    rb = r - B
+    phi = math.atan2(rb[1], rb[0])
+    dr = D_PIN * np.array([-math.sin(theta), math.cos(theta)])      # dR/dtheta
+    dphi = (rb[0] * dr[1] - rb[1] * dr[0]) / (ln * ln)
+    # weight moments about O of boom and payload, barrel about B, rod along the barrel
+    moment = (M_BOOM * G * COM_BOOM * math.cos(theta)
+              + M_PAY * G * _rot(theta, HOOK)[0])
+    s_rod = COM_ROD0 + x
+    dz_barrel = COM_BARREL * math.cos(phi) * dphi
+    dz_rod = l1 * math.sin(phi) + s_rod * math.cos(phi) * dphi
+    force = (moment + M_BARREL * G * dz_barrel + M_ROD * G * dz_rod) / l1
+    inertia = (I_BOOM_C + M_BOOM * COM_BOOM**2 + I_PAY_C + M_PAY * float(HOOK @ HOOK)
+               + (I_BARREL_C + M_BARREL * COM_BARREL**2) * dphi**2
+               + M_ROD * (l1**2 + s_rod**2 * dphi**2) + I_ROD_C * dphi**2)
+    return force, inertia / l1**2
+
+
+@pytest.mark.parametrize("x", [0.02, 0.1, 0.2, 0.3, 0.38])
+def test_holding_pressure_against_the_torque_balance(x: float) -> None:
+    """The pressures the plant starts with hold the boom: p_A A_A - p_B A_B against the analytic
+    torque balance within 1e-8 (measured 7e-11; the issue asks 0.5 %), and locked pumps keep
+    it within 2 um of its place for 0.2 s."""
+    plant = Plant(BOOM, "paper")
+    plant.reset(x0=x)
+    p_a, p_b, _ = plant.pressures
+    held = p_a * P.cylinder.area_a_m2 - p_b * P.cylinder.area_b_m2
+    theta = plant.geometry.angle(L_MIN + x)  # type: ignore[union-attr]
+    assert held == pytest.approx(_analytic(theta, x)[0], rel=1e-8)
+    r = simulate(plant, OpenLoop(Constant(0.0)), Constant(0.0), 0.2, x0=x)
+    assert np.max(np.abs(r["x"] - x)) < 2e-6
+    assert r["constraint_gap"].max() < 1e-6
+
+
+@pytest.mark.parametrize("x", [0.1, 0.3])
+def test_oscillation_on_the_hydraulic_spring(x: float) -> None:
+    """Locked pumps, 3 bar more in A than holds the boom: it oscillates at
+    sqrt(K / M_eff) / 2 pi, K = beta (A_A^2/V_A + A_B^2/V_B), M_eff = J / L'^2 (all four bodies),
+    within 3e-3 (measured 1.2e-4 and 5e-6; the issue asks 2 %)."""
+    plant = Plant(BOOM, "paper")
+    plant.reset(x0=x)
+    p_a, p_b, _ = plant.pressures
+    r = simulate(plant, OpenLoop(Constant(0.0)), Constant(0.0), 0.5, x0=x, p_a0=p_a + 3e5,
+                 p_b0=p_b)
+    cyl, beta = P.cylinder, P.fluid.bulk_modulus_Pa
+    k = beta * (cyl.area_a_m2**2 / cyl.volume_a_m3(x) + cyl.area_b_m2**2 / cyl.volume_b_m3(x))
+    theta = plant.geometry.angle(L_MIN + x)  # type: ignore[union-attr]
+    f_want = math.sqrt(k / _analytic(theta, x)[1]) / (2.0 * math.pi)
+    f_got = 1.0 / upward_crossing_period(r.t, r["x"])
+    assert f_got == pytest.approx(f_want, rel=3e-3)
+    assert r["constraint_gap"].max() < 1e-6
+
+
+@pytest.mark.parametrize("name", ["boom-lift", "boom-pick"])
+def test_boom_scenarios_track_and_keep_the_loop_closed(name: str) -> None:
+    """ABSMC on boom-lift and p-ff on boom-pick (ABSMC diverges at the payload's release,
+    docs/model.md): they track, and the closed loop's gap stays below 1e-6 m."""
+    kind = "absmc" if name == "boom-lift" else "p-ff"
+    scn = scenario.with_changes(scenario.load(name), {"controller.kind": kind,
+                                                      "record_every": 10})
+    r, m = assembly.execute(scn)
+    assert m["status"] == "ok" if "status" in m else True
+    assert r["constraint_gap"].max() < 1e-6
+    assert m["rms_error_m"] < (1e-5 if kind == "absmc" else 4e-3)
+    if name == "boom-pick":                     # the payload came and went: the load stepped
+        f = r["force_hydraulic"]
+        t = r.t
+        assert np.mean(f[(t > 12.0) & (t < 13.0)]) > np.mean(f[(t > 7.0) & (t < 8.0)]) + 1e3

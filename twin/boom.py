@@ -1,0 +1,145 @@
+"""The boom linkage of model/boom.xml: cylinder length against boom angle, and back.
+
+In the vertical x-z plane the boom turns about O by the angle theta (from horizontal, up
+positive); its rod pin R sits at distance d from O, at the angle alpha to the boom's axis; the
+barrel turns about B. With O - B = c (cos beta, sin beta) and u = theta + alpha - beta, the law of
+cosines gives the pin-to-pin length of the cylinder
+
+    L^2 = c^2 + d^2 + 2 c d cos u                                             (length)
+
+and, differentiating L L' = -c d sin u twice,
+
+    L'   = -c d sin u / L          (the cylinder's lever arm about O: dL/dtheta, virtual work)
+    L''  = (-c d cos u - L'^2) / L
+    L''' = (c d sin u - 3 L' L'') / L
+
+The slide coordinate is x = L - L_min (L_min: pin to pin, fully retracted). A boom-angle
+reference theta(t) becomes the cylinder reference x(t) with exact derivatives by the chain rule
+(:class:`BoomReference`). Every number is read from the compiled model (its sites at qpos0), so
+the geometry is the MJCF's.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import mujoco
+import numpy as np
+
+from twin.errors import ConfigError
+
+
+class BoomGeometry(NamedTuple):
+    """The linkage's constants, from the model (module doc)."""
+
+    c: float           # |O - B| [m]
+    d: float           # |R - O| [m]
+    beta: float        # direction of O - B [rad]
+    alpha: float       # angle of R off the boom's axis [rad]
+    l_min: float       # pin to pin at x = 0 [m]
+    branch: float      # sign of sin u over the working range
+    o: tuple[float, float]
+    b: tuple[float, float]
+
+    @classmethod
+    def of(cls, model: mujoco.MjModel) -> BoomGeometry:
+        """Read the geometry of a model with joints boom, barrel, slide and sites boom_pivot,
+        barrel_pivot, rod_pin (on the boom) and rod_end (on the rod)."""
+        try:
+            data = mujoco.MjData(model)
+            mujoco.mj_kinematics(model, data)
+            o = data.site("boom_pivot").xpos[[0, 2]]
+            b = data.site("barrel_pivot").xpos[[0, 2]]
+            r = data.site("rod_pin").xpos[[0, 2]]
+            end = data.site("rod_end").xpos[[0, 2]]
+            boom_x = data.body("boom").xmat.reshape(3, 3)[[0, 2], 0]
+        except KeyError as err:
+            raise ConfigError(f"mechanism: the model has no {err}; a boom needs the sites "
+                              "boom_pivot, barrel_pivot, rod_pin, rod_end") from None
+        ob = o - b
+        c = float(np.hypot(*ob))
+        d = float(np.hypot(*(r - o)))
+        beta = math.atan2(ob[1], ob[0])
+        boom_angle = math.atan2(boom_x[1], boom_x[0])
+        alpha = math.atan2(r[1] - o[1], r[0] - o[0]) - boom_angle
+        l_min = float(np.hypot(*(end - b)))
+        u0 = alpha - beta
+        return cls(c=c, d=d, beta=beta, alpha=alpha, l_min=l_min,
+                   branch=1.0 if math.sin(u0) >= 0.0 else -1.0,
+                   o=(float(o[0]), float(o[1])), b=(float(b[0]), float(b[1])))
+
+    def length(self, theta: float) -> float:
+        """Pin-to-pin length L(theta) [m] (law of cosines)."""
+        u = theta + self.alpha - self.beta
+        return math.sqrt(self.c**2 + self.d**2 + 2.0 * self.c * self.d * math.cos(u))
+
+    def derivatives(self, theta: float) -> tuple[float, float, float, float]:
+        """(L, dL/dtheta, d2L/dtheta2, d3L/dtheta3) (module doc)."""
+        u = theta + self.alpha - self.beta
+        cd = self.c * self.d
+        ln = math.sqrt(self.c**2 + self.d**2 + 2.0 * cd * math.cos(u))
+        l1 = -cd * math.sin(u) / ln
+        l2 = (-cd * math.cos(u) - l1 * l1) / ln
+        l3 = (cd * math.sin(u) - 3.0 * l1 * l2) / ln
+        return ln, l1, l2, l3
+
+    def angle(self, length: float) -> float:
+        """The boom angle theta [rad] at which the cylinder is ``length`` long."""
+        cos_u = (length**2 - self.c**2 - self.d**2) / (2.0 * self.c * self.d)
+        if not -1.0 <= cos_u <= 1.0:
+            raise ConfigError(f"mechanism: a cylinder length of {length:g} m is out of the "
+                              "linkage's reach")
+        return self.branch * math.acos(cos_u) - self.alpha + self.beta
+
+    def lever_arm(self, theta: float) -> float:
+        """|dL/dtheta| [m]: the cylinder force's lever arm about O."""
+        return abs(self.derivatives(theta)[1])
+
+    def barrel_angle(self, theta: float) -> float:
+        """The barrel's angle [rad] (from +x, up positive) when the boom is at theta."""
+        psi = theta + self.alpha
+        rx = self.o[0] + self.d * math.cos(psi) - self.b[0]
+        rz = self.o[1] + self.d * math.sin(psi) - self.b[1]
+        return math.atan2(rz, rx)
+
+    def pose(self, x: float) -> tuple[float, float, float]:
+        """(boom, barrel, slide) joint positions for the slide at x, the loop closed."""
+        theta = self.angle(self.l_min + x)
+        return theta, self.barrel_angle(theta), x
+
+
+def set_pose(model: mujoco.MjModel, data: mujoco.MjData, geometry: BoomGeometry, x: float
+             ) -> None:
+    """Write the closed-loop joint positions for slide position x into data.qpos."""
+    theta, phi, x = geometry.pose(x)
+    data.qpos[model.joint("boom").qposadr[0]] = theta
+    data.qpos[model.joint("barrel").qposadr[0]] = phi
+    data.qpos[model.joint("slide").qposadr[0]] = x
+
+
+class BoomReference:
+    """A boom-angle reference theta(t) [rad] (any reference signal with derivatives) seen as the
+    cylinder reference x(t) = L(theta(t)) - L_min, with exact derivatives (chain rule)."""
+
+    def __init__(self, angle: Any, geometry: BoomGeometry) -> None:
+        self.angle_signal, self.geometry = angle, geometry
+
+    def __call__(self, t: float) -> float:
+        return self.derivatives(t)[0]
+
+    def derivatives(self, t: float) -> tuple[float, float, float, float]:
+        th, th1, th2, th3 = self.angle_signal.derivatives(t)
+        ln, l1, l2, l3 = self.geometry.derivatives(th)
+        x = ln - self.geometry.l_min
+        x1 = l1 * th1
+        x2 = l2 * th1 * th1 + l1 * th2
+        x3 = l3 * th1**3 + 3.0 * l2 * th1 * th2 + l1 * th3
+        return x, x1, x2, x3
+
+    def sample_derivatives(self, times: Any) -> Any:
+        return np.array([self.derivatives(float(t)) for t in times], dtype=float).reshape(
+            len(times), 4)
+
+    def sample(self, times: Any) -> Any:
+        return self.sample_derivatives(times)[:, 0].copy()
