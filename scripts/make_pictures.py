@@ -28,6 +28,7 @@ import matplotlib  # noqa: E402
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
 
 from twin import paper  # noqa: E402
 from twin.plant import model_path  # noqa: E402
@@ -44,6 +45,28 @@ def render_scene(path: Path) -> None:
     mujoco.mjv_defaultFreeCamera(m, cam)
     cam.lookat[:] = [0.5, -0.12, 0.15]
     cam.distance, cam.azimuth, cam.elevation = 1.5, -120.0, -25.0
+    with mujoco.Renderer(m, height=360, width=640) as r:
+        r.update_scene(d, camera=cam)
+        img = r.render()
+    plt.imsave(path, img)
+
+
+def render_boom(path: Path, angle_deg: float = 25.0) -> None:
+    """model/boom_scene.xml with the boom at ``angle_deg``, the payload on the hook."""
+    from twin.boom import BoomGeometry, set_pose
+    m = mujoco.MjModel.from_xml_path(str(model_path("boom_scene.xml")))
+    d = mujoco.MjData(m)
+    g = BoomGeometry.of(m)
+    set_pose(m, d, g, g.length(np.radians(angle_deg)) - g.l_min)
+    mujoco.mj_kinematics(m, d)
+    adr = int(m.joint("payload").qposadr[0])
+    d.qpos[adr:adr + 3] = d.site("hook").xpos
+    d.qpos[adr + 3:adr + 7] = d.body("boom").xquat
+    mujoco.mj_forward(m, d)
+    cam = mujoco.MjvCamera()
+    mujoco.mjv_defaultFreeCamera(m, cam)
+    cam.lookat[:] = [0.9, 0.0, 1.0]
+    cam.distance, cam.azimuth, cam.elevation = 3.6, -110.0, -12.0
     with mujoco.Renderer(m, height=360, width=640) as r:
         r.update_scene(d, camera=cam)
         img = r.render()
@@ -121,6 +144,8 @@ def main() -> None:
         print(f"wrote {OUT / 'viewer.png'}")
     render_scene(OUT / "scene.png")
     print(f"wrote {OUT / 'scene.png'}")
+    render_boom(OUT / "boom.png")
+    print(f"wrote {OUT / 'boom.png'}")
     traces = paper.Traces(rate_hz=200.0)
     for case in paper.CASES:
         for ctl in paper.CONTROLLERS:

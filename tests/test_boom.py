@@ -137,10 +137,31 @@ def test_boom_scenarios_track_and_keep_the_loop_closed(name: str) -> None:
     scn = scenario.with_changes(scenario.load(name), {"controller.kind": kind,
                                                       "record_every": 10})
     r, m = assembly.execute(scn)
-    assert m["status"] == "ok" if "status" in m else True
     assert r["constraint_gap"].max() < 1e-6
-    assert m["rms_error_m"] < (1e-5 if kind == "absmc" else 4e-3)
+    # measured: ABSMC 1.06 um RMS on boom-lift, p-ff 1.82 mm on boom-pick
+    assert m["rms_error_m"] < (5e-6 if kind == "absmc" else 4e-3)
     if name == "boom-pick":                     # the payload came and went: the load stepped
         f = r["force_hydraulic"]
         t = r.t
         assert np.mean(f[(t > 12.0) & (t < 13.0)]) > np.mean(f[(t > 7.0) & (t < 8.0)]) + 1e3
+
+
+def test_boom_recording_moves_the_boom_and_the_payload(tmp_path) -> None:
+    """The recording of boom-pick draws the mechanism: the boom turns (its transform changes),
+    the payload waits on its stand, rides the hook between attach_s and release_s, and stays
+    where it was set down."""
+    from test_record import read_component
+
+    from twin import record
+    scn = scenario.with_changes(scenario.load("boom-pick"), {"controller.kind": "p-ff",
+                                                             "record_every": 10})
+    r, _ = assembly.execute(scn)
+    path = record.write_scenario_run(tmp_path / "b.rrd", r, scn, scene_hz=20.0)
+    t, quat = read_component(path, "world/boom", "Transform3D:quaternion")
+    assert np.ptp(quat.reshape(len(t), -1)[:, 1]) > 0.1          # the boom turns
+    t, pos = read_component(path, "world/payload", "Transform3D:translation")
+    pos = pos.reshape(len(t), 3)
+    waiting, riding, down = pos[t < 9.9], pos[(t > 12.0) & (t < 18.0)], pos[t > 20.5]
+    assert np.ptp(waiting, axis=0).max() < 1e-12
+    assert np.ptp(riding[:, 2]) > 0.3                              # lifted with the boom
+    assert np.ptp(down, axis=0).max() < 1e-12

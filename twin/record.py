@@ -243,6 +243,46 @@ def _body_poses(model: mujoco.MjModel, xs: np.ndarray
     return poses
 
 
+def _mechanism_poses(model: mujoco.MjModel, xs: np.ndarray, ts: np.ndarray,
+                     mechanism: Any) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """World pose of every body at every frame for a linkage (model/boom.xml): the joints
+    closed around the slide position x (twin/boom.py), the payload on its stand until
+    mechanism.attach_s, on the hook until release_s, then where it was set down."""
+    from twin.boom import BoomGeometry, set_pose
+    geometry = BoomGeometry.of(model)
+    data = mujoco.MjData(model)
+    has_payload = int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "payload")) >= 0
+    attach = getattr(mechanism, "attach_s", 0.0)
+    release = getattr(mechanism, "release_s", 0.0) or math.inf
+    if has_payload:
+        adr = int(model.joint("payload").qposadr[0])
+        theta = math.radians(getattr(mechanism, "pick_angle_deg", 0.0))
+        set_pose(model, data, geometry, min(max(geometry.length(theta) - geometry.l_min, 0.0),
+                                            float(model.jnt_range[model.joint("slide").id][1])))
+        mujoco.mj_kinematics(model, data)
+        parked = (data.site("hook").xpos.copy(), data.body("boom").xquat.copy())
+    n = len(xs)
+    pos = np.zeros((model.nbody, n, 3))
+    quat = np.zeros((model.nbody, n, 4))
+    for i in range(n):
+        set_pose(model, data, geometry, float(xs[i]))
+        mujoco.mj_kinematics(model, data)
+        if has_payload:
+            hooked = attach <= ts[i] < release
+            if hooked:
+                data.qpos[adr:adr + 3] = data.site("hook").xpos
+                data.qpos[adr + 3:adr + 7] = data.body("boom").xquat
+            elif ts[i] >= release and i > 0:
+                pass                                 # stays where it was set down
+            else:
+                data.qpos[adr:adr + 3], data.qpos[adr + 3:adr + 7] = parked
+            mujoco.mj_kinematics(model, data)
+        pos[:, i] = data.xpos
+        quat[:, i] = data.xquat[:, [1, 2, 3, 0]]
+    return {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b): (pos[b], quat[b])
+            for b in range(1, model.nbody)}
+
+
 def _chamber_geometry(model: mujoco.MjModel) -> tuple[float, float, float, float, float]:
     """(cap face, head face, piston half-thickness, piston offset, bore radius), barrel frame."""
     tube = model.geom("barrel_tube")
@@ -253,11 +293,18 @@ def _chamber_geometry(model: mujoco.MjModel) -> tuple[float, float, float, float
 
 
 def _log_scene(rec: rr.RecordingStream, model: mujoco.MjModel, result: Result, stride: int,
-               idx_t: np.ndarray) -> None:
+               idx_t: np.ndarray, mechanism: Any = None) -> None:
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     _log_geoms(rec, model)
     x = result["x"][::stride]
     idx = [rr.TimeColumn("sim_time", duration=idx_t)]
+    if int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "boom")) >= 0:
+        # a linkage: bodies turn as well as move; the oil columns are drawn in the barrel
+        for body, (b_pos, b_quat) in _mechanism_poses(model, x, idx_t, mechanism).items():
+            rec.send_columns(f"world/{body}", indexes=idx, columns=rr.Transform3D.columns(
+                translation=b_pos, quaternion=b_quat))
+        _log_oil(rec, model, result, stride, idx, x)
+        return
     for body, (pos, quat) in _body_poses(model, x).items():
         if np.ptp(pos, axis=0).max() > 0.0:
             rec.send_columns(f"world/{body}", indexes=idx,
@@ -268,7 +315,30 @@ def _log_scene(rec: rr.RecordingStream, model: mujoco.MjModel, result: Result, s
             rec.log(f"world/{body}", rr.Transform3D(translation=pos[0],
                                                     quaternion=rr.Quaternion(xyzw=quat)),
                     static=True)
-    # oil columns: chamber A from the cap face to the piston, B from the piston to the head
+    _log_oil(rec, model, result, stride, idx, x)
+    _log_drive(rec, result, stride, idx, len(x))
+    # the pressure scale, labelled, beside the cylinder
+    lo_bar, hi_bar = PRESSURE_SCALE_BAR
+    marks = np.linspace(lo_bar, hi_bar, 5)
+    rec.log("world/pressure_scale", rr.Boxes3D(
+        centers=[[-0.15, 0.0, 0.05 + 0.06 * i] for i in range(5)],
+        half_sizes=[[0.02, 0.02, 0.025]] * 5, colors=pressure_colors(marks / BAR),
+        labels=[f"{m:.0f} bar" for m in marks], fill_mode="solid"), static=True)
+    # load force arrow at the load block, against extension for F > 0
+    load_pos, _ = _body_poses(model, x)["load"]
+    block = float(model.geom("load_block").size[0])
+    n = len(x)
+    origins = load_pos + np.array([block + 0.25, 0.0, 0.0])
+    vectors = np.column_stack([-0.25 * result["load"][::stride] / 14000.0, np.zeros(n),
+                               np.zeros(n)])
+    rec.send_columns("world/load_force", indexes=idx, columns=rr.Arrows3D.columns(
+        origins=origins, vectors=vectors))
+
+
+def _log_oil(rec: rr.RecordingStream, model: mujoco.MjModel, result: Result, stride: int,
+             idx: list[Any], x: np.ndarray) -> None:
+    """The oil columns in the barrel's frame: chamber A from the cap face to the piston, B from
+    the piston to the head, coloured by their pressures."""
     cap, head, half, offset, radius = _chamber_geometry(model)
     face_a = offset + x - half
     face_b = offset + x + half
@@ -283,21 +353,11 @@ def _log_scene(rec: rr.RecordingStream, model: mujoco.MjModel, result: Result, s
                 static=True)
         rec.send_columns(path, indexes=idx, columns=rr.Cylinders3D.columns(
             lengths=length, centers=centers, colors=pressure_colors(result[ch][::stride])))
-    # the pressure scale, labelled, beside the cylinder
-    lo_bar, hi_bar = PRESSURE_SCALE_BAR
-    marks = np.linspace(lo_bar, hi_bar, 5)
-    rec.log("world/pressure_scale", rr.Boxes3D(
-        centers=[[-0.15, 0.0, 0.05 + 0.06 * i] for i in range(5)],
-        half_sizes=[[0.02, 0.02, 0.025]] * 5, colors=pressure_colors(marks / BAR),
-        labels=[f"{m:.0f} bar" for m in marks], fill_mode="solid"), static=True)
-    # load force arrow at the load block, against extension for F > 0
-    load_pos, _ = _body_poses(model, x)["load"]
-    block = float(model.geom("load_block").size[0])
-    origins = load_pos + np.array([block + 0.25, 0.0, 0.0])
-    vectors = np.column_stack([-0.25 * result["load"][::stride] / 14000.0, np.zeros(n),
-                               np.zeros(n)])
-    rec.send_columns("world/load_force", indexes=idx, columns=rr.Arrows3D.columns(
-        origins=origins, vectors=vectors))
+
+
+def _log_drive(rec: rr.RecordingStream, result: Result, stride: int, idx: list[Any],
+               n: int) -> None:
+    """The load arrow's style and the power unit's turning rotor (model/ddh.xml)."""
     rec.log("world/load_force", rr.Arrows3D.from_fields(colors=[[255, 200, 0]],
                                                          labels=["F (14 kN = 0.25 m)"]),
             static=True)
@@ -364,7 +424,8 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
           torque_limit_Nm: float | None = None, speed_limit_rev_per_s: float | None = None,
           rated_torque_Nm: float | None = None,
           stability: str | None = None, diverged: str | None = None,
-          diverged_at_s: float | None = None, recording_id: str | None = None) -> Path:
+          diverged_at_s: float | None = None, recording_id: str | None = None,
+          mechanism: Any = None) -> Path:
     """Write ``result`` as an .rrd file at ``path`` (one recording; blueprint stored in it).
 
     The drive's limits (when given) make saturation events; ``rated_torque_Nm`` (when given) is
@@ -394,7 +455,7 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
                              columns=rr.Scalars.columns(scalars=np.full(len(t),
                                                                         rated_torque_Nm)))
         s3 = stride_for(result, scene_hz)
-        _log_scene(rec, model, result, s3, result.t[::s3])
+        _log_scene(rec, model, result, s3, result.t[::s3], mechanism)
     ev = events(result, torque_limit_Nm=torque_limit_Nm,
                 speed_limit_rev_per_s=speed_limit_rev_per_s, stability=stability,
                 diverged=diverged, diverged_at_s=diverged_at_s) if len(result) else []
@@ -419,7 +480,11 @@ def write_scenario_run(path: str | Path, result: Result, scn: Any, *, series_hz:
     from twin.plant import model_path
     full = scn.fidelity == "full"
     motor = scn.plant.motor
-    return write(path, result, model=mujoco.MjModel.from_xml_path(str(model_path())),
+    boom = scn.plant.mechanism.model == "boom"
+    return write(path, result,
+                 model=mujoco.MjModel.from_xml_path(str(model_path("boom.xml" if boom
+                                                                   else "ddh.xml"))),
+                 mechanism=scn.plant.mechanism,
                  metadata=scenario_metadata(scn), series_hz=series_hz, scene_hz=scene_hz,
                  torque_limit_Nm=motor.torque_limit_Nm if full else None,
                  speed_limit_rev_per_s=motor.speed_limit_rev_per_s if full else None,
