@@ -215,3 +215,105 @@ def test_a_new_controllers_declared_channels_are_recorded(tmp_path: Path) -> Non
         str(model_path())), metadata={})
     t, v = read_component(out, "controller/mine")
     assert len(t) == 200 and v[-1] == pytest.approx(1e5 * 0.199 * 1e-5)
+
+
+def _blueprint_origins(path: Path) -> tuple[str, set[str]]:
+    """(application id, every view origin) of the blueprint stored in a recording."""
+    reader = RrdReader(str(path))
+    store = reader.blueprints()[0]
+    origins: set[str] = set()
+    for ch in reader.stream(store=store):
+        rb = ch.to_record_batch()
+        if "ViewBlueprint:space_origin" in rb.schema.names:
+            for row in rb.column("ViewBlueprint:space_origin").to_pylist():
+                origins.update(o for o in (row or []) if o)
+    return store.application_id, origins
+
+
+def test_recordings_opened_together_keep_their_own_layouts(tmp_path: Path) -> None:
+    """An ABSMC and a PID run: different application ids (the viewer keeps one layout per id)
+    and names that say scenario, fidelity and controller; each stored blueprint names only
+    entities its own recording has (the ABSMC one its estimates)."""
+    paths = {}
+    for kind in ("absmc", "pid"):
+        scn = scenario.load("simple-sine-f1", ("duration_s=0.3",), controller=kind)
+        result, _ = assembly.execute(scn)
+        paths[kind] = record.write_scenario_run(tmp_path / f"{kind}.rrd", result, scn)
+    ids = {}
+    for kind, path in paths.items():
+        app_id, origins = _blueprint_origins(path)
+        ids[kind] = app_id
+        have = entity_paths(path)
+        for origin in origins:
+            assert any(p == origin or p.startswith(origin.rstrip("/") + "/") for p in have), \
+                (kind, origin)
+        rec = RrdReader(str(path)).recordings()[0]
+        assert rec.application_id == app_id
+    assert ids["absmc"] != ids["pid"]
+    assert any("/controller/estimates/a4_hat" == o for o in _blueprint_origins(paths["absmc"])[1])
+    assert not any("estimates" in o for o in _blueprint_origins(paths["pid"])[1])
+
+
+def test_readable_series_events_and_scale(tmp_path: Path) -> None:
+    """Full fidelity: every series aggregates MinMax; the speed panel has the command the drive
+    receives (within its limit) beside the raw one; events are intervals, fewer than the raw
+    switches and none capped; the oil colour scale is the run's range. Paper fidelity ABSMC:
+    the error reads in um."""
+    scn = scenario.load("simple-sine-f1", ("fidelity=full", "duration_s=1.0"))
+    result, _ = assembly.execute(scn)
+    path = record.write_scenario_run(tmp_path / "full.rrd", result, scn)
+    stream = RrdReader(str(path)).stream().filter(is_static=True)
+    policies = [row for ch in stream for name in ch.to_record_batch().schema.names
+                if name == "SeriesLines:aggregation_policy"
+                for row in ch.to_record_batch().column(name).to_pylist()]
+    assert policies and all(p is not None for p in policies)
+    series = record.series_for(result, scn.plant.motor.speed_limit_rev_per_s)
+    limited = record.channel_values(result, series["signals/motor/speed"][0][1])
+    assert np.max(np.abs(limited)) <= scn.plant.motor.speed_limit_rev_per_s
+    assert "signals/motor/command" in series
+    ev = record.events(result, torque_limit_Nm=scn.plant.motor.torque_limit_Nm,
+                       speed_limit_rev_per_s=scn.plant.motor.speed_limit_rev_per_s)
+    assert ev and all(" from " in e[2] and " to " in e[2] for e in ev)
+    assert not any("not listed" in e[2] for e in ev)
+    lo, hi = record.pressure_scale_bar(result)
+    p_bar = np.concatenate([result["p_a"], result["p_b"]]) * 1e-5
+    assert lo <= p_bar.min() and hi >= p_bar.max() and hi - lo < 200.0
+    paper_run, _ = assembly.execute(scenario.load("simple-sine-f1", ("duration_s=2.0",)))
+    assert record.error_unit(paper_run) == ("um", 1e6)
+
+
+def test_a_sweeps_diverged_run_gets_a_marked_recording(tmp_path: Path) -> None:
+    from twin import sweep
+    f = tmp_path / "s.toml"
+    f.write_text('base = "open-loop-step"\n[set]\ndt_s = 4e-3\nduration_s = 20.0\nx0_m = 0.01\n'
+                 'fidelity = "paper"\n[grid]\n"seed" = [0]\n')
+    sw = sweep.load(f)
+    row = sweep.run_one(sw, sw.runs[0], str(tmp_path))
+    assert row["status"] == "diverged"
+    out = tmp_path / "run00000-diverged.rrd"
+    assert out.is_file()
+    texts = []
+    for ch in RrdReader(str(out)).stream().filter(content="/events"):
+        rb = ch.to_record_batch()
+        if "TextLog:text" in rb.schema.names:
+            texts += [str(x) for x in pc.list_flatten(rb.column("TextLog:text")).to_pylist()]
+    assert any("diverged" in t for t in texts)
+
+
+def test_live_viewing_sends_the_same_recording_to_a_viewer(tmp_path: Path) -> None:
+    """--spawn / --connect hand the stream and its layout to a sink (rec.spawn or
+    rec.connect_grpc) instead of a file; a sink that saves shows it carries the whole
+    recording and the layout."""
+    scn = scenario.load("simple-sine-f1", ("duration_s=0.2",))
+    result, _ = assembly.execute(scn)
+    live = tmp_path / "live.rrd"
+
+    def sink(rec: rr.RecordingStream, layout: object) -> None:
+        rec.save(str(live), default_blueprint=layout)  # type: ignore[arg-type]
+
+    record.write_scenario_run("ignored", result, scn, sink=sink)
+    assert not Path("ignored").exists()
+    assert "/signals/position" in entity_paths(live) and "/world/load" in entity_paths(live)
+    assert _blueprint_origins(live)[0] == "ddh_twin_run_absmc"
+    from twin.cli import main
+    assert main(["run", "simple-sine", "--connect", "http://nowhere"]) == 2

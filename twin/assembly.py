@@ -23,9 +23,10 @@ def build_sensor(scn: Scenario) -> Any:
     return None if sensor.ideal else sensor
 
 
-def execute(scn: Scenario) -> tuple[Any, dict[str, float]]:
+def execute(scn: Scenario, progress: Any = None) -> tuple[Any, dict[str, float]]:
     """Build and run a scenario: (Result, metrics). DivergenceError propagates, with the eq. 31
-    report in its partial result's meta as in a finished one."""
+    report in its partial result's meta as in a finished one. ``progress(steps_done,
+    n_steps)`` is passed to the runner."""
     from twin.metrics import summarize
     from twin.plant import Plant
     from twin.runner import simulate
@@ -39,7 +40,8 @@ def execute(scn: Scenario) -> tuple[Any, dict[str, float]]:
                           reference=reference, control_period_s=scn.controller_period_s,
                           record_every=scn.record_every, x0=scn.x0_m, sensor=build_sensor(scn),
                           p_a0=None if scn.p_a0_bar is None else scn.p_a0_bar * 1e5,
-                          p_b0=None if scn.p_b0_bar is None else scn.p_b0_bar * 1e5)
+                          p_b0=None if scn.p_b0_bar is None else scn.p_b0_bar * 1e5,
+                          progress=progress)
     except DivergenceError as err:
         if report is not None and err.partial is not None:
             err.partial.meta["stability"] = report.message()

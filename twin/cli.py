@@ -42,35 +42,63 @@ def _fmt(key: str, value: float) -> str:
     return f"{key}: {value:.6g}"
 
 
-def _record(path: Path, result: Any, scn: Any, args: argparse.Namespace, *,
+def _record(path: Path | None, result: Any, scn: Any, args: argparse.Namespace, *,
             diverged: str | None = None,
             diverged_at_s: float | None = None) -> None:
     from twin import record
-    record.write_scenario_run(path, result, scn, series_hz=args.series_hz,
-                              scene_hz=args.scene_hz, diverged=diverged,
-                              diverged_at_s=diverged_at_s)
+    if path is not None:
+        record.write_scenario_run(path, result, scn, series_hz=args.series_hz,
+                                  scene_hz=args.scene_hz, diverged=diverged,
+                                  diverged_at_s=diverged_at_s)
+    if args.spawn or args.connect:
+        record.write_scenario_run("live", result, scn, series_hz=args.series_hz,
+                                  scene_hz=args.scene_hz, diverged=diverged,
+                                  diverged_at_s=diverged_at_s,
+                                  sink=record.live_sink(args.spawn, args.connect))
+
+
+class _Progress:
+    """A progress line on stderr while a run simulates (a terminal only; at most 5 a second)."""
+
+    def __init__(self, duration_s: float) -> None:
+        self.duration_s, self.last = duration_s, 0.0
+        self.on = sys.stderr.isatty()
+
+    def __call__(self, done: int, total: int) -> None:
+        import time
+        now = time.monotonic()
+        if not self.on or (now - self.last < 0.2 and done < total):
+            return
+        self.last = now
+        end = "\n" if done >= total else ""
+        sys.stderr.write(f"\r  simulating: {done / total * self.duration_s:.2f} / "
+                         f"{self.duration_s:g} s{end}")
+        sys.stderr.flush()
 
 
 def cmd_run(args: argparse.Namespace) -> int:
     sets = list(args.set or [])
-    if args.controller:
-        sets.insert(0, f"controller.kind={args.controller}")
     if args.json:
         _check_writable(Path(args.json), "--json")
     if args.rrd:
         _check_writable(Path(args.rrd), "--rrd")
+    if args.connect is not None and not args.connect.startswith(("rerun://", "rerun+http://",
+                                                                  "rerun+https://")):
+        raise ConfigError(f"--connect: got {args.connect!r}; allowed: a viewer's gRPC URL, "
+                          "e.g. rerun+http://127.0.0.1:9876/proxy")
     _check_rate(args.series_hz, "--series-hz")
     _check_rate(args.scene_hz, "--scene-hz")
-    scn = scenario.load(args.scenario, sets)
+    scn = scenario.load(args.scenario, sets, controller=args.controller)
+    rrd = Path(args.rrd) if args.rrd else None
+    recording = rrd is not None or args.spawn or args.connect
     try:
-        result, metrics = assembly.execute(scn)
+        result, metrics = assembly.execute(scn, progress=_Progress(scn.duration_s))
     except DivergenceError as err:
-        if args.rrd and err.partial is not None:
-            _record(Path(args.rrd), err.partial, scn, args, diverged=str(err),
-                    diverged_at_s=err.time_s)
+        if recording and err.partial is not None:
+            _record(rrd, err.partial, scn, args, diverged=str(err), diverged_at_s=err.time_s)
         raise
-    if args.rrd:
-        _record(Path(args.rrd), result, scn, args)
+    if recording:
+        _record(rrd, result, scn, args)
     print(f"{scn.name}  ({scn.fidelity} fidelity, {scn.controller.kind}, "
           f"{scn.duration_s:g} s at dt = {scn.dt_s:g} s)")
     if "stability" in result.meta:
@@ -195,7 +223,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a scenario key, e.g. --set load.kind=F1 (repeatable)")
     r.add_argument("--json", help="also write the metrics to this JSON file")
-    r.add_argument("--rrd", help="also write a rerun recording (.rrd) of the run")
+    r.add_argument("--rrd", "--save", dest="rrd",
+                   help="also write a rerun recording (.rrd) of the run")
+    r.add_argument("--spawn", action="store_true",
+                   help="send the recording to a new rerun viewer when the run ends")
+    r.add_argument("--connect", metavar="URL",
+                   help="send the recording to the running viewer at this gRPC URL")
     r.add_argument("--series-hz", type=float, default=1000.0,
                    help="sample rate of the recorded time series (default 1000)")
     r.add_argument("--scene-hz", type=float, default=50.0,

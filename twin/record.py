@@ -84,6 +84,9 @@ def channel_values(result: Result, channel: str) -> np.ndarray | None:
         nominal = result.meta.get("nominal_estimates", {})
         name = channel[len("nominal:"):]
         return np.full(len(result), float(nominal[name])) if name in nominal else None
+    if channel.startswith("limited:"):          # limited:<limit>:<channel>, clipped to +-limit
+        _, lim, name = channel.split(":", 2)
+        return np.clip(result[name], -float(lim), float(lim)) if name in result else None
     return result[channel] if channel in result else None
 
 
@@ -94,14 +97,34 @@ def _values(result: Result, channel: str) -> np.ndarray:
     return v
 
 
-def series_for(result: Result) -> dict[str, list[tuple[str, str, float]]]:
-    """The series this result has: the plant's (a reference adds y_d and e), then whatever the
-    controller declared (``result.meta["controller_channels"]``, each a
-    :class:`twin.control.base.Channel`):
+def error_unit(result: Result) -> tuple[str, float]:
+    """The unit the tracking error reads in: um when it stays below 1 mm after the first
+    second, mm otherwise."""
+    if "e" not in result or len(result) == 0:
+        return "mm", MM
+    e = np.abs(result["e"][result.t >= min(1.0, float(result.t[-1]))])
+    e = e[np.isfinite(e)]
+    return ("um", 1e6) if e.size and e.max() < 1e-3 else ("mm", MM)
+
+
+def series_for(result: Result, speed_limit_rev_per_s: float | None = None
+               ) -> dict[str, list[tuple[str, str, float]]]:
+    """The series this result has: the plant's (a reference adds y_d and e, in um or mm as
+    :func:`error_unit` decides), then whatever the controller declared
+    (``result.meta["controller_channels"]``, each a :class:`twin.control.base.Channel`):
     one panel ``controller/<panel>`` per declared panel, and each estimate beside its nominal
-    value in ``controller/estimates/<name>``."""
+    value in ``controller/estimates/<name>``. With a drive's speed limit the speed panel shows
+    the command the drive receives (limited) and the controller's raw command gets its own."""
     out: dict[str, list[tuple[str, str, float]]] = {}
-    for path, items in SERIES.items():
+    unit, factor = error_unit(result)
+    table = dict(SERIES)
+    table["signals/error"] = [(f"e = x - y_d [{unit}]", "e", factor)]
+    if speed_limit_rev_per_s is not None and math.isfinite(speed_limit_rev_per_s):
+        table["signals/motor/speed"] = [
+            ("n_cmd to the drive [rpm]", f"limited:{speed_limit_rev_per_s!r}:n_cmd", RPM),
+            ("n [rpm]", "n", RPM)]
+        table["signals/motor/command"] = [("n_cmd from the controller [rpm]", "n_cmd", RPM)]
+    for path, items in table.items():
         have = [it for it in items if channel_values(result, it[1]) is not None]
         if any(it[1].endswith("_meas") for it in items) and not any(
                 it[1].endswith("_meas") for it in have):
@@ -123,9 +146,23 @@ def series_for(result: Result) -> dict[str, list[tuple[str, str, float]]]:
     return out
 
 
-def pressure_colors(p_Pa: np.ndarray) -> np.ndarray:
-    """RGBA uint8 colours of pressures on the fixed scale (clipped at its ends)."""
-    lo, hi = PRESSURE_SCALE_BAR
+def pressure_scale_bar(result: Result) -> tuple[float, float]:
+    """The oil colour scale of a run [bar]: its chamber pressures' range, widened to whole
+    multiples of 5 bar (at least 5 bar wide); the fixed PRESSURE_SCALE_BAR without rows."""
+    if len(result) == 0:
+        return PRESSURE_SCALE_BAR
+    p = np.concatenate([result["p_a"], result["p_b"]]) * BAR
+    p = p[np.isfinite(p)]
+    if p.size == 0:
+        return PRESSURE_SCALE_BAR
+    lo, hi = 5.0 * math.floor(p.min() / 5.0), 5.0 * math.ceil(p.max() / 5.0)
+    return lo, max(hi, lo + 5.0)
+
+
+def pressure_colors(p_Pa: np.ndarray, scale_bar: tuple[float, float] = PRESSURE_SCALE_BAR
+                    ) -> np.ndarray:
+    """RGBA uint8 colours of pressures on the scale [bar] (clipped at its ends)."""
+    lo, hi = scale_bar
     u = np.clip((np.asarray(p_Pa) * BAR - lo) / (hi - lo), 0.0, 1.0) * (len(_STOPS) - 1)
     i = np.minimum(u.astype(int), len(_STOPS) - 2)
     f = (u - i)[:, None]
@@ -143,16 +180,35 @@ def stride_for(result: Result, rate_hz: float) -> int:
 
 # -- events ----------------------------------------------------------------------------------------
 
-def _transitions(t: np.ndarray, on: np.ndarray, what_on: str, what_off: str,
-                 cap: int = 100) -> list[tuple[float, str, str]]:
-    """(time, level, text) at each change of the boolean ``on`` (capped, with a summary)."""
-    change = np.nonzero(on[1:] != on[:-1])[0] + 1
-    if on.size and on[0]:
-        change = np.concatenate([[0], change])
-    out = [(float(t[i]), "INFO", what_on if on[i] else what_off) for i in change[:cap]]
-    if len(change) > cap:
-        out.append((float(t[change[cap]]), "WARN",
-                    f"{len(change) - cap} more changes of '{what_on}' not listed"))
+#: Switches closer than this [s] belong to one interval of an event (a chattering valve).
+EVENT_MERGE_S = 0.01
+
+
+def _intervals(t: np.ndarray, on: np.ndarray, what: str) -> list[tuple[float, str, str]]:
+    """One event per interval in which ``on`` holds, at its start: "<what> from t0 to t1 s"
+    with the number of switches when intervals closer than EVENT_MERGE_S were merged; every
+    interval is listed (never capped)."""
+    if not on.size or not on.any():
+        return []
+    x = on.astype(np.int8)
+    starts = [int(i) for i in np.nonzero(np.diff(x) == 1)[0] + 1]
+    ends = [int(i) for i in np.nonzero(np.diff(x) == -1)[0] + 1]
+    if on[0]:
+        starts.insert(0, 0)
+    if on[-1]:
+        ends.append(len(on) - 1)
+    merged: list[list[float]] = []          # [t0, t1, switches]
+    for a, b in zip(starts, ends, strict=True):
+        t0, t1 = float(t[a]), float(t[b])
+        if merged and t0 - merged[-1][1] < EVENT_MERGE_S:
+            merged[-1][1] = t1
+            merged[-1][2] += 1
+        else:
+            merged.append([t0, t1, 1])
+    out = []
+    for t0, t1, n in merged:
+        count = f" ({int(n)} switches)" if n > 1 else ""
+        out.append((t0, "INFO", f"{what} from {t0:.4f} s to {t1:.4f} s{count}"))
     return out
 
 
@@ -165,19 +221,18 @@ def events(result: Result, *, torque_limit_Nm: float | None, speed_limit_rev_per
     open_flow = 1e-7        # m^3/s (0.006 L/min): a valve passing more than this is open
     for ch, label in (("q_check_a", "check valve A"), ("q_check_b", "check valve B"),
                       ("q_relief_a", "relief valve A"), ("q_relief_b", "relief valve B")):
-        ev += _transitions(t, result[ch] > open_flow, f"{label} opened", f"{label} closed")
+        ev += _intervals(t, result[ch] > open_flow, f"{label} open")
     x = result["x"]
-    stop = result["force_end_stop"] > 1.0
-    ev += _transitions(t, stop & (x < 0.5 * np.max(x) + 1e-9), "end stop reached: retracted",
-                       "left the retracted end stop")
-    ev += _transitions(t, stop & (x >= 0.5 * np.max(x) + 1e-9), "end stop reached: extended",
-                       "left the extended end stop")
+    stroke = float(np.max(x)) if len(x) else 0.0
+    stop = (result["force_end_stop"] > 1.0) & ((x <= 1e-6) | (x >= stroke - 1e-6))
+    ev += _intervals(t, stop & (x < 0.5 * stroke + 1e-9), "on the retracted end stop")
+    ev += _intervals(t, stop & (x >= 0.5 * stroke + 1e-9), "on the extended end stop")
     if torque_limit_Nm is not None:
-        ev += _transitions(t, np.abs(result["torque_motor"]) >= torque_limit_Nm * (1 - 1e-9),
-                           "motor torque saturated", "motor torque below its limit")
+        ev += _intervals(t, np.abs(result["torque_motor"]) >= torque_limit_Nm * (1 - 1e-9),
+                         "motor torque saturated")
     if speed_limit_rev_per_s is not None:
-        ev += _transitions(t, np.abs(result["n_cmd"]) > speed_limit_rev_per_s,
-                           "speed command saturated", "speed command within its limit")
+        ev += _intervals(t, np.abs(result["n_cmd"]) > speed_limit_rev_per_s,
+                         "speed command saturated")
     if stability is not None:
         ev.append((0.0, "WARN" if stability.startswith("warning") else "INFO", stability))
     if diverged is not None:
@@ -293,7 +348,8 @@ def _chamber_geometry(model: mujoco.MjModel) -> tuple[float, float, float, float
 
 
 def _log_scene(rec: rr.RecordingStream, model: mujoco.MjModel, result: Result, stride: int,
-               idx_t: np.ndarray, mechanism: Any = None) -> None:
+               idx_t: np.ndarray, mechanism: Any = None,
+               scale: tuple[float, float] = PRESSURE_SCALE_BAR) -> None:
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     _log_geoms(rec, model)
     x = result["x"][::stride]
@@ -303,7 +359,7 @@ def _log_scene(rec: rr.RecordingStream, model: mujoco.MjModel, result: Result, s
         for body, (b_pos, b_quat) in _mechanism_poses(model, x, idx_t, mechanism).items():
             rec.send_columns(f"world/{body}", indexes=idx, columns=rr.Transform3D.columns(
                 translation=b_pos, quaternion=b_quat))
-        _log_oil(rec, model, result, stride, idx, x)
+        _log_oil(rec, model, result, stride, idx, x, scale)
         return
     for body, (pos, quat) in _body_poses(model, x).items():
         if np.ptp(pos, axis=0).max() > 0.0:
@@ -315,15 +371,24 @@ def _log_scene(rec: rr.RecordingStream, model: mujoco.MjModel, result: Result, s
             rec.log(f"world/{body}", rr.Transform3D(translation=pos[0],
                                                     quaternion=rr.Quaternion(xyzw=quat)),
                     static=True)
-    _log_oil(rec, model, result, stride, idx, x)
+    _log_oil(rec, model, result, stride, idx, x, scale)
     _log_drive(rec, result, stride, idx, len(x))
-    # the pressure scale, labelled, beside the cylinder
-    lo_bar, hi_bar = PRESSURE_SCALE_BAR
+    # the pressure scale of this run, labelled, beside the cylinder
+    lo_bar, hi_bar = scale
     marks = np.linspace(lo_bar, hi_bar, 5)
     rec.log("world/pressure_scale", rr.Boxes3D(
         centers=[[-0.15, 0.0, 0.05 + 0.06 * i] for i in range(5)],
-        half_sizes=[[0.02, 0.02, 0.025]] * 5, colors=pressure_colors(marks / BAR),
+        half_sizes=[[0.02, 0.02, 0.025]] * 5, colors=pressure_colors(marks / BAR, scale),
         labels=[f"{m:.0f} bar" for m in marks], fill_mode="solid"), static=True)
+    # a grey ghost of the load block where y_d wants it
+    if "y_d" in result:
+        pos_d, quat_d = _body_poses(model, result["y_d"][::stride])["load"]
+        half = model.geom("load_block").size
+        rec.log("world/y_d_ghost", rr.Boxes3D(half_sizes=[half * 1.02], colors=[[200, 200, 200,
+                                                                                 60]],
+                                              fill_mode="solid"), static=True)
+        rec.send_columns("world/y_d_ghost", indexes=idx,
+                         columns=rr.Transform3D.columns(translation=pos_d))
     # load force arrow at the load block, against extension for F > 0
     load_pos, _ = _body_poses(model, x)["load"]
     block = float(model.geom("load_block").size[0])
@@ -336,7 +401,8 @@ def _log_scene(rec: rr.RecordingStream, model: mujoco.MjModel, result: Result, s
 
 
 def _log_oil(rec: rr.RecordingStream, model: mujoco.MjModel, result: Result, stride: int,
-             idx: list[Any], x: np.ndarray) -> None:
+             idx: list[Any], x: np.ndarray,
+             scale: tuple[float, float] = PRESSURE_SCALE_BAR) -> None:
     """The oil columns in the barrel's frame: chamber A from the cap face to the piston, B from
     the piston to the head, coloured by their pressures."""
     cap, head, half, offset, radius = _chamber_geometry(model)
@@ -352,7 +418,7 @@ def _log_oil(rec: rr.RecordingStream, model: mujoco.MjModel, result: Result, str
         rec.log(path, rr.Cylinders3D.from_fields(radii=[0.98 * radius], fill_mode="solid"),
                 static=True)
         rec.send_columns(path, indexes=idx, columns=rr.Cylinders3D.columns(
-            lengths=length, centers=centers, colors=pressure_colors(result[ch][::stride])))
+            lengths=length, centers=centers, colors=pressure_colors(result[ch][::stride], scale)))
 
 
 def _log_drive(rec: rr.RecordingStream, result: Result, stride: int, idx: list[Any],
@@ -376,35 +442,76 @@ def _log_drive(rec: rr.RecordingStream, result: Result, stride: int, idx: list[A
 
 # -- writing -------------------------------------------------------------------------------------
 
-def blueprint(series: dict[str, list[tuple[str, str, float]]]) -> rrb.Blueprint:
-    """The layout stored in the file: the scene and events left, one panel per quantity right."""
-    panels: list[rrb.TimeSeriesView | rrb.Tabs] = [
-        rrb.TimeSeriesView(name="Position [mm]", origin="/signals/position"),
-        rrb.TimeSeriesView(name="Tracking error [mm]", origin="/signals/error"),
-        rrb.TimeSeriesView(name="Pressures [bar]", origin="/signals/pressure"),
-        rrb.TimeSeriesView(name="Motor speed [rpm]", origin="/signals/motor/speed"),
-        rrb.TimeSeriesView(name="Motor torque [N*m]", origin="/signals/motor",
-                           contents=["/signals/motor/torque", "/signals/motor/torque_rated"]),
-        rrb.TimeSeriesView(name="Flows [L/min]", origin="/signals/flows"),
-        rrb.TimeSeriesView(name="Load and forces [kN]", origin="/signals/load"),
-    ]
-    ctl = [p for p in series if p.startswith("controller/") and "/estimates/" not in p]
-    est = [p for p in series if "/estimates/" in p]
-    if ctl:
-        panels.append(rrb.Tabs(*[rrb.TimeSeriesView(name=p.split("/")[-1], origin="/" + p)
-                                 for p in ctl], name="Controller"))
-    if est:
-        panels.append(rrb.Tabs(*[rrb.TimeSeriesView(name=p.split("/")[-1], origin="/" + p)
-                                 for p in est], name="Adaptive estimates"))
+#: Fixed colours of the series that share a panel (RGB); the rest take the viewer's.
+SERIES_COLORS = {"p_a": (220, 60, 50), "p_b": (60, 110, 220), "p_acc": (150, 150, 150),
+                 "x": (60, 110, 220), "y_d": (150, 150, 150), "n": (60, 110, 220),
+                 "torque_motor": (220, 60, 50), "torque_pumps": (60, 110, 220)}
+ESTIMATE_COLOR, NOMINAL_COLOR = (230, 140, 30), (150, 150, 150)
+
+
+def series_colors(items: list[tuple[str, str, float]]) -> list[tuple[int, int, int]] | None:
+    """The fixed colours of a panel's series, or None to leave them to the viewer."""
+    cols = []
+    for _, ch, _ in items:
+        if ch.startswith("nominal:"):
+            cols.append(NOMINAL_COLOR)
+        elif ch in SERIES_COLORS:
+            cols.append(SERIES_COLORS[ch])
+        elif ch.startswith("limited:"):
+            cols.append((220, 60, 50))
+        else:
+            cols.append(ESTIMATE_COLOR if len(items) == 2 else (0, 0, 0))
+    return None if all(c == (0, 0, 0) for c in cols) else cols
+
+
+def camera(model: mujoco.MjModel | None) -> Any:
+    """A first-open 3D camera that frames the whole machine (the slide and its power unit,
+    or the boom with its payload)."""
+    if model is not None and int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT,
+                                                   "boom")) >= 0:
+        return rrb.archetypes.EyeControls3D(position=[1.0, -4.2, 1.6], look_target=[1.0, 0.0, 0.9])
+    return rrb.archetypes.EyeControls3D(position=[0.45, -1.9, 0.9], look_target=[0.45, -0.1, 0.1])
+
+
+def blueprint(series: dict[str, list[tuple[str, str, float]]], *,
+              scale_bar: tuple[float, float] = PRESSURE_SCALE_BAR,
+              model: mujoco.MjModel | None = None) -> rrb.Blueprint:
+    """The layout stored in the file: the scene and events left, one panel per quantity right,
+    every controller panel and estimate visible (no tabs), side panels collapsed."""
+    def view(path: str, name: str, legend: bool = True) -> rrb.TimeSeriesView:
+        return rrb.TimeSeriesView(
+            name=name, origin="/" + path,
+            plot_legend=rrb.PlotLegend(corner=rrb.components.Corner2D.LeftTop, visible=legend))
+
+    err_name = series.get("signals/error", [("[mm]", "", 1.0)])[0][0].split("[")[-1]
+    panels = [view("signals/position", "Position [mm]"),
+              view("signals/error", f"Tracking error [{err_name}", legend=False),
+              view("signals/pressure", "Pressures [bar]"),
+              view("signals/motor/speed", "Motor speed [rpm]")]
+    if "signals/motor/command" in series:
+        panels.append(view("signals/motor/command", "Raw speed command [rpm]", legend=False))
+    panels += [rrb.TimeSeriesView(name="Motor torque [N*m]", origin="/signals/motor",
+                                  contents=["/signals/motor/torque",
+                                            "/signals/motor/torque_rated"],
+                                  plot_legend=rrb.PlotLegend(
+                                      corner=rrb.components.Corner2D.LeftTop)),
+               view("signals/flows", "Flows [L/min] (hover for names)", legend=False),
+               view("signals/load", "Load and forces [kN]")]
+    panels += [view(p, p.split("/")[-1]) for p in series if p.startswith("signals/measured/")]
+    panels += [view(p, f"controller: {p.split('/')[-1]}") for p in series
+               if p.startswith("controller/") and "/estimates/" not in p]
+    panels += [view(p, series[p][0][0], legend=False) for p in series if "/estimates/" in p]
+    lo, hi = scale_bar
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Vertical(rrb.Spatial3DView(name="Scene (oil colour: pressure, 0-200 bar)",
-                                           origin="/world"),
+            rrb.Vertical(rrb.Spatial3DView(name=f"Scene (oil colour: pressure, {lo:g}-{hi:g} "
+                                           "bar, this run's range; grey ghost: y_d)",
+                                           origin="/world", eye_controls=camera(model)),
                          rrb.TextLogView(name="Events", origin="/events"), row_shares=[3, 1]),
             rrb.Grid(*panels, grid_columns=3),
             column_shares=[2, 3]),
         rrb.TimePanel(timeline="sim_time", play_state="paused"),
-        collapse_panels=False)
+        collapse_panels=True)
 
 
 def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
@@ -425,15 +532,21 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
           rated_torque_Nm: float | None = None,
           stability: str | None = None, diverged: str | None = None,
           diverged_at_s: float | None = None, recording_id: str | None = None,
-          mechanism: Any = None) -> Path:
+          mechanism: Any = None, sink: Any = None) -> Path:
     """Write ``result`` as an .rrd file at ``path`` (one recording; blueprint stored in it).
 
     The drive's limits (when given) make saturation events; ``rated_torque_Nm`` (when given) is
     drawn beside the motor torque."""
     path = Path(path)
-    rec = rr.RecordingStream("ddh_twin", recording_id=recording_id)
-    series = series_for(result)
-    rec.save(str(path), default_blueprint=blueprint(series))
+    rec = rr.RecordingStream(application_id(result), recording_id=recording_id)
+    rec.send_recording_name(recording_name(result, metadata))
+    series = series_for(result, speed_limit_rev_per_s)
+    scale = pressure_scale_bar(result)
+    layout = blueprint(series, scale_bar=scale, model=model)
+    if sink is None:
+        rec.save(str(path), default_blueprint=layout)
+    else:
+        sink(rec, layout)
     meta: dict[str, Any] = {"package_version": twin.__version__,
                             "series_hz": series_hz, "scene_hz": scene_hz}
     _flatten("", metadata, meta)
@@ -442,8 +555,9 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
         s = stride_for(result, series_hz)
         t = result.t[::s]
         idx = [rr.TimeColumn("sim_time", duration=t)]
-        for ent, items in series.items():
-            rec.log(ent, rr.SeriesLines(names=[it[0] for it in items]), static=True)
+        for ent, items in series.items():       # MinMax: a switching signal stays visible
+            rec.log(ent, rr.SeriesLines(names=[it[0] for it in items], colors=series_colors(items),
+                                        aggregation_policy="MinMax"), static=True)
             cols = np.column_stack([_values(result, ch)[::s] * f for _, ch, f in items])
             rec.send_columns(ent, indexes=idx, columns=rr.Scalars.columns(
                 scalars=cols if cols.shape[1] > 1 else cols[:, 0]))
@@ -455,7 +569,7 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
                              columns=rr.Scalars.columns(scalars=np.full(len(t),
                                                                         rated_torque_Nm)))
         s3 = stride_for(result, scene_hz)
-        _log_scene(rec, model, result, s3, result.t[::s3], mechanism)
+        _log_scene(rec, model, result, s3, result.t[::s3], mechanism, scale)
     ev = events(result, torque_limit_Nm=torque_limit_Nm,
                 speed_limit_rev_per_s=speed_limit_rev_per_s, stability=stability,
                 diverged=diverged, diverged_at_s=diverged_at_s) if len(result) else []
@@ -471,9 +585,24 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
     return path
 
 
+def application_id(result: Result) -> str:
+    """One application id per kind of recording layout (the viewer keeps one blueprint per
+    id): the controller's name, and whether the run had a sensor model."""
+    kind = str(result.meta.get("controller", "run")).replace("-", "_")
+    sensed = "_sensed" if "x_meas" in result else ""
+    return f"ddh_twin_run_{kind}{sensed}"
+
+
+def recording_name(result: Result, metadata: dict[str, Any]) -> str:
+    """What the viewer's recordings panel lists: scenario, fidelity, controller."""
+    return " | ".join(str(v) for v in (metadata.get("scenario", "run"),
+                                        metadata.get("fidelity", result.meta.get("fidelity")),
+                                        result.meta.get("controller", "")) if v)
+
+
 def write_scenario_run(path: str | Path, result: Result, scn: Any, *, series_hz: float = 1000.0,
                        scene_hz: float = 50.0, diverged: str | None = None,
-                       diverged_at_s: float | None = None) -> Path:
+                       diverged_at_s: float | None = None, sink: Any = None) -> Path:
     """The one way a scenario's run (or a diverged run's partial result) becomes a recording:
     the shipped MJCF, the scenario's metadata, the drive's limits and rated torque in ``full``
     fidelity (the ideal motor of ``paper`` fidelity has none), the eq. 31 report."""
@@ -490,7 +619,18 @@ def write_scenario_run(path: str | Path, result: Result, scn: Any, *, series_hz:
                  speed_limit_rev_per_s=motor.speed_limit_rev_per_s if full else None,
                  rated_torque_Nm=motor.rated_torque_Nm if full else None,
                  stability=result.meta.get("stability"), diverged=diverged,
-                 diverged_at_s=diverged_at_s)
+                 diverged_at_s=diverged_at_s, sink=sink)
+
+
+def live_sink(spawn: bool, connect: str | None) -> Any:
+    """A ``sink`` for :func:`write` that sends the recording to a viewer instead of a file:
+    a new one (``spawn``) or the one at ``connect`` (a rerun+http:// gRPC URL)."""
+    def sink(rec: rr.RecordingStream, layout: rrb.Blueprint) -> None:
+        if spawn:
+            rec.spawn(default_blueprint=layout)
+        else:
+            rec.connect_grpc(connect, default_blueprint=layout)
+    return sink
 
 
 def scenario_metadata(scn: Any) -> dict[str, Any]:
@@ -513,8 +653,10 @@ def write_figure(path: str | Path, figure: int, cases: Sequence[str],
     """One paper figure as a recording: per case, (a) position with y_d and every controller,
     (b) the tracking error of every controller, all in mm on one sim_time timeline."""
     path = Path(path)
-    views = []
-    rec = rr.RecordingStream("ddh_twin_figures", recording_id=f"fig{figure}-{fidelity}")
+    views: list[rrb.Vertical] = []
+    rec = rr.RecordingStream(f"ddh_twin_fig{figure}", recording_id=f"fig{figure}-{fidelity}")
+    rec.send_recording_name(f"Fig. {figure} ({fidelity} fidelity)")
+    errors: list[rrb.TimeSeriesView] = []
     for case in cases:
         label = case.split("-")[-1].upper() if case.endswith(("f1", "f2")) else "no load"
         base = f"fig{figure}/{label.replace(' ', '_')}"
@@ -525,25 +667,36 @@ def write_figure(path: str | Path, figure: int, cases: Sequence[str],
             idx = [rr.TimeColumn("sim_time", duration=tr["t"])]
             rec.send_columns(f"{base}/position/{ctl}", indexes=idx,
                              columns=rr.Scalars.columns(scalars=tr["x"] * MM))
+            e = np.asarray(tr["e"])
+            late = np.abs(e[np.asarray(tr["t"]) >= 1.0])
+            um = late.size > 0 and float(np.nanmax(late)) < 1e-3    # um where it is um
+            unit, factor = ("um", 1e6) if um else ("mm", MM)
             rec.send_columns(f"{base}/error/{ctl}", indexes=idx,
-                             columns=rr.Scalars.columns(scalars=tr["e"] * MM))
+                             columns=rr.Scalars.columns(scalars=e * factor))
             color = [CONTROLLER_COLORS.get(ctl, (120, 200, 120))]
             rec.log(f"{base}/position/{ctl}", rr.SeriesLines(names=[f"x, {ctl.upper()} [mm]"],
-                                                             colors=color), static=True)
-            rec.log(f"{base}/error/{ctl}", rr.SeriesLines(names=[f"e, {ctl.upper()} [mm]"],
-                                                          colors=color), static=True)
+                                                             colors=color,
+                                                             aggregation_policy="MinMax"),
+                    static=True)
+            rec.log(f"{base}/error/{ctl}", rr.SeriesLines(names=[f"e, {ctl.upper()} [{unit}]"],
+                                                          colors=color,
+                                                          aggregation_policy="MinMax"),
+                    static=True)
+            errors.append(rrb.TimeSeriesView(name=f"{label}: error, {ctl} [{unit}]",
+                                             origin=f"/{base}/error/{ctl}"))
             if ctl == controllers[0]:
                 rec.send_columns(f"{base}/position/y_d", indexes=idx,
                                  columns=rr.Scalars.columns(scalars=tr["y_d"] * MM))
                 rec.log(f"{base}/position/y_d", rr.SeriesLines(names=["y_d [mm]"],
                                                                colors=[[200, 200, 200]]),
                         static=True)
-        views += [rrb.TimeSeriesView(name=f"Fig. {figure}, {label}: position",
-                                     origin=f"/{base}/position"),
-                  rrb.TimeSeriesView(name=f"Fig. {figure}, {label}: error",
-                                     origin=f"/{base}/error")]
+        views.append(rrb.Vertical(rrb.TimeSeriesView(name=f"Fig. {figure}, {label}: position",
+                                                     origin=f"/{base}/position"),
+                                  *errors, row_shares=[2] + [1] * len(errors)))
+        errors = []
     rec.save(str(path), default_blueprint=rrb.Blueprint(
-        rrb.Grid(*views, grid_columns=2), rrb.TimePanel(timeline="sim_time", play_state="paused")))
+        rrb.Horizontal(*views), rrb.TimePanel(timeline="sim_time", play_state="paused"),
+        collapse_panels=True))
     rec.log("meta", rr.AnyValues(figure=figure, fidelity=fidelity, cases=", ".join(cases),
                                  package_version=twin.__version__), static=True)
     rec.flush()

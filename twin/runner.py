@@ -192,13 +192,16 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
              sensor: Any = None,
              p_a0: float | None = None,
              p_b0: float | None = None,
+             progress: Callable[[int, int], None] | None = None,
              ) -> Result:
     """Run ``controller`` on ``plant`` for ``duration_s`` under the load force ``load(t)`` [N].
 
     ``reference`` (callable, with ``derivatives(t)``) is passed to the controller and recorded as
     y_d and e = x - y_d at every row. The run starts at rest at ``x0`` (default: y_d(0), else 0)
     with the pressures balancing load(0), unless ``p_a0`` / ``p_b0`` [Pa] are given (p_B's
-    default: the accumulator's initial pressure). ``sensor`` (a :class:`twin.sensing.Sensor`;
+    default: the accumulator's initial pressure). ``progress(steps_done, n_steps)``, when given,
+    is called about every WARNING_POLL_STEPS steps (it only observes). ``sensor`` (a
+    :class:`twin.sensing.Sensor`;
     default: ideal) turns the plant's outputs into what the controller sees; the controller is
     reset with the control period, which the runner owns. Raises DivergenceError (with
     ``.partial`` holding the rows so far).
@@ -254,7 +257,8 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
         return _run_compiled(plant, controller, compiled, hot, loads, refs, yd, n_steps,
                              ctrl_every, record_every, names, out, steps, col_plant, col_sig,
                              sensing, col_meas,
-                             _meta(plant, controller, n_steps, ctrl_every, record_every))
+                             _meta(plant, controller, n_steps, ctrl_every, record_every),
+                             progress)
     advance = plant._advance
     row = np.zeros(len(PLANT_CHANNELS))
     outputs = plant.outputs
@@ -293,6 +297,8 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
                 warn = plant.mujoco_warnings()
                 if warn:
                     raise DivergenceError(t, f"MuJoCo warnings {warn}")
+                if progress is not None:
+                    progress(k + m, n_steps)
     except DivergenceError as err:
         j = -(-k // record_every)
         err.partial = Result(names, out[:j].copy(),
@@ -319,7 +325,8 @@ def _run_compiled(plant: Plant, controller: Controller, kernel: Any, hot: tuple[
                   ctrl_every: int, record_every: int, names: tuple[str, ...], out: np.ndarray,
                   steps: np.ndarray, col_plant: int, col_sig: int,
                   sensing: tuple[bool, np.ndarray, np.ndarray, np.ndarray], col_meas: int,
-                  meta: dict[str, Any]) -> Result:
+                  meta: dict[str, Any],
+                  progress: Callable[[int, int], None] | None = None) -> Result:
     """The whole run in :func:`closed_loop`, in blocks of about WARNING_POLL_STEPS steps
     between which MuJoCo's warning counters are read."""
     dt = plant.dt
@@ -355,6 +362,8 @@ def _run_compiled(plant: Plant, controller: Controller, kernel: Any, hot: tuple[
             warn = plant.mujoco_warnings()
             if warn:
                 raise DivergenceError(k * dt, f"MuJoCo warnings {warn}")
+            if progress is not None:
+                progress(k, n_steps)
     except DivergenceError as err:
         j = -(-k // record_every)
         err.partial = Result(names, out[:j].copy(),

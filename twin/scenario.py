@@ -389,10 +389,18 @@ def apply_set(data: dict[str, Any], assignment: str) -> None:
     set_path(data, key, value)
 
 
-def load(source: str | Path, sets: list[str] | tuple[str, ...] = ()) -> Scenario:
+def load(source: str | Path, sets: list[str] | tuple[str, ...] = (),
+         controller: str | None = None) -> Scenario:
     """A scenario file (or shipped name) with ``--set`` assignments applied (the command line's
-    way; code changes a Scenario with :func:`with_changes`)."""
+    way; code changes a Scenario with :func:`with_changes`). ``controller`` replaces the
+    file's ``[controller]`` table by that kind with its defaults (keeping ``period_s``), before
+    the assignments."""
     data, name, base = read_toml(source)
+    if controller is not None:
+        old = data.get("controller", {})
+        period = old.get("period_s") if isinstance(old, dict) else None
+        data["controller"] = {"kind": controller, **({} if period is None
+                                                      else {"period_s": period})}
     for s in sets:
         apply_set(data, s)
     return parse(data, name=name, base_dir=base)

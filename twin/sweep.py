@@ -272,6 +272,14 @@ def run_one(sweep: Sweep, run: Run, rrd_dir: str | None = None) -> dict[str, Any
             record.write_scenario_run(Path(rrd_dir) / f"run{run.run_id:05d}.rrd", result, scn)
     except DivergenceError as err:
         row.update(status="diverged", message=str(err))
+        if rrd_dir and err.partial is not None:     # the run a user wants to see, marked
+            from twin import record
+            try:
+                record.write_scenario_run(
+                    Path(rrd_dir) / f"run{run.run_id:05d}-diverged.rrd", err.partial, scn,
+                    diverged=str(err), diverged_at_s=err.time_s)
+            except Exception as rec_err:  # the row is kept whatever the recording does
+                row["message"] += f" (no recording: {rec_err})"
     except TwinError as err:
         row.update(status="error", message=str(err))
     except Exception as err:  # a bug must not stop the sweep: record it and go on
