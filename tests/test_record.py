@@ -166,7 +166,8 @@ def test_unwritable_rrd_path_fails_before_the_run(tmp_path: Path, target: str) -
     r = subprocess.run([sys.executable, "-m", "twin.cli", "run", "simple-sine", "--rrd", target],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
-    assert r.stderr.startswith("ddh-twin: error: --rrd: cannot write")
+    assert r.stderr.startswith(("ddh-twin: error: --rrd: cannot write",
+                                "ddh-twin: error: --rrd: got "))
     assert len(r.stderr.strip().splitlines()) == 1
     assert r.stdout == ""                                  # nothing was simulated
 

@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from twin import sweep
+from twin.errors import ConfigError
 
 SMALL = """\
 description = "test grid"
@@ -69,7 +70,7 @@ def test_same_results_with_one_two_workers_and_dask(tmp_path: Path) -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["SIGINT", "SIGKILL"])
 def test_interrupt_and_resume(tmp_path: Path, sig: int) -> None:
-    text = SMALL.format(duration=2.0).replace('"load.kind" = ["F1", "F2"]',
+    text = SMALL.format(duration=12.0).replace('"load.kind" = ["F1", "F2"]',
                                               '"load.kind" = ["F1", "F2", "none"]')
     f = _write(tmp_path, text)
     out = tmp_path / "r.csv"
@@ -102,6 +103,8 @@ def test_interrupt_and_resume(tmp_path: Path, sig: int) -> None:
 
 
 def test_failed_runs_are_rows_and_the_sweep_completes(tmp_path: Path) -> None:
+    """A run that diverges is a row and the sweep goes on; a run that cannot run at all (x0
+    beyond the stroke) is refused, naming the run and the key, before anything runs."""
     text = """\
 base = "open-loop-step"
 [set]
@@ -109,7 +112,7 @@ duration_s = 8.0
 fidelity = "paper"
 [grid]
 dt_s = [1e-4, 4e-3]
-x0_m = [0.01, 0.5]
+x0_m = [0.01, 0.3]
 """
     sw = sweep.load(_write(tmp_path, text))
     rows = sweep.execute(sw, tmp_path / "f.csv", workers=1, progress=None)
@@ -117,9 +120,12 @@ x0_m = [0.01, 0.5]
     assert by[("0.0001", "0.01")]["status"] == "ok"
     assert by[("0.004", "0.01")]["status"] == "diverged"
     assert "diverged at t =" in by[("0.004", "0.01")]["message"]
-    assert by[("0.0001", "0.5")]["status"] == "error"
-    assert "x0" in by[("0.0001", "0.5")]["message"]
     assert len(rows) == 4
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    with pytest.raises(ConfigError, match=r"^run 1 \(dt_s = 0\.0001, x0_m = 0\.5\): x0_m: got "):
+        sweep.load(_write(bad, text.replace("0.3]", "0.5]")))
+    assert not (tmp_path / "bad" / "f.csv").exists()
 
 
 def test_monte_carlo_is_seeded(tmp_path: Path) -> None:

@@ -32,7 +32,35 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"ddh-twin: error: {message}\n")
 
 
+def json_safe(value: Any) -> Any:
+    """``value`` with every NaN or infinity replaced by None (JSON has neither); the keys that
+    held one are listed, with the reason, under "null_because" of each dictionary."""
+    import math
+    if isinstance(value, dict):
+        out = {k: json_safe(v) for k, v in value.items()}
+        nulls = {k: ("not defined for this run (e.g. a run shorter than the settling time, or "
+                     "one that diverged)" if isinstance(v, float) and math.isnan(v)
+                     else "infinite") for k, v in value.items()
+                 if isinstance(v, float) and not math.isfinite(v)}
+        if nulls:
+            out["null_because"] = nulls
+        return out
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _dump_json(path: Path, value: Any) -> None:
+    path.write_text(json.dumps(json_safe(value), indent=2, allow_nan=False, default=str) + "\n",
+                    encoding="utf-8")
+
+
 def _fmt(key: str, value: float) -> str:
+    import math
+    if isinstance(value, float) and math.isnan(value):
+        return f"{key}: n/a (not defined for this run, e.g. shorter than the settling time)"
     if key.endswith("_Pa"):
         return f"{key[:-3]} [bar]: {value / 1e5:.3f}"
     if key.endswith("_m") and "error" in key:
@@ -78,6 +106,16 @@ class _Progress:
 
 def cmd_run(args: argparse.Namespace) -> int:
     sets = list(args.set or [])
+    if args.controller is not None and any(s.split("=", 1)[0].strip() in ("controller",
+                                                                           "controller.kind")
+                                           for s in sets):
+        raise ConfigError("--controller: given with --set controller.kind; allowed: one of the "
+                          "two")
+    if args.json and args.rrd and Path(args.json).resolve() == Path(args.rrd).resolve():
+        raise ConfigError(f"--json and --rrd: both {args.json}; allowed: two different files")
+    if args.rrd and (args.rrd.endswith(("/", "\\")) or Path(args.rrd).is_dir()):
+        raise ConfigError(f"--rrd: got {args.rrd!r}, a folder; allowed: a file path, e.g. "
+                          "run.rrd")
     if args.json:
         _check_writable(Path(args.json), "--json")
     if args.rrd:
@@ -106,8 +144,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     for k, v in metrics.items():
         print("  " + _fmt(k, v))
     if args.json:
-        Path(args.json).write_text(json.dumps({"scenario": scn.name, "metrics": metrics},
-                                              indent=2) + "\n", encoding="utf-8")
+        _dump_json(Path(args.json), {"scenario": scn.name, "metrics": metrics})
     if args.rrd:
         print(f"recording written to {args.rrd} (open it with: rerun {args.rrd})")
     return 0
@@ -127,8 +164,7 @@ def cmd_paper(args: argparse.Namespace) -> int:
     workers = args.workers or min(os.cpu_count() or 1, 4)
     rrd_dir = Path(args.rrd_dir) if args.rrd_dir else None
     if rrd_dir is not None:
-        if rrd_dir.parent.is_dir():
-            rrd_dir.mkdir(exist_ok=True)
+        _check_dir(rrd_dir, "--rrd-dir")
         _check_writable(rrd_dir / "fig5_paper.rrd", "--rrd-dir")
     from twin.control import CONTROLLERS
     controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
@@ -160,7 +196,7 @@ def cmd_paper(args: argparse.Namespace) -> int:
                     p = record.write_figure(rrd_dir / f"fig{fig}_{fid}.rrd", fig, cases,
                                             traces, fidelity=fid, controllers=controllers)
                     print(f"figure {fig} ({fid}) written to {p}")
-    out.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
+    _dump_json(out, results)
     print(f"metrics of every run written to {out}")
     return 0
 
@@ -169,12 +205,18 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from twin import sweep
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"--workers: got {args.workers}; allowed: an integer >= 1")
+    if args.scheduler is not None:
+        _check_address(args.scheduler)
     sw = sweep.load(args.sweep)
     out = Path(args.out) if args.out else Path(f"{sw.name}-results.csv")
+    if out.suffix.lower() != ".csv" or out.is_dir() or args.out and args.out.endswith(("/",
+                                                                                       "\\")):
+        raise ConfigError(f"--out: got {str(out)!r}; allowed: a .csv file (the journal; the "
+                          "Parquet table is written beside it)")
     if not out.exists():
         _check_writable(out, "--out")
     if args.rrd_dir:
-        Path(args.rrd_dir).mkdir(parents=True, exist_ok=True)
+        _check_dir(Path(args.rrd_dir), "--rrd-dir")
     workers = args.workers or (os.cpu_count() or 1)
     where = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{workers} worker(s)"
     print(f"sweep {sw.name}: {len(sw.runs)} runs on {where}; results appended to {out}")
@@ -199,6 +241,40 @@ def cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_dir(path: Path, what: str) -> None:
+    """A folder to write into: made if missing (its parent must exist), never a file."""
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"{what}: {path} is a file; allowed: a folder")
+    if not path.exists():
+        if not path.parent.is_dir():
+            raise ConfigError(f"{what}: cannot make {path}: no folder {path.parent}")
+        try:
+            path.mkdir()
+        except OSError as err:
+            raise ConfigError(f"{what}: cannot make {path}: {err.strerror}") from None
+    if not os.access(path, os.W_OK):
+        raise ConfigError(f"{what}: cannot write into {path} (read-only)")
+
+
+def _check_address(address: str) -> None:
+    """A Dask scheduler address: tcp://HOST:PORT (or tls://), reachable within 3 s."""
+    import socket
+    from urllib.parse import urlparse
+    u = urlparse(address)
+    try:
+        port = u.port
+    except ValueError:
+        port = None
+    if u.scheme not in ("tcp", "tls") or not u.hostname or port is None:
+        raise ConfigError(f"--scheduler: got {address!r}; allowed: tcp://HOST:PORT, e.g. "
+                          "tcp://127.0.0.1:8786")
+    try:
+        socket.create_connection((u.hostname, port), timeout=3.0).close()
+    except OSError as err:
+        raise ConfigError(f"--scheduler: nothing answers at {address} ({err.strerror or err}); "
+                          "allowed: the address of a running Dask scheduler") from None
+
+
 def _check_writable(path: Path, what: str) -> None:
     parent = path.parent if str(path.parent) else Path(".")
     if path.is_dir() or not parent.is_dir():
@@ -215,11 +291,14 @@ def _check_writable(path: Path, what: str) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="ddh-twin", description="Digital twin of a double-pump DDH actuator.")
+    import twin
+    p.add_argument("--version", action="version", version=f"ddh-twin {twin.__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     r = sub.add_parser("run", help="run one scenario and print its metrics")
     r.add_argument("scenario", help="a scenario TOML file or the name of a shipped one")
-    r.add_argument("--controller", help="override controller.kind: absmc, pid, p-ff, pi-ad, "
-                   "open-loop")
+    from twin.control import CONTROLLERS
+    r.add_argument("--controller", choices=sorted(CONTROLLERS),
+                   help="replace the scenario's controller by this kind with its defaults")
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a scenario key, e.g. --set load.kind=F1 (repeatable)")
     r.add_argument("--json", help="also write the metrics to this JSON file")
@@ -260,7 +339,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else argv
+    if not argv:                          # a bare ddh-twin: the usage, as a bad input
+        parser.print_help(sys.stderr)
+        return EXIT_BAD_INPUT
+    args = parser.parse_args(argv)
     try:
         return int(args.func(args))
     except ConfigError as err:

@@ -143,6 +143,25 @@ def closed_loop(law: Any, cp: Any, cs: Any, csig: Any, m: Any, c: Any, dr: Any, 
     return int(k)
 
 
+#: The largest result a run may allocate [bytes]; a longer run needs a larger record_every
+#: (the per-step metric channels are kept whatever it is) or a shorter duration.
+MAX_RESULT_BYTES = 4 * 2**30
+_ROW_VALUES = 80            # about the values of one recorded row (plant, controller, sensor)
+
+
+def check_size(n_steps: int, record_every: int) -> None:
+    """ConfigError when a run's result arrays would exceed MAX_RESULT_BYTES or record_every is
+    longer than the run; before anything is allocated."""
+    if record_every > n_steps:
+        raise ConfigError(f"record_every: got {record_every} for a run of {n_steps} physics "
+                          f"steps; allowed: at most {n_steps}")
+    need = 8 * (n_steps * len(STEP_CHANNELS) + -(-n_steps // record_every) * _ROW_VALUES)
+    if need > MAX_RESULT_BYTES:
+        raise ConfigError(f"duration_s: the run of {n_steps} physics steps would need "
+                          f"{need / 2**30:.1f} GiB of results; allowed: at most "
+                          f"{MAX_RESULT_BYTES / 2**30:.0f} GiB (shorten it, or a larger dt_s)")
+
+
 def event_steps(plant: Plant, dt: float, ctrl_every: int, n_steps: int
                 ) -> list[tuple[int, str]]:
     """The plant's scheduled events (a payload picked up or set down) as physics steps, each
@@ -217,6 +236,7 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
     period = ctrl_every * dt
     if not isinstance(record_every, int) or record_every < 1:
         raise ConfigError(f"record_every: got {record_every!r}; allowed: an integer >= 1")
+    check_size(n_steps, record_every)
 
     derivs = getattr(reference, "derivatives", None) if reference is not None else None
     if reference is not None and (derivs is None or not callable(reference)):

@@ -103,7 +103,25 @@ class Scenario(Config):
         if self.controller.period_s is not None:
             from twin.runner import steps_per
             steps_per(self.controller.period_s, self.dt_s, "controller.period_s")
-        _ = self.plant                         # the perturbed plant must be valid too
+        plant = self.plant                     # the perturbed plant must be valid too
+        from twin.runner import check_size
+        n_steps = max(1, round(self.duration_s / self.dt_s))
+        check_size(n_steps, self.record_every)
+        stroke = plant.cylinder.stroke_m
+        if self.x0_m is not None and self.x0_m > stroke:
+            raise ConfigError(f"x0_m: got {self.x0_m:g} m; allowed: within the stroke "
+                              f"[0, {stroke:g}] m")
+        if self.reference.kind != "none":
+            import numpy as np
+            ref = self.reference.build()
+            ts = np.linspace(0.0, self.duration_s, 2001)
+            ys = np.array([ref(float(t)) for t in ts])
+            bad = np.nonzero((ys < -1e-9) | (ys > stroke + 1e-9) | ~np.isfinite(ys))[0]
+            if bad.size:
+                i = int(bad[0])
+                raise ConfigError(f"reference: y_d = {ys[i]:g} m at t = {ts[i]:g} s; allowed: "
+                                  f"positions within the stroke [0, {stroke:g}] m (metres, "
+                                  "not mm)")
 
     @property
     def plant(self) -> PlantParams:
@@ -345,11 +363,23 @@ def read_toml_file(path: Path, what: str) -> dict[str, Any]:
     """The one way a TOML file (scenario or sweep) is read: a ConfigError naming ``what`` and
     the file when it cannot be read or is not TOML."""
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{what}: {path.name} is not valid TOML: {err}") from None
+        raw = path.read_bytes()
     except OSError as err:
         raise ConfigError(f"{what}: cannot read {path}: {err.strerror}") from None
+    if len(raw) > 10_000_000:
+        raise ConfigError(f"{what}: {path.name} is {len(raw) / 1e6:.0f} MB; allowed: a TOML "
+                          "text file (at most 10 MB)")
+    try:
+        text = raw.decode("utf-8-sig")              # a byte-order mark is allowed
+    except UnicodeDecodeError as err:
+        kind = ("UTF-16 text" if raw[:2] in (b"\xff\xfe", b"\xfe\xff") else
+                "not text" if b"\x00" in raw[:1024] else "not UTF-8")
+        raise ConfigError(f"{what}: {path.name} is {kind} (byte {err.start}); allowed: a TOML "
+                          "file in UTF-8") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{what}: {path.name} is not valid TOML: {err}") from None
 
 
 def set_path(data: dict[str, Any], key: str, value: Any, where: str = "--set") -> None:
@@ -386,6 +416,8 @@ def apply_set(data: dict[str, Any], assignment: str) -> None:
         value = tomllib.loads(f"v = {raw.strip()}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw.strip()
+    if key.endswith(".file") and isinstance(value, str):   # a table named on the command line:
+        value = str(Path(value).resolve())                  #   from the current folder
     set_path(data, key, value)
 
 

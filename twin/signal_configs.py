@@ -23,19 +23,34 @@ TIME = dict(unit="s", lo=0.0, lo_open=False)
 
 def read_csv_columns(path: str, columns: tuple[str, str], where: str
                      ) -> tuple[list[float], list[float]]:
-    """Two named numeric columns of a CSV file with a header row."""
+    """Two named numeric columns of a CSV file with a header row (UTF-8, a BOM allowed);
+    every error names the file and, where there is one, the row."""
     try:
-        with open(path, newline="", encoding="utf-8") as fh:
+        with open(path, newline="", encoding="utf-8-sig") as fh:
             rows = list(csv.DictReader(fh))
     except OSError as err:
         raise ConfigError(f"{where}.file: cannot read {path}: {err.strerror}") from None
+    except (UnicodeDecodeError, csv.Error) as err:
+        raise ConfigError(f"{where}.file: {path} is not a UTF-8 CSV text file ({err}); "
+                          "allowed: a CSV in UTF-8 with a header row") from None
     if not rows or any(c not in rows[0] for c in columns):
         raise ConfigError(f"{where}.file: {path} needs the header columns {', '.join(columns)}")
-    try:
-        a = [float(r[columns[0]]) for r in rows]
-        b = [float(r[columns[1]]) for r in rows]
-    except (TypeError, ValueError):
-        raise ConfigError(f"{where}.file: {path} has a non-numeric value") from None
+    a: list[float] = []
+    b: list[float] = []
+    for i, r in enumerate(rows, start=2):             # row 1 is the header
+        try:
+            u, v = float(r[columns[0]]), float(r[columns[1]])
+        except (TypeError, ValueError):
+            raise ConfigError(f"{where}.file: {path} row {i}: {r[columns[0]]!r}, "
+                              f"{r[columns[1]]!r} is not numeric") from None
+        if not (math.isfinite(u) and math.isfinite(v)):
+            raise ConfigError(f"{where}.file: {path} row {i}: {u!r}, {v!r}; allowed: finite "
+                              "numbers")
+        if a and u <= a[-1]:
+            raise ConfigError(f"{where}.file: {path} row {i}: t = {u!r} after {a[-1]!r}; "
+                              "allowed: strictly increasing times")
+        a.append(u)
+        b.append(v)
     return a, b
 
 

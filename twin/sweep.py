@@ -61,6 +61,9 @@ from twin.metrics import METRIC_KEYS
 #: Without recordings a sweep keeps every 100th row (the metrics use every step regardless).
 METRICS_RECORD_EVERY = 100
 
+#: The most runs a sweep may have (sized before it is expanded).
+MAX_RUNS = 1_000_000
+
 STATUS_COLUMNS = ("run_id", "key", "status", "message", "wall_s")
 TOP_KEYS = ("name", "description", "base", "summary_by", "set", "grid", "monte_carlo")
 
@@ -69,11 +72,13 @@ TOP_KEYS = ("name", "description", "base", "summary_by", "set", "grid", "monte_c
 class Run:
     run_id: int
     inputs: dict[str, Any]          # axis key -> value (grid values and Monte-Carlo samples)
+    fixed: str = ""                 # fingerprint of what every run shares (base, [set])
 
     @property
     def key(self) -> str:
-        """A stable fingerprint of the inputs (detects a changed sweep file on resume)."""
-        text = json.dumps(self.inputs, sort_keys=True)
+        """A stable fingerprint of everything that defines the run: its inputs and the sweep's
+        base scenario with its fixed settings (detects a changed sweep on resume)."""
+        text = json.dumps(self.inputs, sort_keys=True) + self.fixed
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -197,6 +202,10 @@ def parse(data: dict[str, Any], *, name: str, base_dir: Path) -> Sweep:
             raise ConfigError(f"grid.{k}: got {values!r}; allowed: a non-empty list of values")
         axes[k] = values
     mc = data.get("monte_carlo")
+    if not axes and mc is None:
+        raise ConfigError("grid: empty and no monte_carlo; allowed: at least one axis (a sweep "
+                          "of the base alone is `ddh-twin run`)")
+    n_grid = math.prod(len(v) for v in axes.values())
     samplers: dict[str, Callable[[], float]] = {}
     n_samples = 1
     if mc is not None:
@@ -208,19 +217,33 @@ def parse(data: dict[str, Any], *, name: str, base_dir: Path) -> Sweep:
         if not isinstance(params, dict) or not params:
             raise ConfigError("monte_carlo.parameters: missing or empty; allowed: a table of "
                               "distributions")
+        clash = sorted(set(params) & set(axes))
+        if clash:
+            raise ConfigError(f"monte_carlo.parameters.{clash[0]}: also a grid axis; allowed: "
+                              "each key in one place")
+        n_samples = top.samples
+        if n_samples * n_grid > MAX_RUNS:
+            raise ConfigError(f"monte_carlo.samples: {n_samples} samples x {n_grid} grid points "
+                              f"= {n_samples * n_grid} runs; allowed: at most {MAX_RUNS}")
         rng = np.random.Generator(np.random.PCG64(top.seed))
         samplers = {k: _sample(rng, k, v) for k, v in params.items()}
-        n_samples = top.samples
-        clash = sorted(set(samplers) & set(axes))
-        if clash:
-            raise ConfigError(f"monte_carlo.parameters.{clash[0]}: also a grid axis")
+    if n_grid > MAX_RUNS:
+        raise ConfigError(f"grid: {n_grid} runs; allowed: at most {MAX_RUNS}")
+    keys = list(axes) + list(samplers) + [f"set.{k}" for k in fixed]
+    plain = [k.removeprefix("set.") for k in keys]
+    for a, b in itertools.combinations(range(len(keys)), 2):
+        ka, kb = plain[a], plain[b]
+        if ka == kb or kb.startswith(ka + ".") or ka.startswith(kb + "."):
+            raise ConfigError(f"{_where(keys[b])}: overlaps {_where(keys[a])}; allowed: keys "
+                              "that set different things (one would shadow the other)")
     # samples are drawn once, in a fixed order, and shared by every grid point
     samples = [{k: f() for k, f in samplers.items()} for _ in range(n_samples)] if samplers \
         else [{}]
+    fingerprint = json.dumps(base_data, sort_keys=True, default=str)
     runs = []
     for i, (point, sample) in enumerate(itertools.product(
             itertools.product(*axes.values()) if axes else [()], samples)):
-        runs.append(Run(i, {**dict(zip(axes, point, strict=True)), **sample}))
+        runs.append(Run(i, {**dict(zip(axes, point, strict=True)), **sample}, fingerprint))
     by = data.get("summary_by")
     if by is None:
         by = default_summary_by(axes, bool(samplers))
@@ -231,8 +254,22 @@ def parse(data: dict[str, Any], *, name: str, base_dir: Path) -> Sweep:
                   base=base_scn, base_name=base_name, axes=axes,
                   mc_keys=tuple(samplers), summary_by=tuple(by), runs=tuple(runs))
     for run in sweep.runs:               # every run must be a valid scenario before we start
-        sweep.scenario_of(run)
+        try:
+            scn = sweep.scenario_of(run)
+            scn.reference.build()
+            scn.load.build()
+        except ConfigError as err:
+            raise ConfigError(f"run {run.run_id} ({_inputs_text(run)}): {err}") from None
     return sweep
+
+
+def _where(key: str) -> str:
+    return key if key.startswith("set.") else f"grid/monte_carlo {key!r}"
+
+
+def _inputs_text(run: Run) -> str:
+    text = ", ".join(f"{k} = {v!r}" for k, v in run.inputs.items())
+    return text if len(text) < 120 else text[:117] + "..."
 
 
 def default_summary_by(axes: dict[str, list[Any]], monte_carlo: bool) -> list[str]:
@@ -321,8 +358,12 @@ def read_journal(path: Path, sweep: Sweep) -> dict[int, dict[str, str]]:
                           "allowed: the results file of the same sweep")
     done = {}
     keys = {r.run_id: r.key for r in sweep.runs}
-    for r in reader:
-        rid = int(r["run_id"])
+    for line, r in enumerate(reader, start=2):
+        try:
+            rid = int(r["run_id"])
+        except (TypeError, ValueError):
+            raise ConfigError(f"--resume: {path} line {line}: run_id {r['run_id']!r} is not a "
+                              "run number; allowed: the results file of this sweep") from None
         if keys.get(rid) != r["key"]:
             raise ConfigError(f"--resume: run {rid} in {path} has other inputs than this sweep; "
                               "allowed: the results file of the same sweep")
