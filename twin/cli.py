@@ -85,6 +85,19 @@ def _record(path: Path | None, result: Any, scn: Any, args: argparse.Namespace, 
                                   sink=record.live_sink(args.spawn, args.connect))
 
 
+class _Counter:
+    """``label: k / n runs`` on stderr while ``ddh-twin paper`` runs (a terminal only)."""
+
+    def __init__(self, label: str) -> None:
+        self.label, self.on = label, sys.stderr.isatty()
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.on:
+            end = "\n" if done >= total else ""
+            sys.stderr.write(f"\r  {self.label}: {done} / {total} runs{end}")
+            sys.stderr.flush()
+
+
 class _Progress:
     """A progress line on stderr while a run simulates (a terminal only; at most 5 a second)."""
 
@@ -187,7 +200,8 @@ def cmd_paper(args: argparse.Namespace) -> int:
             rows = {"record_every": 10} if want else paper.METRICS_ONLY
             res = paper.run_all(fid, {**paper.SENSINGS[sensing], **rows}, workers=workers,
                                 controllers=controllers,
-                                trace_hz=1000.0 if want else None, traces_out=traces)
+                                trace_hz=1000.0 if want else None, traces_out=traces,
+                                progress=_Counter(f"{fid} fidelity, {sensing} sensing"))
             results[f"{fid}/{sensing}"] = res
             print(paper.table(res))
             if want and rrd_dir is not None:

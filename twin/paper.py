@@ -85,6 +85,7 @@ def run_all(fidelity: str = "paper", changes: Mapping[str, Any] | None = None,
             on_result: OnResult | None = None, *, workers: int = 1,
             controllers: tuple[str, ...] = CONTROLLERS, trace_hz: float | None = None,
             traces_out: dict[tuple[str, str], dict[str, Any]] | None = None,
+            progress: Callable[[int, int], None] | None = None,
             ) -> dict[str, dict[str, Any]]:
     """Every case with every controller: {case: {controller: metrics}}.
 
@@ -98,7 +99,11 @@ def run_all(fidelity: str = "paper", changes: Mapping[str, Any] | None = None,
         if on_result is not None:
             raise ValueError("run_all: on_result needs workers = 1; use trace_hz")
         with ThreadPoolExecutor(max_workers=workers) as pool:    # the compiled loop is nogil
-            outs = list(pool.map(_run_job, jobs))
+            outs = []
+            for out in pool.map(_run_job, jobs):
+                outs.append(out)
+                if progress is not None:
+                    progress(len(outs), len(jobs))
     else:
         outs = []
         for job in jobs:
@@ -106,6 +111,8 @@ def run_all(fidelity: str = "paper", changes: Mapping[str, Any] | None = None,
                 outs.append((run_case(job[0], job[1], fidelity, job[3], on_result), None))
             else:
                 outs.append(_run_job(job))
+            if progress is not None:
+                progress(len(outs), len(jobs))
     results: dict[str, dict[str, Any]] = {case: {} for case in CASES}
     for (case, c, *_), (metrics, tr) in zip(jobs, outs, strict=True):
         results[case][c] = metrics
