@@ -258,3 +258,35 @@ def _alive(pid: int) -> bool:
     except OSError:
         return False
     return state != "Z"
+
+
+def test_a_byte_order_mark_is_accepted(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    (tmp_path / "s.toml").write_bytes(b"\xef\xbb\xbf" + SCENARIO.encode("utf-8"))
+    (tmp_path / "r.csv").write_bytes(b"\xef\xbb\xbf" + (CSV_HEADER + "0,0.1\n1,0.2\n2,0.25\n"
+                                                          "3,0.2\n4,0.1\n5,0.1\n").encode())
+    monkeypatch.chdir(tmp_path)
+    assert run_cli("run", "s.toml").returncode == 0
+    assert run_cli("run", "s.toml", "--set", "reference.kind=table", "--set",
+                   "reference.file=r.csv").returncode == 0
+
+
+def test_resume_refuses_an_edited_sweep_and_a_torn_journal(tmp_path: Path,
+                                                           monkeypatch: pytest.MonkeyPatch
+                                                           ) -> None:
+    """Editing the sweep's fixed settings changes every run's fingerprint: --resume refuses the
+    old journal; a journal whose run_id column is not a number names its line."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "w.toml").write_text(SWEEP, encoding="utf-8")
+    assert run_cli("sweep", "w.toml", "--workers", "1").returncode == 0
+    journal = tmp_path / "w-results.csv"
+    (tmp_path / "w.toml").write_text(SWEEP.replace("duration_s = 0.2", "duration_s = 0.3"),
+                                     encoding="utf-8")
+    before = journal.read_bytes()
+    r = run_cli("sweep", "w.toml", "--resume")
+    assert r.returncode == 2 and "other inputs than this sweep" in r.stderr
+    assert journal.read_bytes() == before
+    lines = before.decode().splitlines()
+    lines[1] = "x" + lines[1]
+    journal.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    r = run_cli("sweep", "w.toml", "--resume")
+    assert r.returncode == 2 and "line 2" in r.stderr and "run_id" in r.stderr
