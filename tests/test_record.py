@@ -318,3 +318,34 @@ def test_live_viewing_sends_the_same_recording_to_a_viewer(tmp_path: Path) -> No
     assert _blueprint_origins(live)[0] == "ddh_twin_run_absmc"
     from twin.cli import main
     assert main(["run", "simple-sine", "--connect", "http://nowhere"]) == 2
+
+
+def test_live_stream_sends_rows_while_the_run_goes(tmp_path: Path,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """--spawn / --connect stream: the runner's observer sends the series block by block while
+    the run simulates, and finishing it sends the rest, the scene and the events; the result is
+    the same series as the file written after the run."""
+    scn = scenario.load("simple-sine-f1", ("duration_s=0.5",))
+    live = tmp_path / "live.rrd"
+
+    def saving_sink(spawn: bool, connect: object) -> object:
+        def sink(rec: rr.RecordingStream, layout: object) -> None:
+            rec.save(str(live), default_blueprint=layout)  # type: ignore[arg-type]
+        return sink
+
+    monkeypatch.setattr(record, "live_sink", saving_sink)
+    stream = record.live_stream(scn, True, None, 1000.0)
+    seen: list[int] = []
+
+    def observer(partial: object) -> None:
+        stream(partial)  # type: ignore[arg-type]
+        seen.append(stream.sent)
+
+    result, _ = assembly.execute(scn, observer=observer)
+    assert len(seen) >= 4 and seen[0] < len(result)           # rows went out during the run
+    record.write_scenario_run("ignored", result, scn, stream=stream)
+    file = record.write_scenario_run(tmp_path / "file.rrd", result, scn)
+    t_live, x_live = read_component(live, "signals/position")
+    t_file, x_file = read_component(file, "signals/position")
+    assert np.array_equal(t_live, t_file) and np.array_equal(x_live, x_file)
+    assert "/world/load" in entity_paths(live)

@@ -23,7 +23,8 @@ def build_sensor(scn: Scenario) -> Any:
     return None if sensor.ideal else sensor
 
 
-def execute(scn: Scenario, progress: Any = None) -> tuple[Any, dict[str, float]]:
+def execute(scn: Scenario, progress: Any = None, observer: Any = None
+            ) -> tuple[Any, dict[str, float]]:
     """Build and run a scenario: (Result, metrics). DivergenceError propagates, with the eq. 31
     report in its partial result's meta as in a finished one. ``progress(steps_done,
     n_steps)`` is passed to the runner."""
@@ -41,7 +42,7 @@ def execute(scn: Scenario, progress: Any = None) -> tuple[Any, dict[str, float]]
                           record_every=scn.record_every, x0=scn.x0_m, sensor=build_sensor(scn),
                           p_a0=None if scn.p_a0_bar is None else scn.p_a0_bar * 1e5,
                           p_b0=None if scn.p_b0_bar is None else scn.p_b0_bar * 1e5,
-                          progress=progress)
+                          progress=progress, observer=observer)
     except DivergenceError as err:
         if report is not None and err.partial is not None:
             err.partial.meta["stability"] = report.message()

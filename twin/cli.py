@@ -82,7 +82,8 @@ def _record(path: Path | None, result: Any, scn: Any, args: argparse.Namespace, 
         record.write_scenario_run("live", result, scn, series_hz=args.series_hz,
                                   scene_hz=args.scene_hz, diverged=diverged,
                                   diverged_at_s=diverged_at_s,
-                                  sink=record.live_sink(args.spawn, args.connect))
+                                  sink=record.live_sink(args.spawn, args.connect),
+                                  stream=getattr(args, "live_stream", None))
 
 
 class _Counter:
@@ -142,8 +143,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     scn = scenario.load(args.scenario, sets, controller=args.controller)
     rrd = Path(args.rrd) if args.rrd else None
     recording = rrd is not None or args.spawn or args.connect
+    observer = None
+    if args.spawn or args.connect:          # stream the series while the run goes
+        from twin import record
+        observer = args.live_stream = record.live_stream(scn, args.spawn, args.connect,
+                                                         args.series_hz)
     try:
-        result, metrics = assembly.execute(scn, progress=_Progress(scn.duration_s))
+        result, metrics = assembly.execute(scn, progress=_Progress(scn.duration_s),
+                                           observer=observer)
     except DivergenceError as err:
         if recording and err.partial is not None:
             _record(rrd, err.partial, scn, args, diverged=str(err), diverged_at_s=err.time_s)

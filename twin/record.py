@@ -532,21 +532,28 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
           rated_torque_Nm: float | None = None,
           stability: str | None = None, diverged: str | None = None,
           diverged_at_s: float | None = None, recording_id: str | None = None,
-          mechanism: Any = None, sink: Any = None) -> Path:
-    """Write ``result`` as an .rrd file at ``path`` (one recording; blueprint stored in it).
+          mechanism: Any = None, sink: Any = None, stream: LiveStream | None = None) -> Path:
+    """Write ``result`` as an .rrd file at ``path`` (one recording; blueprint stored in it),
+    or hand it to ``sink(rec, layout)`` (a live viewer), or finish a ``stream`` that already
+    sent the first rows of its series while the run went.
 
     The drive's limits (when given) make saturation events; ``rated_torque_Nm`` (when given) is
     drawn beside the motor torque."""
     path = Path(path)
-    rec = rr.RecordingStream(application_id(result), recording_id=recording_id)
-    rec.send_recording_name(recording_name(result, metadata))
-    series = series_for(result, speed_limit_rev_per_s)
     scale = pressure_scale_bar(result)
-    layout = blueprint(series, scale_bar=scale, model=model)
-    if sink is None:
-        rec.save(str(path), default_blueprint=layout)
+    first = 0
+    if stream is not None and stream.rec is not None:
+        rec, series, first = stream.rec, stream.series, stream.sent
+        rec.send_blueprint(blueprint(series, scale_bar=scale, model=model))
     else:
-        sink(rec, layout)
+        rec = rr.RecordingStream(application_id(result), recording_id=recording_id)
+        rec.send_recording_name(recording_name(result, metadata))
+        series = series_for(result, speed_limit_rev_per_s)
+        layout = blueprint(series, scale_bar=scale, model=model)
+        if sink is None:
+            rec.save(str(path), default_blueprint=layout)
+        else:
+            sink(rec, layout)
     meta: dict[str, Any] = {"package_version": twin.__version__,
                             "series_hz": series_hz, "scene_hz": scene_hz}
     _flatten("", metadata, meta)
@@ -555,12 +562,9 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
         s = stride_for(result, series_hz)
         t = result.t[::s]
         idx = [rr.TimeColumn("sim_time", duration=t)]
-        for ent, items in series.items():       # MinMax: a switching signal stays visible
-            rec.log(ent, rr.SeriesLines(names=[it[0] for it in items], colors=series_colors(items),
-                                        aggregation_policy="MinMax"), static=True)
-            cols = np.column_stack([_values(result, ch)[::s] * f for _, ch, f in items])
-            rec.send_columns(ent, indexes=idx, columns=rr.Scalars.columns(
-                scalars=cols if cols.shape[1] > 1 else cols[:, 0]))
+        if first == 0:
+            _series_styles(rec, series)
+        _send_series(rec, result, series, s, first)
         if rated_torque_Nm is not None:
             rec.log("signals/motor/torque_rated", rr.SeriesLines(names=["rated [N*m]"],
                                                                  colors=[[150, 150, 150]]),
@@ -585,6 +589,57 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
     return path
 
 
+def _series_styles(rec: rr.RecordingStream, series: dict[str, list[tuple[str, str, float]]]
+                   ) -> None:
+    for ent, items in series.items():           # MinMax: a switching signal stays visible
+        rec.log(ent, rr.SeriesLines(names=[it[0] for it in items], colors=series_colors(items),
+                                    aggregation_policy="MinMax"), static=True)
+
+
+def _send_series(rec: rr.RecordingStream, result: Result,
+                 series: dict[str, list[tuple[str, str, float]]], stride: int, first: int
+                 ) -> None:
+    """The series' samples from result row ``first`` on (every ``stride``-th row)."""
+    rows = np.arange(-(-first // stride) * stride, len(result), stride)
+    if rows.size == 0:
+        return
+    idx = [rr.TimeColumn("sim_time", duration=result.t[rows])]
+    for ent, items in series.items():
+        cols = np.column_stack([_values(result, ch)[rows] * f for _, ch, f in items])
+        rec.send_columns(ent, indexes=idx, columns=rr.Scalars.columns(
+            scalars=cols if cols.shape[1] > 1 else cols[:, 0]))
+
+
+class LiveStream:
+    """Sends a run's series to a viewer while it simulates: the runner's ``observer``, called
+    with the rows so far (it only reads them); :func:`write` with ``stream=`` finishes it (the
+    rest of the series, the scene, the events, the final layout)."""
+
+    def __init__(self, metadata: dict[str, Any], model: mujoco.MjModel, *, spawn: bool,
+                 connect: str | None, series_hz: float = 1000.0,
+                 speed_limit_rev_per_s: float | None = None) -> None:
+        self.metadata, self.model = metadata, model
+        self.spawn, self.connect = spawn, connect
+        self.series_hz, self.speed_limit = series_hz, speed_limit_rev_per_s
+        self.rec: rr.RecordingStream | None = None
+        self.series: dict[str, list[tuple[str, str, float]]] = {}
+        self.sent = 0
+
+    def __call__(self, partial: Result) -> None:
+        if len(partial) < 2:
+            return
+        if self.rec is None:
+            self.rec = rr.RecordingStream(application_id(partial))
+            self.rec.send_recording_name(recording_name(partial, self.metadata))
+            self.series = series_for(partial, self.speed_limit)
+            live_sink(self.spawn, self.connect)(self.rec, blueprint(self.series,
+                                                                    model=self.model))
+            _series_styles(self.rec, self.series)
+        _send_series(self.rec, partial, self.series, stride_for(partial, self.series_hz),
+                     self.sent)
+        self.sent = len(partial)
+
+
 def application_id(result: Result) -> str:
     """One application id per kind of recording layout (the viewer keeps one blueprint per
     id): the controller's name, and whether the run had a sensor model."""
@@ -602,7 +657,8 @@ def recording_name(result: Result, metadata: dict[str, Any]) -> str:
 
 def write_scenario_run(path: str | Path, result: Result, scn: Any, *, series_hz: float = 1000.0,
                        scene_hz: float = 50.0, diverged: str | None = None,
-                       diverged_at_s: float | None = None, sink: Any = None) -> Path:
+                       diverged_at_s: float | None = None, sink: Any = None,
+                       stream: LiveStream | None = None) -> Path:
     """The one way a scenario's run (or a diverged run's partial result) becomes a recording:
     the shipped MJCF, the scenario's metadata, the drive's limits and rated torque in ``full``
     fidelity (the ideal motor of ``paper`` fidelity has none), the eq. 31 report."""
@@ -619,7 +675,23 @@ def write_scenario_run(path: str | Path, result: Result, scn: Any, *, series_hz:
                  speed_limit_rev_per_s=motor.speed_limit_rev_per_s if full else None,
                  rated_torque_Nm=motor.rated_torque_Nm if full else None,
                  stability=result.meta.get("stability"), diverged=diverged,
-                 diverged_at_s=diverged_at_s, sink=sink)
+                 diverged_at_s=diverged_at_s, sink=sink, stream=stream)
+
+
+def scenario_model(scn: Any) -> mujoco.MjModel:
+    """The shipped MJCF a scenario's plant uses (for its scene)."""
+    from twin.plant import model_path
+    boom = scn.plant.mechanism.model == "boom"
+    return mujoco.MjModel.from_xml_path(str(model_path("boom.xml" if boom else "ddh.xml")))
+
+
+def live_stream(scn: Any, spawn: bool, connect: str | None, series_hz: float) -> LiveStream:
+    """A :class:`LiveStream` set up for a scenario's run (its metadata, model, drive limit)."""
+    full = scn.fidelity == "full"
+    return LiveStream(scenario_metadata(scn), scenario_model(scn), spawn=spawn,
+                      connect=connect, series_hz=series_hz,
+                      speed_limit_rev_per_s=scn.plant.motor.speed_limit_rev_per_s if full
+                      else None)
 
 
 def live_sink(spawn: bool, connect: str | None) -> Any:

@@ -212,6 +212,7 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
              p_a0: float | None = None,
              p_b0: float | None = None,
              progress: Callable[[int, int], None] | None = None,
+             observer: Callable[[Result], None] | None = None,
              ) -> Result:
     """Run ``controller`` on ``plant`` for ``duration_s`` under the load force ``load(t)`` [N].
 
@@ -219,7 +220,8 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
     y_d and e = x - y_d at every row. The run starts at rest at ``x0`` (default: y_d(0), else 0)
     with the pressures balancing load(0), unless ``p_a0`` / ``p_b0`` [Pa] are given (p_B's
     default: the accumulator's initial pressure). ``progress(steps_done, n_steps)``, when given,
-    is called about every WARNING_POLL_STEPS steps (it only observes). ``sensor`` (a
+    is called about every WARNING_POLL_STEPS steps, and ``observer(partial)`` with the rows
+    recorded so far (a live recording; both only observe). ``sensor`` (a
     :class:`twin.sensing.Sensor`;
     default: ideal) turns the plant's outputs into what the controller sees; the controller is
     reset with the control period, which the runner owns. Raises DivergenceError (with
@@ -278,7 +280,7 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
                              ctrl_every, record_every, names, out, steps, col_plant, col_sig,
                              sensing, col_meas,
                              _meta(plant, controller, n_steps, ctrl_every, record_every),
-                             progress)
+                             progress, observer)
     advance = plant._advance
     row = np.zeros(len(PLANT_CHANNELS))
     outputs = plant.outputs
@@ -319,6 +321,8 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
                     raise DivergenceError(t, f"MuJoCo warnings {warn}")
                 if progress is not None:
                     progress(k + m, n_steps)
+                if observer is not None:
+                    observer(_partial(names, out, steps, k + m, record_every, dt, controller))
     except DivergenceError as err:
         j = -(-k // record_every)
         err.partial = Result(names, out[:j].copy(),
@@ -329,6 +333,15 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
         raise
     return Result(names, out, _meta(plant, controller, n_steps, ctrl_every, record_every),
                   steps)
+
+
+def _partial(names: tuple[str, ...], out: np.ndarray, steps: np.ndarray, k: int,
+             record_every: int, dt: float, controller: Controller) -> Result:
+    """The rows of the first k steps, as views (for an observer; nothing is copied)."""
+    return Result(names, out[:-(-k // record_every)],
+                  {"dt": dt, "controller": controller.name,
+                   "controller_channels": tuple(controller.channels),
+                   **getattr(controller, "meta", {})}, steps[:k])
 
 
 def _meta(plant: Plant, controller: Controller, n_steps: int, ctrl_every: int,
@@ -346,7 +359,8 @@ def _run_compiled(plant: Plant, controller: Controller, kernel: Any, hot: tuple[
                   steps: np.ndarray, col_plant: int, col_sig: int,
                   sensing: tuple[bool, np.ndarray, np.ndarray, np.ndarray], col_meas: int,
                   meta: dict[str, Any],
-                  progress: Callable[[int, int], None] | None = None) -> Result:
+                  progress: Callable[[int, int], None] | None = None,
+                  observer: Callable[[Result], None] | None = None) -> Result:
     """The whole run in :func:`closed_loop`, in blocks of about WARNING_POLL_STEPS steps
     between which MuJoCo's warning counters are read."""
     dt = plant.dt
@@ -384,6 +398,8 @@ def _run_compiled(plant: Plant, controller: Controller, kernel: Any, hot: tuple[
                 raise DivergenceError(k * dt, f"MuJoCo warnings {warn}")
             if progress is not None:
                 progress(k, n_steps)
+            if observer is not None:
+                observer(_partial(names, out, steps, k, record_every, dt, controller))
     except DivergenceError as err:
         j = -(-k // record_every)
         err.partial = Result(names, out[:j].copy(),
