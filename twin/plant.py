@@ -388,7 +388,7 @@ class Plant:
         # Seal friction: MuJoCo's frictionloss is the dry friction, an implicit constraint that
         # sticks; made nearly hard (impedance 0.99999, time constant 2 dt) so a held force below
         # break-away creeps by about F * 1e-10 m/(N*s). The Stribeck part is its level, set from
-        # v at every step (step()): F_c + (F_s - F_c) exp(-(v/v_s)^2).
+        # v at every step (plant_step): F_c + (F_s - F_c) exp(-(v/v_s)^2).
         self._friction = cyl.coulomb_friction_N > 0.0 or cyl.breakaway_friction_N > 0.0
         if self._friction:
             m.dof_frictionloss[self._dof] = cyl.friction_N(0.0)
