@@ -324,24 +324,24 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
                 if observer is not None:
                     observer(_partial(names, out, steps, k + m, record_every, dt, controller))
     except DivergenceError as err:
-        j = -(-k // record_every)
-        err.partial = Result(names, out[:j].copy(),
-                             {"dt": dt, "diverged_at_s": err.time_s,
-                              "controller_channels": tuple(controller.channels),
-                              **getattr(controller, "meta", {})},
-                             steps[:k].copy())
+        err.partial = _partial(names, out, steps, k, record_every, dt, controller, copy=True)
+        err.partial.meta["diverged_at_s"] = err.time_s
         raise
     return Result(names, out, _meta(plant, controller, n_steps, ctrl_every, record_every),
                   steps)
 
 
 def _partial(names: tuple[str, ...], out: np.ndarray, steps: np.ndarray, k: int,
-             record_every: int, dt: float, controller: Controller) -> Result:
-    """The rows of the first k steps, as views (for an observer; nothing is copied)."""
-    return Result(names, out[:-(-k // record_every)],
-                  {"dt": dt, "controller": controller.name,
-                   "controller_channels": tuple(controller.channels),
-                   **getattr(controller, "meta", {})}, steps[:k])
+             record_every: int, dt: float, controller: Controller, copy: bool = False
+             ) -> Result:
+    """The rows of the first k steps: views for an observer, copies for a diverged run's
+    partial result."""
+    rows, per_step = out[:-(-k // record_every)], steps[:k]
+    if copy:
+        rows, per_step = rows.copy(), per_step.copy()
+    return Result(names, rows, {"dt": dt, "controller": controller.name,
+                                "controller_channels": tuple(controller.channels),
+                                **getattr(controller, "meta", {})}, per_step)
 
 
 def _meta(plant: Plant, controller: Controller, n_steps: int, ctrl_every: int,
@@ -401,12 +401,8 @@ def _run_compiled(plant: Plant, controller: Controller, kernel: Any, hot: tuple[
             if observer is not None:
                 observer(_partial(names, out, steps, k, record_every, dt, controller))
     except DivergenceError as err:
-        j = -(-k // record_every)
-        err.partial = Result(names, out[:j].copy(),
-                             {"dt": dt, "diverged_at_s": err.time_s,
-                              "controller_channels": tuple(controller.channels),
-                              **getattr(controller, "meta", {})},
-                             steps[:k].copy())
+        err.partial = _partial(names, out, steps, k, record_every, dt, controller, copy=True)
+        err.partial.meta["diverged_at_s"] = err.time_s
         raise
     meta["mujoco_warnings"] = plant.mujoco_warnings()
     return Result(names, out, meta, steps)

@@ -111,19 +111,34 @@ class Controller(Protocol):
 
 
 class CompiledController:
-    """What a controller with a compiled law shares: its parameter, state and signal arrays
-    (``_p``, ``_st``, ``_sig``, set by the subclass), its ``signals`` and its ``kernel``; the
-    subclass's ``update`` calls the same law from Python (through ``_law``)."""
+    """What a baseline with a compiled law shares: its parameter, state and signal arrays, its
+    ``reset`` (state zero, the control period into its parameters), ``signals``, ``kernel`` and
+    an ``update`` that calls the same law from Python."""
 
+    channels: tuple[Channel, ...]
     _p: np.ndarray
     _st: np.ndarray
     _sig: np.ndarray
     _kernel_fn: Any
     _law: Any
+    _period_at: int
 
-    def _compile(self, law: Any) -> None:
-        """The Python entry of ``law(p, st, sig, x, v, a, p_A, p_B, y_d, y_d')``."""
+    def _setup(self, params: list[float], n_state: int, kernel_fn: Any, law: Any,
+               period_at: int) -> None:
+        """The law's parameters (``params[period_at]`` is the control period, set by reset),
+        ``n_state`` state values, one signal per channel; ``law(p, st, sig, x, v, a, p_A, p_B,
+        y_d, y_d')`` compiled for Python and ``kernel_fn`` its cfunc."""
+        self._p = np.array(params, dtype=float)
+        self._st = np.zeros(n_state)
+        self._sig = np.zeros(len(self.channels))
+        self._kernel_fn, self._period_at = kernel_fn, period_at
         self._law = jit.entry(law, self._p, self._st, self._sig, *(0.0,) * 7)
+
+    def reset(self, plant: object, period_s: float) -> None:
+        self.period_s = period_s
+        self._p[self._period_at] = period_s
+        self._st[:] = 0.0
+        self._sig[:] = 0.0
 
     @property
     def signals(self) -> tuple[float, ...]:

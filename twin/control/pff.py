@@ -82,17 +82,8 @@ class PFF(CompiledController):
         self.kp, self.ki = config.gains("kp", "ki")
         self.kff = velocity_feedforward_rev_per_m(nominal)
         self.limit = config.limit_rev_per_s
-        self._p = np.array([self.kp, self.ki, self.kff, 0.0, self.limit])
-        self._st = np.zeros(1)
-        self._sig = np.zeros(4)
-        self._kernel_fn = PFF_KERNEL
-        self._compile(pff_law)
-
-    def reset(self, plant: object, period_s: float) -> None:
-        self.period_s = period_s
-        self._p[3] = period_s
-        self._st[:] = 0.0
-        self._sig[:] = 0.0
+        self._setup([self.kp, self.ki, self.kff, 0.0, self.limit], 1, PFF_KERNEL, pff_law,
+                    period_at=3)
 
     def linear(self) -> LinearController:
         """Feedback part for :mod:`twin.control.linear`: state z, e = -x."""

@@ -105,18 +105,8 @@ class PIAD(CompiledController):
         self.kff = velocity_feedforward_rev_per_m(nominal) if config.feedforward else 0.0
         self.alpha = nominal.cylinder.area_b_m2 / nominal.cylinder.area_a_m2
         self.limit = config.limit_rev_per_s
-        self._p = np.array([self.kp, self.ki, self.kpl, self.tau, self.kff, self.alpha, 0.0,
-                            self.limit])
-        self._st = np.zeros(3)
-        self._sig = np.zeros(5)
-        self._kernel_fn = PIAD_KERNEL
-        self._compile(piad_law)
-
-    def reset(self, plant: object, period_s: float) -> None:
-        self.period_s = period_s
-        self._p[6] = period_s
-        self._st[:] = 0.0
-        self._sig[:] = 0.0
+        self._setup([self.kp, self.ki, self.kpl, self.tau, self.kff, self.alpha, 0.0,
+                     self.limit], 3, PIAD_KERNEL, piad_law, period_at=6)
 
     def linear(self) -> LinearController:
         """Feedback part for :mod:`twin.control.linear`: states (z, w), e = -x."""

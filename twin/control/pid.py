@@ -86,17 +86,8 @@ class PID(CompiledController):
         self.config = config
         self.kp, self.ki, self.kd, self.tf = config.gains("kp", "ki", "kd", "tf_s")
         self.limit = config.limit_rev_per_s
-        self._p = np.array([self.kp, self.ki, self.kd, self.tf, 0.0, self.limit])
-        self._st = np.zeros(3)
-        self._sig = np.zeros(4)
-        self._kernel_fn = PID_KERNEL
-        self._compile(pid_law)
-
-    def reset(self, plant: object, period_s: float) -> None:
-        self.period_s = period_s
-        self._p[4] = period_s
-        self._st[:] = 0.0
-        self._sig[:] = 0.0
+        self._setup([self.kp, self.ki, self.kd, self.tf, 0.0, self.limit], 3, PID_KERNEL,
+                    pid_law, period_at=4)
 
     def linear(self) -> LinearController:
         """Feedback part for :mod:`twin.control.linear`: states (z, w), e = -x."""
