@@ -94,4 +94,9 @@
     <motor name="hydraulic_force" joint="slide" gear="1"/>
     <motor name="load_force" joint="slide" gear="-1"/>
   </actuator>
+
+  <sensor>
+    <!-- the end stops' force alone (the slide's constraint force also holds the linkage's) -->
+    <jointlimitfrc name="end_stop_force" joint="slide"/>
+  </sensor>
 </mujoco>

@@ -138,6 +138,7 @@ def test_boom_scenarios_track_and_keep_the_loop_closed(name: str) -> None:
                                                       "record_every": 10})
     r, m = assembly.execute(scn)
     assert r["constraint_gap"].max() < 1e-6
+    assert np.max(np.abs(r["force_end_stop"])) < 1e-6     # within the stroke: no stop force
     # measured: ABSMC 1.06 um RMS on boom-lift, p-ff 1.82 mm on boom-pick
     assert m["rms_error_m"] < (5e-6 if kind == "absmc" else 4e-3)
     if name == "boom-pick":                     # the payload came and went: the load stepped

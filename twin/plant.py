@@ -108,6 +108,7 @@ class Mechanics(NamedTuple):
     general: bool            # a mechanism MJCF: x'' from MuJoCo (mj_forward), not one mass
     gap_a: int               # sites whose distance is the closed loop's gap (-1: none)
     gap_b: int
+    limit_sensor: int        # a mechanism's jointlimitfrc sensor of the slide (-1: none)
 
 
 @njit
@@ -127,7 +128,8 @@ def acceleration(m: Mechanics, ctrl: Any, qacc: Any, state: Any, load: float) ->
 
 @njit
 def plant_step(m: Mechanics, c: Circuit, dr: Drive, dt: float, qpos: Any, qvel: Any, ctrl: Any,
-               qfrc: Any, qacc: Any, site_xpos: Any, frictionloss: Any, state: Any,
+               qfrc: Any, qacc: Any, site_xpos: Any, sensordata: Any, frictionloss: Any,
+               state: Any,
                n_cmd: float, load: float, row: Any) -> bool:
     """One physics step from t_k (module doc): writes the row of PLANT_CHANNELS for t_k into
     ``row``, advances ``state``; False (and the rejected values in state[S_BAD_*]) when a
@@ -169,6 +171,9 @@ def plant_step(m: Mechanics, c: Circuit, dr: Drive, dt: float, qpos: Any, qvel: 
     x1 = qpos[m.qpos_adr]
     v1 = qvel[m.dof]
     f_stop = qfrc[m.dof]
+    if m.general and m.limit_sensor >= 0:   # the end stops alone, not the linkage's force
+        f_stop = sensordata[m.limit_sensor] if x < 0.5 * m.stroke else \
+            -sensordata[m.limit_sensor]
     f_friction = 0.0
     if m.friction and not m.general and 0.0 <= x <= m.stroke:   # no limit row: friction
         f_friction = f_stop
@@ -232,7 +237,8 @@ STEP_CHANNELS = ("e", "x", "v", "n_cmd", "n", "torque_motor", "p_a", "p_b", "p_a
 
 @njit
 def advance(m: Mechanics, c: Circuit, dr: Drive, dt: float, qpos: Any, qvel: Any, ctrl: Any,
-            qfrc: Any, qacc: Any, site_xpos: Any, frictionloss: Any, state: Any, n_cmd: float,
+            qfrc: Any, qacc: Any, site_xpos: Any, sensordata: Any, frictionloss: Any,
+            state: Any, n_cmd: float,
             loads: Any, yd: Any,
             k0: int, n_steps: int, row: Any, steps: Any, out: Any, record_every: int,
             col_plant: int) -> int:
@@ -244,8 +250,8 @@ def advance(m: Mechanics, c: Circuit, dr: Drive, dt: float, qpos: Any, qvel: Any
     when one diverged (its rejected values in state[S_BAD_*])."""
     for i in range(n_steps):
         k = k0 + i
-        if not plant_step(m, c, dr, dt, qpos, qvel, ctrl, qfrc, qacc, site_xpos, frictionloss,
-                          state, n_cmd, loads[k], row):
+        if not plant_step(m, c, dr, dt, qpos, qvel, ctrl, qfrc, qacc, site_xpos, sensordata,
+                          frictionloss, state, n_cmd, loads[k], row):
             return i
         x = row[0]
         e = x - yd[k]
@@ -321,7 +327,8 @@ class Plant:
             stribeck_v=cyl.stribeck_velocity_m_per_s, qpos_adr=self._qpos_adr, dof=self._dof,
             act_hydraulic=self._act_hydraulic, act_load=self._act_load,
             model_ptr=int(self.model._address), data_ptr=int(self.data._address),
-            general=self.general, gap_a=gap[0], gap_b=gap[1])
+            general=self.general, gap_a=gap[0], gap_b=gap[1],
+            limit_sensor=self._limit_sensor())
         self.state = np.zeros(N_STATE)
         self._row = np.zeros(N_PLANT)
         self._one_load = np.zeros(1)
@@ -340,11 +347,21 @@ class Plant:
         MuJoCo's arrays and the state vector (all live views)."""
         d = self.data
         return (self.mechanics, self.circuit, self.drive, self.dt, d.qpos, d.qvel, d.ctrl,
-                d.qfrc_constraint, d.qacc, self._site_xpos, self.model.dof_frictionloss,
+                d.qfrc_constraint, d.qacc, self._site_xpos, d.sensordata,
+                self.model.dof_frictionloss,
                 self.state)
 
     def _has(self, kind: Any, name: str) -> bool:
         return int(mujoco.mj_name2id(self.model, kind, name)) >= 0
+
+    def _limit_sensor(self) -> int:
+        """sensordata address of the slide's jointlimitfrc sensor, or -1."""
+        m = self.model
+        for i in range(m.nsensor):
+            if (int(m.sensor_type[i]) == int(mujoco.mjtSensor.mjSENS_JOINTLIMITFRC)
+                    and int(m.sensor_objid[i]) == m.joint("slide").id):
+                return int(m.sensor_adr[i])
+        return -1
 
     def _site_id(self, name: str) -> int:
         return int(mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, name))

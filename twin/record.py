@@ -223,10 +223,9 @@ def events(result: Result, *, torque_limit_Nm: float | None, speed_limit_rev_per
                       ("q_relief_a", "relief valve A"), ("q_relief_b", "relief valve B")):
         ev += _intervals(t, result[ch] > open_flow, f"{label} open")
     x = result["x"]
-    stroke = float(np.max(x)) if len(x) else 0.0
-    stop = (result["force_end_stop"] > 1.0) & ((x <= 1e-6) | (x >= stroke - 1e-6))
-    ev += _intervals(t, stop & (x < 0.5 * stroke + 1e-9), "on the retracted end stop")
-    ev += _intervals(t, stop & (x >= 0.5 * stroke + 1e-9), "on the extended end stop")
+    stop = np.abs(result["force_end_stop"]) > 1.0
+    ev += _intervals(t, stop & (x < 0.5 * np.max(x) + 1e-9), "on the retracted end stop")
+    ev += _intervals(t, stop & (x >= 0.5 * np.max(x) + 1e-9), "on the extended end stop")
     if torque_limit_Nm is not None:
         ev += _intervals(t, np.abs(result["torque_motor"]) >= torque_limit_Nm * (1 - 1e-9),
                          "motor torque saturated")

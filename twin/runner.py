@@ -95,7 +95,7 @@ class Result:
 @njit
 def closed_loop(law: Any, cp: Any, cs: Any, csig: Any, m: Any, c: Any, dr: Any, dt: float,
                 qpos: Any, qvel: Any, ctrl: Any, qfrc: Any, qacc: Any, site_xpos: Any,
-                frictionloss: Any, state: Any,
+                sensordata: Any, frictionloss: Any, state: Any,
                 loads: Any, refs: Any, yd: Any, k0: int, k1: int, n_steps: int, ctrl_every: int,
                 row: Any, steps: Any, out: Any, record_every: int, col_plant: int,
                 col_sig: int, sensed: bool, sp: Any, ss: Any, noise: Any, col_meas: int,
@@ -124,8 +124,9 @@ def closed_loop(law: Any, cp: Any, cs: Any, csig: Any, m: Any, c: Any, dr: Any, 
             status[1] = u
             return k
         n = min(ctrl_every, n_steps - k)
-        done = advance(m, c, dr, dt, qpos, qvel, ctrl, qfrc, qacc, site_xpos, frictionloss,
-                       state, u, loads, yd, k, n, row, steps, out, record_every, col_plant)
+        done = advance(m, c, dr, dt, qpos, qvel, ctrl, qfrc, qacc, site_xpos, sensordata,
+                       frictionloss, state, u, loads, yd, k, n, row, steps, out, record_every,
+                       col_plant)
         for j in range((k + record_every - 1) // record_every,
                        (k + done + record_every - 1) // record_every):
             if sensed:
