@@ -45,8 +45,8 @@ def _rot(theta: float, v: np.ndarray) -> np.ndarray:
 
 def test_cylinder_length_follows_the_law_of_cosines() -> None:
     """Over the working range: MuJoCo's pin-to-pin distance with the pose of twin/boom.py equals
-    the law of cosines to 1e-9 m (measured 2e-16), the loop closes (gap < 1e-9 m) and the
-    inverse gives the angle back."""
+    the law of cosines to 4e-15 m (measured 3.5e-16; the issue asks 1e-9 m), the loop closes
+    (gap < 4e-15 m) and the inverse gives the angle back."""
     m = mujoco.MjModel.from_xml_path(str(model_path("boom.xml")))
     d = mujoco.MjData(m)
     g = BoomGeometry.of(m)
@@ -55,9 +55,9 @@ def test_cylinder_length_follows_the_law_of_cosines() -> None:
         mujoco.mj_kinematics(m, d)
         theta = float(d.qpos[m.joint("boom").qposadr[0]])
         pins = np.linalg.norm(d.site("rod_end").xpos - d.site("barrel_pivot").xpos)
-        assert pins == pytest.approx(_cosine_law(theta), abs=1e-9)
-        assert pins == pytest.approx(L_MIN + x, abs=1e-9)
-        assert np.linalg.norm(d.site("rod_end").xpos - d.site("rod_pin").xpos) < 1e-9
+        assert pins == pytest.approx(_cosine_law(theta), abs=4e-15)
+        assert pins == pytest.approx(L_MIN + x, abs=4e-15)
+        assert np.linalg.norm(d.site("rod_end").xpos - d.site("rod_pin").xpos) < 4e-15
         assert g.angle(g.length(theta)) == pytest.approx(theta, abs=1e-12)
     # the derivatives against central differences
     for theta in (-0.1, 0.2, 0.5):
@@ -97,16 +97,16 @@ def _analytic(theta: float, x: float) -> tuple[float, float]:
 @pytest.mark.parametrize("x", [0.02, 0.1, 0.2, 0.3, 0.38])
 def test_holding_pressure_against_the_torque_balance(x: float) -> None:
     """The pressures the plant starts with hold the boom: p_A A_A - p_B A_B against the analytic
-    torque balance within 1e-8 (measured 7e-11; the issue asks 0.5 %), and locked pumps keep
-    it within 2 um of its place for 0.2 s."""
+    torque balance within 8e-10 (measured 7.3e-11; the issue asks 0.5 %), and locked pumps keep
+    it within 0.25 um of its place for 0.2 s (measured 0.024 um)."""
     plant = Plant(BOOM, "paper")
     plant.reset(x0=x)
     p_a, p_b, _ = plant.pressures
     held = p_a * P.cylinder.area_a_m2 - p_b * P.cylinder.area_b_m2
     theta = plant.geometry.angle(L_MIN + x)  # type: ignore[union-attr]
-    assert held == pytest.approx(_analytic(theta, x)[0], rel=1e-8)
+    assert held == pytest.approx(_analytic(theta, x)[0], rel=8e-10)
     r = simulate(plant, OpenLoop(Constant(0.0)), Constant(0.0), 0.2, x0=x)
-    assert np.max(np.abs(r["x"] - x)) < 2e-6
+    assert np.max(np.abs(r["x"] - x)) < 2.5e-7
     assert r["constraint_gap"].max() < 1e-6
 
 

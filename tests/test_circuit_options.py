@@ -126,7 +126,8 @@ def _simscape_bulk_modulus(p: float, alpha: float, n: float, beta_l: float, p0: 
 @pytest.mark.parametrize("alpha", [0.0, 1e-3, 0.01, 0.1])
 @pytest.mark.parametrize("n", [1.0, 1.4])
 def test_bulk_modulus_against_its_closed_form(alpha: float, n: float) -> None:
-    """beta(p) against Simscape's closed form at 0.05 to 400 bar (measured: 1e-15 relative);
+    """beta(p) against Simscape's closed form at 0.05 to 400 bar (measured 1.7e-15; bound
+    2e-14);
     pressure() inverts v(p) (1e-12, or 1 uPa: v is known to 1e-16 and dp = beta dv); the
     linear model's is the constant."""
     fl = Fluid(model="entrained-air", air_fraction=alpha, air_polytropic_index=n)
@@ -134,7 +135,7 @@ def test_bulk_modulus_against_its_closed_form(alpha: float, n: float) -> None:
     for p in (5e3, 2e4, 1e5, 5e5, 2e6, 1e7, 4e7):
         want = _simscape_bulk_modulus(p, alpha, n, fl.bulk_modulus_Pa,
                                       fl.air_reference_pressure_Pa)
-        assert hydraulics.bulk_modulus(c, p) == pytest.approx(want, rel=1e-12)
+        assert hydraulics.bulk_modulus(c, p) == pytest.approx(want, rel=2e-14)
         v = hydraulics.specific_volume(c, p)
         assert hydraulics.pressure(c, v, 1e5) == pytest.approx(p, rel=1e-12, abs=1e-6)
     betas = [hydraulics.bulk_modulus(c, p) for p in (5e3, 2e4, 1e5, 5e5, 2e6, 1e7, 4e7)]
@@ -164,7 +165,8 @@ def _forced_motion(fluid: Fluid) -> tuple[Plant, object]:
 def test_forced_piston_motion_conserves_oil_and_never_goes_below_vapour_pressure() -> None:
     """Entrained air (0.2 %): pulled out, chamber A cavitates at the vapour pressure and refills;
     its oil, V_A(x) / v(p_A) with v from the closed form, is the same at every step it is not
-    cavitating (measured 4e-16; bound 1e-9), and the plant's oil content never changes. The
+    cavitating (measured 4.4e-16; bound 5e-15; the issue asks 1e-9), and the plant's oil content
+    never changes. The
     linear model of the same run goes to a negative pressure."""
     fluid = Fluid(model="entrained-air", air_fraction=0.002)
     plant, r = _forced_motion(fluid)
@@ -177,7 +179,7 @@ def test_forced_piston_motion_conserves_oil_and_never_goes_below_vapour_pressure
     oil = (c.v0_a + c.area_a * r["x"]) / np.array([hydraulics.specific_volume(c, p)
                                                    for p in p_a])
     liquid = ~cavitated
-    assert np.max(np.abs(oil[liquid] / oil[0] - 1.0)) < 1e-9
+    assert np.max(np.abs(oil[liquid] / oil[0] - 1.0)) < 5e-15
     assert plant.oil_content_m3[0] == oil[0]
     _, linear = _forced_motion(Fluid())
     assert linear["p_a"].min() < 0.0
@@ -247,10 +249,11 @@ def _friction_run(force: float, duration: float) -> object:
 
 
 def test_static_friction_holds_a_force_below_break_away() -> None:
-    """770 N net (above F_c, below F_s) for 1 s: the piston moves less than 1 um (measured
-    0.08 um: MuJoCo's friction constraint, made nearly hard) and friction balances the force."""
+    """770 N net (above F_c, below F_s) for 1 s: the piston moves less than 0.8 um (measured
+    0.077 um: MuJoCo's friction constraint, made nearly hard; the issue asks 1 um) and friction
+    balances the force."""
     r = _friction_run(700.0, 1.0)
-    assert np.max(np.abs(r["x"] - 0.1)) < 1e-6
+    assert np.max(np.abs(r["x"] - 0.1)) < 8e-7
     net = r["force_hydraulic"][-1] + 700.0
     assert net > 500.0
     assert r["force_friction"][-1] == pytest.approx(-net, rel=1e-6)
@@ -258,12 +261,12 @@ def test_static_friction_holds_a_force_below_break_away() -> None:
 
 def test_sliding_friction_is_coulomb_above_the_stribeck_velocity() -> None:
     """1 kN pulls through break-away; once v >> v_s the piston accelerates by (F - F_c)/M:
-    within 1e-4 (measured 3e-6; the issue asks 1 %)."""
+    within 3e-5 (measured 3.1e-6; the issue asks 1 %)."""
     r = _friction_run(1000.0, 0.2)
     fast = r["v"] > 0.05
     accel = np.polyfit(r.t[fast], r["v"][fast], 1)[0]
     net = np.mean(r["force_hydraulic"][fast]) + 1000.0
-    assert accel == pytest.approx((net - 500.0) / CYL.mass_kg, rel=1e-4)
+    assert accel == pytest.approx((net - 500.0) / CYL.mass_kg, rel=3e-5)
     assert np.allclose(r["force_friction"][fast], -500.0, rtol=1e-9)
     assert r["force_friction"][:50].min() < -790.0       # break-away: F_s before it slides
 
