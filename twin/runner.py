@@ -264,10 +264,15 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
 
     times = np.arange(n_steps) * dt                     # t_k = k dt, never accumulated
     loads = sample(load, times)
-    yd = sample(reference, times) if derivs is not None else np.full(n_steps, math.nan)
     control_times = times[::ctrl_every]
     refs = (sample_derivatives(reference, control_times) if derivs is not None
             else np.zeros((len(control_times), 4)))
+    if derivs is None:
+        yd = np.full(n_steps, math.nan)
+    elif ctrl_every == 1:                 # every step is a control instant: y_d is refs' first
+        yd = np.ascontiguousarray(refs[:, 0])
+    else:
+        yd = sample(reference, times)
     hot = plant.hot_args()
     kernel = getattr(controller, "kernel", None)
     if kernel is not None and (sensor is None or hasattr(sensor, "noise")):
