@@ -70,8 +70,8 @@
             size="0.04" material="pump_b"/>
       <geom name="shaft" class="visual" type="cylinder" fromto="-0.03 0 0 0.37 0 0" size="0.008"
             material="chrome"/>
-      <geom name="accumulator_shell" class="visual" type="capsule" fromto="0.5 0 -0.05 0.5 0 0.2"
-            size="0.055" material="accumulator"/>
+      <geom name="accumulator_shell" class="visual" type="capsule" fromto="0.43 0 0 0.57 0 0"
+            size="0.045" material="accumulator"/>
     </body>
   </worldbody>
 

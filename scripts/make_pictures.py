@@ -6,8 +6,9 @@
 * scene.png: a MuJoCo frame of model/scene.xml rendered headless (MUJOCO_GL=egl);
 * fig5.png ... fig8.png: the paper's figures 5-8 from `paper` fidelity runs, ABSMC and PID
   on the same axes: position with y_d, PID error [mm], ABSMC error [um];
-* viewer.png (with --viewer): the rerun viewer on a recording of simple-sine-f1 (full fidelity,
-  projection), under a virtual screen. Needs `apt-get install xvfb mesa-vulkan-drivers`.
+* viewer.png, viewer_fig6.png, viewer_boom.png (with --viewer): the rerun viewer on the
+  recordings of :data:`VIEWER_SHOTS`' commands, on a virtual screen. Needs
+  `apt-get install xvfb mesa-vulkan-drivers` (and xdotool to park the pointer).
 """
 
 from __future__ import annotations
@@ -108,40 +109,68 @@ def plot_figure(path: Path, figure: int, cases: tuple[str, ...], traces: paper.T
     plt.close(fig)
 
 
-def viewer_screenshot(path: Path) -> None:
-    """Record a run, open it in the rerun viewer on a virtual screen, save a screenshot."""
+#: The README's and docs' viewer screenshots: (picture, the commands printed next to it, run
+#: in an empty folder). The last command opens the viewer; the screenshot adds only
+#: ``--window-size 1600x1000 --screenshot-to <file>`` to it. tests/test_docs_examples.py checks
+#: that docs/usage.md prints each command.
+VIEWER_SHOTS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("viewer.png", ("ddh-twin run simple-sine-f1 --set fidelity=full "
+                    "--set controller.projection=true --rrd run.rrd", "rerun run.rrd")),
+    ("viewer_fig6.png", ("ddh-twin paper --fidelity paper --rrd-dir figures",
+                         "rerun figures/fig6_paper.rrd")),
+    ("viewer_boom.png", ("ddh-twin run boom-pick --controller p-ff --rrd boom.rrd",
+                         "rerun boom.rrd")),
+)
+
+
+def viewer_screenshots(out: Path, display: str = ":97") -> None:
+    """Run each of :data:`VIEWER_SHOTS`' commands in a new folder, open the recording in the
+    rerun viewer on a virtual screen (Xvfb, software Vulkan), save the screenshot."""
+    import shlex
+    import shutil
+
     from PIL import Image
 
     bin_dir = Path(sys.executable).parent
-    with tempfile.TemporaryDirectory() as tmp:
-        rrd = Path(tmp) / "run.rrd"
-        subprocess.run([str(bin_dir / "ddh-twin"), "run", "simple-sine-f1", "--set",
-                        "fidelity=full", "--set", "controller.projection=true", "--rrd", str(rrd)],
-                       check=True, capture_output=True)
-        xvfb = subprocess.Popen(["Xvfb", ":97", "-screen", "0", "1600x1000x24"])
-        try:
-            time.sleep(2.0)
-            xdg = Path(tmp) / "xdg"
-            xdg.mkdir(mode=0o700)
-            shot = Path(tmp) / "shot.png"
-            env = {**os.environ, "DISPLAY": ":97", "XDG_RUNTIME_DIR": str(xdg)}
-            subprocess.run([str(bin_dir / "rerun"), "--bind", "127.0.0.1", "--port", "9897",
-                            "--window-size", "1600x1000", "--screenshot-to", str(shot), str(rrd)],
-                           check=True, env=env, capture_output=True, timeout=120)
-        finally:
-            xvfb.terminate()
-        img = Image.open(shot).convert("RGB").resize((1280, 800), Image.LANCZOS)
-        img.quantize(colors=128).save(path, optimize=True)
+    xvfb = subprocess.Popen(["Xvfb", display, "-screen", "0", "1600x1000x24", "-nolisten",
+                             "tcp"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        sock = Path("/tmp/.X11-unix") / f"X{display.lstrip(':')}"
+        for _ in range(100):
+            if sock.exists():
+                break
+            time.sleep(0.1)
+        for name, commands in VIEWER_SHOTS:
+            with tempfile.TemporaryDirectory() as tmp:
+                xdg = Path(tmp) / "xdg"
+                xdg.mkdir(mode=0o700)
+                env = {**os.environ, "DISPLAY": display, "XDG_RUNTIME_DIR": str(xdg)}
+                if shutil.which("xdotool"):           # the pointer off the plots (no tooltip)
+                    subprocess.run(["xdotool", "mousemove", "300", "12"], env=env, check=False)
+                shot = Path(tmp) / "shot.png"
+                for i, command in enumerate(commands):
+                    argv = shlex.split(command)
+                    argv[0] = str(bin_dir / argv[0])
+                    if i == len(commands) - 1:
+                        argv[1:1] = ["--window-size", "1600x1000", "--screenshot-to", str(shot)]
+                    subprocess.run(argv, check=True, cwd=tmp, env=env, capture_output=True,
+                                   timeout=900)
+                img = Image.open(shot).convert("RGB").resize((1600, 1000), Image.LANCZOS)
+                img.quantize(colors=256, method=Image.Quantize.FASTOCTREE).save(out / name,
+                                                                              optimize=True)
+            print(f"wrote {out / name}")
+    finally:
+        xvfb.terminate()
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--viewer", action="store_true", help="also make viewer.png (needs Xvfb)")
+    ap.add_argument("--viewer", action="store_true",
+                    help="also make the viewer screenshots (needs Xvfb)")
     args = ap.parse_args()
     OUT.mkdir(exist_ok=True)
     if args.viewer:
-        viewer_screenshot(OUT / "viewer.png")
-        print(f"wrote {OUT / 'viewer.png'}")
+        viewer_screenshots(OUT)
     render_scene(OUT / "scene.png")
     print(f"wrote {OUT / 'scene.png'}")
     render_boom(OUT / "boom.png")

@@ -53,3 +53,37 @@ def test_python_example_runs(where: str, text: str, tmp_path: Path,
     script = tmp_path / "example.py"             # a file, as a user would save it
     script.write_text(text, encoding="utf-8")
     runpy.run_path(str(script), run_name="example")
+
+
+def _viewer_shots() -> tuple[tuple[str, tuple[str, ...]], ...]:
+    """scripts/make_pictures.py's VIEWER_SHOTS, read without importing it (it needs
+    matplotlib, which the test install does not have)."""
+    import ast
+    tree = ast.parse((ROOT / "scripts" / "make_pictures.py").read_text(encoding="utf-8"))
+    for node in tree.body:
+        if isinstance(node, ast.AnnAssign) and getattr(node.target, "id", "") == "VIEWER_SHOTS":
+            return ast.literal_eval(node.value)
+    raise AssertionError("scripts/make_pictures.py has no VIEWER_SHOTS")
+
+
+def test_viewer_screenshots_are_printed_next_to_their_commands() -> None:
+    """docs/usage.md shows each viewer screenshot right after a bash block holding exactly the
+    commands scripts/make_pictures.py ran to take it, and the picture is in the repository; so
+    does the README wherever it shows one."""
+    shots = _viewer_shots()
+    assert len(shots) >= 3
+    shown = 0
+    for page, prefix in ((ROOT / "docs" / "usage.md", "../"), (ROOT / "README.md", "")):
+        text = page.read_text(encoding="utf-8")
+        for picture, commands in shots:
+            link_text = f"({prefix}scripts/pictures/{picture})"
+            if page.name == "README.md" and link_text not in text:
+                continue
+            block = "```bash\n" + "".join(c + "\n" for c in commands) + "```\n\n!["
+            at = text.find(block)
+            assert at >= 0, (page.name, picture, commands)
+            link = text[at + len(block) - 2:].split("\n", 1)[0]
+            assert link.endswith(link_text), (page.name, link)
+            assert (ROOT / "scripts" / "pictures" / picture).stat().st_size > 50_000
+            shown += 1
+    assert shown >= len(shots) + 1                      # every one in docs, one in the README

@@ -349,3 +349,127 @@ def test_live_stream_sends_rows_while_the_run_goes(tmp_path: Path,
     t_file, x_file = read_component(file, "signals/position")
     assert np.array_equal(t_live, t_file) and np.array_equal(x_live, x_file)
     assert "/world/load" in entity_paths(live)
+
+
+# -- the first-open layout: labelled axes, legends off the data ---------------------------------
+
+@pytest.mark.parametrize(("lo", "hi", "plot_h", "want"), [
+    (-7.4, 1.9, 142.0, (-10.0, 10.0, 10.0)),      # the full-fidelity error [mm]
+    (0.0, 300.0, 142.0, (0.0, 300.0, 100.0)),     # a stroke [mm]: already labelled
+    (-8.04, 6.57, 142.0, (-10.0, 10.0, 10.0)),    # the paper-fidelity error [um]
+    (5.0, 57.0, 142.0, (0.0, 60.0, 10.0)),        # pressures [bar]
+])
+def test_axis_range_gives_two_labels(lo: float, hi: float, plot_h: float, want) -> None:
+    assert record.axis_range(lo, hi, plot_h) == pytest.approx(want, rel=1e-12)
+
+
+def test_axis_range_is_the_smallest_labelled_range() -> None:
+    """For spans over 12 decades: the range holds the data, its ends are whole steps, the
+    step's grid lines are LABEL_GAP_PT apart at least, and one step smaller would not be."""
+    rng = np.random.default_rng(5)
+    for _ in range(400):
+        centre, span = rng.normal() * 10.0 ** rng.uniform(-6, 6), 10.0 ** rng.uniform(-6, 6)
+        lo, hi = centre - span * rng.uniform(), centre + span * rng.uniform()
+        plot_h = rng.uniform(60.0, 400.0)
+        a, b, step = record.axis_range(lo, hi, plot_h)
+        assert a <= lo and b >= hi
+        assert abs(a / step - round(a / step)) < 1e-6 and abs(b / step - round(b / step)) < 1e-6
+        assert step * plot_h / (b - a) >= record.LABEL_GAP_PT
+        small = step / 10
+        a2, b2 = np.floor(lo / small) * small, np.ceil(hi / small) * small
+        assert small * plot_h / max(b2 - a2, small) < record.LABEL_GAP_PT
+
+
+def _samples_in_box(t, cols, box) -> int:
+    """Samples strictly inside a legend box (one touching its edge is outside: the layout
+    puts the edge on the nearest sample)."""
+    t0, t1, y0, y1 = box
+    eps = 1e-9 * max(abs(y1 - y0), 1e-300)
+    inside = (t >= t0) & (t <= t1)
+    return int(sum(np.count_nonzero((c[inside] > y0 + eps) & (c[inside] < y1 - eps))
+                   for c in cols))
+
+
+def test_legend_goes_where_there_is_no_data() -> None:
+    """A decay from the top left leaves the other corners free (no range change); a sine over
+    the whole plot gets head or foot room with its labelled step kept; noise in every corner
+    falls back to the least covered corner with the range unchanged; no data: no range."""
+    t = np.linspace(0.0, 20.0, 4001)
+    decay = [100.0 * np.exp(-t / 2.0), 80.0 * np.exp(-t / 3.0)]
+    corner, rng = record.legend_layout(t, decay, ["a", "b"])
+    assert corner != "LeftTop" and rng == record.axis_range(0.0, 100.0,
+                                                            record.RUN_PLOT_PT[1])[:2]
+    assert _samples_in_box(t, decay, record.legend_box(0.0, 20.0, rng, ["a", "b"], corner)) == 0
+    sine = [300.0 * (0.5 - 0.5 * np.cos(2 * np.pi * t / 10.0)), 290.0 * np.sin(t) ** 2]
+    corner, rng = record.legend_layout(t, sine, ["x", "y_d"])
+    assert rng[1] - rng[0] > 300.0
+    assert _samples_in_box(t, sine, record.legend_box(0.0, 20.0, rng, ["x", "y_d"], corner)) == 0
+    # -0.9..4.9 fills -1..5, nearly the widest range labelled at step 1 (no room to add), and
+    # at step 10 it would span less than MIN_DATA_SHARE of -10..10
+    noise = [np.random.default_rng(1).uniform(-0.9, 4.9, t.size) for _ in range(3)]
+    corner, rng = record.legend_layout(t, noise, ["p", "q", "r"])
+    assert rng == record.axis_range(float(np.min(noise)), float(np.max(noise)),
+                                    record.RUN_PLOT_PT[1])[:2]
+    assert record.legend_layout(t, [np.full(t.size, np.nan)], ["a", "b"]) == ("LeftTop", None)
+
+
+def _stored_layout(path: Path) -> tuple[dict[str, int], dict[str, dict]]:
+    """(panel states by panel, views by id: origin, legend corner and visibility, y range)."""
+    reader = RrdReader(str(path))
+    states: dict[str, int] = {}
+    views: dict[str, dict] = {}
+    for ch in reader.stream(store=reader.blueprints()[0]):
+        rb, p = ch.to_record_batch(), str(ch.entity_path)
+        cols = {c: rb.column(c).to_pylist()[-1] for c in rb.schema.names if ":" in c}
+        for c, v in cols.items():
+            if c.endswith(("PanelBlueprint:state", "TimePanelBlueprint:state")):
+                states[p.strip("/")] = v[0]
+        if p.startswith("/view/"):
+            view = views.setdefault(p.split("/")[2], {})
+            for c, v in cols.items():
+                view[c.split(":")[-1]] = v[0] if v else None
+    return states, views
+
+
+def test_stored_layout_opens_collapsed_with_legends_off_the_data(tmp_path: Path) -> None:
+    """A full-fidelity ABSMC recording: side and time panels collapsed; each plot's stored
+    y range holds its data with labelled steps; every visible legend covers no sample of its
+    panel, but where no corner can be freed (then the range is the data's own labelled one)."""
+    scn = scenario.load("simple-sine-f1", ("fidelity=full", "duration_s=2.0",
+                                           "controller.projection=true"))
+    result, _ = assembly.execute(scn)
+    path = record.write_scenario_run(tmp_path / "run.rrd", result, scn)
+    states, views = _stored_layout(path)
+    collapsed = rrb_state("Collapsed")
+    assert states == {"blueprint_panel": collapsed, "selection_panel": collapsed,
+                      "time_panel": collapsed}
+    have = entity_paths(path)
+    corners = {c.value: c.name for c in rr.blueprint.components.Corner2D}
+    series = record.series_for(result, scn.plant.motor.speed_limit_rev_per_s)
+    plot_pt = record.run_grid(series)[1]
+    checked = freed = 0
+    for view in views.values():
+        origin = view.get("space_origin")
+        if view.get("class_identifier") != "TimeSeries" or origin not in have:
+            continue
+        t, v = read_component(path, origin.lstrip("/"))
+        cols = [v] if v.ndim == 1 else list(v.T)
+        lo, hi = float(np.nanmin(v)), float(np.nanmax(v))
+        a, b = view["range"]
+        assert a <= lo and b >= hi, (origin, view["range"], lo, hi)
+        if not view.get("visible"):
+            continue
+        names = [it[0] for it in series[origin.lstrip("/")]]
+        box = record.legend_box(float(t[0]), float(t[-1]), (a, b), names, corners[view["corner"]],
+                                plot_pt)
+        checked += 1
+        if _samples_in_box(t, cols, box) == 0:
+            freed += 1
+        else:
+            assert (a, b) == record.axis_range(lo, hi, plot_pt[1])[:2], origin
+    print(f"legends checked {checked}, free of data {freed}")
+    assert checked >= 10 and freed >= checked - 2, (checked, freed)
+
+
+def rrb_state(name: str) -> int:
+    return getattr(rr.blueprint.components.PanelState, name).value

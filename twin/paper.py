@@ -66,6 +66,7 @@ def run_case(case: str, controller: str, fidelity: str = "paper",
         result, metrics = assembly.execute(scn)
     except DivergenceError as err:
         if on_result is not None and err.partial is not None:
+            err.partial.meta["diverged_at_s"] = err.time_s
             on_result(case, controller, err.partial)
         return {"status": "diverged", "diverged_at_s": err.time_s, "message": str(err)}
     if on_result is not None:
@@ -122,7 +123,8 @@ def run_all(fidelity: str = "paper", changes: Mapping[str, Any] | None = None,
 
 
 class Traces:
-    """Decimated x, y_d, e of each (case, controller), collected through ``on_result``."""
+    """Decimated x, y_d, e of each (case, controller), collected through ``on_result``; a
+    diverged run's partial rows carry ``diverged_at_s`` too."""
 
     def __init__(self, rate_hz: float = 1000.0) -> None:
         self.rate_hz = rate_hz
@@ -132,6 +134,8 @@ class Traces:
         from twin.record import stride_for
         k = stride_for(result, self.rate_hz)
         self.data[(case, controller)] = {n: result[n][::k].copy() for n in ("t", "x", "y_d", "e")}
+        if "diverged_at_s" in result.meta:
+            self.data[(case, controller)]["diverged_at_s"] = result.meta["diverged_at_s"]
 
 
 def best_baseline(row: dict[str, Any], key: str = "rms_error_m") -> tuple[str | None, float]:

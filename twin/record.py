@@ -53,30 +53,42 @@ FLOW_LABELS = {
     "q_drain_b": "pump B case drain",
 }
 
-#: Time-series entities: path -> [(series name, channel, factor)], in display units.
-#: A channel "const:<value>" is a constant line (the rated torque).
+#: Time-series entities: path -> [(series name, channel, factor)], in display units; the unit is
+#: in the panel's title (:data:`PANEL_TITLES`), so the legends stay small.
 SERIES: dict[str, list[tuple[str, str, float]]] = {
-    "signals/position": [("x [mm]", "x", MM), ("y_d [mm]", "y_d", MM)],
-    "signals/error": [("e = x - y_d [mm]", "e", MM)],
-    "signals/pressure": [("p_A [bar]", "p_a", BAR), ("p_B [bar]", "p_b", BAR),
-                         ("p_acc [bar]", "p_acc", BAR)],
-    "signals/velocity": [("v [mm/s]", "v", MM)],
-    "signals/motor/speed": [("n_cmd [rpm]", "n_cmd", RPM), ("n [rpm]", "n", RPM)],
-    "signals/motor/torque": [("T_motor [N*m]", "torque_motor", 1.0),
-                             ("T_pumps [N*m]", "torque_pumps", 1.0)],
-    "signals/power": [("P_shaft [W]", "power_shaft", 1.0)],
-    "signals/flows": [(f"{label} [L/min]", ch, L_PER_MIN) for ch, label in FLOW_LABELS.items()],
-    "signals/load": [("F [kN]", "load", KN), ("F_hydraulic [kN]", "force_hydraulic", KN),
-                     ("F_end_stop [kN]", "force_end_stop", KN),
-                     ("F_friction [kN]", "force_friction", KN)],
+    "signals/position": [("y_d", "y_d", MM), ("x", "x", MM)],     # x drawn over y_d
+    "signals/error": [("e = x - y_d", "e", MM)],
+    "signals/pressure": [("p_A", "p_a", BAR), ("p_B", "p_b", BAR), ("p_acc", "p_acc", BAR)],
+    "signals/velocity": [("v", "v", MM)],
+    "signals/motor/speed": [("n_cmd", "n_cmd", RPM), ("n", "n", RPM)],
+    "signals/motor/torque": [("T_motor", "torque_motor", 1.0), ("T_pumps", "torque_pumps", 1.0)],
+    "signals/power": [("P_shaft", "power_shaft", 1.0)],
+    "signals/flows": [(label, ch, L_PER_MIN) for ch, label in FLOW_LABELS.items()],
+    "signals/load": [("F", "load", KN), ("F_hydraulic", "force_hydraulic", KN),
+                     ("F_end_stop", "force_end_stop", KN), ("F_friction", "force_friction", KN)],
     # what the controller saw (only with a non-ideal sensor model)
-    "signals/measured/position": [("x [mm]", "x", MM), ("x measured [mm]", "x_meas", MM)],
-    "signals/measured/velocity": [("v [mm/s]", "v", MM), ("v estimated [mm/s]", "v_meas", MM)],
-    "signals/measured/acceleration": [("a [m/s^2]", "a", 1.0),
-                                      ("a estimated [m/s^2]", "a_meas", 1.0)],
-    "signals/measured/pressure": [("p_A measured [bar]", "p_a_meas", BAR),
-                                  ("p_B measured [bar]", "p_b_meas", BAR)],
+    "signals/measured/position": [("x", "x", MM), ("x measured", "x_meas", MM)],
+    "signals/measured/velocity": [("v", "v", MM), ("v estimated", "v_meas", MM)],
+    "signals/measured/acceleration": [("a", "a", 1.0), ("a estimated", "a_meas", 1.0)],
+    "signals/measured/pressure": [("p_A measured", "p_a_meas", BAR),
+                                  ("p_B measured", "p_b_meas", BAR)],
 }
+
+#: Each plant panel's title, with the unit its series share ({unit}: the error's, see
+#: :func:`error_unit`).
+PANEL_TITLES = {
+    "signals/position": "Position [mm]", "signals/error": "Tracking error [{unit}]",
+    "signals/pressure": "Pressures [bar]", "signals/velocity": "Velocity [mm/s]",
+    "signals/motor/speed": "Motor speed [rpm]", "signals/motor/command":
+    "Raw command [rpm]", "signals/motor/torque": "Motor torque [N*m]",
+    "signals/power": "Shaft power [W]", "signals/flows": "Flows [L/min]",
+    "signals/load": "Load and forces [kN]", "signals/measured/position": "Measured position [mm]",
+    "signals/measured/velocity": "Estimated velocity [mm/s]",
+    "signals/measured/acceleration": "Estimated acceleration [m/s^2]",
+    "signals/measured/pressure": "Measured pressures [bar]",
+}
+
+
 def channel_values(result: Result, channel: str) -> np.ndarray | None:
     """A result channel, or ``nominal:<estimate>``: the controller's constant nominal value
     (from ``result.meta``) as a column; None when the result has neither."""
@@ -116,14 +128,14 @@ def series_for(result: Result, speed_limit_rev_per_s: float | None = None
     value in ``controller/estimates/<name>``. With a drive's speed limit the speed panel shows
     the command the drive receives (limited) and the controller's raw command gets its own."""
     out: dict[str, list[tuple[str, str, float]]] = {}
-    unit, factor = error_unit(result)
+    factor = error_unit(result)[1]
     table = dict(SERIES)
-    table["signals/error"] = [(f"e = x - y_d [{unit}]", "e", factor)]
+    table["signals/error"] = [("e = x - y_d", "e", factor)]
     if speed_limit_rev_per_s is not None and math.isfinite(speed_limit_rev_per_s):
         table["signals/motor/speed"] = [
-            ("n_cmd to the drive [rpm]", f"limited:{speed_limit_rev_per_s!r}:n_cmd", RPM),
-            ("n [rpm]", "n", RPM)]
-        table["signals/motor/command"] = [("n_cmd from the controller [rpm]", "n_cmd", RPM)]
+            ("n_cmd to the drive", f"limited:{speed_limit_rev_per_s!r}:n_cmd", RPM),
+            ("n", "n", RPM)]
+        table["signals/motor/command"] = [("n_cmd from the controller", "n_cmd", RPM)]
     for path, items in table.items():
         have = [it for it in items if channel_values(result, it[1]) is not None]
         if any(it[1].endswith("_meas") for it in items) and not any(
@@ -136,10 +148,9 @@ def series_for(result: Result, speed_limit_rev_per_s: float | None = None
             continue
         factor = ch.display[1]
         if ch.estimate:
-            items = [(ch.title, ch.name, factor)]
+            items = [(ch.label or ch.name, ch.name, factor)]
             if channel_values(result, f"nominal:{ch.name}") is not None:
-                items.append((f"{ch.label or ch.name} nominal [{ch.display[0]}]",
-                              f"nominal:{ch.name}", factor))
+                items.append(("nominal", f"nominal:{ch.name}", factor))
             out[f"controller/estimates/{ch.name}"] = items
         else:
             out.setdefault(f"controller/{ch.panel}", []).append((ch.title, ch.name, factor))
@@ -214,8 +225,11 @@ def _intervals(t: np.ndarray, on: np.ndarray, what: str) -> list[tuple[float, st
 
 def events(result: Result, *, torque_limit_Nm: float | None, speed_limit_rev_per_s: float | None,
            stability: str | None = None, diverged: str | None = None,
-           diverged_at_s: float | None = None) -> list[tuple[float, str, str]]:
-    """Events of a run: valves, end stops, saturation, eq. 31, divergence; sorted by time."""
+           diverged_at_s: float | None = None, mechanism: Any = None
+           ) -> list[tuple[float, str, str]]:
+    """Events of a run: valves, end stops, saturation, eq. 31, divergence, and a mechanism's
+    payload picked up (``attach_s`` > 0) and set down (``release_s``) within the run; sorted by
+    time."""
     t = result.t
     ev: list[tuple[float, str, str]] = []
     open_flow = 1e-7        # m^3/s (0.006 L/min): a valve passing more than this is open
@@ -232,6 +246,12 @@ def events(result: Result, *, torque_limit_Nm: float | None, speed_limit_rev_per
     if speed_limit_rev_per_s is not None:
         ev += _intervals(t, np.abs(result["n_cmd"]) > speed_limit_rev_per_s,
                          "speed command saturated")
+    if mechanism is not None and getattr(mechanism, "model", "cylinder") != "cylinder":
+        kg = float(getattr(mechanism, "payload_kg", 0.0))
+        for at, what in ((getattr(mechanism, "attach_s", 0.0), "picked up"),
+                         (getattr(mechanism, "release_s", 0.0), "set down")):
+            if kg > 0.0 and 0.0 < at <= float(t[-1]):
+                ev.append((float(at), "INFO", f"payload ({kg:g} kg) {what} at {at:g} s"))
     if stability is not None:
         ev.append((0.0, "WARN" if stability.startswith("warning") else "INFO", stability))
     if diverged is not None:
@@ -375,10 +395,13 @@ def _log_scene(rec: rr.RecordingStream, model: mujoco.MjModel, result: Result, s
     # the pressure scale of this run, labelled, beside the cylinder
     lo_bar, hi_bar = scale
     marks = np.linspace(lo_bar, hi_bar, 5)
+    colors = pressure_colors(marks / BAR, scale)
     rec.log("world/pressure_scale", rr.Boxes3D(
-        centers=[[-0.15, 0.0, 0.05 + 0.06 * i] for i in range(5)],
-        half_sizes=[[0.02, 0.02, 0.025]] * 5, colors=pressure_colors(marks / BAR, scale),
-        labels=[f"{m:.0f} bar" for m in marks], fill_mode="solid"), static=True)
+        centers=[[-0.12, 0.0, 0.3 + 0.06 * i] for i in range(5)],
+        half_sizes=[[0.02, 0.02, 0.025]] * 5, colors=colors, fill_mode="solid"), static=True)
+    rec.log("world/pressure_scale/labels", rr.Points3D(     # the labels beside the boxes
+        [[-0.21, 0.0, 0.3 + 0.06 * i] for i in range(5)], radii=0.001, colors=colors,
+        labels=[f"{m:.0f} bar" for m in marks], show_labels=True), static=True)
     # a grey ghost of the load block where y_d wants it
     if "y_d" in result:
         pos_d, quat_d = _body_poses(model, result["y_d"][::stride])["load"]
@@ -463,53 +486,220 @@ def series_colors(items: list[tuple[str, str, float]]) -> list[tuple[int, int, i
     return None if all(c == (0, 0, 0) for c in cols) else cols
 
 
+#: One time axis for every plot of a layout: zoomed or panned together, a diverged run's rows
+#: end where it diverged on the same axis as the rest.
+LINKED_TIME = rrb.TimeAxis(link="LinkToGlobal")
+
+#: The event log's columns: its time, level and text (the entity path is always /events).
+EVENT_COLUMNS = rrb.archetypes.TextLogColumns(
+    timeline_columns=[rrb.encodings.TimelineColumn("sim_time")],
+    text_log_columns=[rrb.encodings.TextLogColumn("EntityPath", visible=False),
+                      rrb.encodings.TextLogColumn("LogLevel"),
+                      rrb.encodings.TextLogColumn("Body")])
+
+
 def camera(model: mujoco.MjModel | None) -> Any:
     """A first-open 3D camera that frames the whole machine (the slide and its power unit,
     or the boom with its payload)."""
     if model is not None and int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT,
                                                    "boom")) >= 0:
-        return rrb.archetypes.EyeControls3D(position=[1.0, -4.2, 1.6], look_target=[1.0, 0.0, 0.9])
-    return rrb.archetypes.EyeControls3D(position=[0.45, -1.9, 0.9], look_target=[0.45, -0.1, 0.1])
+        return rrb.archetypes.EyeControls3D(position=[0.85, -3.0, 1.3],
+                                            look_target=[0.85, 0.0, 0.8])
+    return rrb.archetypes.EyeControls3D(position=[0.41, -1.52, 0.78],
+                                        look_target=[0.41, -0.1, 0.15])
 
 
-def blueprint(series: dict[str, list[tuple[str, str, float]]], *,
+#: The window the legend placement assumes [points] (the README's screenshots' size), the
+#: size of one plot of a run layout in it, and of a legend's row and character there.
+WINDOW_PT = (1600.0, 1000.0)
+RUN_PLOT_PT = (232.0, 140.0)
+LEGEND_ROW_PT, LEGEND_CHAR_PT, LEGEND_PAD_PT = 19.0, 5.5, 40.0
+#: The least distance between two labelled grid lines of a plot's axis in the viewer [points]
+#: (seen: 22.4 labelled, 21.1 faded, 20 not).
+LABEL_GAP_PT = 22.0
+#: The least share of a plot's y range its data span when the range grows to free a legend.
+MIN_DATA_SHARE = 0.4
+_CORNERS = ("LeftTop", "RightTop", "LeftBottom", "RightBottom")
+
+
+def axis_range(lo: float, hi: float, plot_h_pt: float) -> tuple[float, float, float]:
+    """The y range a plot of ``plot_h_pt`` points shows ``[lo, hi]`` on so that its axis has
+    at least two labels, and the labelled step: ``(a, b, step)``. The viewer labels its grid
+    lines at powers of ten only, and only those ``LABEL_GAP_PT`` apart, so the range is widened
+    to whole multiples of the smallest power of ten that is labelled (``-7.4..1.9`` mm becomes
+    ``-10..10``, step 10)."""
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return lo, hi, math.nan
+    span = hi - lo if hi > lo else max(abs(hi), 1e-12)
+    k = math.floor(math.log10(span)) - 1
+    while True:
+        step = 10.0 ** k
+        a, b = math.floor(lo / step) * step, math.ceil(hi / step) * step
+        if b - a < step:
+            a, b = a - step, b + step
+        if step * plot_h_pt / (b - a) >= LABEL_GAP_PT:
+            return a, b, step
+        k += 1
+
+
+def legend_size(names: Sequence[str], plot_pt: tuple[float, float] = RUN_PLOT_PT
+                ) -> tuple[float, float]:
+    """A legend's box as fractions of its plot: (width, height), for ``len(names)`` rows as
+    wide as the longest name."""
+    return (min(0.95, (LEGEND_CHAR_PT * max(len(n) for n in names) + LEGEND_PAD_PT)
+                / plot_pt[0]),
+            min(0.8, (LEGEND_ROW_PT * len(names) + 12.0) / plot_pt[1]))
+
+
+def legend_box(t0: float, t1: float, y_range: tuple[float, float], names: Sequence[str],
+               corner: str, plot_pt: tuple[float, float] = RUN_PLOT_PT
+               ) -> tuple[float, float, float, float]:
+    """The part of a plot of times ``t0..t1`` and ``y_range`` that a legend of ``names`` in
+    ``corner`` covers: (t from, t to, y from, y to)."""
+    w, h = legend_size(names, plot_pt)
+    a, b = y_range
+    ts = (t0, t0 + w * (t1 - t0)) if corner.startswith("Left") else (t1 - w * (t1 - t0), t1)
+    ys = (b - h * (b - a), b) if corner.endswith("Top") else (a, a + h * (b - a))
+    return ts[0], ts[1], ys[0], ys[1]
+
+
+def legend_layout(t: np.ndarray, columns: Sequence[np.ndarray], names: Sequence[str],
+                  plot_pt: tuple[float, float] = RUN_PLOT_PT
+                  ) -> tuple[str, tuple[float, float] | None]:
+    """Where a panel's legend goes so that it covers no data, and the y range:
+    ``(corner, y_range)``.
+
+    The y range is :func:`axis_range` of the data. The legend covers :func:`legend_box`. Of the
+    four corners (LeftTop, RightTop, LeftBottom, RightBottom, in that order on ties) the one
+    whose box needs the least head room (or foot room) added to the range to hold no sample
+    wins, and the range gets that room, as long as its axis keeps the same labelled step, or
+    the next one while the data still span ``MIN_DATA_SHARE`` of the range. When no corner can
+    be freed so, the legend goes where it covers the fewest samples and the range stays. No
+    names: just the range. No finite data: (LeftTop, None)."""
+    t = np.asarray(t, dtype=float)
+    vals = [np.asarray(c, dtype=float) for c in columns]
+    finite = np.concatenate([v[np.isfinite(v)] for v in vals]) if vals else np.zeros(0)
+    if t.size < 2 or finite.size == 0:
+        return "LeftTop", None
+    d_lo, d_hi = float(finite.min()), float(finite.max())
+    lo, hi, step = axis_range(d_lo, d_hi, plot_pt[1])
+    if not names:
+        return "LeftTop", (lo, hi)
+    w, h = legend_size(names, plot_pt)
+    t0, t1 = float(t[0]), float(t[-1])
+    windows = {}
+    for corner in _CORNERS:
+        in_t = (t <= t0 + w * (t1 - t0)) if corner.startswith("Left") else (
+            t >= t1 - w * (t1 - t0))
+        window = np.concatenate([v[in_t] for v in vals])
+        windows[corner] = window[np.isfinite(window)]
+    for s in (step, 10.0 * step):
+        widest = s * plot_pt[1] / LABEL_GAP_PT          # the widest range labelled at step s
+        freed: list[tuple[float, str, tuple[float, float]]] = []
+        for corner, window in windows.items():
+            a, b = lo, hi
+            if window.size and corner.endswith("Top"):     # box's lower edge above the data
+                b = max(hi, (float(window.max()) - h * lo) / (1.0 - h))
+            elif window.size:                               # its upper edge below them
+                a = min(lo, (float(window.min()) - h * hi) / (1.0 - h))
+            whole = (math.floor(a / s) * s, math.ceil(b / s) * s)
+            if whole[1] - whole[0] <= widest * (1 + 1e-12):
+                freed.append((whole[1] - whole[0], corner, whole))
+            elif b - a <= widest * (1 + 1e-12) and s == step:
+                freed.append((b - a, corner, (a, b)))
+        freed = [f for f in freed if s == step or (d_hi - d_lo) >= MIN_DATA_SHARE * f[0]]
+        if freed:
+            best = min(freed, key=lambda f: f[0])           # min keeps the first on ties
+            return best[1], best[2]
+    inside = []
+    for corner, window in windows.items():
+        _, _, y_a, y_b = legend_box(t0, t1, (lo, hi), names, corner, plot_pt)
+        inside.append((int(np.count_nonzero((window >= y_a) & (window <= y_b))), corner))
+    return min(inside)[1], (lo, hi)
+
+
+def _legend(t: np.ndarray | None, columns: Sequence[np.ndarray], names: Sequence[str],
+            plot_pt: tuple[float, float] = RUN_PLOT_PT) -> dict[str, Any]:
+    """The TimeSeriesView arguments of :func:`legend_layout` (without data: a legend top left
+    and the viewer's own range); fewer than two names: no legend."""
+    shown = len(names) > 1
+    if t is None:
+        return {"plot_legend": rrb.PlotLegend(corner=rrb.components.Corner2D.LeftTop,
+                                              visible=shown)}
+    corner, y_range = legend_layout(t, columns, names if shown else (), plot_pt)
+    out: dict[str, Any] = {"plot_legend": rrb.PlotLegend(
+        corner=getattr(rrb.components.Corner2D, corner), visible=shown)}
+    if y_range is not None:
+        out["axis_y"] = rrb.ScalarAxis(range=y_range, zoom_lock=False)
+    return out
+
+
+def run_grid(series: dict[str, list[tuple[str, str, float]]]
+             ) -> tuple[int, tuple[float, float]]:
+    """The run layout's plot grid for these series: (columns, one plot's size [points] in the
+    ``WINDOW_PT`` window), the grid taking 2/3 of its width."""
+    n_panels = 7 + sum(1 for p in series if p == "signals/motor/command"
+                       or p.startswith(("signals/measured/", "controller/")))
+    columns = 4 if n_panels > 12 else 3
+    return columns, (WINDOW_PT[0] * 2 / 3 / columns - 35.0,
+                     (WINDOW_PT[1] - 60.0) / -(-n_panels // columns) - 45.0)
+
+
+def blueprint(series: dict[str, list[tuple[str, str, float]]], result: Result, *,
               scale_bar: tuple[float, float] = PRESSURE_SCALE_BAR,
-              model: mujoco.MjModel | None = None) -> rrb.Blueprint:
-    """The layout stored in the file: the scene and events left, one panel per quantity right,
-    every controller panel and estimate visible (no tabs), side panels collapsed."""
-    def view(path: str, name: str, legend: bool = True) -> rrb.TimeSeriesView:
-        return rrb.TimeSeriesView(
-            name=name, origin="/" + path,
-            plot_legend=rrb.PlotLegend(corner=rrb.components.Corner2D.LeftTop, visible=legend))
+              model: mujoco.MjModel | None = None, rated_torque_Nm: float | None = None,
+              place_legends: bool = True) -> rrb.Blueprint:
+    """The layout stored in the file: the scene and events left, one panel per quantity right
+    (the unit in its title), every controller panel and estimate visible (no tabs), side panels
+    and time panel collapsed. Each legend is placed where it covers none of ``result``'s data
+    (:func:`legend_layout`); ``place_legends=False`` (a live stream's first layout, sent before
+    the data) puts them top left."""
+    t = result.t if place_legends and len(result) > 1 else None
+    columns, plot_pt = run_grid(series)
 
-    err_name = series.get("signals/error", [("[mm]", "", 1.0)])[0][0].split("[")[-1]
-    panels = [view("signals/position", "Position [mm]"),
-              view("signals/error", f"Tracking error [{err_name}", legend=False),
-              view("signals/pressure", "Pressures [bar]"),
-              view("signals/motor/speed", "Motor speed [rpm]")]
+    def legend(path: str, shown: bool = True, extra: Sequence[tuple[str, float]] = ()
+               ) -> dict[str, Any]:
+        items = series.get(path, [])
+        cols = ([] if t is None else [_values(result, ch) * f for _, ch, f in items]
+                + [np.full(len(t), v) for _, v in extra])
+        names = [n for n, *_ in items] + [n for n, _ in extra] if shown else []
+        return _legend(t, cols, names, plot_pt)
+
+    def view(path: str, name: str | None = None, shown: bool = True) -> rrb.TimeSeriesView:
+        return rrb.TimeSeriesView(name=name or PANEL_TITLES[path], origin="/" + path,
+                                  axis_x=LINKED_TIME, **legend(path, shown))
+
+    estimates = {ch.name: ch.title for ch in result.meta.get("controller_channels", ())
+                 if ch.estimate}
+    panels = [view("signals/position"),
+              view("signals/error", PANEL_TITLES["signals/error"].format(
+                  unit=error_unit(result)[0]), shown=False),
+              view("signals/pressure"), view("signals/motor/speed")]
     if "signals/motor/command" in series:
-        panels.append(view("signals/motor/command", "Raw speed command [rpm]", legend=False))
-    panels += [rrb.TimeSeriesView(name="Motor torque [N*m]", origin="/signals/motor",
+        panels.append(view("signals/motor/command", shown=False))
+    rated = () if rated_torque_Nm is None else (("rated", rated_torque_Nm),)
+    panels += [rrb.TimeSeriesView(name=PANEL_TITLES["signals/motor/torque"],
+                                  origin="/signals/motor", axis_x=LINKED_TIME,
                                   contents=["/signals/motor/torque",
                                             "/signals/motor/torque_rated"],
-                                  plot_legend=rrb.PlotLegend(
-                                      corner=rrb.components.Corner2D.LeftTop)),
-               view("signals/flows", "Flows [L/min] (hover for names)", legend=False),
-               view("signals/load", "Load and forces [kN]")]
-    panels += [view(p, p.split("/")[-1]) for p in series if p.startswith("signals/measured/")]
+                                  **legend("signals/motor/torque", extra=rated)),
+               view("signals/flows", shown=False), view("signals/load")]
+    panels += [view(p) for p in series if p.startswith("signals/measured/")]
     panels += [view(p, f"controller: {p.split('/')[-1]}") for p in series
                if p.startswith("controller/") and "/estimates/" not in p]
-    panels += [view(p, series[p][0][0], legend=False) for p in series if "/estimates/" in p]
+    panels += [view(p, estimates.get(p.split("/")[-1], p.split("/")[-1])) for p in series
+               if "/estimates/" in p]
     lo, hi = scale_bar
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Vertical(rrb.Spatial3DView(name=f"Scene (oil colour: pressure, {lo:g}-{hi:g} "
-                                           "bar, this run's range; grey ghost: y_d)",
+            rrb.Vertical(rrb.Spatial3DView(name=f"Scene (oil colour: {lo:g} to {hi:g} bar, "
+                                           "this run; grey ghost: y_d)",
                                            origin="/world", eye_controls=camera(model)),
-                         rrb.TextLogView(name="Events", origin="/events"), row_shares=[3, 1]),
-            rrb.Grid(*panels, grid_columns=3),
-            column_shares=[2, 3]),
-        rrb.TimePanel(timeline="sim_time", play_state="paused"),
+                         rrb.TextLogView(name="Events", origin="/events", columns=EVENT_COLUMNS),
+                         row_shares=[3, 2]),
+            rrb.Grid(*panels, grid_columns=columns),
+            column_shares=[1, 2]),
+        rrb.TimePanel(timeline="sim_time", play_state="paused", state="collapsed"),
         collapse_panels=True)
 
 
@@ -543,12 +733,14 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
     first = 0
     if stream is not None and stream.rec is not None:
         rec, series, first = stream.rec, stream.series, stream.sent
-        rec.send_blueprint(blueprint(series, scale_bar=scale, model=model))
+        rec.send_blueprint(blueprint(series, result, scale_bar=scale, model=model,
+                                     rated_torque_Nm=rated_torque_Nm))
     else:
         rec = rr.RecordingStream(application_id(result), recording_id=recording_id)
         rec.send_recording_name(recording_name(result, metadata))
         series = series_for(result, speed_limit_rev_per_s)
-        layout = blueprint(series, scale_bar=scale, model=model)
+        layout = blueprint(series, result, scale_bar=scale, model=model,
+                           rated_torque_Nm=rated_torque_Nm)
         if sink is None:
             rec.save(str(path), default_blueprint=layout)
         else:
@@ -565,7 +757,7 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
             _series_styles(rec, series)
         _send_series(rec, result, series, s, first)
         if rated_torque_Nm is not None:
-            rec.log("signals/motor/torque_rated", rr.SeriesLines(names=["rated [N*m]"],
+            rec.log("signals/motor/torque_rated", rr.SeriesLines(names=["rated"],
                                                                  colors=[[150, 150, 150]]),
                     static=True)
             rec.send_columns("signals/motor/torque_rated", indexes=[idx[0]],
@@ -575,7 +767,8 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
         _log_scene(rec, model, result, s3, result.t[::s3], mechanism, scale)
     ev = events(result, torque_limit_Nm=torque_limit_Nm,
                 speed_limit_rev_per_s=speed_limit_rev_per_s, stability=stability,
-                diverged=diverged, diverged_at_s=diverged_at_s) if len(result) else []
+                diverged=diverged, diverged_at_s=diverged_at_s,
+                mechanism=mechanism) if len(result) else []
     if diverged is not None and not len(result):
         ev = [(float(diverged_at_s or 0.0), "ERROR", diverged)]
     if ev:
@@ -631,8 +824,8 @@ class LiveStream:
             self.rec = rr.RecordingStream(application_id(partial))
             self.rec.send_recording_name(recording_name(partial, self.metadata))
             self.series = series_for(partial, self.speed_limit)
-            live_sink(self.spawn, self.connect)(self.rec, blueprint(self.series,
-                                                                    model=self.model))
+            live_sink(self.spawn, self.connect)(self.rec, blueprint(
+                self.series, partial, model=self.model, place_legends=False))
             _series_styles(self.rec, self.series)
         _send_series(self.rec, partial, self.series, stride_for(partial, self.series_hz),
                      self.sent)
@@ -721,31 +914,43 @@ CONTROLLER_COLORS = {"absmc": (230, 60, 50), "pid": (60, 120, 230), "p-ff": (240
 def write_figure(path: str | Path, figure: int, cases: Sequence[str],
                  traces: dict[tuple[str, str], dict[str, np.ndarray]], *, fidelity: str,
                  controllers: Sequence[str] = ("absmc", "pid", "p-ff", "pi-ad")) -> Path:
-    """One paper figure as a recording: per case, (a) position with y_d and every controller,
-    (b) the tracking error of every controller, all in mm on one sim_time timeline."""
+    """One paper figure as a recording: per case, (a) position with y_d and every controller
+    [mm], (b) each controller's tracking error on its own axis, in um where it stays below
+    1 mm after the first second, mm otherwise; one sim_time timeline. Legends and y ranges
+    as in a run's layout (:func:`legend_layout`), for a plot of this layout's size."""
     path = Path(path)
     views: list[rrb.Vertical] = []
     rec = rr.RecordingStream(f"ddh_twin_fig{figure}", recording_id=f"fig{figure}-{fidelity}")
     rec.send_recording_name(f"Fig. {figure} ({fidelity} fidelity)")
-    errors: list[rrb.TimeSeriesView] = []
+    n_rows = 2 + len(controllers)                    # the position panel takes two rows
+    width = WINDOW_PT[0] / max(len(cases), 1) - 40.0
+    row = (WINDOW_PT[1] - 60.0) / n_rows
     for case in cases:
         label = case.split("-")[-1].upper() if case.endswith(("f1", "f2")) else "no load"
         base = f"fig{figure}/{label.replace(' ', '_')}"
+        error_panels: list[tuple[dict[str, Any], bool]] = []
+        t_pos: np.ndarray | None = None
+        pos_cols: list[np.ndarray] = []
+        pos_names: list[str] = []
         for ctl in controllers:
             tr = traces.get((case, ctl))
             if tr is None:
                 continue
-            idx = [rr.TimeColumn("sim_time", duration=tr["t"])]
+            t = np.asarray(tr["t"])
+            div = tr.get("diverged_at_s")
+            note = "" if div is None else f", diverged at {float(div):.3g} s"
+            idx = [rr.TimeColumn("sim_time", duration=t)]
+            x_mm = np.asarray(tr["x"]) * MM
             rec.send_columns(f"{base}/position/{ctl}", indexes=idx,
-                             columns=rr.Scalars.columns(scalars=tr["x"] * MM))
+                             columns=rr.Scalars.columns(scalars=x_mm))
             e = np.asarray(tr["e"])
-            late = np.abs(e[np.asarray(tr["t"]) >= 1.0])
+            late = np.abs(e[t >= 1.0])
             um = late.size > 0 and float(np.nanmax(late)) < 1e-3    # um where it is um
             unit, factor = ("um", 1e6) if um else ("mm", MM)
             rec.send_columns(f"{base}/error/{ctl}", indexes=idx,
                              columns=rr.Scalars.columns(scalars=e * factor))
             color = [CONTROLLER_COLORS.get(ctl, (120, 200, 120))]
-            rec.log(f"{base}/position/{ctl}", rr.SeriesLines(names=[f"x, {ctl.upper()} [mm]"],
+            rec.log(f"{base}/position/{ctl}", rr.SeriesLines(names=[ctl.upper() + note],
                                                              colors=color,
                                                              aggregation_policy="MinMax"),
                     static=True)
@@ -753,20 +958,40 @@ def write_figure(path: str | Path, figure: int, cases: Sequence[str],
                                                           colors=color,
                                                           aggregation_policy="MinMax"),
                     static=True)
-            errors.append(rrb.TimeSeriesView(name=f"{label}: error, {ctl} [{unit}]",
-                                             origin=f"/{base}/error/{ctl}"))
-            if ctl == controllers[0]:
+            error_panels.append(({"name": f"{label}: error, {ctl.upper()} [{unit}]{note}",
+                                  "origin": f"/{base}/error/{ctl}",
+                                  **_legend(t, [e * factor], [], (width, row - 45.0))},
+                                 div is not None))
+            if t_pos is None:
+                t_pos = t
                 rec.send_columns(f"{base}/position/y_d", indexes=idx,
-                                 columns=rr.Scalars.columns(scalars=tr["y_d"] * MM))
-                rec.log(f"{base}/position/y_d", rr.SeriesLines(names=["y_d [mm]"],
+                                 columns=rr.Scalars.columns(scalars=np.asarray(tr["y_d"]) * MM))
+                rec.log(f"{base}/position/y_d", rr.SeriesLines(names=["y_d"],
                                                                colors=[[200, 200, 200]]),
                         static=True)
-        views.append(rrb.Vertical(rrb.TimeSeriesView(name=f"Fig. {figure}, {label}: position",
-                                                     origin=f"/{base}/position"),
-                                  *errors, row_shares=[2] + [1] * len(errors)))
-        errors = []
+                pos_cols.append(np.asarray(tr["y_d"]) * MM)
+                pos_names.append("y_d")
+            if len(t) > len(t_pos):
+                t_pos = t
+            pos_cols.append(x_mm)
+            pos_names.append(ctl.upper() + note)
+        if t_pos is not None:         # a diverged run's rows are a prefix: pad them with NaN
+            pos_cols = [np.concatenate([c, np.full(len(t_pos) - len(c), np.nan)])
+                        for c in pos_cols]
+        position = rrb.TimeSeriesView(name=f"Fig. {figure}, {label}: position [mm]",
+                                      origin=f"/{base}/position", axis_x=LINKED_TIME,
+                                      **_legend(t_pos, pos_cols, pos_names,
+                                                (width, 2 * row - 45.0)))
+        # a diverged run's panel keeps the case's whole time axis (the others link theirs)
+        whole = LINKED_TIME if t_pos is None else rrb.TimeAxis(view_range=rr.TimeRange(
+            start=rr.TimeRangeBoundary.absolute(seconds=float(t_pos[0])),
+            end=rr.TimeRangeBoundary.absolute(seconds=float(t_pos[-1]))))
+        errors = [rrb.TimeSeriesView(axis_x=whole if diverged else LINKED_TIME, **kw)
+                  for kw, diverged in error_panels]
+        views.append(rrb.Vertical(position, *errors, row_shares=[2] + [1] * len(errors)))
     rec.save(str(path), default_blueprint=rrb.Blueprint(
-        rrb.Horizontal(*views), rrb.TimePanel(timeline="sim_time", play_state="paused"),
+        rrb.Horizontal(*views),
+        rrb.TimePanel(timeline="sim_time", play_state="paused", state="collapsed"),
         collapse_panels=True))
     rec.log("meta", rr.AnyValues(figure=figure, fidelity=fidelity, cases=", ".join(cases),
                                  package_version=twin.__version__), static=True)

@@ -67,7 +67,10 @@ def kernel_function(law: Any) -> Any:
 
 #: How an SI unit is shown in recordings: (display unit, factor).
 DISPLAY_UNITS = {"m": ("mm", 1e3), "m/s": ("mm/s", 1e3), "m/s^2": ("mm/s^2", 1e3),
-                 "m*s": ("mm*s", 1e3), "Pa": ("bar", 1e-5)}
+                 "m*s": ("mm*s", 1e3), "Pa": ("bar", 1e-5),
+                 # the adaptive gains' units, short enough for a panel title (the same value)
+                 "rev/s per m": ("rev/(s*m)", 1.0), "rev/s per m/s": ("rev/m", 1.0),
+                 "rev/s per m/s^2": ("rev*s/m", 1.0), "rev/s per m/s^3": ("rev*s^2/m", 1.0)}
 
 
 @dataclass(frozen=True)
