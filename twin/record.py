@@ -648,19 +648,20 @@ def run_grid(series: dict[str, list[tuple[str, str, float]]]
 def blueprint(series: dict[str, list[tuple[str, str, float]]], result: Result, *,
               scale_bar: tuple[float, float] = PRESSURE_SCALE_BAR,
               model: mujoco.MjModel | None = None, rated_torque_Nm: float | None = None,
-              place_legends: bool = True) -> rrb.Blueprint:
+              place_legends: bool = True, stride: int = 1) -> rrb.Blueprint:
     """The layout stored in the file: the scene and events left, one panel per quantity right
     (the unit in its title), every controller panel and estimate visible (no tabs), side panels
     and time panel collapsed. Each legend is placed where it covers none of ``result``'s data
     (:func:`legend_layout`); ``place_legends=False`` (a live stream's first layout, sent before
-    the data) puts them top left."""
-    t = result.t if place_legends and len(result) > 1 else None
+    the data) puts them top left. ``stride``: the rows the recording's series hold (every
+    ``stride``-th), which the ranges and legends are fitted to."""
+    t = result.t[::stride] if place_legends and len(result) > 1 else None
     columns, plot_pt = run_grid(series)
 
     def legend(path: str, shown: bool = True, extra: Sequence[tuple[str, float]] = ()
                ) -> dict[str, Any]:
         items = series.get(path, [])
-        cols = ([] if t is None else [_values(result, ch) * f for _, ch, f in items]
+        cols = ([] if t is None else [_values(result, ch)[::stride] * f for _, ch, f in items]
                 + [np.full(len(t), v) for _, v in extra])
         names = [n for n, *_ in items] + [n for n, _ in extra] if shown else []
         return _legend(t, cols, names, plot_pt)
@@ -730,17 +731,18 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
     drawn beside the motor torque."""
     path = Path(path)
     scale = pressure_scale_bar(result)
+    stride = stride_for(result, series_hz) if len(result) else 1
     first = 0
     if stream is not None and stream.rec is not None:
         rec, series, first = stream.rec, stream.series, stream.sent
         rec.send_blueprint(blueprint(series, result, scale_bar=scale, model=model,
-                                     rated_torque_Nm=rated_torque_Nm))
+                                     rated_torque_Nm=rated_torque_Nm, stride=stride))
     else:
         rec = rr.RecordingStream(application_id(result), recording_id=recording_id)
         rec.send_recording_name(recording_name(result, metadata))
         series = series_for(result, speed_limit_rev_per_s)
         layout = blueprint(series, result, scale_bar=scale, model=model,
-                           rated_torque_Nm=rated_torque_Nm)
+                           rated_torque_Nm=rated_torque_Nm, stride=stride)
         if sink is None:
             rec.save(str(path), default_blueprint=layout)
         else:
@@ -750,7 +752,7 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
     _flatten("", metadata, meta)
     rec.log("meta", rr.AnyValues(**meta), static=True)
     if len(result) > 0:
-        s = stride_for(result, series_hz)
+        s = stride
         t = result.t[::s]
         idx = [rr.TimeColumn("sim_time", duration=t)]
         if first == 0:
