@@ -211,7 +211,8 @@ def test_a_new_controllers_declared_channels_are_recorded(tmp_path: Path) -> Non
     from twin.signals import Constant
     r = simulate(Plant(), _OwnController(), Constant(0.0), 0.2, x0=0.1)
     series = record.series_for(r)
-    assert series["controller/mine"] == [("my state [bar]", "my_gain_state", 1e-5)]
+    assert series["controller/mine"] == [("my state", "my_gain_state", 1e-5)]
+    assert record.controller_panels(r)["controller/mine"][0] == "mine: my state [bar]"
     out = record.write(tmp_path / "mine.rrd", r, model=mujoco.MjModel.from_xml_path(
         str(model_path())), metadata={})
     t, v = read_component(out, "controller/mine")
@@ -354,30 +355,33 @@ def test_live_stream_sends_rows_while_the_run_goes(tmp_path: Path,
 # -- the first-open layout: labelled axes, legends off the data ---------------------------------
 
 @pytest.mark.parametrize(("lo", "hi", "plot_h", "want"), [
-    (-7.4, 1.9, 142.0, (-10.0, 10.0, 10.0)),      # the full-fidelity error [mm]
-    (0.0, 300.0, 142.0, (0.0, 300.0, 100.0)),     # a stroke [mm]: already labelled
-    (-8.04, 6.57, 142.0, (-10.0, 10.0, 10.0)),    # the paper-fidelity error [um]
-    (5.0, 57.0, 142.0, (0.0, 60.0, 10.0)),        # pressures [bar]
+    (-7.4, 1.9, 142.0, (-10.279, 2.179, 10.0)),      # the full-fidelity error [mm]: reaches -10
+    (0.0, 300.0, 142.0, (-9.0, 309.0, 100.0)),       # a stroke [mm]: labelled as it is, 3 % pad
+    (-8.04, 6.57, 142.0, (-10.4383, 7.0083, 10.0)),  # the paper-fidelity error [um]
+    (5.0, 57.0, 142.0, (3.44, 58.56, 10.0)),         # pressures [bar]
+    (-100.0, 715.0, 190.0, (-100.0 - 24.318181818181817, 715.0 + 24.318181818181817,
+                            100.0)),                 # the pad shrinks to keep step 100
+    (0.0, 0.0, 100.0, (-1.03, 0.53, 1.0)),           # constant zero: a unit span
 ])
 def test_axis_range_gives_two_labels(lo: float, hi: float, plot_h: float, want) -> None:
-    assert record.axis_range(lo, hi, plot_h) == pytest.approx(want, rel=1e-12)
+    assert record.axis_range(lo, hi, plot_h) == pytest.approx(want, rel=1e-12, abs=1e-12)
 
 
 def test_axis_range_is_the_smallest_labelled_range() -> None:
-    """For spans over 12 decades: the range holds the data, its ends are whole steps, the
-    step's grid lines are LABEL_GAP_PT apart at least, and one step smaller would not be."""
+    """For spans over 12 decades: the range holds the data and two of the step's grid lines,
+    those lines are LABEL_GAP_PT apart at least, and one step smaller would not be (on plots
+    of 70 points or more a smaller step reaching a second line always fits, so the data's
+    own span decides)."""
     rng = np.random.default_rng(5)
     for _ in range(400):
         centre, span = rng.normal() * 10.0 ** rng.uniform(-6, 6), 10.0 ** rng.uniform(-6, 6)
         lo, hi = centre - span * rng.uniform(), centre + span * rng.uniform()
-        plot_h = rng.uniform(60.0, 400.0)
+        plot_h = rng.uniform(70.0, 400.0)
         a, b, step = record.axis_range(lo, hi, plot_h)
         assert a <= lo and b >= hi
-        assert abs(a / step - round(a / step)) < 1e-6 and abs(b / step - round(b / step)) < 1e-6
-        assert step * plot_h / (b - a) >= record.LABEL_GAP_PT
-        small = step / 10
-        a2, b2 = np.floor(lo / small) * small, np.ceil(hi / small) * small
-        assert small * plot_h / max(b2 - a2, small) < record.LABEL_GAP_PT
+        assert np.floor(b / step + 1e-9) - np.ceil(a / step - 1e-9) >= 1
+        assert step * plot_h / (b - a) >= record.LABEL_GAP_PT * (1 - 1e-12)
+        assert step / 10 * plot_h / (hi - lo) < record.LABEL_GAP_PT
 
 
 def _samples_in_box(t, cols, box) -> int:
@@ -397,17 +401,18 @@ def test_legend_goes_where_there_is_no_data() -> None:
     t = np.linspace(0.0, 20.0, 4001)
     decay = [100.0 * np.exp(-t / 2.0), 80.0 * np.exp(-t / 3.0)]
     corner, rng = record.legend_layout(t, decay, ["a", "b"])
-    assert corner != "LeftTop" and rng == record.axis_range(0.0, 100.0,
+    assert corner != "LeftTop" and rng == record.axis_range(float(np.min(decay)),
+                                                            float(np.max(decay)),
                                                             record.RUN_PLOT_PT[1])[:2]
     assert _samples_in_box(t, decay, record.legend_box(0.0, 20.0, rng, ["a", "b"], corner)) == 0
     sine = [300.0 * (0.5 - 0.5 * np.cos(2 * np.pi * t / 10.0)), 290.0 * np.sin(t) ** 2]
     corner, rng = record.legend_layout(t, sine, ["x", "y_d"])
     assert rng[1] - rng[0] > 300.0
     assert _samples_in_box(t, sine, record.legend_box(0.0, 20.0, rng, ["x", "y_d"], corner)) == 0
-    # -0.9..4.9 fills -1..5, nearly the widest range labelled at step 1 (no room to add), and
-    # at step 10 it would span less than MIN_DATA_SHARE of -10..10
-    noise = [np.random.default_rng(1).uniform(-0.9, 4.9, t.size) for _ in range(3)]
-    corner, rng = record.legend_layout(t, noise, ["p", "q", "r"])
+    # five rows cover three quarters of the plot: freeing a corner would leave the data (which
+    # fill -3.1..3.1, nearly the widest range labelled at step 1) under MIN_DATA_SHARE of it
+    noise = [np.random.default_rng(1).uniform(-3.1, 3.1, t.size) for _ in range(5)]
+    corner, rng = record.legend_layout(t, noise, ["p", "q", "r", "s", "u"])
     assert rng == record.axis_range(float(np.min(noise)), float(np.max(noise)),
                                     record.RUN_PLOT_PT[1])[:2]
     assert record.legend_layout(t, [np.full(t.size, np.nan)], ["a", "b"]) == ("LeftTop", None)
@@ -433,8 +438,8 @@ def _stored_layout(path: Path) -> tuple[dict[str, int], dict[str, dict]]:
 
 def test_stored_layout_opens_collapsed_with_legends_off_the_data(tmp_path: Path) -> None:
     """A full-fidelity ABSMC recording: side and time panels collapsed; each plot's stored
-    y range holds its data with labelled steps; every visible legend covers no sample of its
-    panel, but where no corner can be freed (then the range is the data's own labelled one)."""
+    y range holds its data; every visible legend covers no sample of its panel (where one
+    could not be freed, the range would be the data's own labelled one: checked too)."""
     scn = scenario.load("simple-sine-f1", ("fidelity=full", "duration_s=2.0",
                                            "controller.projection=true"))
     result, _ = assembly.execute(scn)
@@ -468,8 +473,26 @@ def test_stored_layout_opens_collapsed_with_legends_off_the_data(tmp_path: Path)
         else:
             assert (a, b) == record.axis_range(lo, hi, plot_pt[1])[:2], origin
     print(f"legends checked {checked}, free of data {freed}")
-    assert checked >= 10 and freed >= checked - 2, (checked, freed)
+    assert checked >= 8 and freed == checked, (checked, freed)
 
 
 def rrb_state(name: str) -> int:
     return getattr(rr.blueprint.components.PanelState, name).value
+
+
+def test_a_controller_panel_never_mixes_units() -> None:
+    """ABSMC declares e1 [mm], e2 [mm/s], e3 [mm/s^2] in one panel "errors": the recorder
+    splits it by unit; each panel's title carries its one unit; single-unit panels keep their
+    plain path."""
+    result, _ = assembly.execute(scenario.load("simple-sine-f1", ("duration_s=0.05",)))
+    panels = record.controller_panels(result)
+    assert {p for p in panels if p.startswith("controller/errors")} == {
+        "controller/errors_mm", "controller/errors_mm_per_s", "controller/errors_mm_per_s2"}
+    assert panels["controller/errors_mm_per_s2"] == ("errors: e3 [mm/s^2]",
+                                                     [("e3", "e3", 1e3)])
+    assert panels["controller/u"][0] == "u = n_cmd [rev/s]"
+    assert "controller/s" in panels and "controller/u" in panels
+    by_name = {ch.name: ch for ch in result.meta["controller_channels"]}
+    for path, (title, items) in panels.items():
+        units = {by_name[ch].display[0] for _, ch, _ in items if not ch.startswith("nominal:")}
+        assert len(units) == 1 and title.endswith(f"[{units.pop()}]"), path

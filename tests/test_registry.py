@@ -55,7 +55,8 @@ def test_a_new_controller_runs_from_a_scenario_and_is_recorded(registered, tmp_p
     assert isinstance(scn.controller, HoldConfig) and scn.controller.kp == 50.0
     result, metrics = assembly.execute(scn)
     assert metrics["rms_error_m"] > 0.0
-    assert record.series_for(result)["controller/hold"][0] == ("error [mm]", "hold_error", 1e3)
+    assert record.series_for(result)["controller/hold"][0] == ("error", "hold_error", 1e3)
+    assert record.controller_panels(result)["controller/hold"][0] == "hold: error [mm]"
     with pytest.raises(ConfigError, match=r"^controller\.kp: got -1"):
         scenario.load("simple-sine", ["controller.kind=\"hold\"", "controller.kp=-1.0"])
 

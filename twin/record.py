@@ -143,17 +143,48 @@ def series_for(result: Result, speed_limit_rev_per_s: float | None = None
             continue                      # a measured-vs-true panel needs the measured value
         if have:
             out[path] = have
-    for ch in result.meta.get("controller_channels", ()):
-        if ch.name not in result:
-            continue
-        factor = ch.display[1]
+    for path, (_, items) in controller_panels(result).items():
+        out[path] = items
+    return out
+
+
+def _unit_slug(unit: str) -> str:
+    return unit.replace("/", "_per_").replace("*", "_").replace("^", "").replace(" ", "")
+
+
+def controller_panels(result: Result) -> dict[str, tuple[str, list[tuple[str, str, float]]]]:
+    """The controller's declared channels (``result.meta["controller_channels"]``, each a
+    :class:`twin.control.base.Channel`) as panels: path -> (title with the unit, series).
+    A declared panel whose channels share one display unit is ``controller/<panel>``; one that
+    mixes units is split, one panel per unit (``controller/<panel>_<unit>``), so no axis
+    carries two units; a panel of one series names it in the title (``errors: e3 [mm/s^2]``);
+    each estimate is ``controller/estimates/<name>``, beside its nominal value."""
+    chans = [ch for ch in result.meta.get("controller_channels", ()) if ch.name in result]
+    units: dict[str, list[str]] = {}
+    for ch in chans:
+        if not ch.estimate and ch.display[0] not in units.setdefault(ch.panel, []):
+            units[ch.panel].append(ch.display[0])
+    out: dict[str, tuple[str, list[tuple[str, str, float]]]] = {}
+    panel_of: dict[str, tuple[str, str]] = {}
+    for ch in chans:
+        unit, factor = ch.display
         if ch.estimate:
             items = [(ch.label or ch.name, ch.name, factor)]
             if channel_values(result, f"nominal:{ch.name}") is not None:
                 items.append(("nominal", f"nominal:{ch.name}", factor))
-            out[f"controller/estimates/{ch.name}"] = items
-        else:
-            out.setdefault(f"controller/{ch.panel}", []).append((ch.title, ch.name, factor))
+            out[f"controller/estimates/{ch.name}"] = (ch.title, items)
+            continue
+        split = len(units[ch.panel]) > 1
+        path = f"controller/{ch.panel}" + (f"_{_unit_slug(unit)}" if split else "")
+        out.setdefault(path, (f"controller: {ch.panel} [{unit}]", []))[1].append(
+            (ch.label or ch.name, ch.name, factor))
+        panel_of[path] = (ch.panel, unit)
+    for path, (panel, unit) in panel_of.items():       # one series: its name in the title
+        items = out[path][1]
+        if len(items) == 1:
+            label = items[0][0]
+            name = label if label.startswith(panel) else f"{panel}: {label}"
+            out[path] = (f"{name} [{unit}]", items)
     return out
 
 
@@ -517,6 +548,8 @@ LEGEND_ROW_PT, LEGEND_CHAR_PT, LEGEND_PAD_PT = 19.0, 5.5, 40.0
 #: The least distance between two labelled grid lines of a plot's axis in the viewer [points]
 #: (seen: 22.4 labelled, 21.1 faded, 20 not).
 LABEL_GAP_PT = 22.0
+#: The margin of a plot's y range either side of its data, as a share of their span.
+AXIS_PAD = 0.03
 #: The least share of a plot's y range its data span when the range grows to free a legend.
 MIN_DATA_SHARE = 0.4
 _CORNERS = ("LeftTop", "RightTop", "LeftBottom", "RightBottom")
@@ -524,22 +557,42 @@ _CORNERS = ("LeftTop", "RightTop", "LeftBottom", "RightBottom")
 
 def axis_range(lo: float, hi: float, plot_h_pt: float) -> tuple[float, float, float]:
     """The y range a plot of ``plot_h_pt`` points shows ``[lo, hi]`` on so that its axis has
-    at least two labels, and the labelled step: ``(a, b, step)``. The viewer labels its grid
-    lines at powers of ten only, and only those ``LABEL_GAP_PT`` apart, so the range is widened
-    to whole multiples of the smallest power of ten that is labelled (``-7.4..1.9`` mm becomes
-    ``-10..10``, step 10)."""
+    at least two labels, and the labelled step: ``(a, b, step)``.
+
+    The viewer labels its grid lines at powers of ten only, and only those ``LABEL_GAP_PT``
+    apart. The step is the smallest power of ten whose lines are that far apart once the range
+    reaches a second line (the nearer one, where the data cross only one); the range is the
+    data's so widened, with up to ``AXIS_PAD`` of its span either side as long as the step
+    stays labelled (``-7.4..1.9`` mm on 142 points becomes about ``-10.3..2.2``, step 10).
+    Constant data get a span of 20 % of their value (1 about zero)."""
     if not (math.isfinite(lo) and math.isfinite(hi)):
         return lo, hi, math.nan
-    span = hi - lo if hi > lo else max(abs(hi), 1e-12)
-    k = math.floor(math.log10(span)) - 1
+    if hi <= lo:
+        half = 0.1 * abs(hi) if hi != 0.0 else 0.5
+        lo, hi = lo - half, hi + half
+    k = math.floor(math.log10(hi - lo)) - 1
     while True:
         step = 10.0 ** k
-        a, b = math.floor(lo / step) * step, math.ceil(hi / step) * step
-        if b - a < step:
-            a, b = a - step, b + step
-        if step * plot_h_pt / (b - a) >= LABEL_GAP_PT:
-            return a, b, step
+        first, last = math.ceil(lo / step), math.floor(hi / step)     # lines inside
+        a, b = lo, hi
+        if last == first:                 # one labelled line: reach the nearer next one
+            below, above = (first - 1) * step, (first + 1) * step
+            if lo - below <= above - hi:
+                a = below
+            else:
+                b = above
+        elif last < first:                # none: reach the two around the range
+            a, b = math.floor(lo / step) * step, math.ceil(hi / step) * step
+        widest = step * plot_h_pt / LABEL_GAP_PT
+        if b - a <= widest:
+            pad = min(AXIS_PAD * (hi - lo), 0.5 * (widest - (b - a)))
+            return a - pad, b + pad, step
         k += 1
+
+
+def _free(window: np.ndarray, box: tuple[float, float, float, float]) -> bool:
+    eps = 1e-9 * max(abs(box[3] - box[2]), 1e-300)
+    return not np.any((window > box[2] + eps) & (window < box[3] - eps))
 
 
 def legend_size(names: Sequence[str], plot_pt: tuple[float, float] = RUN_PLOT_PT
@@ -585,36 +638,34 @@ def legend_layout(t: np.ndarray, columns: Sequence[np.ndarray], names: Sequence[
     lo, hi, step = axis_range(d_lo, d_hi, plot_pt[1])
     if not names:
         return "LeftTop", (lo, hi)
-    w, h = legend_size(names, plot_pt)
+    h = legend_size(names, plot_pt)[1]
     t0, t1 = float(t[0]), float(t[-1])
-    windows = {}
+    freed: list[tuple[float, str, tuple[float, float]]] = []
+    inside: list[tuple[int, str]] = []
     for corner in _CORNERS:
-        in_t = (t <= t0 + w * (t1 - t0)) if corner.startswith("Left") else (
-            t >= t1 - w * (t1 - t0))
-        window = np.concatenate([v[in_t] for v in vals])
-        windows[corner] = window[np.isfinite(window)]
-    for s in (step, 10.0 * step):
-        widest = s * plot_pt[1] / LABEL_GAP_PT          # the widest range labelled at step s
-        freed: list[tuple[float, str, tuple[float, float]]] = []
-        for corner, window in windows.items():
-            a, b = lo, hi
-            if window.size and corner.endswith("Top"):     # box's lower edge above the data
-                b = max(hi, (float(window.max()) - h * lo) / (1.0 - h))
-            elif window.size:                               # its upper edge below them
-                a = min(lo, (float(window.min()) - h * hi) / (1.0 - h))
-            whole = (math.floor(a / s) * s, math.ceil(b / s) * s)
-            if whole[1] - whole[0] <= widest * (1 + 1e-12):
-                freed.append((whole[1] - whole[0], corner, whole))
-            elif b - a <= widest * (1 + 1e-12) and s == step:
-                freed.append((b - a, corner, (a, b)))
-        freed = [f for f in freed if s == step or (d_hi - d_lo) >= MIN_DATA_SHARE * f[0]]
-        if freed:
-            best = min(freed, key=lambda f: f[0])           # min keeps the first on ties
-            return best[1], best[2]
-    inside = []
-    for corner, window in windows.items():
-        _, _, y_a, y_b = legend_box(t0, t1, (lo, hi), names, corner, plot_pt)
-        inside.append((int(np.count_nonzero((window >= y_a) & (window <= y_b))), corner))
+        t_a, t_b, y_a, y_b = legend_box(t0, t1, (lo, hi), names, corner, plot_pt)
+        window = np.concatenate([v[(t >= t_a) & (t <= t_b)] for v in vals])
+        window = window[np.isfinite(window)]
+        inside.append((int(np.count_nonzero((window > y_a) & (window < y_b))), corner))
+        a, b = lo, hi
+        if window.size and corner.endswith("Top"):     # box's lower edge above the data
+            b = max(hi, (float(window.max()) - h * lo) / (1.0 - h))
+        elif window.size:                               # its upper edge below them
+            a = min(lo, (float(window.min()) - h * hi) / (1.0 - h))
+        if (a, b) != (lo, hi):
+            a, b, s = axis_range(a, b, plot_pt[1])
+            if corner.endswith("Top"):                 # the pad moved the far end: again
+                b = max(b, (float(window.max()) - h * a) / (1.0 - h))
+            else:
+                a = min(a, (float(window.min()) - h * b) / (1.0 - h))
+            if (b - a) * LABEL_GAP_PT > s * plot_pt[1] * (1 + 1e-12) or not (
+                    s == step or (s == 10.0 * step and d_hi - d_lo >= MIN_DATA_SHARE * (b - a))):
+                continue
+        if _free(window, legend_box(t0, t1, (a, b), names, corner, plot_pt)):
+            freed.append((b - a, corner, (a, b)))
+    if freed:
+        best = min(freed, key=lambda f: f[0])           # min keeps the first on ties
+        return best[1], best[2]
     return min(inside)[1], (lo, hi)
 
 
@@ -670,8 +721,7 @@ def blueprint(series: dict[str, list[tuple[str, str, float]]], result: Result, *
         return rrb.TimeSeriesView(name=name or PANEL_TITLES[path], origin="/" + path,
                                   axis_x=LINKED_TIME, **legend(path, shown))
 
-    estimates = {ch.name: ch.title for ch in result.meta.get("controller_channels", ())
-                 if ch.estimate}
+    titles = {p: title for p, (title, _) in controller_panels(result).items()}
     panels = [view("signals/position"),
               view("signals/error", PANEL_TITLES["signals/error"].format(
                   unit=error_unit(result)[0]), shown=False),
@@ -686,10 +736,9 @@ def blueprint(series: dict[str, list[tuple[str, str, float]]], result: Result, *
                                   **legend("signals/motor/torque", extra=rated)),
                view("signals/flows", shown=False), view("signals/load")]
     panels += [view(p) for p in series if p.startswith("signals/measured/")]
-    panels += [view(p, f"controller: {p.split('/')[-1]}") for p in series
+    panels += [view(p, titles.get(p, p)) for p in series
                if p.startswith("controller/") and "/estimates/" not in p]
-    panels += [view(p, estimates.get(p.split("/")[-1], p.split("/")[-1])) for p in series
-               if "/estimates/" in p]
+    panels += [view(p, titles.get(p, p)) for p in series if "/estimates/" in p]
     lo, hi = scale_bar
     return rrb.Blueprint(
         rrb.Horizontal(
