@@ -496,3 +496,20 @@ def test_a_controller_panel_never_mixes_units() -> None:
     for path, (title, items) in panels.items():
         units = {by_name[ch].display[0] for _, ch, _ in items if not ch.startswith("nominal:")}
         assert len(units) == 1 and title.endswith(f"[{units.pop()}]"), path
+
+
+def test_series_colours_tell_the_lines_apart() -> None:
+    """A measured value is orange over its true value in blue, alone it takes the true
+    value's colour; an estimate is orange beside its grey nominal; a panel with some fixed
+    colours never leaves the rest black; a panel with none is left to the viewer."""
+    meas = record.series_colors([("v", "v", 1.0), ("v estimated", "v_meas", 1.0)])
+    assert meas == [record.TRUE_COLOR, record.ESTIMATE_COLOR]
+    assert record.series_colors([("p_A measured", "p_a_meas", 1.0),
+                                 ("p_B measured", "p_b_meas", 1.0)]) == [
+        record.SERIES_COLORS["p_a"], record.SERIES_COLORS["p_b"]]
+    assert record.series_colors([("tau1_hat", "tau1_hat", 1.0),
+                                 ("nominal", "nominal:tau1_hat", 1.0)]) == [
+        record.ESTIMATE_COLOR, record.NOMINAL_COLOR]
+    mixed = record.series_colors([("x", "x", 1.0), ("mine", "mine", 1.0), ("b", "b", 1.0)])
+    assert mixed is not None and (0, 0, 0) not in mixed and len(set(mixed)) == 3
+    assert record.series_colors([("a", "a", 1.0), ("b", "b", 1.0)]) is None

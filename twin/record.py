@@ -82,10 +82,10 @@ PANEL_TITLES = {
     "signals/motor/speed": "Motor speed [rpm]", "signals/motor/command":
     "Raw command [rpm]", "signals/motor/torque": "Motor torque [N*m]",
     "signals/power": "Shaft power [W]", "signals/flows": "Flows [L/min]",
-    "signals/load": "Load and forces [kN]", "signals/measured/position": "Measured position [mm]",
-    "signals/measured/velocity": "Estimated velocity [mm/s]",
-    "signals/measured/acceleration": "Estimated acceleration [m/s^2]",
-    "signals/measured/pressure": "Measured pressures [bar]",
+    "signals/load": "Load and forces [kN]", "signals/measured/position": "x measured [mm]",
+    "signals/measured/velocity": "v estimated [mm/s]",
+    "signals/measured/acceleration": "a estimated [m/s^2]",
+    "signals/measured/pressure": "p measured [bar]",
 }
 
 
@@ -499,22 +499,36 @@ def _log_drive(rec: rr.RecordingStream, result: Result, stride: int, idx: list[A
 SERIES_COLORS = {"p_a": (220, 60, 50), "p_b": (60, 110, 220), "p_acc": (150, 150, 150),
                  "x": (60, 110, 220), "y_d": (150, 150, 150), "n": (60, 110, 220),
                  "torque_motor": (220, 60, 50), "torque_pumps": (60, 110, 220)}
-ESTIMATE_COLOR, NOMINAL_COLOR = (230, 140, 30), (150, 150, 150)
+ESTIMATE_COLOR, NOMINAL_COLOR, TRUE_COLOR = (230, 140, 30), (150, 150, 150), (60, 110, 220)
+SPARE_COLORS = [(80, 180, 80), (200, 120, 220), (230, 200, 60), (60, 200, 200)]
 
 
 def series_colors(items: list[tuple[str, str, float]]) -> list[tuple[int, int, int]] | None:
-    """The fixed colours of a panel's series, or None to leave them to the viewer."""
+    """The fixed colours of a panel's series, or None to leave them to the viewer: the plant's
+    own (:data:`SERIES_COLORS`); a measured or estimated value orange beside its true value
+    (in the true value's colour alone); an adaptive estimate orange beside its nominal value in
+    grey; the limited speed command red."""
+    names = {ch for _, ch, _ in items}
     cols = []
     for _, ch, _ in items:
         if ch.startswith("nominal:"):
             cols.append(NOMINAL_COLOR)
+        elif ch.endswith("_meas"):
+            true = ch[:-len("_meas")]
+            cols.append(ESTIMATE_COLOR if true in names
+                        else SERIES_COLORS.get(true, ESTIMATE_COLOR))
+        elif f"{ch}_meas" in names:
+            cols.append(TRUE_COLOR)
         elif ch in SERIES_COLORS:
             cols.append(SERIES_COLORS[ch])
         elif ch.startswith("limited:"):
             cols.append((220, 60, 50))
         else:
-            cols.append(ESTIMATE_COLOR if len(items) == 2 else (0, 0, 0))
-    return None if all(c == (0, 0, 0) for c in cols) else cols
+            cols.append(ESTIMATE_COLOR if f"nominal:{ch}" in names else (0, 0, 0))
+    if all(c == (0, 0, 0) for c in cols):
+        return None
+    spare = iter(SPARE_COLORS * len(cols))         # the rest of a panel with fixed colours
+    return [next(spare) if c == (0, 0, 0) else c for c in cols]
 
 
 #: One time axis for every plot of a layout: zoomed or panned together, a diverged run's rows

@@ -74,7 +74,7 @@ class PFF(CompiledController):
     channels = (
         Channel("pff_error", "m", "p-ff", "error"),
         Channel("pff_integral", "m*s", "p-ff", "integral"),
-        Channel("n_ff", "rev/s", "p-ff", "feed-forward n_ff"), command_channel())
+        Channel("n_ff", "rev/s", "p-ff", "n_ff"), command_channel())
 
     def __init__(self, config: PFFConfig, nominal: PlantParams | None = None) -> None:
         nominal = nominal if nominal is not None else PlantParams()

@@ -95,8 +95,8 @@ class PIAD(CompiledController):
     channels = (
         Channel("piad_error", "m", "pi-ad", "error"),
         Channel("piad_integral", "m*s", "pi-ad", "integral"),
-        Channel("p_load_hp", "Pa", "pi-ad", "high-passed load pressure"),
-        Channel("n_ff", "rev/s", "pi-ad", "feed-forward n_ff"), command_channel())
+        Channel("p_load_hp", "Pa", "pi-ad", "HP(p_L)"),
+        Channel("n_ff", "rev/s", "pi-ad", "n_ff"), command_channel())
 
     def __init__(self, config: PIADConfig, nominal: PlantParams | None = None) -> None:
         nominal = nominal if nominal is not None else PlantParams()
