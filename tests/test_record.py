@@ -158,6 +158,9 @@ def test_diverged_run_leaves_a_valid_recording(tmp_path: Path) -> None:
             tt = rb.column("sim_time").cast(pa.int64()).to_numpy(zero_copy_only=False) * 1e-9
             errors += [(ti, s) for ti, lvl, s in zip(tt, lv, tx, strict=True) if lvl == "ERROR"]
     assert len(errors) == 1 and abs(errors[0][0] - t_div) < 1e-6 and "diverged" in errors[0][1]
+    views = [v for v in _stored_layout(out)[1].values()
+             if v.get("class_identifier") == "TimeSeries"]
+    assert views and all(v["view_range"]["end"] == 20_000_000_000 for v in views)  # not t_div
 
 
 @pytest.mark.parametrize("target", ["/nonexistent-dir/run.rrd", "{tmp}"])
@@ -437,9 +440,10 @@ def _stored_layout(path: Path) -> tuple[dict[str, int], dict[str, dict]]:
 
 
 def test_stored_layout_opens_collapsed_with_legends_off_the_data(tmp_path: Path) -> None:
-    """A full-fidelity ABSMC recording: side and time panels collapsed; each plot's stored
-    y range holds its data; every visible legend covers no sample of its panel (where one
-    could not be freed, the range would be the data's own labelled one: checked too)."""
+    """A full-fidelity ABSMC recording: side and time panels collapsed; every plot's time axis
+    opens on the whole run; each plot's stored y range holds its data; every visible legend
+    covers no sample of its panel (where one could not be freed, the range would be the data's
+    own labelled one: checked too)."""
     scn = scenario.load("simple-sine-f1", ("fidelity=full", "duration_s=2.0",
                                            "controller.projection=true"))
     result, _ = assembly.execute(scn)
@@ -449,6 +453,9 @@ def test_stored_layout_opens_collapsed_with_legends_off_the_data(tmp_path: Path)
     assert states == {"blueprint_panel": collapsed, "selection_panel": collapsed,
                       "time_panel": collapsed}
     have = entity_paths(path)
+    series_views = [v for v in views.values() if v.get("class_identifier") == "TimeSeries"]
+    assert series_views and all(v.get("view_range") == {"start": 0, "end": 2_000_000_000}
+                                for v in series_views)          # the whole 2 s, in ns
     corners = {c.value: c.name for c in rr.blueprint.components.Corner2D}
     series = record.series_for(result, scn.plant.motor.speed_limit_rev_per_s)
     plot_pt = record.run_grid(series)[1]

@@ -531,9 +531,12 @@ def series_colors(items: list[tuple[str, str, float]]) -> list[tuple[int, int, i
     return [next(spare) if c == (0, 0, 0) else c for c in cols]
 
 
-#: One time axis for every plot of a layout: zoomed or panned together, a diverged run's rows
-#: end where it diverged on the same axis as the rest.
-LINKED_TIME = rrb.TimeAxis(link="LinkToGlobal")
+def whole_time(t0: float, t1: float) -> Any:
+    """A plot's time axis opening on ``t0..t1`` [s], the whole run: the viewer's own default
+    shows about a minute around the time cursor, so a 200 s run would open on its first 30 s
+    (seen), and a diverged run's rows would fill the axis as if they were the whole run."""
+    return rrb.TimeAxis(view_range=rr.TimeRange(start=rr.TimeRangeBoundary.absolute(seconds=t0),
+                                                end=rr.TimeRangeBoundary.absolute(seconds=t1)))
 
 #: The event log's columns: its time, level and text (the entity path is always /events).
 EVENT_COLUMNS = rrb.archetypes.TextLogColumns(
@@ -713,14 +716,17 @@ def run_grid(series: dict[str, list[tuple[str, str, float]]]
 def blueprint(series: dict[str, list[tuple[str, str, float]]], result: Result, *,
               scale_bar: tuple[float, float] = PRESSURE_SCALE_BAR,
               model: mujoco.MjModel | None = None, rated_torque_Nm: float | None = None,
-              place_legends: bool = True, stride: int = 1) -> rrb.Blueprint:
+              place_legends: bool = True, stride: int = 1,
+              time_range: tuple[float, float] | None = None) -> rrb.Blueprint:
     """The layout stored in the file: the scene and events left, one panel per quantity right
     (the unit in its title), every controller panel and estimate visible (no tabs), side panels
     and time panel collapsed. Each legend is placed where it covers none of ``result``'s data
     (:func:`legend_layout`); ``place_legends=False`` (a live stream's first layout, sent before
     the data) puts them top left. ``stride``: the rows the recording's series hold (every
-    ``stride``-th), which the ranges and legends are fitted to."""
+    ``stride``-th), which the ranges and legends are fitted to. ``time_range`` [s]: what every
+    plot's time axis opens on (:func:`whole_time`; the run's whole duration)."""
     t = result.t[::stride] if place_legends and len(result) > 1 else None
+    time_axis = None if time_range is None else whole_time(*time_range)
     columns, plot_pt = run_grid(series)
 
     def legend(path: str, shown: bool = True, extra: Sequence[tuple[str, float]] = ()
@@ -733,7 +739,7 @@ def blueprint(series: dict[str, list[tuple[str, str, float]]], result: Result, *
 
     def view(path: str, name: str | None = None, shown: bool = True) -> rrb.TimeSeriesView:
         return rrb.TimeSeriesView(name=name or PANEL_TITLES[path], origin="/" + path,
-                                  axis_x=LINKED_TIME, **legend(path, shown))
+                                  axis_x=time_axis, **legend(path, shown))
 
     titles = {p: title for p, (title, _) in controller_panels(result).items()}
     panels = [view("signals/position"),
@@ -744,7 +750,7 @@ def blueprint(series: dict[str, list[tuple[str, str, float]]], result: Result, *
         panels.append(view("signals/motor/command", shown=False))
     rated = () if rated_torque_Nm is None else (("rated", rated_torque_Nm),)
     panels += [rrb.TimeSeriesView(name=PANEL_TITLES["signals/motor/torque"],
-                                  origin="/signals/motor", axis_x=LINKED_TIME,
+                                  origin="/signals/motor", axis_x=time_axis,
                                   contents=["/signals/motor/torque",
                                             "/signals/motor/torque_rated"],
                                   **legend("signals/motor/torque", extra=rated)),
@@ -779,6 +785,18 @@ def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
         out[prefix] = value
 
 
+def run_time_range(result: Result, metadata: dict[str, Any]) -> tuple[float, float] | None:
+    """The time a run's plots open on [s]: from its first row to the end of its scenario's
+    duration (a diverged or still running run's rows stop earlier), or to its last row."""
+    if len(result) == 0:
+        return None
+    t0, t1 = float(result.t[0]), float(result.t[-1])
+    duration = metadata.get("duration_s")
+    if isinstance(duration, (int, float)) and math.isfinite(duration):
+        t1 = max(t1, float(duration))
+    return (t0, t1) if t1 > t0 else None
+
+
 def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
           metadata: dict[str, Any], series_hz: float = 1000.0, scene_hz: float = 50.0,
           torque_limit_Nm: float | None = None, speed_limit_rev_per_s: float | None = None,
@@ -795,17 +813,19 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
     path = Path(path)
     scale = pressure_scale_bar(result)
     stride = stride_for(result, series_hz) if len(result) else 1
+    span = run_time_range(result, metadata)
     first = 0
     if stream is not None and stream.rec is not None:
         rec, series, first = stream.rec, stream.series, stream.sent
         rec.send_blueprint(blueprint(series, result, scale_bar=scale, model=model,
-                                     rated_torque_Nm=rated_torque_Nm, stride=stride))
+                                     rated_torque_Nm=rated_torque_Nm, stride=stride,
+                                     time_range=span))
     else:
         rec = rr.RecordingStream(application_id(result), recording_id=recording_id)
         rec.send_recording_name(recording_name(result, metadata))
         series = series_for(result, speed_limit_rev_per_s)
         layout = blueprint(series, result, scale_bar=scale, model=model,
-                           rated_torque_Nm=rated_torque_Nm, stride=stride)
+                           rated_torque_Nm=rated_torque_Nm, stride=stride, time_range=span)
         if sink is None:
             rec.save(str(path), default_blueprint=layout)
         else:
@@ -890,7 +910,8 @@ class LiveStream:
             self.rec.send_recording_name(recording_name(partial, self.metadata))
             self.series = series_for(partial, self.speed_limit)
             live_sink(self.spawn, self.connect)(self.rec, blueprint(
-                self.series, partial, model=self.model, place_legends=False))
+                self.series, partial, model=self.model, place_legends=False,
+                time_range=run_time_range(partial, self.metadata)))
             _series_styles(self.rec, self.series)
         _send_series(self.rec, partial, self.series, stride_for(partial, self.series_hz),
                      self.sent)
@@ -993,7 +1014,7 @@ def write_figure(path: str | Path, figure: int, cases: Sequence[str],
     for case in cases:
         label = case.split("-")[-1].upper() if case.endswith(("f1", "f2")) else "no load"
         base = f"fig{figure}/{label.replace(' ', '_')}"
-        error_panels: list[tuple[dict[str, Any], bool]] = []
+        error_panels: list[dict[str, Any]] = []
         t_pos: np.ndarray | None = None
         pos_cols: list[np.ndarray] = []
         pos_names: list[str] = []
@@ -1023,10 +1044,9 @@ def write_figure(path: str | Path, figure: int, cases: Sequence[str],
                                                           colors=color,
                                                           aggregation_policy="MinMax"),
                     static=True)
-            error_panels.append(({"name": f"{label}: error, {ctl.upper()} [{unit}]{note}",
-                                  "origin": f"/{base}/error/{ctl}",
-                                  **_legend(t, [e * factor], [], (width, row - 45.0))},
-                                 div is not None))
+            error_panels.append({"name": f"{label}: error, {ctl.upper()} [{unit}]{note}",
+                                 "origin": f"/{base}/error/{ctl}",
+                                 **_legend(t, [e * factor], [], (width, row - 45.0))})
             if t_pos is None:
                 t_pos = t
                 rec.send_columns(f"{base}/position/y_d", indexes=idx,
@@ -1040,19 +1060,16 @@ def write_figure(path: str | Path, figure: int, cases: Sequence[str],
                 t_pos = t
             pos_cols.append(x_mm)
             pos_names.append(ctl.upper() + note)
+        time_axis = None
         if t_pos is not None:         # a diverged run's rows are a prefix: pad them with NaN
             pos_cols = [np.concatenate([c, np.full(len(t_pos) - len(c), np.nan)])
                         for c in pos_cols]
+            time_axis = whole_time(float(t_pos[0]), float(t_pos[-1]))
         position = rrb.TimeSeriesView(name=f"Fig. {figure}, {label}: position [mm]",
-                                      origin=f"/{base}/position", axis_x=LINKED_TIME,
+                                      origin=f"/{base}/position", axis_x=time_axis,
                                       **_legend(t_pos, pos_cols, pos_names,
                                                 (width, 2 * row - 45.0)))
-        # a diverged run's panel keeps the case's whole time axis (the others link theirs)
-        whole = LINKED_TIME if t_pos is None else rrb.TimeAxis(view_range=rr.TimeRange(
-            start=rr.TimeRangeBoundary.absolute(seconds=float(t_pos[0])),
-            end=rr.TimeRangeBoundary.absolute(seconds=float(t_pos[-1]))))
-        errors = [rrb.TimeSeriesView(axis_x=whole if diverged else LINKED_TIME, **kw)
-                  for kw, diverged in error_panels]
+        errors = [rrb.TimeSeriesView(axis_x=time_axis, **kw) for kw in error_panels]
         views.append(rrb.Vertical(position, *errors, row_shares=[2] + [1] * len(errors)))
     rec.save(str(path), default_blueprint=rrb.Blueprint(
         rrb.Horizontal(*views),
