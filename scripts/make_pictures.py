@@ -8,7 +8,9 @@
   on the same axes: position with y_d, PID error [mm], ABSMC error [um];
 * viewer.png, viewer_fig6.png, viewer_boom.png (with --viewer): the rerun viewer on the
   recordings of :data:`VIEWER_SHOTS`' commands, on a virtual screen. Needs
-  `apt-get install xvfb mesa-vulkan-drivers` (and xdotool to park the pointer).
+  `apt-get install xvfb mesa-vulkan-drivers` (and xdotool to park the pointer);
+* viewer_live.png (with --viewer): a headless viewer while :data:`LIVE_SHOT`'s run streams to
+  it.
 """
 
 from __future__ import annotations
@@ -123,6 +125,51 @@ VIEWER_SHOTS: tuple[tuple[str, tuple[str, ...]], ...] = (
 )
 
 
+#: The live-viewing screenshot: a viewer started first (headless here), then a run streaming to
+#: it; the screenshot is taken while the run goes. tests/test_docs_examples.py checks
+#: docs/usage.md prints both commands.
+LIVE_SHOT: tuple[str, tuple[str, ...]] = (
+    "viewer_live.png", ("rerun --port 9877",
+                        "ddh-twin run simple-sine-f1 --set fidelity=full "
+                        "--set controller.projection=true --set duration_s=200 "
+                        "--connect rerun+http://127.0.0.1:9877/proxy"))
+
+
+def live_screenshot(out: Path, after_s: float = 4.0) -> None:
+    """:data:`LIVE_SHOT`: a headless rerun viewer (its SDK's ViewerClient, software Vulkan),
+    the run streaming to it, a screenshot ``after_s`` seconds into the run (while it goes)."""
+    import shlex
+
+    from PIL import Image
+    from rerun.experimental import ViewerClient
+
+    bin_dir = Path(sys.executable).parent
+    name, (viewer_cmd, run_cmd) = LIVE_SHOT
+    port = int(viewer_cmd.split("--port")[1].split()[0])
+    xdg = Path(tempfile.mkdtemp())                 # the viewer wants a runtime folder
+    os.environ.setdefault("XDG_RUNTIME_DIR", str(xdg))
+    viewer = ViewerClient.spawn(headless=True, port=port, hide_welcome_screen=True,
+                                executable_path=str(bin_dir / "rerun"))
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            argv = shlex.split(run_cmd)
+            argv[0] = str(bin_dir / argv[0])
+            run = subprocess.Popen(argv, cwd=tmp, stdout=subprocess.DEVNULL,
+                                   stderr=subprocess.DEVNULL)
+            time.sleep(after_s)
+            if run.poll() is not None:
+                raise RuntimeError(f"the run ended within {after_s} s: no live picture")
+            shot = Path(tmp) / "shot.png"
+            viewer.save_screenshot(str(shot))
+            run.wait(timeout=900)
+            img = Image.open(shot).convert("RGB").resize((1600, 900), Image.LANCZOS)
+            img.quantize(colors=256, method=Image.Quantize.FASTOCTREE).save(out / name,
+                                                                          optimize=True)
+        print(f"wrote {out / name}")
+    finally:
+        viewer.quit()
+
+
 def viewer_screenshots(out: Path, display: str = ":97") -> None:
     """Run each of :data:`VIEWER_SHOTS`' commands in a new folder, open the recording in the
     rerun viewer on a virtual screen (Xvfb, software Vulkan), save the screenshot."""
@@ -171,6 +218,7 @@ def main() -> None:
     OUT.mkdir(exist_ok=True)
     if args.viewer:
         viewer_screenshots(OUT)
+        live_screenshot(OUT)
     render_scene(OUT / "scene.png")
     print(f"wrote {OUT / 'scene.png'}")
     render_boom(OUT / "boom.png")

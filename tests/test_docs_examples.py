@@ -56,14 +56,17 @@ def test_python_example_runs(where: str, text: str, tmp_path: Path,
 
 
 def _viewer_shots() -> tuple[tuple[str, tuple[str, ...]], ...]:
-    """scripts/make_pictures.py's VIEWER_SHOTS, read without importing it (it needs
-    matplotlib, which the test install does not have)."""
+    """scripts/make_pictures.py's VIEWER_SHOTS and LIVE_SHOT, read without importing it (it
+    needs matplotlib, which the test install does not have)."""
     import ast
     tree = ast.parse((ROOT / "scripts" / "make_pictures.py").read_text(encoding="utf-8"))
+    found = {}
     for node in tree.body:
-        if isinstance(node, ast.AnnAssign) and getattr(node.target, "id", "") == "VIEWER_SHOTS":
-            return ast.literal_eval(node.value)
-    raise AssertionError("scripts/make_pictures.py has no VIEWER_SHOTS")
+        name = getattr(getattr(node, "target", None), "id", "")
+        if isinstance(node, ast.AnnAssign) and name in ("VIEWER_SHOTS", "LIVE_SHOT"):
+            found[name] = ast.literal_eval(node.value)
+    assert set(found) == {"VIEWER_SHOTS", "LIVE_SHOT"}, found
+    return (*found["VIEWER_SHOTS"], found["LIVE_SHOT"])
 
 
 def test_viewer_screenshots_are_printed_next_to_their_commands() -> None:
@@ -71,7 +74,7 @@ def test_viewer_screenshots_are_printed_next_to_their_commands() -> None:
     commands scripts/make_pictures.py ran to take it, and the picture is in the repository; so
     does the README wherever it shows one."""
     shots = _viewer_shots()
-    assert len(shots) >= 3
+    assert len(shots) >= 4
     shown = 0
     for page, prefix in ((ROOT / "docs" / "usage.md", "../"), (ROOT / "README.md", "")):
         text = page.read_text(encoding="utf-8")
