@@ -419,6 +419,11 @@ def test_legend_goes_where_there_is_no_data() -> None:
     assert rng == record.axis_range(float(np.min(noise)), float(np.max(noise)),
                                     record.RUN_PLOT_PT[1])[:2]
     assert record.legend_layout(t, [np.full(t.size, np.nan)], ["a", "b"]) == ("LeftTop", None)
+    # a diverging run's last rows: a span beyond float range leaves the range to the viewer
+    assert record.legend_layout(t[:2], [np.array([-1e308, 1e308])], ["a", "b"]) == (
+        "LeftTop", None)
+    assert record.legend_layout(t[:2], [np.array([1e300, 1e300])], []) == (
+        "LeftTop", pytest.approx((0.894e300, 1.106e300), rel=1e-12))   # 20 % span, 3 % pad
 
 
 def _stored_layout(path: Path) -> tuple[dict[str, int], dict[str, dict]]:

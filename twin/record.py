@@ -582,8 +582,8 @@ def axis_range(lo: float, hi: float, plot_h_pt: float) -> tuple[float, float, fl
     data's so widened, with up to ``AXIS_PAD`` of its span either side as long as the step
     stays labelled (``-7.4..1.9`` mm on 142 points becomes about ``-10.3..2.2``, step 10).
     Constant data get a span of 20 % of their value (1 about zero)."""
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        return lo, hi, math.nan
+    if not (math.isfinite(lo) and math.isfinite(hi) and math.isfinite(hi - lo)):
+        return lo, hi, math.nan                 # (the viewer's own range then)
     if hi <= lo:
         half = 0.1 * abs(hi) if hi != 0.0 else 0.5
         lo, hi = lo - half, hi + half
@@ -653,6 +653,8 @@ def legend_layout(t: np.ndarray, columns: Sequence[np.ndarray], names: Sequence[
         return "LeftTop", None
     d_lo, d_hi = float(finite.min()), float(finite.max())
     lo, hi, step = axis_range(d_lo, d_hi, plot_pt[1])
+    if not math.isfinite(step):
+        return "LeftTop", None
     if not names:
         return "LeftTop", (lo, hi)
     h = legend_size(names, plot_pt)[1]
