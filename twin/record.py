@@ -558,7 +558,8 @@ def camera(model: mujoco.MjModel | None) -> Any:
 
 
 #: The window the legend placement assumes [points] (the README's screenshots' size), the
-#: size of one plot of a run layout in it, and of a legend's row and character there.
+#: size of one plot of a run layout in it (4 x 5 panels; run_grid gives each layout its own),
+#: and of a legend's row and character there.
 WINDOW_PT = (1600.0, 1000.0)
 RUN_PLOT_PT = (232.0, 140.0)
 LEGEND_ROW_PT, LEGEND_CHAR_PT, LEGEND_PAD_PT = 19.0, 5.5, 40.0
