@@ -223,16 +223,36 @@ def test_a_new_controllers_declared_channels_are_recorded(tmp_path: Path) -> Non
 
 
 def _blueprint_origins(path: Path) -> tuple[str, set[str]]:
-    """(application id, every view origin) of the blueprint stored in a recording."""
+    """(application id, every view origin and every entity a view's contents name outright)
+    of the blueprint stored in a recording."""
     reader = RrdReader(str(path))
     store = reader.blueprints()[0]
     origins: set[str] = set()
     for ch in reader.stream(store=store):
         rb = ch.to_record_batch()
-        if "ViewBlueprint:space_origin" in rb.schema.names:
-            for row in rb.column("ViewBlueprint:space_origin").to_pylist():
-                origins.update(o for o in (row or []) if o)
+        for col in ("ViewBlueprint:space_origin", "ViewContents:query"):
+            if col in rb.schema.names:
+                for row in rb.column(col).to_pylist():
+                    origins.update(o for o in (row or []) if o and not o.startswith("$"))
     return store.application_id, origins
+
+
+@pytest.mark.parametrize(("case", "controller", "sets"), [
+    ("open-loop-step", None, ()),                                 # no reference: no error
+    ("boom-pick", "p-ff", ()),                                   # no events in 0.3 s
+    ("simple-sine-f1", "pid", ("fidelity=full",)),               # rated torque, raw command
+    ("simple-sine-f1", "absmc", ("sensing.position_noise_m=1e-6",)),     # measured panels
+])
+def test_a_layout_names_only_what_its_recording_holds(tmp_path: Path, case: str,
+                                                      controller: str | None, sets) -> None:
+    scn = scenario.load(case, ("duration_s=0.3", *sets), controller=controller)
+    result, _ = assembly.execute(scn)
+    path = record.write_scenario_run(tmp_path / "run.rrd", result, scn)
+    have = entity_paths(path)
+    _, named = _blueprint_origins(path)
+    assert len(named) >= 9
+    for entity in named:
+        assert any(p == entity or p.startswith(entity.rstrip("/") + "/") for p in have), entity
 
 
 def test_recordings_opened_together_keep_their_own_layouts(tmp_path: Path) -> None:
@@ -525,3 +545,14 @@ def test_series_colours_tell_the_lines_apart() -> None:
     mixed = record.series_colors([("x", "x", 1.0), ("mine", "mine", 1.0), ("b", "b", 1.0)])
     assert mixed is not None and (0, 0, 0) not in mixed and len(set(mixed)) == 3
     assert record.series_colors([("a", "a", 1.0), ("b", "b", 1.0)]) is None
+
+
+def test_a_run_diverged_before_its_first_row_opens_on_its_event(tmp_path: Path) -> None:
+    from twin.runner import Result
+    scn = scenario.load("simple-sine-f1", ("duration_s=0.01",))
+    r, _ = assembly.execute(scn)
+    empty = Result(r.names, r.data[:0], r.meta, r.steps[:0])
+    out = record.write(tmp_path / "zero.rrd", empty, model=mujoco.MjModel.from_xml_path(
+        str(model_path())), metadata={}, diverged="diverged at t = 0 s", diverged_at_s=0.0)
+    assert _blueprint_origins(out)[1] == {"/events"}
+    assert {"/events", "/meta"} <= entity_paths(out)

@@ -705,12 +705,26 @@ def _legend(t: np.ndarray | None, columns: Sequence[np.ndarray], names: Sequence
     return out
 
 
+#: The plant's panels of a run layout, in their order (those the result has).
+PLANT_PANELS = ("signals/position", "signals/error", "signals/pressure", "signals/motor/speed",
+                "signals/motor/command", "signals/motor/torque", "signals/flows", "signals/load")
+
+
+def panel_paths(series: dict[str, list[tuple[str, str, float]]]) -> list[str]:
+    """The series a run layout shows, one panel each, in order: the plant's that the result
+    has, what the controller saw (with a sensor model), the controller's panels, its
+    estimates."""
+    return ([p for p in PLANT_PANELS if p in series]
+            + [p for p in series if p.startswith("signals/measured/")]
+            + [p for p in series if p.startswith("controller/") and "/estimates/" not in p]
+            + [p for p in series if "/estimates/" in p])
+
+
 def run_grid(series: dict[str, list[tuple[str, str, float]]]
              ) -> tuple[int, tuple[float, float]]:
     """The run layout's plot grid for these series: (columns, one plot's size [points] in the
     ``WINDOW_PT`` window), the grid taking 2/3 of its width."""
-    n_panels = 7 + sum(1 for p in series if p == "signals/motor/command"
-                       or p.startswith(("signals/measured/", "controller/")))
+    n_panels = len(panel_paths(series))
     columns = 4 if n_panels > 12 else 3
     return columns, (WINDOW_PT[0] * 2 / 3 / columns - 35.0,
                      (WINDOW_PT[1] - 60.0) / -(-n_panels // columns) - 45.0)
@@ -720,14 +734,17 @@ def blueprint(series: dict[str, list[tuple[str, str, float]]], result: Result, *
               scale_bar: tuple[float, float] = PRESSURE_SCALE_BAR,
               model: mujoco.MjModel | None = None, rated_torque_Nm: float | None = None,
               place_legends: bool = True, stride: int = 1,
-              time_range: tuple[float, float] | None = None) -> rrb.Blueprint:
+              time_range: tuple[float, float] | None = None, events: bool = True
+              ) -> rrb.Blueprint:
     """The layout stored in the file: the scene and events left, one panel per quantity right
     (the unit in its title), every controller panel and estimate visible (no tabs), side panels
     and time panel collapsed. Each legend is placed where it covers none of ``result``'s data
     (:func:`legend_layout`); ``place_legends=False`` (a live stream's first layout, sent before
     the data) puts them top left. ``stride``: the rows the recording's series hold (every
     ``stride``-th), which the ranges and legends are fitted to. ``time_range`` [s]: what every
-    plot's time axis opens on (:func:`whole_time`; the run's whole duration)."""
+    plot's time axis opens on (:func:`whole_time`; the run's whole duration). ``events``:
+    whether the run has events (their log is shown only then; a layout names only what its
+    recording holds)."""
     t = result.t[::stride] if place_legends and len(result) > 1 else None
     time_axis = None if time_range is None else whole_time(*time_range)
     columns, plot_pt = run_grid(series)
@@ -745,35 +762,30 @@ def blueprint(series: dict[str, list[tuple[str, str, float]]], result: Result, *
                                   axis_x=time_axis, **legend(path, shown))
 
     titles = {p: title for p, (title, _) in controller_panels(result).items()}
-    panels = [view("signals/position"),
-              view("signals/error", PANEL_TITLES["signals/error"].format(
-                  unit=error_unit(result)[0]), shown=False),
-              view("signals/pressure"), view("signals/motor/speed")]
-    if "signals/motor/command" in series:
-        panels.append(view("signals/motor/command", shown=False))
-    rated = () if rated_torque_Nm is None else (("rated", rated_torque_Nm),)
-    panels += [rrb.TimeSeriesView(name=PANEL_TITLES["signals/motor/torque"],
-                                  origin="/signals/motor", axis_x=time_axis,
-                                  contents=["/signals/motor/torque",
-                                            "/signals/motor/torque_rated"],
-                                  **legend("signals/motor/torque", extra=rated)),
-               view("signals/flows", shown=False), view("signals/load")]
-    panels += [view(p) for p in series if p.startswith("signals/measured/")]
-    panels += [view(p, titles.get(p, p)) for p in series
-               if p.startswith("controller/") and "/estimates/" not in p]
-    panels += [view(p, titles.get(p, p)) for p in series if "/estimates/" in p]
+    titles["signals/error"] = PANEL_TITLES["signals/error"].format(unit=error_unit(result)[0])
+    no_legend = ("signals/error", "signals/motor/command", "signals/flows")
+    panels = []
+    for p in panel_paths(series):
+        if p == "signals/motor/torque":             # with the rated torque beside it
+            rated = () if rated_torque_Nm is None else (("rated", rated_torque_Nm),)
+            panels.append(rrb.TimeSeriesView(
+                name=PANEL_TITLES[p], origin="/signals/motor", axis_x=time_axis,
+                contents=["/signals/motor/torque"] + (["/signals/motor/torque_rated"]
+                                                      if rated else []),
+                **legend(p, extra=rated)))
+        else:
+            panels.append(view(p, titles.get(p), shown=p not in no_legend))
     lo, hi = scale_bar
+    log = rrb.TextLogView(name="Events", origin="/events", columns=EVENT_COLUMNS)
+    time_panel = rrb.TimePanel(timeline="sim_time", play_state="paused", state="collapsed")
+    if len(result) == 0:                 # diverged before its first row: the event alone
+        return rrb.Blueprint(log, time_panel, collapse_panels=True)
+    scene = rrb.Spatial3DView(name=f"Scene (oil colour: {lo:g} to {hi:g} bar, this run; grey "
+                              "ghost: y_d)", origin="/world", eye_controls=camera(model))
+    left = rrb.Vertical(scene, log, row_shares=[3, 2]) if events else rrb.Vertical(scene)
     return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Vertical(rrb.Spatial3DView(name=f"Scene (oil colour: {lo:g} to {hi:g} bar, "
-                                           "this run; grey ghost: y_d)",
-                                           origin="/world", eye_controls=camera(model)),
-                         rrb.TextLogView(name="Events", origin="/events", columns=EVENT_COLUMNS),
-                         row_shares=[3, 2]),
-            rrb.Grid(*panels, grid_columns=columns),
-            column_shares=[1, 2]),
-        rrb.TimePanel(timeline="sim_time", play_state="paused", state="collapsed"),
-        collapse_panels=True)
+        rrb.Horizontal(left, rrb.Grid(*panels, grid_columns=columns), column_shares=[1, 2]),
+        time_panel, collapse_panels=True)
 
 
 def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
@@ -817,18 +829,25 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
     scale = pressure_scale_bar(result)
     stride = stride_for(result, series_hz) if len(result) else 1
     span = run_time_range(result, metadata)
+    ev = events(result, torque_limit_Nm=torque_limit_Nm,
+                speed_limit_rev_per_s=speed_limit_rev_per_s, stability=stability,
+                diverged=diverged, diverged_at_s=diverged_at_s,
+                mechanism=mechanism) if len(result) else []
+    if diverged is not None and not len(result):
+        ev = [(float(diverged_at_s or 0.0), "ERROR", diverged)]
     first = 0
     if stream is not None and stream.rec is not None:
         rec, series, first = stream.rec, stream.series, stream.sent
         rec.send_blueprint(blueprint(series, result, scale_bar=scale, model=model,
                                      rated_torque_Nm=rated_torque_Nm, stride=stride,
-                                     time_range=span))
+                                     time_range=span, events=bool(ev)))
     else:
         rec = rr.RecordingStream(application_id(result), recording_id=recording_id)
         rec.send_recording_name(recording_name(result, metadata))
         series = series_for(result, speed_limit_rev_per_s)
         layout = blueprint(series, result, scale_bar=scale, model=model,
-                           rated_torque_Nm=rated_torque_Nm, stride=stride, time_range=span)
+                           rated_torque_Nm=rated_torque_Nm, stride=stride, time_range=span,
+                           events=bool(ev))
         if sink is None:
             rec.save(str(path), default_blueprint=layout)
         else:
@@ -853,12 +872,6 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
                                                                         rated_torque_Nm)))
         s3 = stride_for(result, scene_hz)
         _log_scene(rec, model, result, s3, result.t[::s3], mechanism, scale)
-    ev = events(result, torque_limit_Nm=torque_limit_Nm,
-                speed_limit_rev_per_s=speed_limit_rev_per_s, stability=stability,
-                diverged=diverged, diverged_at_s=diverged_at_s,
-                mechanism=mechanism) if len(result) else []
-    if diverged is not None and not len(result):
-        ev = [(float(diverged_at_s or 0.0), "ERROR", diverged)]
     if ev:
         rec.send_columns("events", indexes=[rr.TimeColumn("sim_time",
                                                           duration=[e[0] for e in ev])],
