@@ -780,8 +780,9 @@ def blueprint(series: dict[str, list[tuple[str, str, float]]], result: Result, *
     time_panel = rrb.TimePanel(timeline="sim_time", play_state="paused", state="collapsed")
     if len(result) == 0:                 # diverged before its first row: the event alone
         return rrb.Blueprint(log, time_panel, collapse_panels=True)
-    scene = rrb.Spatial3DView(name=f"Scene (oil colour: {lo:g} to {hi:g} bar, this run; grey "
-                              "ghost: y_d)", origin="/world", eye_controls=camera(model))
+    ghost = "; grey ghost: y_d" if "y_d" in result else ""
+    scene = rrb.Spatial3DView(name=f"Scene (oil colour: {lo:g} to {hi:g} bar, this run{ghost})",
+                              origin="/world", eye_controls=camera(model))
     left = rrb.Vertical(scene, log, row_shares=[3, 2]) if events else rrb.Vertical(scene)
     return rrb.Blueprint(
         rrb.Horizontal(left, rrb.Grid(*panels, grid_columns=columns), column_shares=[1, 2]),
