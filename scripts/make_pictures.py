@@ -135,12 +135,18 @@ LIVE_SHOT: tuple[str, tuple[str, ...]] = (
                         "--connect rerun+http://127.0.0.1:9877/proxy"))
 
 
+def save_picture(shot: Path, path: Path, size: tuple[int, int]) -> None:
+    """A viewer screenshot (2x on this virtual screen) at ``size`` pixels, 256 colours."""
+    from PIL import Image
+    img = Image.open(shot).convert("RGB").resize(size, Image.LANCZOS)
+    img.quantize(colors=256, method=Image.Quantize.FASTOCTREE).save(path, optimize=True)
+
+
 def live_screenshot(out: Path, after_s: float = 4.0) -> None:
     """:data:`LIVE_SHOT`: a headless rerun viewer (its SDK's ViewerClient, software Vulkan),
     the run streaming to it, a screenshot ``after_s`` seconds into the run (while it goes)."""
     import shlex
 
-    from PIL import Image
     from rerun.experimental import ViewerClient
 
     bin_dir = Path(sys.executable).parent
@@ -162,9 +168,7 @@ def live_screenshot(out: Path, after_s: float = 4.0) -> None:
             shot = Path(tmp) / "shot.png"
             viewer.save_screenshot(str(shot))
             run.wait(timeout=900)
-            img = Image.open(shot).convert("RGB").resize((1600, 900), Image.LANCZOS)
-            img.quantize(colors=256, method=Image.Quantize.FASTOCTREE).save(out / name,
-                                                                          optimize=True)
+            save_picture(shot, out / name, (1600, 900))
         print(f"wrote {out / name}")
     finally:
         viewer.quit()
@@ -175,8 +179,6 @@ def viewer_screenshots(out: Path, display: str = ":97") -> None:
     rerun viewer on a virtual screen (Xvfb, software Vulkan), save the screenshot."""
     import shlex
     import shutil
-
-    from PIL import Image
 
     bin_dir = Path(sys.executable).parent
     xvfb = subprocess.Popen(["Xvfb", display, "-screen", "0", "1600x1000x24", "-nolisten",
@@ -202,9 +204,7 @@ def viewer_screenshots(out: Path, display: str = ":97") -> None:
                         argv[1:1] = ["--window-size", "1600x1000", "--screenshot-to", str(shot)]
                     subprocess.run(argv, check=True, cwd=tmp, env=env, capture_output=True,
                                    timeout=900)
-                img = Image.open(shot).convert("RGB").resize((1600, 1000), Image.LANCZOS)
-                img.quantize(colors=256, method=Image.Quantize.FASTOCTREE).save(out / name,
-                                                                              optimize=True)
+                save_picture(shot, out / name, (1600, 1000))
             print(f"wrote {out / name}")
     finally:
         xvfb.terminate()

@@ -734,7 +734,7 @@ def blueprint(series: dict[str, list[tuple[str, str, float]]], result: Result, *
               scale_bar: tuple[float, float] = PRESSURE_SCALE_BAR,
               model: mujoco.MjModel | None = None, rated_torque_Nm: float | None = None,
               place_legends: bool = True, stride: int = 1,
-              time_range: tuple[float, float] | None = None, events: bool = True
+              time_range: tuple[float, float] | None = None, has_events: bool = True
               ) -> rrb.Blueprint:
     """The layout stored in the file: the scene and events left, one panel per quantity right
     (the unit in its title), every controller panel and estimate visible (no tabs), side panels
@@ -742,7 +742,7 @@ def blueprint(series: dict[str, list[tuple[str, str, float]]], result: Result, *
     (:func:`legend_layout`); ``place_legends=False`` (a live stream's first layout, sent before
     the data) puts them top left. ``stride``: the rows the recording's series hold (every
     ``stride``-th), which the ranges and legends are fitted to. ``time_range`` [s]: what every
-    plot's time axis opens on (:func:`whole_time`; the run's whole duration). ``events``:
+    plot's time axis opens on (:func:`whole_time`; the run's whole duration). ``has_events``:
     whether the run has events (their log is shown only then; a layout names only what its
     recording holds)."""
     t = result.t[::stride] if place_legends and len(result) > 1 else None
@@ -783,7 +783,7 @@ def blueprint(series: dict[str, list[tuple[str, str, float]]], result: Result, *
     ghost = "; grey ghost: y_d" if "y_d" in result else ""
     scene = rrb.Spatial3DView(name=f"Scene (oil colour: {lo:g} to {hi:g} bar, this run{ghost})",
                               origin="/world", eye_controls=camera(model))
-    left = rrb.Vertical(scene, log, row_shares=[3, 2]) if events else rrb.Vertical(scene)
+    left = rrb.Vertical(scene, log, row_shares=[3, 2]) if has_events else rrb.Vertical(scene)
     return rrb.Blueprint(
         rrb.Horizontal(left, rrb.Grid(*panels, grid_columns=columns), column_shares=[1, 2]),
         time_panel, collapse_panels=True)
@@ -841,14 +841,14 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
         rec, series, first = stream.rec, stream.series, stream.sent
         rec.send_blueprint(blueprint(series, result, scale_bar=scale, model=model,
                                      rated_torque_Nm=rated_torque_Nm, stride=stride,
-                                     time_range=span, events=bool(ev)))
+                                     time_range=span, has_events=bool(ev)))
     else:
         rec = rr.RecordingStream(application_id(result), recording_id=recording_id)
         rec.send_recording_name(recording_name(result, metadata))
         series = series_for(result, speed_limit_rev_per_s)
         layout = blueprint(series, result, scale_bar=scale, model=model,
                            rated_torque_Nm=rated_torque_Nm, stride=stride, time_range=span,
-                           events=bool(ev))
+                           has_events=bool(ev))
         if sink is None:
             rec.save(str(path), default_blueprint=layout)
         else:
@@ -858,12 +858,11 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
     _flatten("", metadata, meta)
     rec.log("meta", rr.AnyValues(**meta), static=True)
     if len(result) > 0:
-        s = stride
-        t = result.t[::s]
+        t = result.t[::stride]
         idx = [rr.TimeColumn("sim_time", duration=t)]
         if first == 0:
             _series_styles(rec, series)
-        _send_series(rec, result, series, s, first)
+        _send_series(rec, result, series, stride, first)
         if rated_torque_Nm is not None:
             rec.log("signals/motor/torque_rated", rr.SeriesLines(names=["rated"],
                                                                  colors=[[150, 150, 150]]),
