@@ -16,7 +16,7 @@ from scipy.integrate import solve_ivp
 from twin import scenario, signals
 from twin.control import linear, tuning
 from twin.control.absmc import ABSMC
-from twin.control.base import tuned_gains
+from twin.control.base import Controller, tuned_gains
 from twin.control.pff import PFF, PFFConfig
 from twin.control.piad import PIAD, PIADConfig
 from twin.control.pid import PID, PIDConfig
@@ -63,12 +63,10 @@ def test_metrics_do_not_depend_on_record_every() -> None:
 
 # -- the acceleration the controller sees ----------------------------------------------------------
 
-class _Probe:
+class _Probe(Controller):
     """Records what the controller is handed; commands a constant speed."""
 
     name = "probe"
-    channels = ()
-    signals = ()
 
     def __init__(self) -> None:
         self.seen: list[tuple[float, tuple[float, ...]]] = []

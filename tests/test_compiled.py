@@ -15,8 +15,13 @@ import numpy as np
 import pytest
 
 from twin import assembly, paper, scenario
-from twin.control.base import Channel, Kernel, kernel_function, velocity_feedforward_rev_per_m
-from twin.jit import carray
+from twin.control.base import (
+    Channel,
+    Controller,
+    Kernel,
+    kernel_function,
+    velocity_feedforward_rev_per_m,
+)
 from twin.params import PlantParams
 from twin.plant import Plant
 from twin.runner import simulate
@@ -79,13 +84,17 @@ def test_the_same_code_runs_compiled_and_as_plain_python(tmp_path: Path) -> None
                               equal_nan=True), name
 
 
-class _PythonOnly:
+class _PythonOnly(Controller):
     """Wraps a shipped controller and hides its kernel: the runner's Python path."""
 
     def __init__(self, inner: Any) -> None:
         self.inner = inner
-        self.name, self.channels = inner.name, inner.channels
-        self.meta = getattr(inner, "meta", {})
+        self.name, self.channels = inner.name, inner.channels  # type: ignore[misc]
+        self.reference_derivatives = inner.reference_derivatives  # type: ignore[misc]
+
+    @property
+    def meta(self) -> dict[str, Any]:
+        return self.inner.meta  # type: ignore[no-any-return]
 
     def reset(self, plant: object, period_s: float) -> None:
         self.inner.reset(plant, period_s)
@@ -93,7 +102,7 @@ class _PythonOnly:
     def update(self, t: float, y: Any, ref: Any) -> float:
         return self.inner.update(t, y, ref)  # type: ignore[no-any-return]
 
-    @property
+    @property  # type: ignore[override]
     def signals(self) -> tuple[float, ...]:
         return self.inner.signals  # type: ignore[no-any-return]
 
@@ -123,17 +132,15 @@ def test_compiled_closed_loop_equals_the_python_path(kind: str) -> None:
 def _user_law(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float, a: float,
               p_a: float, p_b: float, yd: float, yd1: float, yd2: float, yd3: float) -> float:
     """A user's P + feed-forward written as a kernel: u = K_ff y_d' + Kp (y_d - x)."""
-    prm = carray(p, 2, np.float64)
-    out = carray(sig, 1, np.float64)
-    u = prm[1] * yd1 + prm[0] * (yd - x)
-    out[0] = u
+    u = p[1] * yd1 + p[0] * (yd - x)
+    sig[0] = u
     return float(u)
 
 
 USER_KERNEL = kernel_function(_user_law)
 
 
-class _UserController:
+class _UserController(Controller):
     name = "user-pff"
     channels = (Channel("u", "rev/s", "u"),)
 
@@ -141,8 +148,10 @@ class _UserController:
         self._p = np.array([127.84, velocity_feedforward_rev_per_m(PlantParams())])
         self._st = np.zeros(0)
         self._sig = np.zeros(1)
-        if compiled:
-            self.kernel = lambda control_times: Kernel(USER_KERNEL, self._p, self._st, self._sig)
+        self.compiled = compiled
+
+    def kernel(self, control_times: Any) -> Kernel | None:
+        return Kernel(USER_KERNEL, self._p, self._st, self._sig) if self.compiled else None
 
     def reset(self, plant: object, period_s: float) -> None:
         self._sig[:] = 0.0
@@ -152,7 +161,7 @@ class _UserController:
         self._sig[0] = u
         return float(u)
 
-    @property
+    @property  # type: ignore[override]
     def signals(self) -> tuple[float, ...]:
         return (float(self._sig[0]),)
 

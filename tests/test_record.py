@@ -15,7 +15,7 @@ import rerun as rr
 from rerun.chunk import RrdReader
 
 from twin import assembly, hydraulics, record, scenario
-from twin.control.base import Channel
+from twin.control.base import Channel, Controller
 from twin.plant import model_path
 
 RERUN_CLI = Path(sys.executable).parent / "rerun"
@@ -194,7 +194,7 @@ def test_paper_figure_recording_has_both_controllers(tmp_path: Path) -> None:
         assert len(yd) == 200
 
 
-class _OwnController:
+class _OwnController(Controller):
     """A user's controller declaring one channel of its own: the recorder must draw it."""
 
     name = "mine"

@@ -11,7 +11,7 @@ import pytest
 from twin import assembly, paper, record, scenario
 from twin.config import num
 from twin.control import CONTROLLERS
-from twin.control.base import Channel, ControllerConfig, command_channel
+from twin.control.base import Channel, Controller, ControllerConfig, command_channel
 from twin.errors import ConfigError
 from twin.params import PlantParams
 
@@ -27,7 +27,7 @@ class HoldConfig(ControllerConfig):
         return Hold(self)
 
 
-class Hold:
+class Hold(Controller):
     name = "hold"
     channels = (Channel("hold_error", "m", "hold", "error"), command_channel())
 
@@ -100,3 +100,40 @@ def test_a_plant_change_is_checked_against_the_scenarios_own_plant() -> None:
     assert wide.nominal.cylinder.rod_m == 0.07 and wide.nominal.cylinder.bore_m == 0.1
     with pytest.raises(ConfigError, match=r"^plant\.cylinder\.rod_m"):
         scenario.with_changes(scn, {"plant.cylinder.rod_m": 0.12})
+
+
+def test_a_compiled_law_declares_its_arrays_once() -> None:
+    """The parameter array is built by name from the layout: a missing or unknown name is an
+    error, the period goes to ``dt`` by name, and a layout whose signals are not the channels
+    is refused."""
+    from twin.control.pid import LAYOUT, PID, PIDConfig
+    with pytest.raises(ValueError, match=r"missing \['n_max'\], unknown \['limit'\]"):
+        LAYOUT.params(kp=1.0, ki=0.0, kd=0.0, tf=1.0, dt=0.0, limit=1.0)
+    ctl = PID(PIDConfig().resolve(PlantParams()))
+    ctl.reset(None, 3e-4)
+    assert ctl._p[LAYOUT.p.dt] == 3e-4 and LAYOUT.param_names[LAYOUT.p.dt] == "dt"
+    assert ctl._p[LAYOUT.p.kp] == PIDConfig().resolve(PlantParams()).kp
+
+    class Wrong(PID):
+        channels = PID.channels[:-1]
+    with pytest.raises(ValueError, match="signals are not its channels"):
+        Wrong(PIDConfig().resolve(PlantParams()))
+
+
+def test_every_tracking_controller_declares_what_may_be_tuned() -> None:
+    """Each shipped tracking controller names its tunable gains with a range that holds its
+    shipped (paper or committed) value; open loop has none and needs no reference."""
+    for kind, cfg in CONTROLLERS.items():
+        tun = cfg.tunables()
+        if not cfg.needs_reference:
+            assert tun == {}, kind
+            continue
+        assert tun, kind
+        resolved = cfg().resolve(PlantParams())
+        for key, t in tun.items():
+            value = getattr(resolved, "lam" if key == "lambda" else key)
+            for v in (value if isinstance(value, tuple) else (value,)):
+                assert v == 0.0 or t.lo <= v <= t.hi, (kind, key, v, t)
+    assert set(CONTROLLERS["pi-ad"].tunables()) == {"kp", "ki", "kpl", "tau_hp_s"}
+    assert set(CONTROLLERS["absmc"].tunables()) == {"k1", "k2", "c1", "c2", "h1", "h2",
+                                                    "lambda"}

@@ -7,11 +7,12 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from twin.control.base import Controller
 from twin.errors import DivergenceError
 from twin.scenario import Scenario
 
 
-def build_controller(scn: Scenario) -> Any:
+def build_controller(scn: Scenario) -> Controller:
     """The scenario's controller, set up with the nominal plant (not the perturbed one)."""
     return scn.controller.build(scn.nominal)
 
@@ -35,7 +36,7 @@ def execute(scn: Scenario, progress: Any = None, observer: Any = None
     plant = Plant(scn.plant, scn.fidelity, scn.dt_s)
     reference = scn.reference.build()
     controller = build_controller(scn)
-    report = getattr(controller, "report", None)
+    report = controller.report
     try:
         result = simulate(plant, controller, scn.load.build(), scn.duration_s,
                           reference=reference, control_period_s=scn.controller_period_s,

@@ -188,7 +188,7 @@ def cmd_paper(args: argparse.Namespace) -> int:
         _check_writable(rrd_dir / "fig5_paper.rrd", "--rrd-dir")
     from twin.control import CONTROLLERS
     controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
-    allowed = [k for k in CONTROLLERS if k != "open-loop"]
+    allowed = [k for k, cfg in CONTROLLERS.items() if cfg.needs_reference]
     bad = [c for c in controllers if c not in allowed]
     if bad or not controllers:
         raise ConfigError(f"--controllers: got {args.controllers!r}; allowed: a comma-separated "

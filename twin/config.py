@@ -26,18 +26,41 @@ def _meta(check: Check, unit: str, doc: str, **extra: Any) -> dict[str, Any]:
     return {"check": check, "unit": unit, "doc": doc, **extra}
 
 
+@dataclass(frozen=True)
+class Tunable:
+    """The range a tuning procedure searches for a field, and its scale: ``log`` (search
+    log10 of the value) or ``linear``. A list field (ABSMC's lambda) is tuned per element."""
+
+    lo: float
+    hi: float
+    scale: str = "log"
+
+    def __post_init__(self) -> None:
+        if self.scale not in ("log", "linear") or not self.lo < self.hi or (
+                self.scale == "log" and self.lo <= 0.0):
+            raise ValueError(f"Tunable: got {self}; allowed: lo < hi, scale log (lo > 0) or "
+                             "linear")
+
+
+def tunable_fields(cls: type[Config]) -> dict[str, Tunable]:
+    """key -> Tunable of every field of ``cls`` declared with ``tune=``."""
+    return {file_key(f): f.metadata["tune"] for f in fields(cls)
+            if f.metadata.get("tune") is not None}
+
+
 def num(default: Any = MISSING, unit: str = "", doc: str = "", lo: float = -math.inf,
         hi: float = math.inf, lo_open: bool = True, hi_open: bool = True,
-        optional: bool = False, allow_inf: bool = False) -> Any:
+        optional: bool = False, allow_inf: bool = False, tune: Tunable | None = None) -> Any:
     """A real number in a range; ``optional``: None allowed (meaning: decided elsewhere, as the
-    doc says); ``allow_inf``: +inf allowed (meaning: none, as the doc says)."""
+    doc says); ``allow_inf``: +inf allowed (meaning: none, as the doc says); ``tune``: the range
+    and scale a tuning searches (``ControllerConfig.tunables``)."""
     def check(key: str, v: Any) -> Any:
         if v is None and optional:
             return None
         if allow_inf and isinstance(v, float) and v == math.inf:
             return v
         return check_value(key, v, lo, hi, lo_open, hi_open, unit)
-    return field(default=default, metadata=_meta(check, unit, doc))
+    return field(default=default, metadata=_meta(check, unit, doc, tune=tune))
 
 
 def integer(default: Any = MISSING, doc: str = "", lo: int = 0, hi: int | None = None) -> Any:
@@ -74,7 +97,8 @@ def text(default: Any = MISSING, doc: str = "") -> Any:
 
 
 def numbers(default: tuple[float, ...], length: int, unit: str = "", doc: str = "",
-            lo: float = -math.inf, lo_open: bool = True, key: str | None = None) -> Any:
+            lo: float = -math.inf, lo_open: bool = True, key: str | None = None,
+            tune: Tunable | None = None) -> Any:
     """A fixed-length list of numbers; ``key``: its name in files when that is not a Python
     name (``lambda``)."""
     def check(name: str, v: Any) -> tuple[float, ...]:
@@ -82,7 +106,8 @@ def numbers(default: tuple[float, ...], length: int, unit: str = "", doc: str = 
             raise ConfigError(f"{name}: got {v!r}; allowed: a list of {length} numbers")
         return tuple(check_value(f"{name}[{i}]", x, lo, math.inf, lo_open, True, unit)
                      for i, x in enumerate(v))
-    extra = {"key": key} if key else {}
+    extra: dict[str, Any] = {"key": key} if key else {}
+    extra["tune"] = tune
     return field(default=default, metadata=_meta(check, unit, doc, **extra))
 
 

@@ -25,9 +25,6 @@ import mujoco
 import numba
 from numba import types
 
-#: numba.carray: an array view of a pointer (what a controller kernel reads its arrays with).
-carray: Any = numba.carray  # type: ignore[attr-defined]
-
 #: True when NUMBA_DISABLE_JIT=1: the decorated functions run as plain Python.
 DISABLED = bool(numba.config.DISABLE_JIT)  # type: ignore[attr-defined]
 
@@ -64,6 +61,17 @@ else:
     _llvm.load_library_permanently(str(_LIB))
     mj_step = types.ExternalFunction("mj_step", types.void(types.intp, types.intp))
     mj_forward = types.ExternalFunction("mj_forward", types.void(types.intp, types.intp))
+
+
+if DISABLED:
+    def pointer(a: Any) -> Any:
+        """The array itself: plain Python passes arrays to a controller law."""
+        return a
+else:
+    @numba.njit(inline="always")
+    def pointer(a: Any) -> Any:
+        """The array's data pointer, as a controller's cfunc takes it (twin/control/base.py)."""
+        return a.ctypes
 
 
 def entry(dispatcher: Any, *args: Any) -> Callable[..., Any]:

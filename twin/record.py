@@ -1009,8 +1009,11 @@ def scenario_metadata(scn: Any) -> dict[str, Any]:
             "plant": asdict(scn.plant), "rated_torque_Nm": scn.plant.motor.rated_torque_Nm}
 
 
-CONTROLLER_COLORS = {"absmc": (230, 60, 50), "pid": (60, 120, 230), "p-ff": (240, 170, 40),
-                     "pi-ad": (60, 190, 90)}
+def controller_colour(kind: str) -> tuple[int, int, int]:
+    """A controller kind's colour (its config's ``colour``)."""
+    from twin.control import CONTROLLERS
+    cfg = CONTROLLERS.get(kind)
+    return cfg.colour if cfg is not None else (120, 200, 120)
 
 
 def write_figure(path: str | Path, figure: int, cases: Sequence[str],
@@ -1051,7 +1054,7 @@ def write_figure(path: str | Path, figure: int, cases: Sequence[str],
             unit, factor = ("um", 1e6) if um else ("mm", MM)
             rec.send_columns(f"{base}/error/{ctl}", indexes=idx,
                              columns=rr.Scalars.columns(scalars=e * factor))
-            color = [CONTROLLER_COLORS.get(ctl, (120, 200, 120))]
+            color = [controller_colour(ctl)]
             rec.log(f"{base}/position/{ctl}", rr.SeriesLines(names=[ctl.upper() + note],
                                                              colors=color,
                                                              aggregation_policy="MinMax"),

@@ -44,6 +44,7 @@ from twin.plant import (
     advance,
 )
 from twin.sensing import MEASURED_CHANNELS, N_SENSOR_PARAMS, N_SENSOR_STATE, sense
+from twin.signals import sample, sample_derivatives
 
 #: How often MuJoCo's instability counters are polled [physics steps].
 WARNING_POLL_STEPS = 1000
@@ -117,7 +118,7 @@ def closed_loop(law: Any, cp: Any, cs: Any, csig: Any, m: Any, c: Any, dr: Any, 
         if sensed:
             x, v, a, p_a, p_b = sense(sp, ss, noise[i, 0], noise[i, 1], noise[i, 2], x, v, a,
                                       p_a, p_b)
-        u = law(cp.ctypes, cs.ctypes, csig.ctypes, i, k * dt, x, v, a, p_a, p_b,
+        u = law(jit.pointer(cp), jit.pointer(cs), jit.pointer(csig), i, k * dt, x, v, a, p_a, p_b,
                 refs[i, 0], refs[i, 1], refs[i, 2], refs[i, 3])
         if not -1e9 < u < 1e9:
             status[0] = 1.0
@@ -173,25 +174,6 @@ def event_steps(plant: Plant, dt: float, ctrl_every: int, n_steps: int
         if k < n_steps:
             out.append((k, kind))
     return sorted(out)
-
-
-def sample(signal: Any, times: np.ndarray) -> np.ndarray:
-    """signal(t) at every time: its vectorised ``sample(times)`` when it has one, else one call
-    per time (the signals of twin/signals.py have one)."""
-    vectorised = getattr(signal, "sample", None)
-    if vectorised is not None:
-        return np.ascontiguousarray(vectorised(times), dtype=float)
-    return np.array([signal(float(t)) for t in times], dtype=float)
-
-
-def sample_derivatives(reference: Any, times: np.ndarray) -> np.ndarray:
-    """y_d and its first three derivatives at every time, shape (len(times), 4): the reference's
-    vectorised ``sample_derivatives`` when it has one, else one ``derivatives`` call per time."""
-    vectorised = getattr(reference, "sample_derivatives", None)
-    if vectorised is not None:
-        return np.asarray(vectorised(times), dtype=float).reshape(len(times), 4)
-    return np.array([reference.derivatives(float(t)) for t in times], dtype=float).reshape(
-        len(times), 4)
 
 
 def steps_per(period_s: float, dt: float, name: str) -> int:
@@ -273,10 +255,10 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
         yd = np.ascontiguousarray(refs[:, 0])
     else:
         yd = sample(reference, times)
+    refs[:, 1 + controller.reference_derivatives:] = 0.0   # only what the controller reads
     hot = plant.hot_args()
-    kernel = getattr(controller, "kernel", None)
-    if kernel is not None and (sensor is None or hasattr(sensor, "noise")):
-        compiled = kernel(control_times)
+    compiled = controller.kernel(control_times)
+    if compiled is not None and (sensor is None or hasattr(sensor, "noise")):
         if sensor is None:
             sensing = (False, np.zeros(N_SENSOR_PARAMS), np.zeros(N_SENSOR_STATE),
                        np.zeros((1, 3)))
@@ -347,7 +329,7 @@ def _partial(names: tuple[str, ...], out: np.ndarray, steps: np.ndarray, k: int,
         rows, per_step = rows.copy(), per_step.copy()
     return Result(names, rows, {"dt": dt, "controller": controller.name,
                                 "controller_channels": tuple(controller.channels),
-                                **getattr(controller, "meta", {})}, per_step)
+                                **controller.meta}, per_step)
 
 
 def _meta(plant: Plant, controller: Controller, n_steps: int, ctrl_every: int,
@@ -356,7 +338,7 @@ def _meta(plant: Plant, controller: Controller, n_steps: int, ctrl_every: int,
             "record_every": record_every, "fidelity": plant.fidelity,
             "controller": controller.name, "mujoco_warnings": plant.mujoco_warnings(),
             "controller_channels": tuple(controller.channels),
-            **getattr(controller, "meta", {})}
+            **controller.meta}
 
 
 def _run_compiled(plant: Plant, controller: Controller, kernel: Any, hot: tuple[Any, ...],

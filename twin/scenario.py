@@ -96,7 +96,7 @@ class Scenario(Config):
     base_dir: Path = Path(".")
 
     def check_relations(self) -> None:
-        if self.controller.kind != "open-loop" and self.reference.kind == "none":
+        if self.controller.needs_reference and self.reference.kind == "none":
             raise ConfigError(f"reference.kind: got 'none' with controller "
                               f"{self.controller.kind!r}; allowed: "
                               + ", ".join(k for k in REFERENCES if k != "none"))

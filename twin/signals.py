@@ -289,3 +289,22 @@ class SplineReference:
             return float(self.spline(min(max(t, self.t0), self.t1))), 0.0, 0.0, 0.0
         return (float(self.spline(t)), float(self.d[0](t)), float(self.d[1](t)),
                 float(self.d[2](t)))
+
+
+def sample(signal: Any, times: np.ndarray) -> np.ndarray:
+    """signal(t) at every time: its vectorised ``sample(times)`` when it has one, else one call
+    per time (the signals of twin/signals.py have one)."""
+    vectorised = getattr(signal, "sample", None)
+    if vectorised is not None:
+        return np.ascontiguousarray(vectorised(times), dtype=float)
+    return np.array([signal(float(t)) for t in times], dtype=float)
+
+
+def sample_derivatives(reference: Any, times: np.ndarray) -> np.ndarray:
+    """y_d and its first three derivatives at every time, shape (len(times), 4): the reference's
+    vectorised ``sample_derivatives`` when it has one, else one ``derivatives`` call per time."""
+    vectorised = getattr(reference, "sample_derivatives", None)
+    if vectorised is not None:
+        return np.asarray(vectorised(times), dtype=float).reshape(len(times), 4)
+    return np.array([reference.derivatives(float(t)) for t in times], dtype=float).reshape(
+        len(times), 4)

@@ -37,10 +37,15 @@ from typing import Any
 
 import numpy as np
 
-from twin import jit
-from twin.config import choice, flag, num, numbers
-from twin.control.base import Channel, ControllerConfig, Kernel, command_channel, kernel_function
-from twin.jit import carray, njit
+from twin.config import Tunable, choice, flag, num, numbers
+from twin.control.base import (
+    Channel,
+    CompiledController,
+    ControllerConfig,
+    Layout,
+    command_channel,
+)
+from twin.jit import njit
 from twin.params import PlantParams
 
 ESTIMATES = ("tau1_hat", "tau2_hat", "tau3_hat", "tau4_hat", "a4_hat")
@@ -153,15 +158,22 @@ class ABSMCConfig(ControllerConfig):
     """ABSMC's settings; the defaults are the paper's gains (section 4.3, DESIGN.md)."""
 
     kind = "absmc"
-    k1: float = num(200.0, "1/s", "backstepping gain of e1 (eq. 14)", 0.0, math.inf)
-    k2: float = num(200.0, "1/s", "backstepping gain of e2 (eq. 18)", 0.0, math.inf)
-    c1: float = num(0.5, "1/s^2", "sliding surface weight of e1 (eq. 20)", 0.0, math.inf)
-    c2: float = num(0.5, "1/s", "sliding surface weight of e2 (eq. 20)", 0.0, math.inf)
-    h1: float = num(0.01, "rev/s per m/s^2", "gain of s in eq. 27", 0.0, math.inf, False)
-    h2: float = num(0.01, "rev/s", "switching gain of sgn(s) in eq. 27", 0.0, math.inf, False)
+    colour = (230, 60, 50)
+    k1: float = num(200.0, "1/s", "backstepping gain of e1 (eq. 14)", 0.0, math.inf,
+                    tune=Tunable(1.0, 1e4, "log"))
+    k2: float = num(200.0, "1/s", "backstepping gain of e2 (eq. 18)", 0.0, math.inf,
+                    tune=Tunable(1.0, 1e4, "log"))
+    c1: float = num(0.5, "1/s^2", "sliding surface weight of e1 (eq. 20)", 0.0, math.inf,
+                    tune=Tunable(1e-3, 1e4, "log"))
+    c2: float = num(0.5, "1/s", "sliding surface weight of e2 (eq. 20)", 0.0, math.inf,
+                    tune=Tunable(1e-3, 1e3, "log"))
+    h1: float = num(0.01, "rev/s per m/s^2", "gain of s in eq. 27", 0.0, math.inf, False,
+                    tune=Tunable(1e-5, 1.0, "log"))
+    h2: float = num(0.01, "rev/s", "switching gain of sgn(s) in eq. 27", 0.0, math.inf, False,
+                    tune=Tunable(1e-5, 1.0, "log"))
     lam: tuple[float, float, float, float, float] = numbers(
         (1.0, 1.0, 0.5, 0.3, 100.0), 5, "", "adaptation weights lambda_1..5 (eq. 29)", 0.0,
-        key="lambda")
+        key="lambda", tune=Tunable(1e-3, 1e10, "log"))
     initial_estimates: str = choice("nominal", ("nominal", "zero"),
                                     "start of the estimates: the nominal model at mid-stroke, "
                                     "or zero")
@@ -174,21 +186,33 @@ class ABSMCConfig(ControllerConfig):
         return ABSMC(self, nominal)
 
 
-#: The law's parameter array: k1, k2, c1, c2, h1, h2, sign (1: sgn, 0: sat), phi, projection
-#: (1/0), the rates dt/lambda_1..5, the projection's lower bounds 1..5 and upper bounds 1..5.
-N_PARAMS = 24
-N_SIGNALS = 12
+CHANNELS = (
+    Channel("e1", "m", "errors"), Channel("e2", "m/s", "errors"),
+    Channel("e3", "m/s^2", "errors"), Channel("y1", "m/s", "virtual"),
+    Channel("y2", "m/s^2", "virtual"), Channel("s", "m/s^2", "s"), command_channel(),
+) + tuple(Channel(n, unit, "estimates", estimate=True) for n, unit in zip(
+    ESTIMATES, ("rev/s per m", "rev/s per m/s", "rev/s per m/s^2", "rev/s",
+                "rev/s per m/s^3"), strict=True))
+#: The law's arrays: the gains, the switching (sign 1: sgn, 0: sat(s/phi)), projection (1/0),
+#: the rates dt/lambda_1..5 and the projection's bounds; the state is the estimates.
+LAYOUT = Layout(
+    params=("k1", "k2", "c1", "c2", "h1", "h2", "sign", "phi", "projection",
+            *(f"rate{i}" for i in range(1, 6)), *(f"lo{i}" for i in range(1, 6)),
+            *(f"hi{i}" for i in range(1, 6))),
+    state=ESTIMATES, channels=CHANNELS)
+P, S, G = LAYOUT.p, LAYOUT.s, LAYOUT.g
 
 
 @njit
-def absmc_law(p: Any, est: Any, sig: Any, x1: float, x2: float, x3: float, yd: float,
-              yd1: float, yd2: float, yd3: float) -> float:
+def absmc_law(p: Any, est: Any, sig: Any, i: int, t: float, x1: float, x2: float, x3: float,
+              p_a: float, p_b: float, yd: float, yd1: float, yd2: float, yd3: float) -> float:
     """One update of eqs. 10-29 (module doc) at x = x1, x' = x2, x'' = x3 and the reference
     (yd and its derivatives yd1, yd2, yd3): returns u (eq. 27), advances the estimates ``est``
     (tau1..4, a4) by eq. 29 and writes e1, e2, e3, y1, y2, s, u and the estimates used into
-    ``sig``."""
-    k1, k2, c1, c2, h1, h2 = p[0], p[1], p[2], p[3], p[4], p[5]
-    t1, t2, t3, t4, a4 = est[0], est[1], est[2], est[3], est[4]
+    ``sig`` (arrays as LAYOUT)."""
+    k1, k2, c1, c2, h1, h2 = p[P.k1], p[P.k2], p[P.c1], p[P.c2], p[P.h1], p[P.h2]
+    t1, t2, t3 = est[S.tau1_hat], est[S.tau2_hat], est[S.tau3_hat]
+    t4, a4 = est[S.tau4_hat], est[S.a4_hat]
     e1 = x1 - yd                                        # eq. 10
     y1 = -k1 * e1 + yd1                                 # eq. 14
     e2 = x2 - y1                                        # eq. 10
@@ -198,62 +222,48 @@ def absmc_law(p: Any, est: Any, sig: Any, x1: float, x2: float, x3: float, yd: f
     e3 = x3 - y2                                        # eq. 10
     dy2 = -k2 * (x3 - dy1) + ddy1 - (x2 - yd1)          # y2'
     s = c1 * e1 + c2 * e2 + e3                          # eq. 20
-    if p[6] > 0.5:
+    if p[P.sign] > 0.5:
         sw = 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
     else:
-        r = s / p[7]
+        r = s / p[P.phi]
         sw = 1.0 if r > 1.0 else (-1.0 if r < -1.0 else r)
     g = c1 * (x2 - yd1) + c2 * (x3 - dy1)
     u = (-a4 * g - t1 * x1 - t2 * x2 - t3 * x3 - t4 + a4 * dy2
          - h1 * s - h2 * sw)                            # eq. 27
-    # adaptive laws, eq. 29, explicit Euler over the controller period (r_i = dt / lambda_i)
-    est[0] = t1 + p[9] * s * x1
-    est[1] = t2 + p[10] * s * x2
-    est[2] = t3 + p[11] * s * x3
-    est[3] = t4 + p[12] * s
-    est[4] = a4 + p[13] * s * (g - dy2)
-    if p[8] > 0.5:                                      # projection onto [lo_i, hi_i]
-        for i in range(5):
-            lo, hi = p[14 + i], p[19 + i]
-            v = est[i]
-            est[i] = lo if v < lo else (hi if v > hi else v)
-    sig[0] = e1
-    sig[1] = e2
-    sig[2] = e3
-    sig[3] = y1
-    sig[4] = y2
-    sig[5] = s
-    sig[6] = u
-    sig[7] = t1
-    sig[8] = t2
-    sig[9] = t3
-    sig[10] = t4
-    sig[11] = a4
+    # adaptive laws, eq. 29, explicit Euler over the controller period (rate_i = dt / lambda_i)
+    est[S.tau1_hat] = t1 + p[P.rate1] * s * x1
+    est[S.tau2_hat] = t2 + p[P.rate2] * s * x2
+    est[S.tau3_hat] = t3 + p[P.rate3] * s * x3
+    est[S.tau4_hat] = t4 + p[P.rate4] * s
+    est[S.a4_hat] = a4 + p[P.rate5] * s * (g - dy2)
+    if p[P.projection] > 0.5:                           # projection onto [lo_i, hi_i]
+        for j in range(5):
+            lo, hi = p[P.lo1 + j], p[P.hi1 + j]
+            v = est[j]
+            est[j] = lo if v < lo else (hi if v > hi else v)
+    sig[G.e1] = e1
+    sig[G.e2] = e2
+    sig[G.e3] = e3
+    sig[G.y1] = y1
+    sig[G.y2] = y2
+    sig[G.s] = s
+    sig[G.u] = u
+    sig[G.tau1_hat] = t1
+    sig[G.tau2_hat] = t2
+    sig[G.tau3_hat] = t3
+    sig[G.tau4_hat] = t4
+    sig[G.a4_hat] = a4
     return float(u)
 
 
-def _absmc_kernel(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float, a: float,
-                  p_a: float, p_b: float, yd: float, yd1: float, yd2: float, yd3: float
-                  ) -> float:
-    return absmc_law(carray(p, N_PARAMS, np.float64), carray(st, 5, np.float64),  # type: ignore[no-any-return]
-                     carray(sig, N_SIGNALS, np.float64), x, v, a, yd, yd1, yd2, yd3)
-
-
-ABSMC_KERNEL = kernel_function(_absmc_kernel)
-
-
-class ABSMC:
+class ABSMC(CompiledController):
     """The controller. ``signals`` after each update: e1, e2, e3, y1, y2, s, u and the five
     estimates (ESTIMATES order) used for that u; ``meta`` holds their constant nominal values."""
 
     name = "absmc"
-    channels = (
-        Channel("e1", "m", "errors"), Channel("e2", "m/s", "errors"),
-        Channel("e3", "m/s^2", "errors"), Channel("y1", "m/s", "virtual"),
-        Channel("y2", "m/s^2", "virtual"), Channel("s", "m/s^2", "s"), command_channel(),
-    ) + tuple(Channel(n, unit, "estimates", estimate=True) for n, unit in zip(
-        ESTIMATES, ("rev/s per m", "rev/s per m/s", "rev/s per m/s^2", "rev/s",
-                    "rev/s per m/s^3"), strict=True))
+    channels = CHANNELS
+    layout, law = LAYOUT, absmc_law
+    reference_derivatives = 3
 
     def __init__(self, config: ABSMCConfig | None = None, nominal: PlantParams | None = None
                  ) -> None:
@@ -264,44 +274,36 @@ class ABSMC:
         self.inv_lam = tuple(1.0 / v for v in cfg.lam)
         params = nominal if nominal is not None else PlantParams()
         self.nominal_values = NominalModel.of(params).estimates
-        self.meta = {"nominal_estimates": dict(zip(ESTIMATES, self.nominal_values, strict=True))}
         self.initial = (self.nominal_values if cfg.initial_estimates == "nominal"
                         else (0.0,) * 5)
         self.projection = cfg.projection
         self.ranges = projection_ranges(params)
-        self.report = stability_check(k1, k2, c1, c2, h1, h2)
-        self._p = np.zeros(N_PARAMS)
-        self._p[:6] = (k1, k2, c1, c2, h1, h2)
-        self._p[6] = 1.0 if cfg.switching == "sign" else 0.0
-        self._p[7] = cfg.boundary_layer
-        self._p[8] = 1.0 if cfg.projection else 0.0
-        self._p[14:19] = [lo for lo, _ in self.ranges]
-        self._p[19:24] = [hi for _, hi in self.ranges]
-        self._est = np.array(self.initial, dtype=float)
-        self._sig = np.zeros(N_SIGNALS)
-        self._law = jit.entry(absmc_law, self._p, self._est, self._sig, *(0.0,) * 7)
+        self._report = stability_check(k1, k2, c1, c2, h1, h2)
+        self._setup(k1=k1, k2=k2, c1=c1, c2=c2, h1=h1, h2=h2,
+                    sign=1.0 if cfg.switching == "sign" else 0.0, phi=cfg.boundary_layer,
+                    projection=1.0 if cfg.projection else 0.0,
+                    **{f"rate{i + 1}": 0.0 for i in range(5)},
+                    **{f"lo{i + 1}": lo for i, (lo, _) in enumerate(self.ranges)},
+                    **{f"hi{i + 1}": hi for i, (_, hi) in enumerate(self.ranges)})
+        self._st[:] = self.initial
 
     def reset(self, plant: object, period_s: float) -> None:
         """Start from the initial estimates; the adaptive laws integrate over ``period_s``."""
         self.period_s = period_s
-        self._p[9:14] = [period_s * il for il in self.inv_lam]   # dt * (1/lambda_i)
-        self._est[:] = self.initial
+        for i, il in enumerate(self.inv_lam):
+            self._p[P.rate1 + i] = period_s * il              # dt * (1/lambda_i)
+        self._st[:] = self.initial
         self._sig[:] = 0.0
+
+    @property
+    def report(self) -> StabilityReport:
+        return self._report
+
+    @property
+    def meta(self) -> dict[str, Any]:
+        return {"nominal_estimates": dict(zip(ESTIMATES, self.nominal_values, strict=True))}
 
     @property
     def est(self) -> tuple[float, ...]:
         """The estimates (tau1..4, a4) for the next update."""
-        return tuple(self._est.tolist())
-
-    @property
-    def signals(self) -> tuple[float, ...]:
-        return tuple(self._sig.tolist())
-
-    def kernel(self, control_times: Any) -> Kernel:
-        return Kernel(ABSMC_KERNEL, self._p, self._est, self._sig)
-
-    def update(self, t: float, y: tuple[float, ...],
-               ref: tuple[float, float, float, float] | None) -> float:
-        yd, yd1, yd2, yd3 = ref  # type: ignore[misc]
-        return self._law(self._p, self._est, self._sig, y[0], y[1], y[2],  # type: ignore[no-any-return]
-                         yd, yd1, yd2, yd3)
+        return tuple(self._st.tolist())

@@ -2,47 +2,52 @@
 
 A controller commands the motor speed n [rev/s]. The runner owns the control period: it calls
 ``reset(plant, period_s)`` once (``period_s`` is the period the controller's discrete laws
-integrate over), then
-``update(t, y, ref)`` at every control instant with what the sensor model gives,
-``y = (x [m], v [m/s], x'' [m/s^2], p_A [Pa], p_B [Pa])`` (every controller gets the same y; each
-uses what its law needs), and, for tracking controllers, ``ref = (y_d, y_d', y_d'', y_d''')``
+integrate over), then ``update(t, y, ref)`` at every control instant with what the sensor model
+gives, ``y = (x [m], v [m/s], x'' [m/s^2], p_A [Pa], p_B [Pa])`` (every controller gets the same
+y; each uses what its law needs), and, for tracking controllers, ``ref = (y_d, y_d', y_d'',
+y_d''')`` with the derivatives above the controller's ``reference_derivatives`` set to zero
 (None in open loop). After each update ``signals`` holds the controller's internal values, named
-by ``channels`` (:class:`Channel`: name, unit, recording panel, display), for recording; the
-runner never reads anything else from it, and the recorder draws whatever a controller declares.
+by ``channels`` (:class:`Channel`: name, unit, recording panel, display), for recording.
 
-Compiled controllers (all shipped ones) also give ``kernel(control_times)`` after ``reset``: a
-:class:`Kernel`, the same control law as a numba ``cfunc`` of :data:`KERNEL_SIGNATURE` over its
-own parameter, state and signal arrays. With an ideal sensor the runner then runs the whole loop
-compiled (twin/runner.py, ``closed_loop``); ``update`` calls the same law from Python, so both
-paths give the same numbers. A user's controller needs only ``reset`` and ``update`` (the
-runner calls it at every control instant around the compiled plant); one written as a cfunc of
-this signature and returned by ``kernel`` runs at compiled speed.
+Everything the runner and the assembly use is on :class:`Controller`, with a default:
+``kernel`` (None: the runner calls ``update`` from Python), ``report`` (None), ``meta`` ({}),
+``reference_derivatives`` (3). What a kind is before it is built (whether it needs a reference,
+its display colour, which fields a tuning may change and over which range) is on its config
+class, :class:`ControllerConfig`.
+
+Compiled controllers (all shipped ones) are :class:`CompiledController`: the law is one ``@njit``
+function of :data:`KERNEL_SIGNATURE` over a parameter, a state and a signal array, whose layout
+is declared once by a :class:`Layout` (names -> indices -> sizes; the law reads ``p[P.kp]``).
+The same source is compiled twice: for arrays (``update``) and, as a numba ``cfunc``, for
+pointers (``kernel``, which the compiled closed loop of twin/runner.py calls; a pointer is
+indexed as an array is), so both paths give the same numbers.
 """
 
 from __future__ import annotations
 
 import json
 import math
+from collections import namedtuple
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from importlib import resources
-from typing import Any, NamedTuple, Protocol, Self
+from typing import Any, ClassVar, NamedTuple, Self
 
 import numba
 import numpy as np
 from numba import types
 
 from twin import jit
-from twin.config import Config, num
+from twin.config import Config, Tunable, num, tunable_fields
 from twin.jit import njit
 from twin.params import PlantParams
 
 _F8 = types.float64
 _PTR = types.CPointer(types.float64)  # type: ignore[no-untyped-call]
 
-#: u [rev/s] = kernel(params*, state*, signals*, i, t, x, v, a, p_A, p_B, y_d, y_d1, y_d2,
-#: y_d3): y_d and its derivatives; i is the index of the control instant, t its time [s]; the
-#: rest as ``update``'s y and ref (zeros without a reference). It updates state and signals in
-#: place.
+#: u [rev/s] = law(params, state, signals, i, t, x, v, a, p_A, p_B, y_d, y_d1, y_d2, y_d3):
+#: i is the index of the control instant, t its time [s]; the rest as ``update``'s y and ref
+#: (zeros without a reference). It updates state and signals in place.
 KERNEL_SIGNATURE = _F8(_PTR, _PTR, _PTR, types.int64, _F8, _F8, _F8, _F8, _F8, _F8, _F8, _F8,
                        _F8, _F8)
 
@@ -58,12 +63,13 @@ class Kernel(NamedTuple):
 
 
 def kernel_function(law: Any) -> Any:
-    """The cfunc of KERNEL_SIGNATURE (cached on disk) for a law written as a Python function
-    of the same arguments, pointers read as arrays (``numba.carray``); the law itself under
-    NUMBA_DISABLE_JIT."""
+    """The cfunc of KERNEL_SIGNATURE (cached on disk) compiled from the source of ``law``, a
+    function of that signature that indexes its three arrays; under NUMBA_DISABLE_JIT the law
+    itself, which the closed loop then calls with the arrays (twin.jit.pointer)."""
     if jit.DISABLED:
         return law
-    return numba.cfunc(KERNEL_SIGNATURE, cache=True)(law)
+    return numba.cfunc(KERNEL_SIGNATURE, cache=True)(getattr(law, "py_func", law))
+
 
 #: How an SI unit is shown in recordings: (display unit, factor).
 DISPLAY_UNITS = {"m": ("mm", 1e3), "m/s": ("mm/s", 1e3), "m/s^2": ("mm/s^2", 1e3),
@@ -102,44 +108,96 @@ def command_channel() -> Channel:
     return Channel("u", "rev/s", "u", "u = n_cmd")
 
 
-class Controller(Protocol):
-    name: str
-    channels: tuple[Channel, ...]
-    signals: tuple[float, ...]
+class Layout:
+    """A compiled law's arrays declared once: the names of its parameters and its state, and its
+    signals (the controller's channels). ``p``, ``s`` and ``g`` are named tuples of their
+    indices, which the law reads as compile-time constants (``p[P.kp]``); ``params(**values)``
+    builds the parameter array by name and refuses a missing or an unknown one."""
 
-    def reset(self, plant: object, period_s: float) -> None: ...
+    def __init__(self, params: Sequence[str], state: Sequence[str],
+                 channels: Sequence[Channel]) -> None:
+        self.param_names, self.state_names = tuple(params), tuple(state)
+        self.signal_names = tuple(c.name for c in channels)
+        for what, names in (("params", self.param_names), ("state", self.state_names),
+                            ("signals", self.signal_names)):
+            if len(set(names)) != len(names) or not all(n.isidentifier() for n in names):
+                raise ValueError(f"Layout {what}: {names!r}; allowed: distinct identifiers")
+        self.p: Any = namedtuple("ParamIndex", self.param_names)(
+            *range(len(self.param_names)))
+        self.s: Any = namedtuple("StateIndex", self.state_names)(
+            *range(len(self.state_names)))
+        self.g: Any = namedtuple("SignalIndex", self.signal_names)(
+            *range(len(self.signal_names)))
 
-    def update(self, t: float, y: tuple[float, float, float, float, float],
-               ref: tuple[float, float, float, float] | None) -> float: ...
+    def params(self, **values: float) -> np.ndarray:
+        missing = [n for n in self.param_names if n not in values]
+        extra = [n for n in values if n not in self.param_names]
+        if missing or extra:
+            raise ValueError(f"Layout params: missing {missing}, unknown {extra}; allowed: "
+                             f"{', '.join(self.param_names)}")
+        return np.array([float(values[n]) for n in self.param_names], dtype=float)
 
 
-class CompiledController:
-    """What a baseline with a compiled law shares: its parameter, state and signal arrays, its
-    ``reset`` (state zero, the control period into its parameters), ``signals``, ``kernel`` and
-    an ``update`` that calls the same law from Python."""
+class Controller:
+    """The interface the runner drives. A user's controller subclasses it and gives ``name``,
+    ``channels``, ``reset``, ``update`` and ``signals`` (module doc); the rest has defaults."""
 
-    channels: tuple[Channel, ...]
-    _p: np.ndarray
-    _st: np.ndarray
-    _sig: np.ndarray
-    _kernel_fn: Any
-    _law: Any
-    _period_at: int
-
-    def _setup(self, params: list[float], n_state: int, kernel_fn: Any, law: Any,
-               period_at: int) -> None:
-        """The law's parameters (``params[period_at]`` is the control period, set by reset),
-        ``n_state`` state values, one signal per channel; ``law(p, st, sig, x, v, a, p_A, p_B,
-        y_d, y_d')`` compiled for Python and ``kernel_fn`` its cfunc."""
-        self._p = np.array(params, dtype=float)
-        self._st = np.zeros(n_state)
-        self._sig = np.zeros(len(self.channels))
-        self._kernel_fn, self._period_at = kernel_fn, period_at
-        self._law = jit.entry(law, self._p, self._st, self._sig, *(0.0,) * 7)
+    name: ClassVar[str] = "controller"
+    channels: ClassVar[tuple[Channel, ...]] = ()
+    #: the highest derivative of y_d the law reads (0-3); the runner passes zeros above it
+    reference_derivatives: ClassVar[int] = 3
+    period_s: float = math.nan
+    #: the values of ``channels`` after the last update
+    signals: tuple[float, ...] = ()
 
     def reset(self, plant: object, period_s: float) -> None:
         self.period_s = period_s
-        self._p[self._period_at] = period_s
+
+    def update(self, t: float, y: tuple[float, ...],
+               ref: tuple[float, float, float, float] | None) -> float:
+        raise NotImplementedError
+
+    def kernel(self, control_times: Any) -> Kernel | None:
+        """The compiled law over its arrays (the runner then runs the loop compiled), or None."""
+        return None
+
+    @property
+    def report(self) -> Any:
+        """A check of the gains in use with a one-line ``message()`` (ABSMC's eq. 31), or None."""
+        return None
+
+    @property
+    def meta(self) -> dict[str, Any]:
+        """Constant values the result carries beside the signals (nominal estimates, ...)."""
+        return {}
+
+
+class CompiledController(Controller):
+    """A controller with a compiled law: the class gives ``layout`` and ``law`` (an ``@njit``
+    function of KERNEL_SIGNATURE); ``_setup(**params)`` makes the arrays; ``reset`` zeroes state
+    and signals and writes the control period into the ``dt`` parameter (when the layout has
+    one); ``update`` and ``kernel`` call the same law (module doc)."""
+
+    layout: ClassVar[Layout]
+    law: ClassVar[Any]
+    _p: np.ndarray
+    _st: np.ndarray
+    _sig: np.ndarray
+    _functions: ClassVar[dict[Any, Any]] = {}
+
+    def _setup(self, **params: float) -> None:
+        cls = type(self)
+        if cls.layout.signal_names != tuple(c.name for c in self.channels):
+            raise ValueError(f"{cls.__name__}: the layout's signals are not its channels")
+        self._p = cls.layout.params(**params)
+        self._st = np.zeros(len(cls.layout.state_names))
+        self._sig = np.zeros(len(self.channels))
+        self._law = jit.entry(cls.law, self._p, self._st, self._sig, 0, *(0.0,) * 10)
+
+    def reset(self, plant: object, period_s: float) -> None:
+        self.period_s = period_s
+        if "dt" in self.layout.param_names:
+            self._p[self.layout.p.dt] = period_s
         self._st[:] = 0.0
         self._sig[:] = 0.0
 
@@ -147,14 +205,21 @@ class CompiledController:
     def signals(self) -> tuple[float, ...]:
         return tuple(self._sig.tolist())
 
+    @signals.setter
+    def signals(self, values: tuple[float, ...]) -> None:
+        self._sig[:] = values
+
     def kernel(self, control_times: Any) -> Kernel:
-        return Kernel(self._kernel_fn, self._p, self._st, self._sig)
+        law = type(self).law
+        if law not in self._functions:                 # one cfunc per law, on first use
+            self._functions[law] = kernel_function(law)
+        return Kernel(self._functions[law], self._p, self._st, self._sig)
 
     def update(self, t: float, y: tuple[float, ...],
                ref: tuple[float, float, float, float] | None) -> float:
-        r0, r1 = (0.0, 0.0) if ref is None else (ref[0], ref[1])
-        return self._law(self._p, self._st, self._sig, y[0], y[1], y[2],  # type: ignore[no-any-return]
-                         y[3], y[4], r0, r1)
+        r = (0.0, 0.0, 0.0, 0.0) if ref is None else ref
+        return self._law(self._p, self._st, self._sig, 0, t, y[0], y[1],  # type: ignore[no-any-return]
+                         y[2], y[3], y[4], r[0], r[1], r[2], r[3])
 
 
 def velocity_feedforward_rev_per_m(nominal: PlantParams) -> float:
@@ -185,10 +250,16 @@ def limit_and_integrate(u_free: float, e: float, z: float, dt: float, lim: float
 
 @dataclass(frozen=True, kw_only=True)
 class ControllerConfig(Config):
-    """What every controller's config has: its sample period. Subclasses add their own keys and
-    ``build(nominal)``, which makes the controller set up with the nominal plant."""
+    """What every controller's config has: its sample period, and as class facts whether it
+    needs a reference, its display colour and (``tunables()``) the fields a tuning may change.
+    Subclasses add their own keys and ``build(nominal)``, which makes the controller set up with
+    the nominal plant."""
 
     where = "controller"
+    #: False for a controller that runs without a reference (open loop)
+    needs_reference: ClassVar[bool] = True
+    #: its colour in recordings and figures (RGB)
+    colour: ClassVar[tuple[int, int, int]] = (150, 150, 150)
     period_s: float | None = num(None, "s", "controller period, a whole number of physics steps "
                                  "(default: the physics step)", 0.0, math.inf, True, True,
                                  optional=True)
@@ -197,13 +268,19 @@ class ControllerConfig(Config):
         """The config with every value decided elsewhere made explicit (default: itself)."""
         return self
 
-    def build(self, nominal: PlantParams) -> Any:
+    def build(self, nominal: PlantParams) -> Controller:
         raise NotImplementedError
 
+    @classmethod
+    def tunables(cls) -> dict[str, Tunable]:
+        """The keys a tuning procedure may change, each with its range and scale."""
+        return tunable_fields(cls)
 
-def gain(unit: str, doc: str) -> Any:
-    """A baseline's gain field: >= 0, or None for the committed tuned value."""
-    return num(None, unit, doc, 0.0, math.inf, False, optional=True)
+
+def gain(unit: str, doc: str, tune: Tunable | None = None) -> Any:
+    """A baseline's gain field: >= 0, or None for the committed tuned value; ``tune``: the
+    range and scale a tuning searches."""
+    return num(None, unit, doc, 0.0, math.inf, False, optional=True, tune=tune)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -214,8 +291,10 @@ class BaselineConfig(ControllerConfig):
     limit_rpm: float | None = num(None, "rpm", "speed command limit (default: "
                                   "motor.speed_limit_rpm)", 0.0, math.inf, True, True,
                                   optional=True)
-    kp: float | None = gain("rev/s per m", "proportional position gain")
-    ki: float | None = gain("rev/s per m*s", "integral position gain (0: none)")
+    kp: float | None = gain("rev/s per m", "proportional position gain",
+                            Tunable(1.0, 1e6, "log"))
+    ki: float | None = gain("rev/s per m*s", "integral position gain (0: none)",
+                            Tunable(1e-2, 1e8, "log"))
 
     def resolve(self, nominal: PlantParams) -> Self:
         tuned = tuned_gains(self.kind)

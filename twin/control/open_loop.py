@@ -9,9 +9,10 @@ from typing import Any
 import numpy as np
 
 from twin.config import nested
-from twin.control.base import Channel, ControllerConfig, Kernel, kernel_function
-from twin.jit import carray
+from twin.control.base import Controller, ControllerConfig, Kernel, kernel_function
+from twin.jit import njit
 from twin.params import PlantParams
+from twin.signals import sample
 
 
 def _speeds() -> Any:
@@ -22,6 +23,7 @@ def _speeds() -> Any:
 @dataclass(frozen=True, kw_only=True)
 class OpenLoopConfig(ControllerConfig):
     kind = "open-loop"
+    needs_reference = False
     speed: Any = nested(_speeds, "controller.speed", "the speed profile: constant | step | "
                         "sine | table")
 
@@ -29,31 +31,28 @@ class OpenLoopConfig(ControllerConfig):
         return OpenLoop(self.speed.build())
 
 
-class OpenLoop:
+class OpenLoop(Controller):
     name = "open-loop"
-    channels: tuple[Channel, ...] = ()
+    reference_derivatives = 0
 
     def __init__(self, speed_rev_per_s: Callable[[float], float]) -> None:
         self.profile = speed_rev_per_s
-        self.signals: tuple[float, ...] = ()
-
-    def reset(self, plant: object, period_s: float) -> None:
-        pass
 
     def update(self, t: float, y: object, ref: object) -> float:
         return self.profile(t)
 
     def kernel(self, control_times: Any) -> Kernel:
         """The profile sampled at the control instants, played back by index."""
-        from twin.runner import sample
         return Kernel(OPEN_LOOP_KERNEL, sample(self.profile, control_times), np.zeros(0),
                       np.zeros(0))
 
 
-def _open_loop_kernel(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float,
-                      a: float, p_a: float, p_b: float, yd: float, yd1: float, yd2: float,
-                      yd3: float) -> float:
-    return carray(p, i + 1, np.float64)[i]  # type: ignore[no-any-return]
+@njit
+def open_loop_law(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float, a: float,
+                  p_a: float, p_b: float, yd: float, yd1: float, yd2: float, yd3: float
+                  ) -> float:
+    """The i-th sample of the profile."""
+    return float(p[i])
 
 
-OPEN_LOOP_KERNEL = kernel_function(_open_loop_kernel)
+OPEN_LOOP_KERNEL = kernel_function(open_loop_law)

@@ -25,45 +25,43 @@ from twin.control.base import (
     BaselineConfig,
     Channel,
     CompiledController,
+    Layout,
     command_channel,
-    kernel_function,
     limit_and_integrate,
     velocity_feedforward_rev_per_m,
 )
 from twin.control.linear import LinearController
-from twin.jit import carray, njit
+from twin.jit import njit
 from twin.params import PlantParams
+
+CHANNELS = (
+    Channel("pff_error", "m", "p-ff", "error"),
+    Channel("pff_integral", "m*s", "p-ff", "integral"),
+    Channel("n_ff", "rev/s", "p-ff", "n_ff"), command_channel())
+LAYOUT = Layout(params=("kp", "ki", "kff", "dt", "n_max"), state=("z",), channels=CHANNELS)
+P, S, G = LAYOUT.p, LAYOUT.s, LAYOUT.g
 
 
 @njit
-def pff_law(p: Any, st: Any, sig: Any, x: float, v: float, a: float, p_a: float, p_b: float,
-            yd: float, yd1: float) -> float:
-    """P(I) + feed-forward (module doc), one update. p = (Kp, Ki, K_ff, dt, n_max); st = (z,);
-    sig = (e, z, n_ff, u)."""
-    kp, ki, kff, dt, lim = p[0], p[1], p[2], p[3], p[4]
+def pff_law(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float, a: float,
+            p_a: float, p_b: float, yd: float, yd1: float, yd2: float, yd3: float) -> float:
+    """P(I) + feed-forward (module doc), one update (arrays as LAYOUT)."""
+    kp, ki, kff, dt, lim = p[P.kp], p[P.ki], p[P.kff], p[P.dt], p[P.n_max]
     e = yd - x
     n_ff = kff * yd1
-    u_free = n_ff + kp * e + ki * st[0]
-    u, st[0] = limit_and_integrate(u_free, e, st[0], dt, lim)
-    sig[0] = e
-    sig[1] = st[0]
-    sig[2] = n_ff
-    sig[3] = u
+    u_free = n_ff + kp * e + ki * st[S.z]
+    u, st[S.z] = limit_and_integrate(u_free, e, st[S.z], dt, lim)
+    sig[G.pff_error] = e
+    sig[G.pff_integral] = st[S.z]
+    sig[G.n_ff] = n_ff
+    sig[G.u] = u
     return float(u)
-
-
-def _pff_kernel(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float, a: float,
-                p_a: float, p_b: float, yd: float, yd1: float, yd2: float, yd3: float) -> float:
-    return pff_law(carray(p, 5, np.float64), carray(st, 1, np.float64),  # type: ignore[no-any-return]
-                   carray(sig, 4, np.float64), x, v, a, p_a, p_b, yd, yd1)
-
-
-PFF_KERNEL = kernel_function(_pff_kernel)
 
 
 @dataclass(frozen=True, kw_only=True)
 class PFFConfig(BaselineConfig):
     kind = "p-ff"
+    colour = (240, 170, 40)
 
     def build(self, nominal: PlantParams) -> PFF:
         return PFF(self.resolve(nominal), nominal)
@@ -71,10 +69,9 @@ class PFFConfig(BaselineConfig):
 
 class PFF(CompiledController):
     name = "p-ff"
-    channels = (
-        Channel("pff_error", "m", "p-ff", "error"),
-        Channel("pff_integral", "m*s", "p-ff", "integral"),
-        Channel("n_ff", "rev/s", "p-ff", "n_ff"), command_channel())
+    channels = CHANNELS
+    layout, law = LAYOUT, pff_law
+    reference_derivatives = 1
 
     def __init__(self, config: PFFConfig, nominal: PlantParams | None = None) -> None:
         nominal = nominal if nominal is not None else PlantParams()
@@ -82,8 +79,7 @@ class PFF(CompiledController):
         self.kp, self.ki = config.gains("kp", "ki")
         self.kff = velocity_feedforward_rev_per_m(nominal)
         self.limit = config.limit_rev_per_s
-        self._setup([self.kp, self.ki, self.kff, 0.0, self.limit], 1, PFF_KERNEL, pff_law,
-                    period_at=3)
+        self._setup(kp=self.kp, ki=self.ki, kff=self.kff, dt=0.0, n_max=self.limit)
 
     def linear(self) -> LinearController:
         """Feedback part for :mod:`twin.control.linear`: state z, e = -x."""

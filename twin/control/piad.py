@@ -27,63 +27,64 @@ from typing import Any
 
 import numpy as np
 
-from twin.config import flag, num
+from twin.config import Tunable, flag, num
 from twin.control.base import (
     BaselineConfig,
     Channel,
     CompiledController,
+    Layout,
     command_channel,
     gain,
-    kernel_function,
     limit_and_integrate,
     velocity_feedforward_rev_per_m,
 )
 from twin.control.linear import LinearController
-from twin.jit import carray, njit
+from twin.jit import njit
 from twin.params import PlantParams
+
+CHANNELS = (
+    Channel("piad_error", "m", "pi-ad", "error"),
+    Channel("piad_integral", "m*s", "pi-ad", "integral"),
+    Channel("p_load_hp", "Pa", "pi-ad", "HP(p_L)"),
+    Channel("n_ff", "rev/s", "pi-ad", "n_ff"), command_channel())
+LAYOUT = Layout(params=("kp", "ki", "kpl", "tau", "kff", "alpha", "dt", "n_max"),
+                state=("z", "w", "started"), channels=CHANNELS)
+P, S, G = LAYOUT.p, LAYOUT.s, LAYOUT.g
 
 
 @njit
-def piad_law(p: Any, st: Any, sig: Any, x: float, v: float, a: float, p_a: float, p_b: float,
-             yd: float, yd1: float) -> float:
-    """PI + feed-forward + high-passed load-pressure feedback (module doc), one update.
-    p = (Kp, Ki, K_L, tau, K_ff, A_B/A_A, dt, n_max); st = (z, w, started);
-    sig = (e, z, p_L - w, n_ff, u). The high-pass starts at the first load pressure."""
-    kp, ki, kpl, tau, kff, alpha, dt, lim = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7]
+def piad_law(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float, a: float,
+             p_a: float, p_b: float, yd: float, yd1: float, yd2: float, yd3: float) -> float:
+    """PI + feed-forward + high-passed load-pressure feedback (module doc), one update (arrays
+    as LAYOUT; alpha = A_B/A_A). The high-pass starts at the first load pressure."""
+    kp, ki, kpl, tau = p[P.kp], p[P.ki], p[P.kpl], p[P.tau]
+    kff, alpha, dt, lim = p[P.kff], p[P.alpha], p[P.dt], p[P.n_max]
     e = yd - x
     p_l = p_a - alpha * p_b
-    if st[2] == 0.0:
-        st[1] = p_l
-        st[2] = 1.0
-    hp = p_l - st[1]
-    st[1] += dt * hp / tau
+    if st[S.started] == 0.0:
+        st[S.w] = p_l
+        st[S.started] = 1.0
+    hp = p_l - st[S.w]
+    st[S.w] += dt * hp / tau
     n_ff = kff * yd1
-    u_free = n_ff + kp * e + ki * st[0] - kpl * hp
-    u, st[0] = limit_and_integrate(u_free, e, st[0], dt, lim)
-    sig[0] = e
-    sig[1] = st[0]
-    sig[2] = hp
-    sig[3] = n_ff
-    sig[4] = u
+    u_free = n_ff + kp * e + ki * st[S.z] - kpl * hp
+    u, st[S.z] = limit_and_integrate(u_free, e, st[S.z], dt, lim)
+    sig[G.piad_error] = e
+    sig[G.piad_integral] = st[S.z]
+    sig[G.p_load_hp] = hp
+    sig[G.n_ff] = n_ff
+    sig[G.u] = u
     return float(u)
-
-
-def _piad_kernel(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float, a: float,
-                 p_a: float, p_b: float, yd: float, yd1: float, yd2: float, yd3: float
-                 ) -> float:
-    return piad_law(carray(p, 8, np.float64), carray(st, 3, np.float64),  # type: ignore[no-any-return]
-                    carray(sig, 5, np.float64), x, v, a, p_a, p_b, yd, yd1)
-
-
-PIAD_KERNEL = kernel_function(_piad_kernel)
 
 
 @dataclass(frozen=True, kw_only=True)
 class PIADConfig(BaselineConfig):
     kind = "pi-ad"
-    kpl: float | None = gain("rev/s per Pa", "load-pressure feedback gain K_L")
+    colour = (60, 190, 90)
+    kpl: float | None = gain("rev/s per Pa", "load-pressure feedback gain K_L",
+                             Tunable(1e-9, 1e-3, "log"))
     tau_hp_s: float | None = num(None, "s", "high-pass time constant", 0.0, math.inf,
-                                 optional=True)
+                                 optional=True, tune=Tunable(1e-3, 10.0, "log"))
     feedforward: bool = flag(True, "100 % velocity feed-forward")
 
     def build(self, nominal: PlantParams) -> PIAD:
@@ -92,11 +93,9 @@ class PIADConfig(BaselineConfig):
 
 class PIAD(CompiledController):
     name = "pi-ad"
-    channels = (
-        Channel("piad_error", "m", "pi-ad", "error"),
-        Channel("piad_integral", "m*s", "pi-ad", "integral"),
-        Channel("p_load_hp", "Pa", "pi-ad", "HP(p_L)"),
-        Channel("n_ff", "rev/s", "pi-ad", "n_ff"), command_channel())
+    channels = CHANNELS
+    layout, law = LAYOUT, piad_law
+    reference_derivatives = 1
 
     def __init__(self, config: PIADConfig, nominal: PlantParams | None = None) -> None:
         nominal = nominal if nominal is not None else PlantParams()
@@ -105,8 +104,8 @@ class PIAD(CompiledController):
         self.kff = velocity_feedforward_rev_per_m(nominal) if config.feedforward else 0.0
         self.alpha = nominal.cylinder.area_b_m2 / nominal.cylinder.area_a_m2
         self.limit = config.limit_rev_per_s
-        self._setup([self.kp, self.ki, self.kpl, self.tau, self.kff, self.alpha, 0.0,
-                     self.limit], 3, PIAD_KERNEL, piad_law, period_at=6)
+        self._setup(kp=self.kp, ki=self.ki, kpl=self.kpl, tau=self.tau, kff=self.kff,
+                    alpha=self.alpha, dt=0.0, n_max=self.limit)
 
     def linear(self) -> LinearController:
         """Feedback part for :mod:`twin.control.linear`: states (z, w), e = -x."""

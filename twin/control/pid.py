@@ -19,57 +19,57 @@ from typing import Any
 
 import numpy as np
 
-from twin.config import num
+from twin.config import Tunable, num
 from twin.control.base import (
     BaselineConfig,
     Channel,
     CompiledController,
+    Layout,
     command_channel,
     gain,
-    kernel_function,
     limit_and_integrate,
 )
 from twin.control.linear import LinearController
-from twin.jit import carray, njit
+from twin.jit import njit
 from twin.params import PlantParams
+
+CHANNELS = (
+    Channel("pid_error", "m", "pid", "error"),
+    Channel("pid_integral", "m*s", "pid", "integral"),
+    Channel("pid_derivative", "m/s", "pid", "derivative"), command_channel())
+LAYOUT = Layout(params=("kp", "ki", "kd", "tf", "dt", "n_max"), state=("z", "w", "started"),
+                channels=CHANNELS)
+P, S, G = LAYOUT.p, LAYOUT.s, LAYOUT.g
 
 
 @njit
-def pid_law(p: Any, st: Any, sig: Any, x: float, v: float, a: float, p_a: float, p_b: float,
-            yd: float, yd1: float) -> float:
-    """The PID of the module doc, one update. p = (Kp, Ki, Kd, T_f, dt, n_max); st = (z, w,
-    started); sig = (e, z, e_f', u). The filter starts at the first error (no kick)."""
-    kp, ki, kd, tf, dt, lim = p[0], p[1], p[2], p[3], p[4], p[5]
+def pid_law(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float, a: float,
+            p_a: float, p_b: float, yd: float, yd1: float, yd2: float, yd3: float) -> float:
+    """The PID of the module doc, one update (arrays as LAYOUT). The filter starts at the
+    first error (no kick)."""
+    kp, ki, kd, tf, dt, lim = p[P.kp], p[P.ki], p[P.kd], p[P.tf], p[P.dt], p[P.n_max]
     e = yd - x
-    if st[2] == 0.0:
-        st[1] = e
-        st[2] = 1.0
-    de = (e - st[1]) / tf
-    st[1] += dt * de
-    u_free = kp * e + ki * st[0] + kd * de
-    u, st[0] = limit_and_integrate(u_free, e, st[0], dt, lim)
-    sig[0] = e
-    sig[1] = st[0]
-    sig[2] = de
-    sig[3] = u
+    if st[S.started] == 0.0:
+        st[S.w] = e
+        st[S.started] = 1.0
+    de = (e - st[S.w]) / tf
+    st[S.w] += dt * de
+    u_free = kp * e + ki * st[S.z] + kd * de
+    u, st[S.z] = limit_and_integrate(u_free, e, st[S.z], dt, lim)
+    sig[G.pid_error] = e
+    sig[G.pid_integral] = st[S.z]
+    sig[G.pid_derivative] = de
+    sig[G.u] = u
     return float(u)
-
-
-def _pid_kernel(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float, a: float,
-                p_a: float, p_b: float, yd: float, yd1: float, yd2: float, yd3: float) -> float:
-    return pid_law(carray(p, 6, np.float64), carray(st, 3, np.float64),  # type: ignore[no-any-return]
-                   carray(sig, 4, np.float64), x, v, a, p_a, p_b, yd, yd1)
-
-
-PID_KERNEL = kernel_function(_pid_kernel)
 
 
 @dataclass(frozen=True, kw_only=True)
 class PIDConfig(BaselineConfig):
     kind = "pid"
-    kd: float | None = gain("rev per m", "derivative gain")
+    colour = (60, 120, 230)
+    kd: float | None = gain("rev per m", "derivative gain", Tunable(1e-6, 1e2, "log"))
     tf_s: float | None = num(None, "s", "derivative filter time constant", 0.0, math.inf,
-                             optional=True)
+                             optional=True, tune=Tunable(1e-5, 1e-1, "log"))
 
     def build(self, nominal: PlantParams) -> PID:
         return PID(self.resolve(nominal))
@@ -77,17 +77,15 @@ class PIDConfig(BaselineConfig):
 
 class PID(CompiledController):
     name = "pid"
-    channels = (
-        Channel("pid_error", "m", "pid", "error"),
-        Channel("pid_integral", "m*s", "pid", "integral"),
-        Channel("pid_derivative", "m/s", "pid", "derivative"), command_channel())
+    channels = CHANNELS
+    layout, law = LAYOUT, pid_law
+    reference_derivatives = 0
 
     def __init__(self, config: PIDConfig) -> None:
         self.config = config
         self.kp, self.ki, self.kd, self.tf = config.gains("kp", "ki", "kd", "tf_s")
         self.limit = config.limit_rev_per_s
-        self._setup([self.kp, self.ki, self.kd, self.tf, 0.0, self.limit], 3, PID_KERNEL,
-                    pid_law, period_at=4)
+        self._setup(kp=self.kp, ki=self.ki, kd=self.kd, tf=self.tf, dt=0.0, n_max=self.limit)
 
     def linear(self) -> LinearController:
         """Feedback part for :mod:`twin.control.linear`: states (z, w), e = -x."""
