@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from twin import assembly, paper, scenario
+from twin import assembly, scenario
 from twin.control.base import (
     Channel,
     Controller,
@@ -43,8 +43,7 @@ CASES = {
     "open-circuit": ["open-circuit-p", "--set", "plant.pumps.case_drain_a_m3_per_s_Pa=1e-12"],
     "piad-sensed": ["multi-sine-f2", "--set", "controller.kind=pi-ad", "--set", "seed=3",
                     "--set", "sensing.position_noise_m=2e-7",
-                    *[a for k, v in paper.REALISTIC_SENSING.items()
-                      for a in ("--set", f"{k}={json.dumps(v)}")]],
+                    "--set", "sensing.preset=realistic"],
 }
 
 SCRIPT = r"""
@@ -116,8 +115,8 @@ def test_compiled_closed_loop_equals_the_python_path(kind: str) -> None:
                                "duration_s": 0.5, "controller.period_s": 2e-4,
                                "record_every": 3}
     if kind.endswith("-sensed"):
-        changes.update({**paper.REALISTIC_SENSING, "controller.period_s": 2e-4,
-                        "sensing.position_noise_m": 2e-7})
+        changes.update({"sensing.preset": "realistic", "controller.period_s": 2e-4,
+                        "sensing.sample_period_s": 2e-4, "sensing.position_noise_m": 2e-7})
     scn = scenario.with_changes(scenario.load("simple-sine-f1"), changes)
     compiled, _ = assembly.execute(scn)
     ctl = assembly.build_controller(scn)

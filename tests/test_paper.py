@@ -26,7 +26,7 @@ def ideal() -> dict:
 
 @pytest.fixture(scope="module")
 def realistic() -> dict:
-    return paper.run_all("paper", {**paper.REALISTIC_SENSING, **paper.METRICS_ONLY}, workers=2)
+    return paper.run_all("paper", {**paper.SENSINGS["realistic"], **paper.METRICS_ONLY}, workers=2)
 
 
 def test_absmc_error_after_first_second(ideal) -> None:

@@ -1,9 +1,10 @@
 """The ``ddh-twin`` command line.
 
-    ddh-twin run SCENARIO [--controller KIND] [--set key=value ...] [--json PATH] [--rrd PATH]
+    ddh-twin run SCENARIO [--controller KIND] [--sensing PRESET] [--set key=value ...]
+                 [--json PATH] [--rrd PATH]
     ddh-twin sweep SWEEP [--workers N] [--scheduler ADDRESS] [--out PATH] [--resume] [--rrd-dir DIR]
     ddh-twin list
-    ddh-twin paper [--fidelity paper|full|both] [--sensing ideal|realistic|both]
+    ddh-twin paper [--fidelity paper|full|both] [--sensing ideal|realistic|both (every preset)]
                    [--workers N] [--json PATH] [--rrd-dir DIR]
 
 Exit codes: 0 done, 2 bad input (one line naming what was wrong and what is allowed),
@@ -140,7 +141,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                           "e.g. rerun+http://127.0.0.1:9876/proxy")
     _check_rate(args.series_hz, "--series-hz")
     _check_rate(args.scene_hz, "--scene-hz")
-    scn = scenario.load(args.scenario, sets, controller=args.controller)
+    scn = scenario.load(args.scenario, sets, controller=args.controller, sensing=args.sensing)
     rrd = Path(args.rrd) if args.rrd else None
     recording = rrd is not None or args.spawn or args.connect
     observer = None
@@ -320,6 +321,9 @@ def build_parser() -> argparse.ArgumentParser:
     from twin.control import CONTROLLERS
     r.add_argument("--controller", choices=sorted(CONTROLLERS),
                    help="replace the scenario's controller by this kind with its defaults")
+    from twin.sensing import PRESETS
+    r.add_argument("--sensing", choices=tuple(PRESETS),
+                   help="start the scenario's [sensing] from this preset (twin.sensing.PRESETS)")
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a scenario key, e.g. --set load.kind=F1 (repeatable)")
     r.add_argument("--json", help="also write the metrics to this JSON file")
@@ -337,8 +341,8 @@ def build_parser() -> argparse.ArgumentParser:
     pp = sub.add_parser("paper", help="run the paper's six cases with ABSMC and three "
                         "baselines; print tables")
     pp.add_argument("--fidelity", choices=("paper", "full", "both"), default="both")
-    pp.add_argument("--sensing", choices=("ideal", "realistic", "both"), default="both",
-                    help="ideal (the paper's) or realistic sensing (twin.paper), or both")
+    pp.add_argument("--sensing", choices=(*PRESETS, "both"), default="both",
+                    help="ideal (the paper's) or realistic sensing (twin.sensing.PRESETS), or both")
     pp.add_argument("--workers", type=int, help="processes (default: the cores, at most 4)")
     pp.add_argument("--controllers", default=",".join(paper.CONTROLLERS),
                     help="comma-separated controller kinds (default: %(default)s; any "

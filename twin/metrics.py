@@ -13,6 +13,11 @@ def _trapz(y: np.ndarray, t: np.ndarray) -> float:
     return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t))) if len(t) > 1 else 0.0
 
 
+#: When only the metrics are wanted a run keeps every 100th row in its result (the metrics come
+#: from every physics step whatever record_every is): ``paper`` without figures, sweeps without
+#: recordings.
+METRICS_RECORD_EVERY = 100
+
 #: Every key summarize() can return, in a fixed order (sweep tables use it as their columns).
 METRIC_KEYS = (
     "duration_s", "rms_error_m", "max_abs_error_m", "max_abs_error_after_settle_m",

@@ -7,7 +7,7 @@ The paper's claims are judged against the **best** baseline, case by case.
 
 Sensings:
   * ``ideal`` -- the paper's case: x, x', x'' exact, every physics step (10 kHz), no delay;
-  * ``realistic`` -- :data:`REALISTIC_SENSING`, chosen as a DDH servo drive would have it: a 2 kHz
+  * ``realistic`` -- twin.sensing.PRESETS["realistic"], as a DDH servo drive has it: a 2 kHz
     position loop (0.5 ms, the cycle of common motion controllers), a 1 um encoder (a
     magnetostrictive or incremental linear sensor), pressure transducers of 250 bar full scale
     with 0.1 % FS noise (sigma 25 kPa) and 1 kHz bandwidth, one sample of delay, and velocity and
@@ -23,6 +23,8 @@ from typing import Any
 
 from twin import assembly, scenario
 from twin.errors import DivergenceError
+from twin.metrics import METRICS_RECORD_EVERY
+from twin.sensing import PRESETS
 
 CASES = ("simple-sine", "simple-sine-f1", "simple-sine-f2",
          "multi-sine", "multi-sine-f1", "multi-sine-f2")
@@ -32,20 +34,11 @@ BASELINES = CONTROLLERS[1:]
 FIGURES = {5: ("simple-sine",), 6: ("simple-sine-f1", "simple-sine-f2"),
            7: ("multi-sine",), 8: ("multi-sine-f1", "multi-sine-f2")}
 
-#: Typed changes (twin.scenario.with_changes) that make a case's sensing realistic.
-REALISTIC_SENSING: dict[str, Any] = {
-    "controller.period_s": 5e-4,
-    "sensing.position_resolution_m": 1e-6,
-    "sensing.pressure_noise_Pa": 25e3,
-    "sensing.pressure_bandwidth_Hz": 1000.0,
-    "sensing.estimator": "observer",
-    "sensing.observer_bandwidth_Hz": 100.0,
-    "sensing.delay_samples": 1,
-}
-SENSINGS: dict[str, dict[str, Any]] = {"ideal": {}, "realistic": REALISTIC_SENSING}
+#: The sensings the paper's cases run under: the presets of twin.sensing.PRESETS, as typed changes.
+SENSINGS: dict[str, dict[str, Any]] = {name: {"sensing.preset": name} for name in PRESETS}
 #: Keep every 100th physics step in the result when only the metrics are wanted: the metrics
 #: come from every step whatever this is (twin.runner), and recording fewer rows is ~40 % faster.
-METRICS_ONLY: dict[str, Any] = {"record_every": 100}
+METRICS_ONLY: dict[str, Any] = {"record_every": METRICS_RECORD_EVERY}
 
 OnResult = Callable[[str, str, Any], None]
 

@@ -176,6 +176,15 @@ def event_steps(plant: Plant, dt: float, ctrl_every: int, n_steps: int
     return sorted(out)
 
 
+def whole_steps(duration_s: float, dt: float) -> int:
+    """A run's length as a whole number of physics steps, or a ConfigError naming duration_s."""
+    n_steps = round(duration_s / dt)
+    if n_steps < 1 or abs(n_steps * dt - duration_s) > 1e-6 * dt:
+        raise ConfigError(f"duration_s: got {duration_s:g} s; allowed: a whole number of physics "
+                          f"steps of {dt:g} s")
+    return n_steps
+
+
 def steps_per(period_s: float, dt: float, name: str) -> int:
     """``period_s`` as a whole number of physics steps, or a ConfigError saying it is not one."""
     k = round(period_s / dt)
@@ -212,10 +221,7 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
     """
     dt = plant.dt
     duration_s = check_value("duration_s", duration_s, 0.0, 1e5, True, False, "s")
-    n_steps = round(duration_s / dt)
-    if n_steps < 1 or abs(n_steps * dt - duration_s) > 1e-6 * dt:
-        raise ConfigError(f"duration_s: got {duration_s:g} s; allowed: a whole number of physics "
-                          f"steps of {dt:g} s")
+    n_steps = whole_steps(duration_s, dt)
     ctrl_every = 1 if control_period_s is None else steps_per(control_period_s, dt,
                                                               "control_period_s")
     period = ctrl_every * dt

@@ -26,8 +26,9 @@ Format (every key optional unless marked; unknown keys are errors)::
     [sensing]                         # twin.sensing.SensingParams
 
 Every section is a typed config (twin/config.py), so each error is a ConfigError whose one line
-names the key and what is allowed. Runs are changed with :func:`with_changes` (typed values by
-dotted key, through dataclasses.replace) or ``--set`` on the command line (TOML values).
+names the key and what is allowed. A scenario is changed one way, :func:`with_changes` (typed
+values by dotted key, through dataclasses.replace): ``--set`` (:func:`load`), a sweep's
+``[set]`` and axes and ``paper`` all come through it.
 """
 
 from __future__ import annotations
@@ -40,12 +41,12 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from twin.config import Config, choice, from_fields, from_table, integer, num, text
+from twin.config import Config, choice, from_table, integer, num, text
 from twin.control import CONTROLLERS
 from twin.control.base import ControllerConfig
 from twin.errors import ConfigError
 from twin.params import FIDELITIES, PlantParams, check_value
-from twin.sensing import SensingParams
+from twin.sensing import SensingParams, sensing_table
 from twin.signal_configs import (
     LOADS,
     REFERENCES,
@@ -96,32 +97,43 @@ class Scenario(Config):
     base_dir: Path = Path(".")
 
     def check_relations(self) -> None:
+        if _DEFERRED[0]:            # inside with_changes: checked once, on the final scenario
+            return
         if self.controller.needs_reference and self.reference.kind == "none":
             raise ConfigError(f"reference.kind: got 'none' with controller "
                               f"{self.controller.kind!r}; allowed: "
                               + ", ".join(k for k in REFERENCES if k != "none"))
-        if self.controller.period_s is not None:
+        ctl, smp = self.controller.period_s, self.sensing.sample_period_s
+        if ctl is not None and smp is not None and ctl != smp:
+            raise ConfigError(f"sensing.sample_period_s: got {smp:g} s with controller.period_s "
+                              f"{ctl:g} s; allowed: one of the two, or both equal (the "
+                              "controller runs at the sensors' sample rate)")
+        if self.controller_period_s is not None:
             from twin.runner import steps_per
-            steps_per(self.controller.period_s, self.dt_s, "controller.period_s")
+            steps_per(self.controller_period_s, self.dt_s, "controller.period_s" if smp is None
+                      else "sensing.sample_period_s")
         plant = self.plant                     # the perturbed plant must be valid too
-        from twin.runner import check_size
-        n_steps = max(1, round(self.duration_s / self.dt_s))
+        from twin.runner import check_size, whole_steps
+        n_steps = whole_steps(self.duration_s, self.dt_s)
         check_size(n_steps, self.record_every)
         stroke = plant.cylinder.stroke_m
         if self.x0_m is not None and self.x0_m > stroke:
             raise ConfigError(f"x0_m: got {self.x0_m:g} m; allowed: within the stroke "
                               f"[0, {stroke:g}] m")
-        if self.reference.kind != "none":
+        if self.reference.kind != "none":      # at every physics step, as the run samples it
             import numpy as np
+
+            from twin.signals import sample
             ref = self.reference.build()
-            ts = np.linspace(0.0, self.duration_s, 2001)
-            ys = np.array([ref(float(t)) for t in ts])
-            bad = np.nonzero((ys < -1e-9) | (ys > stroke + 1e-9) | ~np.isfinite(ys))[0]
-            if bad.size:
-                i = int(bad[0])
-                raise ConfigError(f"reference: y_d = {ys[i]:g} m at t = {ts[i]:g} s; allowed: "
-                                  f"positions within the stroke [0, {stroke:g}] m (metres, "
-                                  "not mm)")
+            for k0 in range(0, n_steps + 1, 1_000_000):
+                ts = np.arange(k0, min(k0 + 1_000_000, n_steps + 1)) * self.dt_s
+                ys = sample(ref, ts)
+                bad = np.nonzero((ys < -1e-9) | (ys > stroke + 1e-9) | ~np.isfinite(ys))[0]
+                if bad.size:
+                    i = int(bad[0])
+                    raise ConfigError(f"reference: y_d = {ys[i]:g} m at t = {ts[i]:g} s; "
+                                      f"allowed: positions within the stroke [0, {stroke:g}] "
+                                      "m (metres, not mm)")
 
     @property
     def plant(self) -> PlantParams:
@@ -130,8 +142,19 @@ class Scenario(Config):
 
     @property
     def controller_period_s(self) -> float | None:
-        return self.controller.period_s
+        """The control period: the sensors' sample period or the controller's (None: dt)."""
+        smp = self.sensing.sample_period_s
+        return smp if smp is not None else self.controller.period_s
 
+
+_DEFERRED = [False]
+
+
+def set_deferred(on: bool) -> None:
+    """While on, a Scenario skips its relations between keys (the reference within the stroke,
+    the period against dt, ...): a file that is changed before it runs is checked once, after
+    the changes (:func:`load`, :func:`with_changes`, a sweep's ``[set]``)."""
+    _DEFERRED[0] = on
 
 #: Top-level keys of a scenario file.
 TOP_KEYS = ("name", "description", "fidelity", "duration_s", "dt_s", "x0_m", "record_every",
@@ -264,31 +287,81 @@ def parse(data: dict[str, Any], *, name: str = "scenario", base_dir: Path = Path
         controller = from_table(CONTROLLERS, data["controller"], "controller")
     else:
         controller = _default_controller()
-    if hasattr(controller, "speed"):
-        controller = replace(controller, speed=with_base_dir(  # type: ignore[call-arg]
-            controller.speed, base_dir))
-    reference = with_base_dir(from_table(REFERENCES, data.get("reference", {}), "reference",
-                                         default_kind="none"), base_dir)
-    load = with_base_dir(from_table(LOADS, data.get("load", {}), "load", default_kind="none"),
-                         base_dir)
-    sensing = from_fields(SensingParams, data.get("sensing", {}), "sensing")
+    reference = from_table(REFERENCES, data.get("reference", {}), "reference",
+                           default_kind="none")
+    load = from_table(LOADS, data.get("load", {}), "load", default_kind="none")
+    sensing = sensing_table(data.get("sensing", {}))
     return Scenario(**{"name": name, **top}, nominal=nominal, perturb=perturb,
-                    controller=controller, reference=reference,
-                    load=load, sensing=sensing, base_dir=base_dir)
+                    controller=_with_dirs(controller, base_dir),
+                    reference=_with_dirs(reference, base_dir),
+                    load=_with_dirs(load, base_dir), sensing=sensing, base_dir=base_dir)
+
+
+def _with_dirs(cfg: Any, base_dir: Path) -> Any:
+    """A config whose files (its own, or its speed profile's) are read relative to base_dir."""
+    if hasattr(cfg, "speed"):
+        cfg = replace(cfg, speed=with_base_dir(cfg.speed, base_dir))
+    return with_base_dir(cfg, base_dir)
 
 
 def with_changes(scn: Scenario, changes: Mapping[str, Any]) -> Scenario:
     """``scn`` with typed values set by dotted key, each through dataclasses.replace (and so
-    validated): ``fidelity``, ``controller.kind`` (a fresh config of that kind, same period),
-    ``controller.projection``, ``controller.speed.after_rpm``, ``load.kind``,
-    ``reference.kind``, ``sensing.delay_samples``, ``plant.cylinder.mass_kg``,
-    ``perturb.cylinder.mass_kg`` (a factor), ... A table value replaces a whole section."""
-    # a kind (or a whole section) first, so that the keys of that kind apply to it
-    ordered = sorted(changes.items(), key=lambda kv: not (
-        kv[0].endswith(".kind") or kv[0] in ("controller", "reference", "load")))
-    for key, value in ordered:
-        scn = _change(scn, key, value)
+    validated): ``fidelity``, ``controller.kind``, ``controller.projection``,
+    ``controller.speed.after_rpm``, ``load.kind``, ``reference.kind``, ``sensing.preset``,
+    ``sensing.delay_samples``, ``plant.cylinder.mass_kg`` (or ``bore_mm``: datasheet units),
+    ``perturb.cylinder.mass_kg`` (a factor), ... This is the one way a scenario is changed: the
+    command line's ``--set``, a sweep's ``[set]`` and axes, ``paper`` and code all come here.
+
+    A ``kind`` makes a fresh config of that kind from the keys given with it (``reference.kind
+    = "table"`` with ``reference.file``), a controller keeping its period; a table value
+    replaces a whole section; a preset comes before the fields that override it. The relations
+    between keys are checked once, on the changed scenario."""
+    rest = dict(changes)
+    grouped: list[tuple[str, Any]] = []
+    for prefix in sorted({k[:-len(".kind")] for k in changes if k.endswith(".kind")}, key=len):
+        if prefix + ".kind" not in rest:
+            continue                                  # taken by a shorter prefix's table
+        table: dict[str, Any] = {}
+        for k in [k for k in rest if k.startswith(prefix + ".")]:
+            _nest(table, k[len(prefix) + 1:].split("."), rest.pop(k), k)
+        grouped.append((prefix, table))
+    first = [(k, v) for k, v in rest.items() if k.endswith(".preset") or k in
+             ("controller", "reference", "load")]
+    ordered = first + grouped + [(k, v) for k, v in rest.items() if (k, v) not in first]
+    outer = _DEFERRED[0]
+    _DEFERRED[0] = True              # relations between keys: once, on the final scenario
+    try:
+        for key, value in ordered:
+            scn = _change(scn, key, value)
+    finally:
+        _DEFERRED[0] = outer
+    if not outer:
+        scn.check_relations()
     return scn
+
+
+def _nest(table: dict[str, Any], path: list[str], value: Any, key: str) -> None:
+    """Put value at path in a nested table (the keys given with a kind)."""
+    node = table
+    for p in path[:-1]:
+        nxt = node.setdefault(p, {})
+        if not isinstance(nxt, dict):
+            raise ConfigError(f"{key}: {p} is given as a value and as a table; allowed: one")
+        node = nxt
+    node[path[-1]] = value
+
+
+def flatten(table: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Dotted keys from a TOML table (``[set]``: ``controller.kind = "pid"`` and
+    ``"controller.kind" = "pid"`` alike); ``perturb``'s keys stay dotted factors."""
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        dotted = f"{prefix}{key}"
+        if isinstance(value, Mapping) and not dotted.endswith(".file"):
+            out.update(flatten(value, dotted + "."))
+        else:
+            out[dotted] = value
+    return out
 
 
 def _change(scn: Scenario, key: str, value: Any) -> Scenario:
@@ -307,17 +380,19 @@ def _change(scn: Scenario, key: str, value: Any) -> Scenario:
                                   "load": LOADS}
     if head in registries:
         current: Config = getattr(scn, head)
+        if rest == ["kind"]:
+            rest, value = [], {"kind": value}
         if not rest:
+            period = getattr(current, "period_s", None)
+            if head == "controller" and isinstance(value, Mapping) and "period_s" not in value \
+                    and period is not None:           # a new kind keeps the control period
+                value = {**value, "period_s": period}
             new = from_table(registries[head], value, head)
-        elif rest == ["kind"]:
-            new = from_table(registries[head], {"kind": value}, head)
-            if head == "controller" and current.period_s is not None:  # type: ignore[attr-defined]
-                new = replace(new, period_s=current.period_s)  # type: ignore[attr-defined]
         else:
             new = _set_field(current, rest, value, head)
-        if hasattr(new, "speed"):
-            new = replace(new, speed=with_base_dir(new.speed, scn.base_dir))
-        return replace(scn, **{head: with_base_dir(new, scn.base_dir)})
+        return replace(scn, **{head: _with_dirs(new, scn.base_dir)})
+    if head == "sensing" and rest == ["preset"]:
+        return replace(scn, sensing=sensing_table({"preset": value}))
     if head == "sensing" and len(rest) == 1:
         return replace(scn, sensing=_set_field(scn.sensing, rest, value, "sensing"))
     raise ConfigError(f"{key}: unknown key; allowed: {', '.join(TOP_KEYS)}, or a dotted key in "
@@ -382,57 +457,42 @@ def read_toml_file(path: Path, what: str) -> dict[str, Any]:
         raise ConfigError(f"{what}: {path.name} is not valid TOML: {err}") from None
 
 
-def set_path(data: dict[str, Any], key: str, value: Any, where: str = "--set") -> None:
-    """Set a dotted key in scenario data (``perturb.section.field`` keeps its dotted name)."""
-    parts = key.split(".")
-    if not key or any(not p for p in parts):
-        raise ConfigError(f"{where}: got key {key!r}; allowed: a dotted scenario key")
-    if parts[0] == "perturb" and len(parts) > 2:
-        parts = ["perturb", ".".join(parts[1:])]
-    node = data
-    for p in parts[:-1]:
-        nxt = node.setdefault(p, {})
-        if not isinstance(nxt, dict):
-            raise ConfigError(f"{where} {key}: {p} is not a table")
-        node = nxt
-    if parts[0] == "plant" and len(parts) == 3:     # replaces the key in any unit spelling
-        section = getattr(PlantParams(), parts[1], None)
-        if section is not None:
-            names = {f.name for f in fields(section)}
-            target = plant_field(names, parts[2])
-            for other in [k for k in node if target and plant_field(names, k) is not None
-                          and plant_field(names, k)[0] == target[0]]:  # type: ignore[index]
-                del node[other]
-    node[parts[-1]] = value
-
-
-def apply_set(data: dict[str, Any], assignment: str) -> None:
-    """Apply one ``--set key.path=value`` (value in TOML syntax; bare words are strings)."""
+def parse_assignment(assignment: str, where: str = "--set") -> tuple[str, Any]:
+    """``key.path=value`` -> (key, value): the value in TOML syntax, a bare word a string, a
+    ``*.file`` path taken from the current folder."""
     key, sep, raw = assignment.partition("=")
     key = key.strip()
     if not sep or not key:
-        raise ConfigError(f"--set: got {assignment!r}; allowed: key.path=value")
+        raise ConfigError(f"{where}: got {assignment!r}; allowed: key.path=value")
     try:
         value = tomllib.loads(f"v = {raw.strip()}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw.strip()
     if key.endswith(".file") and isinstance(value, str):   # a table named on the command line:
         value = str(Path(value).resolve())                  #   from the current folder
-    set_path(data, key, value)
+    return key, value
 
 
 def load(source: str | Path, sets: list[str] | tuple[str, ...] = (),
-         controller: str | None = None) -> Scenario:
-    """A scenario file (or shipped name) with ``--set`` assignments applied (the command line's
-    way; code changes a Scenario with :func:`with_changes`). ``controller`` replaces the
-    file's ``[controller]`` table by that kind with its defaults (keeping ``period_s``), before
-    the assignments."""
+         controller: str | None = None, sensing: str | None = None) -> Scenario:
+    """A scenario file (or shipped name) with ``--set`` assignments applied, each a typed
+    change (:func:`with_changes`, the one way a scenario is changed). ``controller`` is
+    ``controller.kind`` (that kind with its defaults, keeping ``period_s``) and ``sensing``
+    ``sensing.preset``, both before the assignments. The file alone need not satisfy the
+    relations between keys (a reference within the stroke, ...): the changed scenario must."""
     data, name, base = read_toml(source)
+    set_deferred(True)
+    try:
+        scn = parse(data, name=name, base_dir=base)
+    finally:
+        set_deferred(False)
+    changes: dict[str, Any] = {}
     if controller is not None:
-        old = data.get("controller", {})
-        period = old.get("period_s") if isinstance(old, dict) else None
-        data["controller"] = {"kind": controller, **({} if period is None
-                                                      else {"period_s": period})}
-    for s in sets:
-        apply_set(data, s)
-    return parse(data, name=name, base_dir=base)
+        changes["controller.kind"] = controller
+    if sensing is not None:
+        changes["sensing.preset"] = sensing
+    for assignment in sets:
+        key, value = parse_assignment(assignment)
+        changes.pop(key, None)             # a later assignment of the same key wins
+        changes[key] = value
+    return with_changes(scn, changes)

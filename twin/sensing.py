@@ -33,6 +33,13 @@ axis would measure or estimate. In this order, per sample:
 
 Ideal sensing (every noise 0, no filter, ``"true"``, no delay) is the paper's case; the runner then
 skips the sensor altogether.
+
+Presets (:data:`PRESETS`, the one home of the named sensor sets): ``[sensing] preset =
+"realistic"`` in a scenario, ``--sensing realistic`` on the command line and ``ddh-twin paper
+--sensing`` start from the same table, and fields given beside the preset override it.
+``sample_period_s`` is the sensors' sample period, which is the controller's period (the runner
+samples at every control instant); a scenario that gives it and a different
+``controller.period_s`` is refused.
 """
 
 from __future__ import annotations
@@ -45,11 +52,29 @@ from typing import Any
 import numpy as np
 
 from twin import jit
-from twin.config import Config, choice, integer, num
+from twin.config import Config, choice, from_fields, integer, num, text
+from twin.errors import ConfigError
 from twin.jit import njit
 from twin.params import PlantParams
 
 ESTIMATORS = ("true", "observer")
+
+#: Named sensor sets: the fields each sets (the rest keep SensingParams' defaults).
+#: ``realistic``, as a DDH servo drive has it (docs/results.md): a 2 kHz sample rate, a 1 um
+#: encoder, 0.25 bar (0.1 % of 250 bar) pressure noise through a 1 kHz low-pass, the observer
+#: at 100 Hz for v and x'', one sample of delay.
+PRESETS: dict[str, dict[str, Any]] = {
+    "ideal": {},
+    "realistic": {
+        "sample_period_s": 5e-4,
+        "position_resolution_m": 1e-6,
+        "pressure_noise_Pa": 25e3,
+        "pressure_bandwidth_Hz": 1000.0,
+        "estimator": "observer",
+        "observer_bandwidth_Hz": 100.0,
+        "delay_samples": 1,
+    },
+}
 #: Channels the runner records of what the controller saw, when the sensing is not ideal.
 MEASURED_CHANNELS = ("x_meas", "v_meas", "a_meas", "p_a_meas", "p_b_meas")
 
@@ -71,12 +96,32 @@ class SensingParams(Config):
                             "observer (module doc)")
     observer_bandwidth_Hz: float = num(50.0, "Hz", "f_o of the observer", 0.0, 1e5, True, False)
     delay_samples: int = integer(0, "samples between measuring and using a value", 0, 100)
+    sample_period_s: float | None = num(None, "s", "sample period of the sensors and so of the "
+                                        "controller (default: controller.period_s, else the "
+                                        "physics step)", 0.0, 1.0, True, False, optional=True)
+    preset: str = text("ideal", "the preset the other fields start from (sensing.PRESETS)")
+
+    def check_relations(self) -> None:
+        if self.preset not in PRESETS:
+            raise ConfigError(f"sensing.preset: got {self.preset!r}; allowed: "
+                              f"{', '.join(PRESETS)}")
 
     @property
     def ideal(self) -> bool:
         return (self.position_resolution_m == 0.0 and self.position_noise_m == 0.0
                 and self.pressure_noise_Pa == 0.0 and math.isinf(self.pressure_bandwidth_Hz)
                 and self.estimator == "true" and self.delay_samples == 0)
+
+
+def sensing_table(table: object) -> SensingParams:
+    """``[sensing]`` of a scenario: its preset (default ``ideal``) with the given fields over it."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"sensing: got {table!r}; allowed: a table")
+    preset = table.get("preset", "ideal")
+    if not isinstance(preset, str) or preset not in PRESETS:
+        raise ConfigError(f"sensing.preset: got {preset!r}; allowed: {', '.join(PRESETS)}")
+    return from_fields(SensingParams, {**PRESETS[preset], **table, "preset": preset},
+                       "sensing")
 
 
 #: The sensor law's parameter array: sigma_p, sigma_x, q, alpha, observer (1/0), l1..l4, A_A,

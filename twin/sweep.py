@@ -56,10 +56,7 @@ import numpy as np
 from twin import assembly, scenario
 from twin.config import Config, from_fields, from_table, integer, num
 from twin.errors import ConfigError, DivergenceError, SweepInterruptedError, TwinError
-from twin.metrics import METRIC_KEYS
-
-#: Without recordings a sweep keeps every 100th row (the metrics use every step regardless).
-METRICS_RECORD_EVERY = 100
+from twin.metrics import METRIC_KEYS, METRICS_RECORD_EVERY
 
 #: The most runs a sweep may have (sized before it is expanded).
 MAX_RUNS = 1_000_000
@@ -187,12 +184,19 @@ def parse(data: dict[str, Any], *, name: str, base_dir: Path) -> Sweep:
         raise ConfigError(f"base: got {base!r}; allowed: a scenario name or path")
     base_path = base_dir / base
     base_data, base_name, scn_dir = scenario.read_toml(base_path if base_path.is_file() else base)
-    fixed = data.get("set", {})
-    if not isinstance(fixed, dict):
-        raise ConfigError(f"set: got {fixed!r}; allowed: a table of dotted scenario keys")
-    for k, v in fixed.items():
-        scenario.set_path(base_data, k, v, "set")
-    base_scn = scenario.parse(base_data, name=base_name, base_dir=scn_dir)
+    table = data.get("set", {})
+    if not isinstance(table, dict):
+        raise ConfigError(f"set: got {table!r}; allowed: a table of dotted scenario keys")
+    fixed = scenario.flatten(table)
+    scenario.set_deferred(True)
+    try:
+        base_scn = scenario.parse(base_data, name=base_name, base_dir=scn_dir)
+    finally:
+        scenario.set_deferred(False)
+    try:
+        base_scn = scenario.with_changes(base_scn, fixed)
+    except ConfigError as err:                     # name the [set] entry as written
+        raise ConfigError(f"set.{err}") from None
     grid = data.get("grid", {})
     if not isinstance(grid, dict):
         raise ConfigError(f"grid: got {grid!r}; allowed: a table of axes")
@@ -239,7 +243,7 @@ def parse(data: dict[str, Any], *, name: str, base_dir: Path) -> Sweep:
     # samples are drawn once, in a fixed order, and shared by every grid point
     samples = [{k: f() for k, f in samplers.items()} for _ in range(n_samples)] if samplers \
         else [{}]
-    fingerprint = json.dumps(base_data, sort_keys=True, default=str)
+    fingerprint = json.dumps({"base": base_data, "set": fixed}, sort_keys=True, default=str)
     runs = []
     for i, (point, sample) in enumerate(itertools.product(
             itertools.product(*axes.values()) if axes else [()], samples)):
