@@ -25,18 +25,20 @@ CYL = P.cylinder
 
 @pytest.mark.parametrize("fidelity", ["paper", "full"])
 def test_pump_leakage_coefficient_is_c_times_dp(fidelity: str) -> None:
-    """leakage_from = coefficient: each pump's leakage flow is c (p_chamber - p_acc) at every
-    step, in both fidelities, and the delivered flow is the geometric n D less it."""
+    """leakage_from = coefficient: each pump's leakage flow over a step is c (p_chamber - p_acc)
+    at the step's implicit end pressure p(t_k+1) (twin.hydraulics.step), in both fidelities,
+    and the delivered flow is the geometric n(t_k+1) D less it."""
     pumps = replace(P.pumps, leakage_from="coefficient", leakage_coefficient_a_m3_per_s_Pa=1e-12,
                     leakage_coefficient_b_m3_per_s_Pa=2e-12)
     params = replace(P, pumps=pumps)
     r = simulate(Plant(params, fidelity), OpenLoop(Step(0.0, 8.0, 0.05, 0.05)),
                  Constant(5000.0), 0.5, x0=0.1)
-    dp_a, dp_b = r["p_a"] - r["p_acc"], r["p_b"] - r["p_acc"]
-    assert np.allclose(r["q_pump_leak_a"], 1e-12 * dp_a, rtol=1e-12, atol=0.0)
-    assert np.allclose(r["q_pump_leak_b"], 2e-12 * dp_b, rtol=1e-12, atol=0.0)
-    assert np.allclose(r["q_pump_a"], r["n"] * pumps.displacement_a_m3_per_rev
-                       - r["q_pump_leak_a"], rtol=1e-12, atol=1e-18)
+    dp_a, dp_b = r["p_a"][1:] - r["p_acc"][:-1], r["p_b"][1:] - r["p_acc"][:-1]
+    for name, c, dp in (("q_pump_leak_a", 1e-12, dp_a), ("q_pump_leak_b", 2e-12, dp_b)):
+        q = r[name][:-1]          # the end pressure carries p's round-off (1e-16 x 25 bar)
+        assert np.allclose(q, c * dp, rtol=1e-9, atol=1e-9 * np.max(np.abs(q))), name
+    assert np.allclose(r["q_pump_a"][:-1], r["n"][1:] * pumps.displacement_a_m3_per_rev
+                       - r["q_pump_leak_a"][:-1], rtol=1e-12, atol=1e-18)
     assert np.max(np.abs(r["q_pump_leak_a"])) > 1e-6        # a real flow: > 0.06 L/min
 
 
@@ -217,15 +219,16 @@ def test_open_circuit_quasi_static_velocity(fidelity: str) -> None:
 
 @pytest.mark.parametrize("fidelity", ["paper", "full"])
 def test_case_drain_is_c_times_dp_and_leaves_the_circuit(fidelity: str) -> None:
-    """pumps.case_drain_*: q = c_d (p_chamber - p_case) with the case at the tank pressure, and
+    """pumps.case_drain_*: q = c_d (p_chamber - p_case) with the case at the tank pressure (at the
+    step's end pressure, as every flow of twin.hydraulics.step), and
     the net port flows sum to minus all flows out (cylinder external leakage and drains)."""
     pumps = replace(P.pumps, case_drain_a_m3_per_s_Pa=2e-12, case_drain_b_m3_per_s_Pa=3e-12)
     params = replace(P, pumps=pumps)
     r = simulate(Plant(params, fidelity), OpenLoop(Step(0.0, 8.0, 0.05, 0.05)),
                  Constant(5000.0), 0.3, x0=0.1)
-    p_case = P.circuit.tank_pressure_Pa
-    assert np.allclose(r["q_drain_a"], 2e-12 * (r["p_a"] - p_case), rtol=1e-12, atol=0.0)
-    assert np.allclose(r["q_drain_b"], 3e-12 * (r["p_b"] - p_case), rtol=1e-12, atol=0.0)
+    p_case = P.circuit.tank_pressure_Pa      # at the step's implicit end pressure p(t_k+1)
+    assert np.allclose(r["q_drain_a"][:-1], 2e-12 * (r["p_a"][1:] - p_case), rtol=1e-9, atol=0.0)
+    assert np.allclose(r["q_drain_b"][:-1], 3e-12 * (r["p_b"][1:] - p_case), rtol=1e-9, atol=0.0)
     assert r["q_drain_a"].max() > 1e-6
     flows = [r[name] for name in hydraulics.FLOW_NAMES]
     total = sum(hydraulics.net_port_flows(flows))

@@ -79,8 +79,11 @@ FLOW_NAMES = (
 )
 
 
-#: Positions in the tuple :func:`evaluate` returns (the flows follow from FLOWS on).
+#: Positions in the tuple :func:`evaluate` returns: the rates, the chambers' conductances, the
+#: flows (FLOWS to SLOPES), the valves' opening slopes and the chambers' stiffness beta / V.
 DP_A, DP_B, DGAS, J_A, J_B, P_ACC, FLOWS = range(7)
+SLOPES = FLOWS + len(FLOW_NAMES)
+S_CHECK_A, S_CHECK_B, S_RELIEF_A, S_RELIEF_B, K_A, K_B = range(SLOPES, SLOPES + 6)
 
 
 class Circuit(NamedTuple):
@@ -244,10 +247,11 @@ def evaluate(c: Circuit, x: float, v: float, p_a: float, p_b: float, p_acc: floa
              n: float) -> tuple[float, ...]:
     """Right-hand side of the circuit at one state (p_acc from :func:`accumulator_pressure`).
 
-    Returns ``(dp_a, dp_b, dgas, j_a, j_b, p_acc, *flows)`` where ``dp_*`` are [Pa/s], ``dgas``
-    [m^3/s] (the accumulator gas volume's rate), ``j_a = d(dp_a/dt)/dp_a`` and
-    ``j_b = d(dp_b/dt)/dp_b`` [1/s] (the chambers' own conductance, <= 0, used by the
-    semi-implicit step) and the flows in :data:`FLOW_NAMES` order.
+    Returns ``(dp_a, dp_b, dgas, j_a, j_b, p_acc, *flows, s_cva, s_cvb, s_rva, s_rvb, k_a,
+    k_b)`` where ``dp_*`` are [Pa/s], ``dgas`` [m^3/s] (the accumulator gas volume's rate),
+    ``j_a = d(dp_a/dt)/dp_a`` and ``j_b = d(dp_b/dt)/dp_b`` [1/s] (the chambers' own
+    conductance, <= 0, used by the semi-implicit step), the flows in :data:`FLOW_NAMES` order,
+    the four valves' opening slopes d ramp / d dp [-] and k = beta / V of each chamber [Pa/m^3].
     """
     q_pump_leak_a = c.c_pump_a * (p_a - p_acc)
     q_pump_leak_b = c.c_pump_b * (p_b - p_acc)
@@ -266,6 +270,7 @@ def evaluate(c: Circuit, x: float, v: float, p_a: float, p_b: float, p_acc: floa
         g_b = c.k_check * s_cvb + c.k_relief * s_rvb
     else:
         q_check_a = q_check_b = q_relief_a = q_relief_b = 0.0
+        s_cva = s_cvb = s_rva = s_rvb = 0.0
         g_a = g_b = 0.0
     q_leak_internal = c.c_i * (p_a - p_b)
     q_leak_external_a = c.c_e * p_a
@@ -292,7 +297,82 @@ def evaluate(c: Circuit, x: float, v: float, p_a: float, p_b: float, p_acc: floa
     return (dp_a, dp_b, dgas, j_a, j_b, p_acc,
             q_pump_a, q_pump_b, q_pump_leak_a, q_pump_leak_b, q_check_a, q_check_b,
             q_relief_a, q_relief_b, q_leak_internal, q_leak_external_a, q_leak_external_b,
-            q_drain_a, q_drain_b)
+            q_drain_a, q_drain_b, s_cva, s_cvb, s_rva, s_rvb, k_a, k_b)
+
+
+@njit
+def step(c: Circuit, dt: float, x1: float, v1: float, p_a: float, p_b: float, p_acc: float,
+         gas: float, s_a: float, s_b: float, n: float, out: Any, at: int
+         ) -> tuple[float, float, float, float, float]:
+    """One physics step of the chambers and the accumulator, consistent in oil: returns
+    (p_A, p_B, V_gas, s_A, s_B) at t_k+1 and writes the flows used over the step into
+    ``out[at:at + len(FLOW_NAMES)]``.
+
+    Linearly implicit (Rosenbrock-Euler) in the chamber pressures: with f = dp/dt and J its
+    Jacobian in (p_A, p_B) at (x_k+1, v_k+1, p_k, n_k+1) (diagonal: each chamber's own
+    conductance; off-diagonal: the cylinder's internal leakage c_i, which couples them)
+
+        (I - dt J) delta = dt f,        p_k+1 = p_k + delta
+
+    (``entrained-air``: delta is the pressure step implied by the same linearisation of the
+    oil contents, s_k+1 = s_k + dt q_into / v(p_k), and p_k+1 follows from s_k+1.) Every
+    port flow used over the step is the flow at the implicit pressures, q + (dq/dp) delta, so
+    what leaves one volume is exactly what enters the other: the accumulator's gas volume
+    advances by the same flows the chambers take (V_gas,k+1 = V_gas,k - dt q_into_acc), and oil
+    in the chambers + oil in the accumulator + what leaked out is constant to round-off.
+    """
+    r = evaluate(c, x1, v1, p_a, p_b, p_acc, n)
+    j_a, j_b, k_a, k_b = r[J_A], r[J_B], r[K_A], r[K_B]
+    into_a, into_b, _ = port_flows(r[FLOWS:SLOPES])
+    if c.air:                      # the contents' right-hand side, in pressure units
+        g_a, g_b = dt * k_a * into_a, dt * k_b * into_b
+    else:
+        g_a, g_b = dt * r[DP_A], dt * r[DP_B]
+    if c.c_i == 0.0:               # uncoupled: each chamber alone
+        d_a = g_a / (1.0 - dt * j_a)
+        d_b = g_b / (1.0 - dt * j_b)
+    else:                          # the 2 x 2 system through the internal leakage
+        m12, m21 = -dt * k_a * c.c_i, -dt * k_b * c.c_i
+        m11, m22 = 1.0 - dt * j_a, 1.0 - dt * j_b
+        det = m11 * m22 - m12 * m21
+        d_a = (m22 * g_a - m12 * g_b) / det
+        d_b = (m11 * g_b - m21 * g_a) / det
+    q = r[FLOWS:SLOPES]
+    q_pump_a = q[0] - c.c_pump_a * d_a
+    q_pump_b = q[1] + c.c_pump_b * d_b
+    q_check_a = q[4] - c.k_check * r[S_CHECK_A] * d_a
+    q_check_b = q[5] - c.k_check * r[S_CHECK_B] * d_b
+    q_relief_a = q[6] + c.k_relief * r[S_RELIEF_A] * d_a
+    q_relief_b = q[7] + c.k_relief * r[S_RELIEF_B] * d_b
+    q_li = q[8] + c.c_i * (d_a - d_b)
+    out[at] = q_pump_a
+    out[at + 1] = q_pump_b
+    out[at + 2] = q[2] + c.c_pump_a * d_a
+    out[at + 3] = q[3] + c.c_pump_b * d_b
+    out[at + 4] = q_check_a
+    out[at + 5] = q_check_b
+    out[at + 6] = q_relief_a
+    out[at + 7] = q_relief_b
+    out[at + 8] = q_li
+    out[at + 9] = q[9] + c.c_e * d_a
+    out[at + 10] = q[10] + c.c_e * d_b
+    out[at + 11] = q[11] + c.c_drain_a * d_a
+    out[at + 12] = q[12] + c.c_drain_b * d_b
+    gas1 = gas
+    if c.acc_dynamic:
+        gas1 = gas - dt * (q_pump_b - q_pump_a + q_relief_a + q_relief_b - q_check_a
+                           - q_check_b)
+    if not c.air:
+        return p_a + d_a, p_b + d_b, gas1, s_a, s_b
+    if c.c_i == 0.0:
+        s_a1 = s_a + dt * into_a / specific_volume(c, p_a) / (1.0 - dt * j_a)
+        s_b1 = s_b + dt * into_b / specific_volume(c, p_b) / (1.0 - dt * j_b)
+    else:
+        s_a1 = s_a + dt * (into_a + (j_a / k_a) * d_a + c.c_i * d_b) / specific_volume(c, p_a)
+        s_b1 = s_b + dt * (into_b + (j_b / k_b) * d_b + c.c_i * d_a) / specific_volume(c, p_b)
+    p_a1 = pressure(c, (c.v0_a + c.area_a * x1) / s_a1, p_a + dt * r[DP_A])
+    p_b1 = pressure(c, (c.v0_b + c.area_b * (c.stroke - x1)) / s_b1, p_b + dt * r[DP_B])
+    return p_a1, p_b1, gas1, s_a1, s_b1
 
 
 def net_port_flows(flows: Any) -> tuple[Any, Any, Any]:
@@ -313,6 +393,30 @@ def port_flows(flows: Any) -> tuple[float, float, float]:
     into_b = -q_pump_b + q_check_b - q_relief_b + q_li - q_leb - q_db
     into_acc = -q_pump_a + q_pump_b + q_relief_a + q_relief_b - q_check_a - q_check_b
     return into_a, into_b, into_acc
+
+
+def rest_pressures(c: Circuit, force_N: float, p_low: float) -> tuple[float, float]:
+    """(p_A, p_B) [Pa] that hold the hydraulic force ``force_N`` = p_A A_A - p_B A_B at rest
+    with every valve shut: p_B as near the low-side pressure p_low (accumulator or tank) as the
+    window [p_low - check cracking, p_low + relief cracking] of both chambers allows (p_B =
+    p_low when p_A then lies in it; else the nearest p_B that puts p_A on the window's edge,
+    where the valve is exactly shut). Without valves (paper fidelity): p_B = p_low. A force no
+    pair in the window holds is a ConfigError."""
+    aa, ab = c.area_a, c.area_b
+    if c.k_check == 0.0:
+        return (force_N + p_low * ab) / aa, p_low
+    lo, hi = p_low - c.p_check, p_low + c.p_relief
+    b_lo = max(lo, (aa * lo - force_N) / ab)
+    b_hi = min(hi, (aa * hi - force_N) / ab)
+    if b_lo > b_hi:
+        from twin.errors import ConfigError
+        raise ConfigError(
+            f"load: the force {force_N:g} N needed at rest cannot be held with every valve shut "
+            f"(both chambers within [{lo / 1e5:g}, {hi / 1e5:g}] bar); allowed: "
+            f"{aa * lo - ab * hi:g} to {aa * hi - ab * lo:g} N, or give p_a0_bar and p_b0_bar")
+    p_b = min(max(p_low, b_lo), b_hi)
+    p_a = min(max((force_N + p_b * ab) / aa, lo), hi)   # on the edge exactly, not by round-off
+    return p_a, p_b
 
 
 @njit

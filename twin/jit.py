@@ -10,6 +10,13 @@ calls it by name (numba ``ExternalFunction``, resolved when the code is linked, 
 code can be cached on disk); plain Python calls it through ctypes. Both take the raw
 ``mjModel*`` and ``mjData*`` addresses (``MjModel._address``, ``MjData._address``); the Python
 objects must stay alive while they are used.
+
+The on-disk cache is keyed by the package's own sources: numba checks only the file a compiled
+function is defined in, so a changed plant step (twin/plant.py) would otherwise be read back
+inlined in a cached closed loop (twin/runner.py) that did not change. The cache therefore lives
+in a folder named by a hash of every twin/*.py file (``$NUMBA_CACHE_DIR``, else
+``$XDG_CACHE_HOME/ddh-twin``, else ``~/.cache/ddh-twin``, then ``numba-<hash>``); any edit of the
+package compiles afresh once.
 """
 
 from __future__ import annotations
@@ -27,6 +34,23 @@ from numba import types
 
 #: True when NUMBA_DISABLE_JIT=1: the decorated functions run as plain Python.
 DISABLED = bool(numba.config.DISABLE_JIT)  # type: ignore[attr-defined]
+
+
+def _cache_dir() -> Path:
+    """The compiled-code cache of this exact source tree (module doc)."""
+    import hashlib
+    digest = hashlib.sha256()
+    here = Path(__file__).resolve().parent
+    for f in sorted(here.rglob("*.py")):
+        digest.update(f.relative_to(here).as_posix().encode())
+        digest.update(f.read_bytes())
+    base = os.environ.get("NUMBA_CACHE_DIR") or str(
+        Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "ddh-twin")
+    return Path(base) / f"numba-{digest.hexdigest()[:16]}"
+
+
+CACHE_DIR = _cache_dir()
+numba.config.CACHE_DIR = str(CACHE_DIR)  # type: ignore[attr-defined]
 
 
 def njit(fn: Callable[..., Any]) -> Any:

@@ -8,11 +8,14 @@ Coupling scheme (one physics step of length dt, from t_k to t_k+1):
    actuators' ctrl and ``mj_step`` advances (x, v) with MuJoCo's implicit-in-damping semi-implicit
    Euler (``implicitfast``): v_k+1 from the forces at t_k, x_k+1 from v_k+1; the joint limits are
    the end stops;
-3. hydraulics: the chamber pressures advance with (x_k+1, v_k+1, n_k+1), linearly implicit
-   (Rosenbrock-Euler) in each chamber's own pressure, explicit in the rest, from the right-hand
-   side of :func:`twin.hydraulics.evaluate`: ``p+ = p + dt f / (1 - dt j)``. The valve and
-   leakage conductances make the chambers stiff (time constants down to microseconds near the
-   dead volumes), which this treats stably; the accumulator gas volume is explicit.
+3. hydraulics: the chambers and the accumulator advance with (x_k+1, v_k+1, n_k+1) in one
+   step consistent in oil (:func:`twin.hydraulics.step`): linearly implicit (Rosenbrock-Euler)
+   in the chamber pressures, every port flow taken at the implicit pressures, the accumulator's
+   gas volume by exactly those flows. The valve and leakage conductances make the chambers
+   stiff (time constants down to microseconds near the dead volumes), which this treats stably.
+
+The row of step k (PLANT_CHANNELS, ``ROW``) is the state at t_k (x, v, x'', p, n_k, the torques
+and T_m 2 pi n_k) beside the port flows used over [t_k, t_k+1].
 
 The acceleration x'' = (p_A A_A - p_B A_B - B v - k x - F + F_stop) / M at t_k is evaluated with
 the load F(t_k) of that same instant (:meth:`Plant.outputs` and the row of :meth:`Plant.step`),
@@ -28,6 +31,7 @@ scheme against a stiff scipy integration of the same equations (tests/test_cross
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from importlib import resources
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -37,17 +41,7 @@ import numpy as np
 
 from twin import hydraulics, jit, motor
 from twin.errors import ConfigError, DivergenceError
-from twin.hydraulics import (
-    DGAS,
-    DP_A,
-    DP_B,
-    FLOW_NAMES,
-    FLOWS,
-    J_A,
-    J_B,
-    Circuit,
-    pump_torque_Nm,
-)
+from twin.hydraulics import FLOW_NAMES, Circuit, pump_torque_Nm
 from twin.jit import njit
 from twin.motor import TWO_PI, Drive
 from twin.params import PlantParams, check_fidelity, check_value
@@ -57,6 +51,9 @@ PLANT_CHANNELS = (
     "x", "v", "a", "p_a", "p_b", "p_acc", "n", "torque_motor", "torque_pumps", "power_shaft",
     "force_hydraulic", "force_end_stop", "force_friction", "constraint_gap",
 ) + FLOW_NAMES
+
+#: Indices of a plant row by channel name (``row[ROW.p_a]``; compile-time constants).
+ROW: Any = namedtuple("Row", PLANT_CHANNELS)(*range(len(PLANT_CHANNELS)))
 
 #: A pressure beyond this magnitude [Pa] (100 000 bar) is taken as divergence.
 PRESSURE_BOUND_PA = 1e10
@@ -178,45 +175,32 @@ def plant_step(m: Mechanics, c: Circuit, dr: Drive, dt: float, qpos: Any, qvel: 
     if m.friction and not m.general and 0.0 <= x <= m.stroke:   # no limit row: friction
         f_friction = f_stop
         f_stop = 0.0
-    # 3. pressures, linearly implicit in each chamber's own conductance (module doc)
-    r = hydraulics.evaluate(c, x1, v1, p_a, p_b, p_acc, n)
-    if c.air:            # oil contents, then pressures from them (twin/hydraulics.py)
-        into_a, into_b, _ = hydraulics.port_flows(r[FLOWS:])
-        s_a1 = state[S_SA] + dt * into_a / hydraulics.specific_volume(c, p_a) / (
-            1.0 - dt * r[J_A])
-        s_b1 = state[S_SB] + dt * into_b / hydraulics.specific_volume(c, p_b) / (
-            1.0 - dt * r[J_B])
-        p_a1 = hydraulics.pressure(c, (c.v0_a + c.area_a * x1) / s_a1, p_a + dt * r[DP_A])
-        p_b1 = hydraulics.pressure(c, (c.v0_b + c.area_b * (c.stroke - x1)) / s_b1,
-                                   p_b + dt * r[DP_B])
-        state[S_SA] = s_a1
-        state[S_SB] = s_b1
-    else:
-        p_a1 = p_a + dt * r[DP_A] / (1.0 - dt * r[J_A])
-        p_b1 = p_b + dt * r[DP_B] / (1.0 - dt * r[J_B])
-    gas1 = state[S_GAS] + dt * r[DGAS]
+    # 3. chambers and accumulator, one consistent step (twin.hydraulics.step)
+    p_a1, p_b1, gas1, s_a1, s_b1 = hydraulics.step(c, dt, x1, v1, p_a, p_b, p_acc,
+                                                   state[S_GAS], state[S_SA], state[S_SB],
+                                                   n, row, ROW.q_pump_a)
     if not (-PRESSURE_BOUND_PA < p_a1 < PRESSURE_BOUND_PA
             and -PRESSURE_BOUND_PA < p_b1 < PRESSURE_BOUND_PA and -1e3 < v1 < 1e3):
         state[S_BAD_PA] = p_a1
         state[S_BAD_PB] = p_b1
         state[S_BAD_V] = v1
         return False
-    row[0] = x
-    row[1] = v
-    row[2] = a
-    row[3] = p_a
-    row[4] = p_b
-    row[5] = p_acc
-    row[6] = n
-    row[7] = t_m
-    row[8] = t_p
-    row[9] = t_m * TWO_PI * n
-    row[10] = f_hyd
-    row[11] = f_stop
-    row[12] = f_friction
-    row[13] = gap
-    for i in range(len(FLOW_NAMES)):
-        row[14 + i] = r[FLOWS + i]
+    row[ROW.x] = x                         # the state at t_k, the rest used over the step
+    row[ROW.v] = v
+    row[ROW.a] = a
+    row[ROW.p_a] = p_a
+    row[ROW.p_b] = p_b
+    row[ROW.p_acc] = p_acc
+    row[ROW.n] = n_old
+    row[ROW.torque_motor] = t_m
+    row[ROW.torque_pumps] = t_p
+    row[ROW.power_shaft] = t_m * TWO_PI * n_old
+    row[ROW.force_hydraulic] = f_hyd
+    row[ROW.force_end_stop] = f_stop
+    row[ROW.force_friction] = f_friction
+    row[ROW.constraint_gap] = gap
+    state[S_SA] = s_a1
+    state[S_SB] = s_b1
     state[S_X] = x1
     state[S_V] = v1
     state[S_PA] = p_a1
@@ -233,6 +217,11 @@ def plant_step(m: Mechanics, c: Circuit, dr: Drive, dt: float, qpos: Any, qvel: 
 #: Channels kept at every physics step (``Result.steps``); the metrics are computed from these.
 STEP_CHANNELS = ("e", "x", "v", "n_cmd", "n", "torque_motor", "p_a", "p_b", "p_acc",
                  "power_shaft", "force_hydraulic")
+STEP: Any = namedtuple("Step", STEP_CHANNELS)(*range(len(STEP_CHANNELS)))
+#: The leading columns of a result row: time, command and load, then y_d and e with a reference.
+#: The plant row follows them (from REC_PLANT, or REC_PLANT_NO_REF without a reference).
+REC_T, REC_N_CMD, REC_LOAD, REC_YD, REC_E = range(5)
+REC_PLANT, REC_PLANT_NO_REF = 5, 3
 
 
 @njit
@@ -245,36 +234,36 @@ def advance(m: Mechanics, c: Circuit, dr: Drive, dt: float, qpos: Any, qvel: Any
     """``n_steps`` physics steps from step k0 under the command n_cmd and the loads[k] [N],
     recording as the runner does (twin/runner.py): every step's STEP_CHANNELS into ``steps[k]``
     (e = x - yd[k]); every ``record_every``-th step's (t, n_cmd, F[, y_d, e]) and plant row into
-    ``out[k // record_every]``, the plant row from column ``col_plant`` (5 with a reference, 3
-    without). ``row`` is scratch for one plant row. Returns the steps done: fewer than n_steps
-    when one diverged (its rejected values in state[S_BAD_*])."""
+    ``out[k // record_every]``, the plant row from column ``col_plant`` (REC_PLANT with a
+    reference, REC_PLANT_NO_REF without). ``row`` is scratch for one plant row. Returns the steps
+    done: fewer than n_steps when one diverged (its rejected values in state[S_BAD_*])."""
     for i in range(n_steps):
         k = k0 + i
         if not plant_step(m, c, dr, dt, qpos, qvel, ctrl, qfrc, qacc, site_xpos, sensordata,
                           frictionloss, state, n_cmd, loads[k], row):
             return i
-        x = row[0]
+        x = row[ROW.x]
         e = x - yd[k]
         st = steps[k]
-        st[0] = e
-        st[1] = x
-        st[2] = row[1]
-        st[3] = n_cmd
-        st[4] = row[6]
-        st[5] = row[7]
-        st[6] = row[3]
-        st[7] = row[4]
-        st[8] = row[5]
-        st[9] = row[9]
-        st[10] = row[10]
+        st[STEP.e] = e
+        st[STEP.x] = x
+        st[STEP.v] = row[ROW.v]
+        st[STEP.n_cmd] = n_cmd
+        st[STEP.n] = row[ROW.n]
+        st[STEP.torque_motor] = row[ROW.torque_motor]
+        st[STEP.p_a] = row[ROW.p_a]
+        st[STEP.p_b] = row[ROW.p_b]
+        st[STEP.p_acc] = row[ROW.p_acc]
+        st[STEP.power_shaft] = row[ROW.power_shaft]
+        st[STEP.force_hydraulic] = row[ROW.force_hydraulic]
         if k % record_every == 0:
             rec = out[k // record_every]
-            rec[0] = k * dt
-            rec[1] = n_cmd
-            rec[2] = loads[k]
-            if col_plant == 5:
-                rec[3] = yd[k]
-                rec[4] = e
+            rec[REC_T] = k * dt
+            rec[REC_N_CMD] = n_cmd
+            rec[REC_LOAD] = loads[k]
+            if col_plant == REC_PLANT:
+                rec[REC_YD] = yd[k]
+                rec[REC_E] = e
             for j in range(N_PLANT):
                 rec[col_plant + j] = row[j]
     return n_steps
@@ -334,10 +323,11 @@ class Plant:
         self._one_load = np.zeros(1)
         self._no_ref = np.full(1, math.nan)
         self._one_step = np.zeros((1, len(STEP_CHANNELS)))
-        self._one_out = np.zeros((1, 3 + N_PLANT))
+        self._one_out = np.zeros((1, REC_PLANT_NO_REF + N_PLANT))
         self.reset()
         self._advance = jit.entry(advance, *self.hot_args(), 0.0, self._one_load, self._no_ref,
-                                  0, 1, self._row, self._one_step, self._one_out, 1, 3)
+                                  0, 1, self._row, self._one_step, self._one_out, 1,
+                                  REC_PLANT_NO_REF)
         d = self.data
         self._acceleration = jit.entry(acceleration, self.mechanics, d.ctrl, d.qacc, self.state,
                                        0.0)
@@ -419,19 +409,22 @@ class Plant:
 
     def reset(self, x0: float = 0.0, load0: float = 0.0, n0: float = 0.0,
               p_b0: float | None = None, p_a0: float | None = None) -> None:
-        """Start at rest at x0, by default with the pressures balancing load0 (and the spring).
+        """Start at rest at x0, by default with the pressures balancing load0 (and the spring,
+        or the mechanism's weight) and every valve shut.
 
-        p_B starts at ``p_b0`` (default: the accumulator's initial pressure) and p_A at ``p_a0``
-        (default: (load0 + k x0 + p_B A_B) / A_A, so a held load does not move).
+        p_B starts at ``p_b0`` (default: the accumulator's initial pressure, or the tank's, or
+        the nearest pressure to it at which p_A too keeps its valves shut:
+        twin.hydraulics.rest_pressures) and p_A at ``p_a0`` (default: (F + p_B A_B) / A_A, so a
+        held load does not move).
         """
         cyl = self.params.cylinder
         x0 = check_value("x0", x0, 0.0, cyl.stroke_m, False, False, "m")
         load0 = check_value("load0", load0, -math.inf, math.inf, True, True, "N")
         n0 = check_value("n0", n0, -math.inf, math.inf, True, True, "rev/s")
-        if p_b0 is None:                  # the low side: accumulator, or the open circuit's tank
-            p_b0 = (self.circuit.acc_p_fixed if self.params.circuit.topology == "open"
-                    else self.params.accumulator.initial_pressure_Pa)
-        p_b0 = check_value("p_b0", p_b0, -math.inf, math.inf, True, True, "Pa")
+        if p_b0 is not None:
+            p_b0 = check_value("p_b0", p_b0, -math.inf, math.inf, True, True, "Pa")
+        if p_a0 is not None:
+            p_a0 = check_value("p_a0", p_a0, -math.inf, math.inf, True, True, "Pa")
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[self._qpos_adr] = x0
         if self.geometry is not None:
@@ -440,13 +433,18 @@ class Plant:
         c, st = self.circuit, self.state
         st[:] = 0.0
         st[S_X] = x0
-        st[S_PB] = p_b0
-        if p_a0 is None and self.general:     # the force that holds the mechanism at rest
-            st[S_PA] = (self.holding_force_N(load0) + p_b0 * c.area_b) / c.area_a
-        elif p_a0 is None:
-            st[S_PA] = (load0 + cyl.spring_N_per_m * x0 + p_b0 * c.area_b) / c.area_a
-        else:
-            st[S_PA] = check_value("p_a0", p_a0, -math.inf, math.inf, True, True, "Pa")
+        # the low side: the accumulator, or the open circuit's tank
+        p_low = (c.acc_p_fixed if self.params.circuit.topology == "open"
+                 else self.params.accumulator.initial_pressure_Pa)
+        force = (self.holding_force_N(load0) if self.general      # what holds it at rest
+                 else load0 + cyl.spring_N_per_m * x0)
+        if p_b0 is None and p_a0 is None:
+            p_a0, p_b0 = hydraulics.rest_pressures(c, force, p_low)
+        elif p_b0 is None:
+            p_b0 = p_low
+        if p_a0 is None:
+            p_a0 = (force + p_b0 * c.area_b) / c.area_a
+        st[S_PA], st[S_PB] = p_a0, p_b0
         if c.air:                       # the oil contents [m^3 at p0] are the chamber states
             for name, p0 in (("p_a0", float(st[S_PA])), ("p_b0", float(st[S_PB]))):
                 if p0 < c.p_vapour:
@@ -586,7 +584,7 @@ class Plant:
         the row of PLANT_CHANNELS for t_k."""
         self._one_load[0] = load
         if self._advance(*self.hot_args(), n_cmd, self._one_load, self._no_ref, 0, 1,
-                         self._row, self._one_step, self._one_out, 1, 3) < 1:
+                         self._row, self._one_step, self._one_out, 1, REC_PLANT_NO_REF) < 1:
             raise self.divergence()
         return tuple(self._row.tolist())
 
@@ -604,14 +602,14 @@ class Plant:
             raise ConfigError(f"load: got shape {loads.shape}; allowed: one finite number or "
                               f"{n_steps} of them (one per physics step)")
         loads = np.ascontiguousarray(loads)
-        out = np.empty((n_steps, 3 + N_PLANT))
+        out = np.empty((n_steps, REC_PLANT_NO_REF + N_PLANT))
         steps = np.empty((n_steps, len(STEP_CHANNELS)))
         yd = np.full(n_steps, math.nan)
         done = self._advance(*self.hot_args(), float(n_cmd), loads, yd, 0, n_steps, self._row,
-                             steps, out, 1, 3)
+                             steps, out, 1, REC_PLANT_NO_REF)
         if done < n_steps:
             raise self.divergence()
-        return out[:, 3:]
+        return out[:, REC_PLANT_NO_REF:]
 
     def divergence(self) -> DivergenceError:
         """The error for the step :func:`advance` rejected (its values are in the state)."""
