@@ -143,3 +143,115 @@ class BoomReference:
 
     def sample(self, times: Any) -> Any:
         return self.sample_derivatives(times)[:, 0].copy()
+
+
+def hang_payload(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    """Put the payload on the boom's hook site (positions from the last kinematics)."""
+    adr = int(model.joint("payload").qposadr[0])
+    data.qpos[adr:adr + 3] = data.site("hook").xpos
+    data.qpos[adr + 3:adr + 7] = data.body("boom").xquat
+
+
+def park_payload(model: mujoco.MjModel, data: mujoco.MjData, geometry: BoomGeometry,
+                 pick_angle_deg: float) -> None:
+    """Put the payload where it waits on its stand: under the hook with the boom at the pick
+    angle (the slide position there, within the stroke); data's other joints are left at that
+    pose, so set the boom's pose after this."""
+    stroke = float(model.jnt_range[model.joint("slide").id][1])
+    x_rest = geometry.length(math.radians(pick_angle_deg)) - geometry.l_min
+    set_pose(model, data, geometry, min(max(x_rest, 0.0), stroke))
+    mujoco.mj_kinematics(model, data)
+    hang_payload(model, data)
+
+
+class Boom:
+    """The boom of model/boom.xml in a plant's MuJoCo model and data: its pose, its payload (on
+    the hook or on its stand, switched by the welds ``payload_hook`` and ``payload_stand``), the
+    scheduled pick-up and set-down, and the force that holds it at rest. Recognised by its named
+    elements: the joints ``boom`` and ``barrel`` (a payload: the body ``payload``)."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, mechanism: Any) -> None:
+        self.model, self.data, self.mechanism = model, data, mechanism
+        self.geometry = BoomGeometry.of(model)
+        self.has_payload = int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY,
+                                                 "payload")) >= 0
+
+    @staticmethod
+    def present(model: mujoco.MjModel) -> bool:
+        return all(int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)) >= 0
+                   for j in ("boom", "barrel"))
+
+    def pose(self, x0: float) -> None:
+        """The joints closed around the slide at x0, the payload on the hook (attached from the
+        start) or on its stand at the pick angle; the welds' poses from there."""
+        m, d, mech = self.model, self.data, self.mechanism
+        attached = mech.attach_s == 0.0
+        if self.has_payload:
+            if attached:
+                mujoco.mj_kinematics(m, d)
+                hang_payload(m, d)
+            else:
+                park_payload(m, d, self.geometry, mech.pick_angle_deg)
+        set_pose(m, d, self.geometry, x0)
+        mujoco.mj_kinematics(m, d)
+        if self.has_payload and attached:
+            hang_payload(m, d)
+            mujoco.mj_kinematics(m, d)
+        if self.has_payload:
+            self.set_weld("payload_hook", attached)
+            self.set_weld("payload_stand", not attached)
+
+    def set_weld(self, name: str, active: bool) -> None:
+        """Switch a weld on at the bodies' relative pose of now (eq_data: body2 in body1's
+        frame), or off."""
+        m, d = self.model, self.data
+        i = m.equality(name).id
+        if active:
+            b1, b2 = int(m.eq_obj1id[i]), int(m.eq_obj2id[i])
+            q1_inv = np.zeros(4)
+            mujoco.mju_negQuat(q1_inv, d.xquat[b1])
+            rel_p = np.zeros(3)
+            mujoco.mju_rotVecQuat(rel_p, d.xpos[b2] - d.xpos[b1], q1_inv)
+            rel_q = np.zeros(4)
+            mujoco.mju_mulQuat(rel_q, q1_inv, d.xquat[b2])
+            m.eq_data[i, 3:6] = rel_p
+            m.eq_data[i, 6:10] = rel_q
+        d.eq_active[i] = active
+
+    def events(self) -> list[tuple[float, str]]:
+        """The scheduled events: (time [s], "attach" | "release")."""
+        mech = self.mechanism
+        if not self.has_payload:
+            return []
+        out = []
+        if mech.attach_s > 0.0:
+            out.append((mech.attach_s, "attach"))
+        if mech.release_s > 0.0:
+            out.append((mech.release_s, "release"))
+        return out
+
+    def event(self, kind: str) -> None:
+        """Carry out a scheduled event now: hook the payload to the boom, or set it down."""
+        mujoco.mj_kinematics(self.model, self.data)
+        self.set_weld("payload_hook", kind == "attach")
+        self.set_weld("payload_stand", kind != "attach")
+
+    def holding_force_N(self, x0: float, load: float = 0.0) -> float:
+        """The hydraulic force [N] that holds the boom at rest at x0 under ``load``: virtual
+        work, F = dU/dx + load, U the potential energy of every body in gravity from MuJoCo's
+        kinematics, the loop closed at x +- h (central difference, h = 1e-5 m)."""
+        m, d = self.model, self.data
+        qpos = d.qpos.copy()
+        h = 1e-5
+        u = []
+        hooked = self.has_payload and bool(d.eq_active[m.equality("payload_hook").id])
+        for x in (x0 - h, x0 + h):
+            set_pose(m, d, self.geometry, x)
+            mujoco.mj_kinematics(m, d)
+            if hooked:                          # the payload moves with the boom
+                hang_payload(m, d)
+                mujoco.mj_kinematics(m, d)
+            u.append(-float(np.sum(m.body_mass[:, None] * d.xipos * m.opt.gravity)))
+        d.qpos[:] = qpos
+        mujoco.mj_forward(m, d)
+        return (u[1] - u[0]) / (2.0 * h) + load

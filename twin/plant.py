@@ -40,6 +40,7 @@ import mujoco
 import numpy as np
 
 from twin import hydraulics, jit, motor
+from twin.boom import Boom
 from twin.errors import ConfigError, DivergenceError
 from twin.hydraulics import FLOW_NAMES, Circuit, pump_torque_Nm
 from twin.jit import njit
@@ -290,20 +291,20 @@ class Plant:
         self.drive = motor.drive(self.params, self.fidelity)
         if mjcf is None:
             mjcf = model_path("boom.xml" if self.params.mechanism.model == "boom" else "ddh.xml")
-        self.general = Path(mjcf).name != "ddh.xml"
         try:
             self.model = mujoco.MjModel.from_xml_path(str(mjcf))
         except ValueError as err:
             raise ConfigError(f"mjcf: cannot load {mjcf}: {str(err).splitlines()[0]}") from None
+        # recognised by its elements: a mechanism (x'' from MuJoCo's forward dynamics) unless
+        # the slide is the model's only joint (model/ddh.xml: one moving mass)
+        self.general = self.model.njnt > 1
         self._configure_model()
         self.data = mujoco.MjData(self.model)
         mujoco.mj_setConst(self.model, self.data)   # derived constants after the edits above
         self._site_xpos = self.data.site_xpos
-        self.geometry = None
-        if self.general and all(self._has(mujoco.mjtObj.mjOBJ_JOINT, j)
-                                for j in ("boom", "barrel")):
-            from twin.boom import BoomGeometry
-            self.geometry = BoomGeometry.of(self.model)
+        self.boom: Boom | None = (Boom(self.model, self.data, self.params.mechanism)
+                                  if Boom.present(self.model) else None)
+        self.geometry = None if self.boom is None else self.boom.geometry
         gap = (self._site_id("rod_end"), self._site_id("rod_pin"))
         if min(gap) < 0:
             gap = (-1, -1)
@@ -427,8 +428,8 @@ class Plant:
             p_a0 = check_value("p_a0", p_a0, -math.inf, math.inf, True, True, "Pa")
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[self._qpos_adr] = x0
-        if self.geometry is not None:
-            self._pose_boom(x0)
+        if self.boom is not None:
+            self.boom.pose(x0)
         mujoco.mj_forward(self.model, self.data)
         c, st = self.circuit, self.state
         st[:] = 0.0
@@ -462,105 +463,23 @@ class Plant:
         dr = self.drive
         st[S_Z] = 0.0 if dr.ideal else t_p / (motor.TWO_PI * dr.ki)
 
-    # -- a mechanism: pose, holding force, payload events -------------------------------------
-    def _pose_boom(self, x0: float) -> None:
-        """The boom's joints closed around the slide at x0, the payload on the hook (attached
-        from the start) or on its stand at the pick angle; the welds' poses from there."""
-        from twin import boom
-        m, d, mech = self.model, self.data, self.params.mechanism
-        geometry = self.geometry
-        assert geometry is not None
-        pay = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "payload"))
-        if pay >= 0:
-            theta_rest = 0.0
-            if mech.attach_s > 0.0:
-                theta_rest = math.radians(mech.pick_angle_deg)
-                x_rest = geometry.length(theta_rest) - geometry.l_min
-                boom.set_pose(m, d, geometry, min(max(x_rest, 0.0), self.params.cylinder.stroke_m))
-            mujoco.mj_kinematics(m, d)
-            self._hang_payload()
-        boom.set_pose(m, d, geometry, x0)
-        mujoco.mj_kinematics(m, d)
-        if pay >= 0 and mech.attach_s == 0.0:
-            self._hang_payload()
-            mujoco.mj_kinematics(m, d)
-        if pay >= 0:
-            attached = mech.attach_s == 0.0
-            self._set_weld("payload_hook", attached)
-            self._set_weld("payload_stand", not attached)
-
-    def _hang_payload(self) -> None:
-        """Put the payload on the boom's hook site (positions from the last kinematics)."""
-        m, d = self.model, self.data
-        adr = int(m.joint("payload").qposadr[0])
-        d.qpos[adr:adr + 3] = d.site("hook").xpos
-        d.qpos[adr + 3:adr + 7] = d.body("boom").xquat
-
-    def _set_weld(self, name: str, active: bool) -> None:
-        """Switch a weld on at the bodies' relative pose of now (eq_data: body2 in body1's
-        frame), or off."""
-        m, d = self.model, self.data
-        eq = m.equality(name)
-        i = eq.id
-        if active:
-            b1, b2 = int(m.eq_obj1id[i]), int(m.eq_obj2id[i])
-            p1, q1 = d.xpos[b1], d.xquat[b1]
-            p2, q2 = d.xpos[b2], d.xquat[b2]
-            q1_inv = np.zeros(4)
-            mujoco.mju_negQuat(q1_inv, q1)
-            rel_p = np.zeros(3)
-            mujoco.mju_rotVecQuat(rel_p, p2 - p1, q1_inv)
-            rel_q = np.zeros(4)
-            mujoco.mju_mulQuat(rel_q, q1_inv, q2)
-            m.eq_data[i, 3:6] = rel_p
-            m.eq_data[i, 6:10] = rel_q
-        d.eq_active[i] = active
-
+    # -- the mechanism (twin.boom.Boom) -------------------------------------------------------
     def events(self) -> list[tuple[float, str]]:
         """The mechanism's scheduled events: (time [s], "attach" | "release")."""
-        mech = self.params.mechanism
-        if self.geometry is None or int(mujoco.mj_name2id(
-                self.model, mujoco.mjtObj.mjOBJ_BODY, "payload")) < 0:
-            return []
-        out = []
-        if mech.attach_s > 0.0:
-            out.append((mech.attach_s, "attach"))
-        if mech.release_s > 0.0:
-            out.append((mech.release_s, "release"))
-        return out
+        return [] if self.boom is None else self.boom.events()
 
     def event(self, kind: str) -> None:
-        """Carry out a scheduled event now: hook the payload to the boom, or set it down."""
-        mujoco.mj_kinematics(self.model, self.data)
-        self._set_weld("payload_hook", kind == "attach")
-        self._set_weld("payload_stand", kind != "attach")
+        """Carry out a scheduled event of the mechanism now."""
+        assert self.boom is not None
+        self.boom.event(kind)
 
     def holding_force_N(self, load: float = 0.0) -> float:
-        """The hydraulic force [N] that holds the mechanism at rest now under ``load``.
-
-        With a linkage (a boom): virtual work, F = dU/dx + load, U the potential energy of
-        every body in gravity from MuJoCo's kinematics, the loop closed at x +- h (central
-        difference, h = 1e-5 m). Otherwise: the force at which the slide's acceleration, affine
-        in it, is zero (two forward evaluations)."""
+        """The hydraulic force [N] that holds the mechanism at rest now under ``load``: the
+        boom's by virtual work (twin.boom.Boom), else the force at which the slide's
+        acceleration, affine in it, is zero (two forward evaluations)."""
         m, d = self.model, self.data
-        if self.geometry is not None:
-            from twin import boom
-            x0 = float(d.qpos[self._qpos_adr])
-            qpos = d.qpos.copy()
-            h = 1e-5
-            u = []
-            hooked = self._has(mujoco.mjtObj.mjOBJ_BODY, "payload") and bool(
-                d.eq_active[m.equality("payload_hook").id])
-            for x in (x0 - h, x0 + h):
-                boom.set_pose(m, d, self.geometry, x)
-                mujoco.mj_kinematics(m, d)
-                if hooked:                          # the payload moves with the boom
-                    self._hang_payload()
-                    mujoco.mj_kinematics(m, d)
-                u.append(-float(np.sum(m.body_mass[:, None] * d.xipos * m.opt.gravity)))
-            d.qpos[:] = qpos
-            mujoco.mj_forward(m, d)
-            return (u[1] - u[0]) / (2.0 * h) + load
+        if self.boom is not None:
+            return self.boom.holding_force_N(float(d.qpos[self._qpos_adr]), load)
         d.qvel[:] = 0.0
         d.ctrl[self._act_load] = load
         acc = []

@@ -263,66 +263,128 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
         yd = sample(reference, times)
     refs[:, 1 + controller.reference_derivatives:] = 0.0   # only what the controller reads
     hot = plant.hot_args()
-    compiled = controller.kernel(control_times)
-    if compiled is not None and (sensor is None or hasattr(sensor, "noise")):
-        if sensor is None:
-            sensing = (False, np.zeros(N_SENSOR_PARAMS), np.zeros(N_SENSOR_STATE),
-                       np.zeros((1, 3)))
-        else:
-            sensing = (True, sensor.sp, sensor.ss, sensor.noise(len(control_times)))
-        return _run_compiled(plant, controller, compiled, hot, loads, refs, yd, n_steps,
-                             ctrl_every, record_every, names, out, steps, col_plant, col_sig,
-                             sensing, col_meas,
-                             _meta(plant, controller, n_steps, ctrl_every, record_every),
-                             progress, observer)
-    advance = plant._advance
-    row = np.zeros(len(PLANT_CHANNELS))
-    outputs = plant.outputs
-    update = controller.update
-    ref = None
-    k = 0
-    jit.announce(closed_loop)
+    status = np.zeros(2)
+    kernel = controller.kernel(control_times)
+    if kernel is not None and (sensor is None or hasattr(sensor, "noise")):
+        block = _compiled_block(controller, kernel, hot, loads, refs, yd, n_steps, ctrl_every,
+                                record_every, out, steps, col_plant, col_sig, col_meas,
+                                sensor, len(control_times), status)
+    else:
+        block = _python_block(plant, controller, hot, loads, refs, yd, n_steps, ctrl_every,
+                              record_every, out, steps, col_plant, col_sig, col_meas,
+                              sensor, derivs is not None, status)
+    return _run(plant, controller, block, status, n_steps, ctrl_every, record_every, names,
+                out, steps, progress, observer)
+
+
+Block = Callable[[int, int], int]
+
+
+def _run(plant: Plant, controller: Controller, block: Block, status: np.ndarray, n_steps: int,
+         ctrl_every: int, record_every: int, names: tuple[str, ...], out: np.ndarray,
+         steps: np.ndarray, progress: Callable[[int, int], None] | None,
+         observer: Callable[[Result], None] | None) -> Result:
+    """The one orchestration loop, for compiled and Python controllers alike: blocks of about
+    WARNING_POLL_STEPS physics steps (``block(k0, k1)`` runs the closed loop from k0 to k1 and
+    returns the step reached, ``status`` saying why it stopped early), a mechanism's event
+    carried out at the control instant it falls on, and between blocks the divergence checks,
+    MuJoCo's warning counters, ``progress`` and ``observer``."""
+    dt = plant.dt
+    per_block = ctrl_every * max(1, -(-WARNING_POLL_STEPS // ctrl_every))
     events = event_steps(plant, dt, ctrl_every, n_steps)
+    k = 0
     try:
-        for k in range(0, n_steps, ctrl_every):
+        while k < n_steps:
             while events and events[0][0] <= k:        # a mechanism event at this instant
                 plant.event(events.pop(0)[1])
-            # a control instant: the plant's outputs at t_k (x'' under F(t_k)) through the
-            # sensor to the controller, whose command is held for ctrl_every physics steps
-            t = k * dt
-            y = outputs(float(loads[k]))
-            if sensor is not None:
-                y = sensor(t, y)
-            if derivs is not None:
-                ref = tuple(refs[k // ctrl_every].tolist())
-            u = update(t, y, ref)
-            if not -1e9 < u < 1e9:
-                raise DivergenceError(t, f"controller command n = {u!r} rev/s")
-            m = min(ctrl_every, n_steps - k)
-            done = advance(*hot, u, loads, yd, k, m, row, steps, out, record_every, col_plant)
-            j0, j1 = -(-k // record_every), -(-(k + done) // record_every)
-            if j1 > j0:                                   # the rows recorded in this period
-                if sensor is not None:
-                    out[j0:j1, col_meas:col_sig] = y
-                if ctl_names:
-                    out[j0:j1, col_sig:] = controller.signals
-            if done < m:
-                k += done
+            k = block(k, min(k + per_block, n_steps, events[0][0] if events else n_steps))
+            if status[0] == 1.0:
+                raise DivergenceError(k * dt, f"controller command n = {float(status[1])!r} "
+                                      "rev/s")
+            if status[0] == 2.0:
                 raise plant.divergence()
-            if (k + m) // WARNING_POLL_STEPS > k // WARNING_POLL_STEPS or k == 0:
-                warn = plant.mujoco_warnings()
-                if warn:
-                    raise DivergenceError(t, f"MuJoCo warnings {warn}")
-                if progress is not None:
-                    progress(k + m, n_steps)
-                if observer is not None:
-                    observer(_partial(names, out, steps, k + m, record_every, dt, controller))
+            warn = plant.mujoco_warnings()
+            if warn:
+                raise DivergenceError(k * dt, f"MuJoCo warnings {warn}")
+            if progress is not None:
+                progress(k, n_steps)
+            if observer is not None:
+                observer(_partial(names, out, steps, k, record_every, dt, controller))
     except DivergenceError as err:
         err.partial = _partial(names, out, steps, k, record_every, dt, controller, copy=True)
         err.partial.meta["diverged_at_s"] = err.time_s
         raise
     return Result(names, out, _meta(plant, controller, n_steps, ctrl_every, record_every),
                   steps)
+
+
+def _compiled_block(controller: Controller, kernel: Any, hot: tuple[Any, ...],
+                    loads: np.ndarray, refs: np.ndarray, yd: np.ndarray, n_steps: int,
+                    ctrl_every: int, record_every: int, out: np.ndarray, steps: np.ndarray,
+                    col_plant: int, col_sig: int, col_meas: int, sensor: Any, n_control: int,
+                    status: np.ndarray) -> Block:
+    """Blocks of the run in the compiled :func:`closed_loop` (law and sensor compiled too)."""
+    for name, a in (("params", kernel.params), ("state", kernel.state),
+                    ("signals", kernel.signals)):
+        if not (isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous):
+            raise ConfigError(f"controller {controller.name}: kernel {name} must be a "
+                              "C-contiguous float64 numpy array (the cfunc reads it by pointer)")
+    if len(kernel.signals) != len(controller.channels):
+        raise ConfigError(f"controller {controller.name}: kernel signals has "
+                          f"{len(kernel.signals)} values for {len(controller.channels)} channels")
+    if sensor is None:
+        sensing = (False, np.zeros(N_SENSOR_PARAMS), np.zeros(N_SENSOR_STATE), np.zeros((1, 3)))
+    else:
+        sensing = (True, sensor.sp, sensor.ss, sensor.noise(n_control))
+    row = np.zeros(len(PLANT_CHANNELS))
+    args = (kernel.function, kernel.params, kernel.state, kernel.signals, *hot, loads, refs, yd)
+    tail = (n_steps, ctrl_every, row, steps, out, record_every, col_plant, col_sig, *sensing,
+            col_meas, status)
+    run = jit.entry(closed_loop, *args, 0, 0, *tail)
+
+    def block(k0: int, k1: int) -> int:
+        return int(run(*args, k0, k1, *tail))
+    return block
+
+
+def _python_block(plant: Plant, controller: Controller, hot: tuple[Any, ...],
+                  loads: np.ndarray, refs: np.ndarray, yd: np.ndarray, n_steps: int,
+                  ctrl_every: int, record_every: int, out: np.ndarray, steps: np.ndarray,
+                  col_plant: int, col_sig: int, col_meas: int, sensor: Any, has_ref: bool,
+                  status: np.ndarray) -> Block:
+    """Blocks of the run with the controller (and the sensor) called from Python at every
+    control instant, the compiled plant (:func:`twin.plant.advance`) in between: what
+    :func:`closed_loop` does, step for step."""
+    advance, outputs, update = plant._advance, plant.outputs, controller.update
+    dt = plant.dt
+    row = np.zeros(len(PLANT_CHANNELS))
+    sig_cols = len(controller.channels)
+
+    def block(k: int, k1: int) -> int:
+        while k < k1:
+            t = k * dt
+            y = outputs(float(loads[k]))         # x'' under F(t_k)
+            if sensor is not None:
+                y = sensor(t, y)
+            ref = tuple(refs[k // ctrl_every].tolist()) if has_ref else None
+            u = update(t, y, ref)
+            if not -1e9 < u < 1e9:
+                status[0], status[1] = 1.0, u
+                return k
+            m = min(ctrl_every, n_steps - k)
+            done = advance(*hot, u, loads, yd, k, m, row, steps, out, record_every, col_plant)
+            j0, j1 = -(-k // record_every), -(-(k + done) // record_every)
+            if j1 > j0:                                   # the rows recorded in this period
+                if sensor is not None:
+                    out[j0:j1, col_meas:col_sig] = y
+                if sig_cols:
+                    out[j0:j1, col_sig:] = controller.signals
+            if done < m:
+                status[0] = 2.0
+                return int(k + done)
+            k += m
+        return k
+    return block
 
 
 def _partial(names: tuple[str, ...], out: np.ndarray, steps: np.ndarray, k: int,
@@ -345,59 +407,3 @@ def _meta(plant: Plant, controller: Controller, n_steps: int, ctrl_every: int,
             "controller": controller.name, "mujoco_warnings": plant.mujoco_warnings(),
             "controller_channels": tuple(controller.channels),
             **controller.meta}
-
-
-def _run_compiled(plant: Plant, controller: Controller, kernel: Any, hot: tuple[Any, ...],
-                  loads: np.ndarray, refs: np.ndarray, yd: np.ndarray, n_steps: int,
-                  ctrl_every: int, record_every: int, names: tuple[str, ...], out: np.ndarray,
-                  steps: np.ndarray, col_plant: int, col_sig: int,
-                  sensing: tuple[bool, np.ndarray, np.ndarray, np.ndarray], col_meas: int,
-                  meta: dict[str, Any],
-                  progress: Callable[[int, int], None] | None = None,
-                  observer: Callable[[Result], None] | None = None) -> Result:
-    """The whole run in :func:`closed_loop`, in blocks of about WARNING_POLL_STEPS steps
-    between which MuJoCo's warning counters are read."""
-    dt = plant.dt
-    for name, a in (("params", kernel.params), ("state", kernel.state),
-                    ("signals", kernel.signals)):
-        if not (isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous):
-            raise ConfigError(f"controller {controller.name}: kernel {name} must be a "
-                              "C-contiguous float64 numpy array (the cfunc reads it by pointer)")
-    if len(kernel.signals) != len(controller.channels):
-        raise ConfigError(f"controller {controller.name}: kernel signals has "
-                          f"{len(kernel.signals)} values for {len(controller.channels)} channels")
-    row = np.zeros(len(PLANT_CHANNELS))
-    status = np.zeros(2)
-    block = ctrl_every * max(1, -(-WARNING_POLL_STEPS // ctrl_every))
-    run = jit.entry(closed_loop, kernel.function, kernel.params, kernel.state, kernel.signals,
-                    *hot, loads, refs, yd, 0, 0, n_steps, ctrl_every, row, steps, out,
-                    record_every, col_plant, col_sig, *sensing, col_meas, status)
-    k = 0
-    events = event_steps(plant, dt, ctrl_every, n_steps)
-    try:
-        while k < n_steps:
-            while events and events[0][0] <= k:        # a mechanism event at this instant
-                plant.event(events.pop(0)[1])
-            k1 = min(k + block, n_steps, events[0][0] if events else n_steps)
-            k = run(kernel.function, kernel.params, kernel.state, kernel.signals, *hot, loads,
-                    refs, yd, k, k1, n_steps, ctrl_every, row, steps, out, record_every,
-                    col_plant, col_sig, *sensing, col_meas, status)
-            if status[0] == 1.0:
-                raise DivergenceError(k * dt, f"controller command n = {float(status[1])!r} "
-                                      "rev/s")
-            if status[0] == 2.0:
-                raise plant.divergence()
-            warn = plant.mujoco_warnings()
-            if warn:
-                raise DivergenceError(k * dt, f"MuJoCo warnings {warn}")
-            if progress is not None:
-                progress(k, n_steps)
-            if observer is not None:
-                observer(_partial(names, out, steps, k, record_every, dt, controller))
-    except DivergenceError as err:
-        err.partial = _partial(names, out, steps, k, record_every, dt, controller, copy=True)
-        err.partial.meta["diverged_at_s"] = err.time_s
-        raise
-    meta["mujoco_warnings"] = plant.mujoco_warnings()
-    return Result(names, out, meta, steps)
-
