@@ -36,8 +36,6 @@ def main() -> None:
             t1 = time.perf_counter()
             out = Path(tmp) / f"run{i}.rrd"
             record.write(out, result, model=model, metadata=record.scenario_metadata(scn),
-                         torque_limit_Nm=scn.plant.motor.torque_limit_Nm,
-                         speed_limit_rev_per_s=scn.plant.motor.speed_limit_rev_per_s,
                          stability=result.meta.get("stability"))
             t2 = time.perf_counter()
             sim.append(t1 - t0)

@@ -61,7 +61,6 @@ def run_and_recording(tmp_path_factory):
     rr.set_strict_mode(True)
     record.write(out, result, model=mujoco.MjModel.from_xml_path(str(model_path())),
                  metadata=record.scenario_metadata(scn), series_hz=1000.0, scene_hz=50.0,
-                 torque_limit_Nm=13.5, speed_limit_rev_per_s=50.0,
                  stability=result.meta["stability"])
     return result, out
 
@@ -292,12 +291,11 @@ def test_readable_series_events_and_scale(tmp_path: Path) -> None:
                 if name == "SeriesLines:aggregation_policy"
                 for row in ch.to_record_batch().column(name).to_pylist()]
     assert policies and all(p is not None for p in policies)
-    series = record.series_for(result, scn.plant.motor.speed_limit_rev_per_s)
+    series = record.series_for(result)
     limited = record.channel_values(result, series["signals/motor/speed"][0][1])
     assert np.max(np.abs(limited)) <= scn.plant.motor.speed_limit_rev_per_s
     assert "signals/motor/command" in series
-    ev = record.events(result, torque_limit_Nm=scn.plant.motor.torque_limit_Nm,
-                       speed_limit_rev_per_s=scn.plant.motor.speed_limit_rev_per_s)
+    ev = record.events(result)
     assert ev and all(" from " in e[2] and " to " in e[2] for e in ev)
     assert not any("not listed" in e[2] for e in ev)
     lo, hi = record.pressure_scale_bar(result)
@@ -357,7 +355,7 @@ def test_live_stream_sends_rows_while_the_run_goes(tmp_path: Path,
             rec.save(str(live), default_blueprint=layout)  # type: ignore[arg-type]
         return sink
 
-    monkeypatch.setattr(record, "live_sink", saving_sink)
+    monkeypatch.setattr(record.writing, "live_sink", saving_sink)
     stream = record.live_stream(scn, True, None, 1000.0)
     seen: list[int] = []
 
@@ -482,7 +480,7 @@ def test_stored_layout_opens_collapsed_with_legends_off_the_data(tmp_path: Path)
     assert series_views and all(v.get("view_range") == {"start": 0, "end": 2_000_000_000}
                                 for v in series_views)          # the whole 2 s, in ns
     corners = {c.value: c.name for c in rr.blueprint.components.Corner2D}
-    series = record.series_for(result, scn.plant.motor.speed_limit_rev_per_s)
+    series = record.series_for(result)
     plot_pt = record.run_grid(series)[1]
     checked = freed = 0
     for view in views.values():
@@ -556,3 +554,26 @@ def test_a_run_diverged_before_its_first_row_opens_on_its_event(tmp_path: Path) 
         str(model_path())), metadata={}, diverged="diverged at t = 0 s", diverged_at_s=0.0)
     assert _blueprint_origins(out)[1] == {"/events"}
     assert {"/events", "/meta"} <= entity_paths(out)
+
+
+def test_the_recorder_takes_the_drive_from_the_result() -> None:
+    """The drive that ran decides the saturation events and the limited-command panel, not the
+    fidelity: a PI drive at paper fidelity with an 8 N*m limit under F1 saturates and says so; an
+    ideal drive at full fidelity has no torque limit, so no torque event, and its speed limit
+    is the one it keeps."""
+    pi = scenario.load("simple-sine-f1", ("duration_s=1.0", "plant.motor.drive=pi",
+                                          "plant.motor.torque_limit_Nm=8.0"))
+    result, _ = assembly.execute(pi)
+    assert result.meta["drive"] == {"kind": "pi", "speed_limit_rev_per_s": 50.0,
+                                    "torque_limit_Nm": 8.0, "rated_torque_Nm": 4.5}
+    assert any(e[2].startswith("motor torque saturated") for e in record.events(result))
+    assert "signals/motor/command" in record.series_for(result)
+    ideal = scenario.load("simple-sine-f1", ("duration_s=1.0", "fidelity=full",
+                                             "plant.motor.drive=ideal"))
+    result, _ = assembly.execute(ideal)
+    assert result.meta["drive"]["torque_limit_Nm"] is None
+    assert result.meta["drive"]["speed_limit_rev_per_s"] == 50.0
+    assert not any("torque saturated" in e[2] for e in record.events(result))
+    paper, _ = assembly.execute(scenario.load("simple-sine-f1", ("duration_s=0.2",)))
+    assert paper.meta["drive"]["speed_limit_rev_per_s"] is None     # the paper's n = u
+    assert "signals/motor/command" not in record.series_for(paper)

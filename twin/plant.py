@@ -73,6 +73,12 @@ def model_path(name: str = "ddh.xml") -> Path:
     return p
 
 
+def shipped_model(params: PlantParams) -> Path:
+    """The shipped MJCF of a plant's mechanism (``mechanism.model``): model/ddh.xml, the slide,
+    or model/boom.xml."""
+    return model_path("boom.xml" if params.mechanism.model == "boom" else "ddh.xml")
+
+
 #: The plant's state vector (``Plant.state``), by position: position [m], velocity [m/s],
 #: pressures [Pa], accumulator gas volume [m^3], shaft speed [rev/s], speed-loop integral [rev],
 #: the last step's end-stop and friction forces [N], the oil contents [m^3 at p0] (entrained-air
@@ -290,7 +296,7 @@ class Plant:
         self.circuit = hydraulics.circuit(self.params, self.fidelity)
         self.drive = motor.drive(self.params, self.fidelity)
         if mjcf is None:
-            mjcf = model_path("boom.xml" if self.params.mechanism.model == "boom" else "ddh.xml")
+            mjcf = shipped_model(self.params)
         try:
             self.model = mujoco.MjModel.from_xml_path(str(mjcf))
         except ValueError as err:
@@ -462,6 +468,28 @@ class Plant:
         t_p = hydraulics.pump_torque_Nm(c, float(st[S_PA]), float(st[S_PB]), float(st[S_PACC]))
         dr = self.drive
         st[S_Z] = 0.0 if dr.ideal else t_p / (motor.TWO_PI * dr.ki)
+
+    def drive_info(self) -> dict[str, Any]:
+        """The drive that runs, as a result reports it: ``kind`` ideal | pi, its limits (None:
+        none; the paper's ideal motor has none, an explicitly ideal drive its speed limit, the
+        PI drive both) and the rated torque it is judged against (where the motor is modelled,
+        the PI drive)."""
+        dr = self.drive
+        return {"kind": "ideal" if dr.ideal else "pi",
+                "speed_limit_rev_per_s": (None if dr.ideal and not dr.limited
+                                          else dr.speed_limit),
+                "torque_limit_Nm": None if dr.ideal else dr.torque_limit,
+                "rated_torque_Nm": None if dr.ideal else dr.rated_torque}
+
+    def mechanism_info(self) -> dict[str, Any] | None:
+        """The mechanism a result's scene is drawn with: None for the slide; for the boom its
+        model and payload (mass, and the pick angle at which it waits on its stand)."""
+        if self.boom is None:
+            return None
+        mech = self.params.mechanism
+        return {"model": "boom", "payload_kg": mech.payload_kg if self.boom.has_payload
+                else 0.0, "pick_angle_deg": mech.pick_angle_deg,
+                "attached_at_start": mech.attach_s == 0.0}
 
     # -- the mechanism (twin.boom.Boom) -------------------------------------------------------
     def events(self) -> list[tuple[float, str]]:

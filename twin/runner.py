@@ -292,11 +292,15 @@ def _run(plant: Plant, controller: Controller, block: Block, status: np.ndarray,
     dt = plant.dt
     per_block = ctrl_every * max(1, -(-WARNING_POLL_STEPS // ctrl_every))
     events = event_steps(plant, dt, ctrl_every, n_steps)
+    done: list[dict[str, Any]] = []
+    meta = _meta(plant, controller, n_steps, ctrl_every, record_every, done)
     k = 0
     try:
         while k < n_steps:
             while events and events[0][0] <= k:        # a mechanism event at this instant
-                plant.event(events.pop(0)[1])
+                kind = events.pop(0)[1]
+                plant.event(kind)
+                done.append({"t_s": k * dt, "kind": kind})
             k = block(k, min(k + per_block, n_steps, events[0][0] if events else n_steps))
             if status[0] == 1.0:
                 raise DivergenceError(k * dt, f"controller command n = {float(status[1])!r} "
@@ -309,13 +313,14 @@ def _run(plant: Plant, controller: Controller, block: Block, status: np.ndarray,
             if progress is not None:
                 progress(k, n_steps)
             if observer is not None:
-                observer(_partial(names, out, steps, k, record_every, dt, controller))
+                observer(_partial(names, out, steps, k, record_every, meta))
     except DivergenceError as err:
-        err.partial = _partial(names, out, steps, k, record_every, dt, controller, copy=True)
+        meta["mujoco_warnings"] = plant.mujoco_warnings()
+        err.partial = _partial(names, out, steps, k, record_every, meta, copy=True)
         err.partial.meta["diverged_at_s"] = err.time_s
         raise
-    return Result(names, out, _meta(plant, controller, n_steps, ctrl_every, record_every),
-                  steps)
+    meta["mujoco_warnings"] = plant.mujoco_warnings()
+    return Result(names, out, meta, steps)
 
 
 def _compiled_block(controller: Controller, kernel: Any, hot: tuple[Any, ...],
@@ -388,22 +393,23 @@ def _python_block(plant: Plant, controller: Controller, hot: tuple[Any, ...],
 
 
 def _partial(names: tuple[str, ...], out: np.ndarray, steps: np.ndarray, k: int,
-             record_every: int, dt: float, controller: Controller, copy: bool = False
-             ) -> Result:
+             record_every: int, meta: dict[str, Any], copy: bool = False) -> Result:
     """The rows of the first k steps: views for an observer, copies for a diverged run's
     partial result."""
     rows, per_step = out[:-(-k // record_every)], steps[:k]
     if copy:
         rows, per_step = rows.copy(), per_step.copy()
-    return Result(names, rows, {"dt": dt, "controller": controller.name,
-                                "controller_channels": tuple(controller.channels),
-                                **controller.meta}, per_step)
+    return Result(names, rows, dict(meta), per_step)
 
 
 def _meta(plant: Plant, controller: Controller, n_steps: int, ctrl_every: int,
-          record_every: int) -> dict[str, Any]:
+          record_every: int, events: list[dict[str, Any]]) -> dict[str, Any]:
+    """What a result says about its run, for the metrics and the recorder (which read nothing
+    else): the steps, the controller and its channels, the drive that ran with its limits
+    (twin.plant.Plant.drive_info), the mechanism and the events carried out."""
     return {"dt": plant.dt, "n_steps": n_steps, "control_every": ctrl_every,
             "record_every": record_every, "fidelity": plant.fidelity,
             "controller": controller.name, "mujoco_warnings": plant.mujoco_warnings(),
             "controller_channels": tuple(controller.channels),
-            **controller.meta}
+            "drive": plant.drive_info(), "mechanism": plant.mechanism_info(),
+            "events": events, **controller.meta}

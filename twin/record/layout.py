@@ -1,0 +1,295 @@
+"""The viewer-fitting rules (rerun 0.41's viewer in a 1600 x 1000 window): y ranges the viewer
+labels, legends placed off the data, the grid of panels and the blueprint. A rerun upgrade that
+changes how the viewer draws touches this file alone."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import mujoco
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from twin.record.series import (
+    PANEL_TITLES,
+    PRESSURE_SCALE_BAR,
+    controller_panels,
+    error_unit,
+    values,
+)
+from twin.runner import Result
+
+
+def whole_time(t0: float, t1: float) -> Any:
+    """A plot's time axis opening on ``t0..t1`` [s], the whole run: the viewer's own default
+    shows about a minute around the time cursor, so a 200 s run would open on its first 30 s
+    (seen), and a diverged run's rows would fill the axis as if they were the whole run."""
+    return rrb.TimeAxis(view_range=rr.TimeRange(start=rr.TimeRangeBoundary.absolute(seconds=t0),
+                                                end=rr.TimeRangeBoundary.absolute(seconds=t1)))
+
+#: The event log's columns: its time, level and text (the entity path is always /events).
+EVENT_COLUMNS = rrb.archetypes.TextLogColumns(
+    timeline_columns=[rrb.encodings.TimelineColumn("sim_time")],
+    text_log_columns=[rrb.encodings.TextLogColumn("EntityPath", visible=False),
+                      rrb.encodings.TextLogColumn("LogLevel"),
+                      rrb.encodings.TextLogColumn("Body")])
+
+
+def camera(model: mujoco.MjModel | None) -> Any:
+    """A first-open 3D camera that frames the whole machine (the slide and its power unit,
+    or the boom with its payload)."""
+    if model is not None and int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT,
+                                                   "boom")) >= 0:
+        return rrb.archetypes.EyeControls3D(position=[0.85, -3.0, 1.3],
+                                            look_target=[0.85, 0.0, 0.8])
+    return rrb.archetypes.EyeControls3D(position=[0.41, -1.52, 0.78],
+                                        look_target=[0.41, -0.1, 0.15])
+
+
+#: The window the legend placement assumes [points] (the README's screenshots' size), the
+#: size of one plot of a run layout in it (4 x 5 panels; run_grid gives each layout its own),
+#: and of a legend's row and character there.
+WINDOW_PT = (1600.0, 1000.0)
+RUN_PLOT_PT = (232.0, 140.0)
+LEGEND_ROW_PT, LEGEND_CHAR_PT, LEGEND_PAD_PT = 19.0, 5.5, 40.0
+#: The least distance between two labelled grid lines of a plot's axis in the viewer [points]
+#: (seen: 22.4 labelled, 21.1 faded, 20 not).
+LABEL_GAP_PT = 22.0
+#: The margin of a plot's y range either side of its data, as a share of their span.
+AXIS_PAD = 0.03
+#: The least share of a plot's y range its data span when the range grows to free a legend.
+MIN_DATA_SHARE = 0.4
+_CORNERS = ("LeftTop", "RightTop", "LeftBottom", "RightBottom")
+
+
+def axis_range(lo: float, hi: float, plot_h_pt: float) -> tuple[float, float, float]:
+    """The y range a plot of ``plot_h_pt`` points shows ``[lo, hi]`` on so that its axis has
+    at least two labels, and the labelled step: ``(a, b, step)``.
+
+    The viewer labels its grid lines at powers of ten only, and only those ``LABEL_GAP_PT``
+    apart. The step is the smallest power of ten whose lines are that far apart once the range
+    reaches a second line (the nearer one, where the data cross only one); the range is the
+    data's so widened, with up to ``AXIS_PAD`` of its span either side as long as the step
+    stays labelled (``-7.4..1.9`` mm on 142 points becomes about ``-10.3..2.2``, step 10).
+    Constant data get a span of 20 % of their value (1 about zero)."""
+    if not (math.isfinite(lo) and math.isfinite(hi) and math.isfinite(hi - lo)):
+        return lo, hi, math.nan                 # (the viewer's own range then)
+    if hi <= lo:
+        half = 0.1 * abs(hi) if hi != 0.0 else 0.5
+        lo, hi = lo - half, hi + half
+    k = math.floor(math.log10(hi - lo)) - 1
+    while True:
+        step = 10.0 ** k
+        first, last = math.ceil(lo / step), math.floor(hi / step)     # lines inside
+        a, b = lo, hi
+        if last == first:                 # one labelled line: reach the nearer next one
+            below, above = (first - 1) * step, (first + 1) * step
+            if lo - below <= above - hi:
+                a = below
+            else:
+                b = above
+        elif last < first:                # none: reach the two around the range
+            a, b = math.floor(lo / step) * step, math.ceil(hi / step) * step
+        widest = step * plot_h_pt / LABEL_GAP_PT
+        if b - a <= widest:
+            pad = min(AXIS_PAD * (hi - lo), 0.5 * (widest - (b - a)))
+            return a - pad, b + pad, step
+        k += 1
+
+
+def _free(window: np.ndarray, box: tuple[float, float, float, float]) -> bool:
+    eps = 1e-9 * max(abs(box[3] - box[2]), 1e-300)
+    return not np.any((window > box[2] + eps) & (window < box[3] - eps))
+
+
+def legend_size(names: Sequence[str], plot_pt: tuple[float, float] = RUN_PLOT_PT
+                ) -> tuple[float, float]:
+    """A legend's box as fractions of its plot: (width, height), for ``len(names)`` rows as
+    wide as the longest name."""
+    return (min(0.95, (LEGEND_CHAR_PT * max(len(n) for n in names) + LEGEND_PAD_PT)
+                / plot_pt[0]),
+            min(0.8, (LEGEND_ROW_PT * len(names) + 12.0) / plot_pt[1]))
+
+
+def legend_box(t0: float, t1: float, y_range: tuple[float, float], names: Sequence[str],
+               corner: str, plot_pt: tuple[float, float] = RUN_PLOT_PT
+               ) -> tuple[float, float, float, float]:
+    """The part of a plot of times ``t0..t1`` and ``y_range`` that a legend of ``names`` in
+    ``corner`` covers: (t from, t to, y from, y to)."""
+    w, h = legend_size(names, plot_pt)
+    a, b = y_range
+    ts = (t0, t0 + w * (t1 - t0)) if corner.startswith("Left") else (t1 - w * (t1 - t0), t1)
+    ys = (b - h * (b - a), b) if corner.endswith("Top") else (a, a + h * (b - a))
+    return ts[0], ts[1], ys[0], ys[1]
+
+
+def legend_layout(t: np.ndarray, columns: Sequence[np.ndarray], names: Sequence[str],
+                  plot_pt: tuple[float, float] = RUN_PLOT_PT
+                  ) -> tuple[str, tuple[float, float] | None]:
+    """Where a panel's legend goes so that it covers no data, and the y range:
+    ``(corner, y_range)``.
+
+    The y range is :func:`axis_range` of the data. The legend covers :func:`legend_box`. Of the
+    four corners (LeftTop, RightTop, LeftBottom, RightBottom, in that order on ties) the one
+    whose box needs the least head room (or foot room) added to the range to hold no sample
+    wins, and the range gets that room, as long as its axis keeps the same labelled step, or
+    the next one while the data still span ``MIN_DATA_SHARE`` of the range. When no corner can
+    be freed so, the legend goes where it covers the fewest samples and the range stays. No
+    names: just the range. No finite data: (LeftTop, None)."""
+    t = np.asarray(t, dtype=float)
+    vals = [np.asarray(c, dtype=float) for c in columns]
+    finite = np.concatenate([v[np.isfinite(v)] for v in vals]) if vals else np.zeros(0)
+    if t.size < 2 or finite.size == 0:
+        return "LeftTop", None
+    d_lo, d_hi = float(finite.min()), float(finite.max())
+    lo, hi, step = axis_range(d_lo, d_hi, plot_pt[1])
+    if not math.isfinite(step):
+        return "LeftTop", None
+    if not names:
+        return "LeftTop", (lo, hi)
+    h = legend_size(names, plot_pt)[1]
+    t0, t1 = float(t[0]), float(t[-1])
+    freed: list[tuple[float, str, tuple[float, float]]] = []
+    inside: list[tuple[int, str]] = []
+    for corner in _CORNERS:
+        t_a, t_b, y_a, y_b = legend_box(t0, t1, (lo, hi), names, corner, plot_pt)
+        window = np.concatenate([v[(t >= t_a) & (t <= t_b)] for v in vals])
+        window = window[np.isfinite(window)]
+        inside.append((int(np.count_nonzero((window > y_a) & (window < y_b))), corner))
+        a, b = lo, hi
+        if window.size and corner.endswith("Top"):     # box's lower edge above the data
+            b = max(hi, (float(window.max()) - h * lo) / (1.0 - h))
+        elif window.size:                               # its upper edge below them
+            a = min(lo, (float(window.min()) - h * hi) / (1.0 - h))
+        if (a, b) != (lo, hi):
+            a, b, s = axis_range(a, b, plot_pt[1])
+            if corner.endswith("Top"):                 # the pad moved the far end: again
+                b = max(b, (float(window.max()) - h * a) / (1.0 - h))
+            else:
+                a = min(a, (float(window.min()) - h * b) / (1.0 - h))
+            if (b - a) * LABEL_GAP_PT > s * plot_pt[1] * (1 + 1e-12) or not (
+                    s == step or (s == 10.0 * step and d_hi - d_lo >= MIN_DATA_SHARE * (b - a))):
+                continue
+        if _free(window, legend_box(t0, t1, (a, b), names, corner, plot_pt)):
+            freed.append((b - a, corner, (a, b)))
+    if freed:
+        best = min(freed, key=lambda f: f[0])           # min keeps the first on ties
+        return best[1], best[2]
+    return min(inside)[1], (lo, hi)
+
+
+def legend_args(t: np.ndarray | None, columns: Sequence[np.ndarray], names: Sequence[str],
+            plot_pt: tuple[float, float] = RUN_PLOT_PT) -> dict[str, Any]:
+    """The TimeSeriesView arguments of :func:`legend_layout` (without data: a legend top left
+    and the viewer's own range); fewer than two names: no legend."""
+    shown = len(names) > 1
+    if t is None:
+        return {"plot_legend": rrb.PlotLegend(corner=rrb.components.Corner2D.LeftTop,
+                                              visible=shown)}
+    corner, y_range = legend_layout(t, columns, names if shown else (), plot_pt)
+    out: dict[str, Any] = {"plot_legend": rrb.PlotLegend(
+        corner=getattr(rrb.components.Corner2D, corner), visible=shown)}
+    if y_range is not None:
+        out["axis_y"] = rrb.ScalarAxis(range=y_range, zoom_lock=False)
+    return out
+
+
+#: The plant's panels of a run layout, in their order (those the result has).
+PLANT_PANELS = ("signals/position", "signals/error", "signals/pressure", "signals/motor/speed",
+                "signals/motor/command", "signals/motor/torque", "signals/flows", "signals/load")
+
+
+def panel_paths(series: dict[str, list[tuple[str, str, float]]]) -> list[str]:
+    """The series a run layout shows, one panel each, in order: the plant's that the result
+    has, what the controller saw (with a sensor model), the controller's panels, its
+    estimates."""
+    return ([p for p in PLANT_PANELS if p in series]
+            + [p for p in series if p.startswith("signals/measured/")]
+            + [p for p in series if p.startswith("controller/") and "/estimates/" not in p]
+            + [p for p in series if "/estimates/" in p])
+
+
+def run_grid(series: dict[str, list[tuple[str, str, float]]]
+             ) -> tuple[int, tuple[float, float]]:
+    """The run layout's plot grid for these series: (columns, one plot's size [points] in the
+    ``WINDOW_PT`` window), the grid taking 2/3 of its width."""
+    n_panels = len(panel_paths(series))
+    columns = 4 if n_panels > 12 else 3
+    return columns, (WINDOW_PT[0] * 2 / 3 / columns - 35.0,
+                     (WINDOW_PT[1] - 60.0) / -(-n_panels // columns) - 45.0)
+
+
+def blueprint(series: dict[str, list[tuple[str, str, float]]], result: Result, *,
+              scale_bar: tuple[float, float] = PRESSURE_SCALE_BAR,
+              model: mujoco.MjModel | None = None, rated_torque_Nm: float | None = None,
+              place_legends: bool = True, stride: int = 1,
+              time_range: tuple[float, float] | None = None, has_events: bool = True
+              ) -> rrb.Blueprint:
+    """The layout stored in the file: the scene and events left, one panel per quantity right
+    (the unit in its title), every controller panel and estimate visible (no tabs), side panels
+    and time panel collapsed. Each legend is placed where it covers none of ``result``'s data
+    (:func:`legend_layout`); ``place_legends=False`` (a live stream's first layout, sent before
+    the data) puts them top left. ``stride``: the rows the recording's series hold (every
+    ``stride``-th), which the ranges and legends are fitted to. ``time_range`` [s]: what every
+    plot's time axis opens on (:func:`whole_time`; the run's whole duration). ``has_events``:
+    whether the run has events (their log is shown only then; a layout names only what its
+    recording holds)."""
+    t = result.t[::stride] if place_legends and len(result) > 1 else None
+    time_axis = None if time_range is None else whole_time(*time_range)
+    columns, plot_pt = run_grid(series)
+
+    def legend(path: str, shown: bool = True, extra: Sequence[tuple[str, float]] = ()
+               ) -> dict[str, Any]:
+        items = series.get(path, [])
+        cols = ([] if t is None else [values(result, ch)[::stride] * f for _, ch, f in items]
+                + [np.full(len(t), v) for _, v in extra])
+        names = [n for n, *_ in items] + [n for n, _ in extra] if shown else []
+        return legend_args(t, cols, names, plot_pt)
+
+    def view(path: str, name: str | None = None, shown: bool = True) -> rrb.TimeSeriesView:
+        return rrb.TimeSeriesView(name=name or PANEL_TITLES[path], origin="/" + path,
+                                  axis_x=time_axis, **legend(path, shown))
+
+    titles = {p: title for p, (title, _) in controller_panels(result).items()}
+    titles["signals/error"] = PANEL_TITLES["signals/error"].format(unit=error_unit(result)[0])
+    no_legend = ("signals/error", "signals/motor/command", "signals/flows")
+    panels = []
+    for p in panel_paths(series):
+        if p == "signals/motor/torque":             # with the rated torque beside it
+            rated = () if rated_torque_Nm is None else (("rated", rated_torque_Nm),)
+            panels.append(rrb.TimeSeriesView(
+                name=PANEL_TITLES[p], origin="/signals/motor", axis_x=time_axis,
+                contents=["/signals/motor/torque"] + (["/signals/motor/torque_rated"]
+                                                      if rated else []),
+                **legend(p, extra=rated)))
+        else:
+            panels.append(view(p, titles.get(p), shown=p not in no_legend))
+    lo, hi = scale_bar
+    log = rrb.TextLogView(name="Events", origin="/events", columns=EVENT_COLUMNS)
+    time_panel = rrb.TimePanel(timeline="sim_time", play_state="paused", state="collapsed")
+    if len(result) == 0:                 # diverged before its first row: the event alone
+        return rrb.Blueprint(log, time_panel, collapse_panels=True)
+    ghost = "; grey ghost: y_d" if "y_d" in result else ""
+    scene = rrb.Spatial3DView(name=f"Scene (oil colour: {lo:g} to {hi:g} bar, this run{ghost})",
+                              origin="/world", eye_controls=camera(model))
+    left = rrb.Vertical(scene, log, row_shares=[3, 2]) if has_events else rrb.Vertical(scene)
+    return rrb.Blueprint(
+        rrb.Horizontal(left, rrb.Grid(*panels, grid_columns=columns), column_shares=[1, 2]),
+        time_panel, collapse_panels=True)
+
+
+def run_time_range(result: Result, metadata: dict[str, Any]) -> tuple[float, float] | None:
+    """The time a run's plots open on [s]: from its first row to the end of its scenario's
+    duration (a diverged or still running run's rows stop earlier), or to its last row."""
+    if len(result) == 0:
+        return None
+    t0, t1 = float(result.t[0]), float(result.t[-1])
+    duration = metadata.get("duration_s")
+    if isinstance(duration, (int, float)) and math.isfinite(duration):
+        t1 = max(t1, float(duration))
+    return (t0, t1) if t1 > t0 else None
+
+

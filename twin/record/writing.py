@@ -1,0 +1,220 @@
+"""Writing a recording: to an .rrd file, to a live viewer, or streamed while the run goes; one
+recording per run, its series sent with send_columns, its metadata static."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+import twin
+from twin.record.events import events
+from twin.record.layout import blueprint, run_time_range
+from twin.record.scene import log_scene
+from twin.record.series import (
+    pressure_scale_bar,
+    series_colors,
+    series_for,
+    stride_for,
+    values,
+)
+from twin.runner import Result
+
+
+def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _flatten(f"{prefix}.{k}" if prefix else str(k), v, out)
+    elif isinstance(value, (list, tuple)):
+        out[prefix] = json.dumps(list(value))
+    elif value is None:
+        out[prefix] = "none"
+    else:
+        out[prefix] = value
+
+
+def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
+          metadata: dict[str, Any], series_hz: float = 1000.0, scene_hz: float = 50.0,
+          stability: str | None = None, diverged: str | None = None,
+          diverged_at_s: float | None = None, recording_id: str | None = None,
+          sink: Any = None, stream: LiveStream | None = None) -> Path:
+    """Write ``result`` as an .rrd file at ``path`` (one recording; blueprint stored in it),
+    or hand it to ``sink(rec, layout)`` (a live viewer), or finish a ``stream`` that already
+    sent the first rows of its series while the run went.
+
+    Everything about the run comes from the result: the limits of the drive that ran make
+    saturation events and its rated torque is drawn beside the motor torque (where the motor is
+    modelled), the mechanism's executed events are logged and placed in the scene."""
+    rated_torque_Nm = (result.meta.get("drive") or {}).get("rated_torque_Nm")
+    path = Path(path)
+    scale = pressure_scale_bar(result)
+    stride = stride_for(result, series_hz) if len(result) else 1
+    span = run_time_range(result, metadata)
+    ev = events(result, stability=stability, diverged=diverged,
+                diverged_at_s=diverged_at_s) if len(result) else []
+    if diverged is not None and not len(result):
+        ev = [(float(diverged_at_s or 0.0), "ERROR", diverged)]
+    first = 0
+    if stream is not None and stream.rec is not None:
+        rec, series, first = stream.rec, stream.series, stream.sent
+        rec.send_blueprint(blueprint(series, result, scale_bar=scale, model=model,
+                                     rated_torque_Nm=rated_torque_Nm, stride=stride,
+                                     time_range=span, has_events=bool(ev)))
+    else:
+        rec = rr.RecordingStream(application_id(result), recording_id=recording_id)
+        rec.send_recording_name(recording_name(result, metadata))
+        series = series_for(result)
+        layout = blueprint(series, result, scale_bar=scale, model=model,
+                           rated_torque_Nm=rated_torque_Nm, stride=stride, time_range=span,
+                           has_events=bool(ev))
+        if sink is None:
+            rec.save(str(path), default_blueprint=layout)
+        else:
+            sink(rec, layout)
+    meta: dict[str, Any] = {"package_version": twin.__version__,
+                            "series_hz": series_hz, "scene_hz": scene_hz}
+    _flatten("", metadata, meta)
+    rec.log("meta", rr.AnyValues(**meta), static=True)
+    if len(result) > 0:
+        t = result.t[::stride]
+        idx = [rr.TimeColumn("sim_time", duration=t)]
+        if first == 0:
+            _series_styles(rec, series)
+        _send_series(rec, result, series, stride, first)
+        if rated_torque_Nm is not None:
+            rec.log("signals/motor/torque_rated", rr.SeriesLines(names=["rated"],
+                                                                 colors=[[150, 150, 150]]),
+                    static=True)
+            rec.send_columns("signals/motor/torque_rated", indexes=[idx[0]],
+                             columns=rr.Scalars.columns(scalars=np.full(len(t),
+                                                                        rated_torque_Nm)))
+        s3 = stride_for(result, scene_hz)
+        log_scene(rec, model, result, s3, result.t[::s3], scale)
+    if ev:
+        rec.send_columns("events", indexes=[rr.TimeColumn("sim_time",
+                                                          duration=[e[0] for e in ev])],
+                         columns=rr.TextLog.columns(text=[e[2] for e in ev],
+                                                    level=[e[1] for e in ev]))
+    rec.flush()
+    rec.disconnect()
+    return path
+
+
+def _series_styles(rec: rr.RecordingStream, series: dict[str, list[tuple[str, str, float]]]
+                   ) -> None:
+    for ent, items in series.items():           # MinMax: a switching signal stays visible
+        rec.log(ent, rr.SeriesLines(names=[it[0] for it in items], colors=series_colors(items),
+                                    aggregation_policy="MinMax"), static=True)
+
+
+def _send_series(rec: rr.RecordingStream, result: Result,
+                 series: dict[str, list[tuple[str, str, float]]], stride: int, first: int
+                 ) -> None:
+    """The series' samples from result row ``first`` on (every ``stride``-th row)."""
+    rows = np.arange(-(-first // stride) * stride, len(result), stride)
+    if rows.size == 0:
+        return
+    idx = [rr.TimeColumn("sim_time", duration=result.t[rows])]
+    for ent, items in series.items():
+        cols = np.column_stack([values(result, ch)[rows] * f for _, ch, f in items])
+        rec.send_columns(ent, indexes=idx, columns=rr.Scalars.columns(
+            scalars=cols if cols.shape[1] > 1 else cols[:, 0]))
+
+
+class LiveStream:
+    """Sends a run's series to a viewer while it simulates: the runner's ``observer``, called
+    with the rows so far (it only reads them); :func:`write` with ``stream=`` finishes it (the
+    rest of the series, the scene, the events, the final layout)."""
+
+    def __init__(self, metadata: dict[str, Any], model: mujoco.MjModel, *, spawn: bool,
+                 connect: str | None, series_hz: float = 1000.0) -> None:
+        self.metadata, self.model = metadata, model
+        self.spawn, self.connect = spawn, connect
+        self.series_hz = series_hz
+        self.rec: rr.RecordingStream | None = None
+        self.series: dict[str, list[tuple[str, str, float]]] = {}
+        self.sent = 0
+
+    def __call__(self, partial: Result) -> None:
+        if len(partial) < 2:
+            return
+        if self.rec is None:
+            self.rec = rr.RecordingStream(application_id(partial))
+            self.rec.send_recording_name(recording_name(partial, self.metadata))
+            self.series = series_for(partial)
+            live_sink(self.spawn, self.connect)(self.rec, blueprint(
+                self.series, partial, model=self.model, place_legends=False,
+                time_range=run_time_range(partial, self.metadata)))
+            _series_styles(self.rec, self.series)
+        _send_series(self.rec, partial, self.series, stride_for(partial, self.series_hz),
+                     self.sent)
+        self.sent = len(partial)
+
+
+def application_id(result: Result) -> str:
+    """One application id per kind of recording layout (the viewer keeps one blueprint per
+    id): the controller's name, and whether the run had a sensor model."""
+    kind = str(result.meta.get("controller", "run")).replace("-", "_")
+    sensed = "_sensed" if "x_meas" in result else ""
+    return f"ddh_twin_run_{kind}{sensed}"
+
+
+def recording_name(result: Result, metadata: dict[str, Any]) -> str:
+    """What the viewer's recordings panel lists: scenario, fidelity, controller."""
+    return " | ".join(str(v) for v in (metadata.get("scenario", "run"),
+                                        metadata.get("fidelity", result.meta.get("fidelity")),
+                                        result.meta.get("controller", "")) if v)
+
+
+def write_scenario_run(path: str | Path, result: Result, scn: Any, *, series_hz: float = 1000.0,
+                       scene_hz: float = 50.0, diverged: str | None = None,
+                       diverged_at_s: float | None = None, sink: Any = None,
+                       stream: LiveStream | None = None) -> Path:
+    """The one way a scenario's run (or a diverged run's partial result) becomes a recording:
+    the scenario's MJCF and metadata beside the result (which says which drive ran, with which
+    limits, and what the mechanism did), the eq. 31 report."""
+    return write(path, result, model=scenario_model(scn), metadata=scenario_metadata(scn),
+                 series_hz=series_hz, scene_hz=scene_hz,
+                 stability=result.meta.get("stability"), diverged=diverged,
+                 diverged_at_s=diverged_at_s, sink=sink, stream=stream)
+
+
+def scenario_model(scn: Any) -> mujoco.MjModel:
+    """The shipped MJCF a scenario's plant uses (for its scene)."""
+    from twin.plant import shipped_model
+    return mujoco.MjModel.from_xml_path(str(shipped_model(scn.plant)))
+
+
+def live_stream(scn: Any, spawn: bool, connect: str | None, series_hz: float) -> LiveStream:
+    """A :class:`LiveStream` set up for a scenario's run (its metadata and model)."""
+    return LiveStream(scenario_metadata(scn), scenario_model(scn), spawn=spawn,
+                      connect=connect, series_hz=series_hz)
+
+
+def live_sink(spawn: bool, connect: str | None) -> Any:
+    """A ``sink`` for :func:`write` that sends the recording to a viewer instead of a file:
+    a new one (``spawn``) or the one at ``connect`` (a rerun+http:// gRPC URL)."""
+    def sink(rec: rr.RecordingStream, layout: rrb.Blueprint) -> None:
+        if spawn:
+            rec.spawn(default_blueprint=layout)
+        else:
+            rec.connect_grpc(connect, default_blueprint=layout)
+    return sink
+
+
+def scenario_metadata(scn: Any) -> dict[str, Any]:
+    """Static metadata of a scenario run: names, fidelity, controller settings, parameters."""
+    return {"scenario": scn.name, "description": scn.description, "fidelity": scn.fidelity,
+            "dt_s": scn.dt_s, "duration_s": scn.duration_s,
+            "controller": scn.controller.resolve(scn.nominal).as_table(),
+            "reference": scn.reference.as_table(), "load": scn.load.as_table(),
+            "sensing": scn.sensing.as_table(), "perturb": dict(scn.perturb),
+            "plant": asdict(scn.plant), "rated_torque_Nm": scn.plant.motor.rated_torque_Nm}
+
+
