@@ -13,8 +13,9 @@ import pytest
 
 from twin import hydraulics
 from twin.control.open_loop import OpenLoop
+from twin.coupling import PLANT_CHANNELS, S_GAS
 from twin.params import PlantParams
-from twin.plant import PLANT_CHANNELS, S_GAS, Plant
+from twin.plant import Plant
 from twin.runner import simulate
 from twin.signals import Constant, Step
 

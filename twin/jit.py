@@ -12,7 +12,7 @@ code can be cached on disk); plain Python calls it through ctypes. Both take the
 objects must stay alive while they are used.
 
 The on-disk cache is keyed by the package's own sources: numba checks only the file a compiled
-function is defined in, so a changed plant step (twin/plant.py) would otherwise be read back
+function is defined in, so a changed plant step (twin/coupling.py) would otherwise be read back
 inlined in a cached closed loop (twin/runner.py) that did not change. The cache therefore lives
 in a folder named by a hash of every twin/*.py file (``$NUMBA_CACHE_DIR``, else
 ``$XDG_CACHE_HOME/ddh-twin``, else ``~/.cache/ddh-twin``, then ``numba-<hash>``); any edit of the

@@ -29,20 +29,20 @@ import numpy as np
 
 from twin import jit
 from twin.control.base import Controller
-from twin.errors import ConfigError, DivergenceError
-from twin.jit import njit
-from twin.params import check_value
-from twin.plant import (
+from twin.coupling import (
     PLANT_CHANNELS,
     S_PA,
     S_PB,
     S_V,
     S_X,
     STEP_CHANNELS,
-    Plant,
     acceleration,
     advance,
 )
+from twin.errors import ConfigError, DivergenceError
+from twin.jit import njit
+from twin.params import check_value
+from twin.plant import Plant
 from twin.sensing import MEASURED_CHANNELS, N_SENSOR_PARAMS, N_SENSOR_STATE, sense
 from twin.signals import sample, sample_derivatives
 
@@ -106,7 +106,7 @@ def closed_loop(law: Any, cp: Any, cs: Any, csig: Any, m: Any, c: Any, dr: Any, 
     through the sensor law (twin.sensing.sense, with the draws noise[i]) and then with
     refs[i] (i = k // ctrl_every) to the controller's ``law`` (a cfunc of KERNEL_SIGNATURE,
     twin/control/base.py), whose command is held for ctrl_every physics steps
-    (:func:`twin.plant.advance`, which records); the rows recorded in that period get what the
+    (:func:`twin.coupling.advance`, which records); the rows recorded in that period get what the
     controller saw from column col_meas and its signals from col_sig. Returns the step reached;
     status[0] = 1 when the command left +-1e9 rev/s (status[1]: the command), 2 when the plant
     diverged."""
@@ -358,7 +358,7 @@ def _python_block(plant: Plant, controller: Controller, hot: tuple[Any, ...],
                   col_plant: int, col_sig: int, col_meas: int, sensor: Any, has_ref: bool,
                   status: np.ndarray) -> Block:
     """Blocks of the run with the controller (and the sensor) called from Python at every
-    control instant, the compiled plant (:func:`twin.plant.advance`) in between: what
+    control instant, the compiled plant (:func:`twin.coupling.advance`) in between: what
     :func:`closed_loop` does, step for step."""
     advance, outputs, update = plant._advance, plant.outputs, controller.update
     dt = plant.dt
