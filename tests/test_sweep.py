@@ -15,6 +15,7 @@ import pytest
 
 from twin import sweep
 from twin.errors import ConfigError
+from twin.metrics import METRIC_KEYS
 
 SMALL = """\
 description = "test grid"
@@ -26,7 +27,7 @@ duration_s = {duration}
 "perturb.cylinder.mass_kg" = [0.5, 1.0]
 "load.kind" = ["F1", "F2"]
 """
-COMPARED = ("status", "message") + tuple(k for k in sweep.METRIC_KEYS)
+COMPARED = ("status", "message") + tuple(k for k in METRIC_KEYS)
 
 
 def _write(tmp: Path, text: str, name: str = "s.toml") -> Path:

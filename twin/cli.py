@@ -343,7 +343,7 @@ def build_parser() -> argparse.ArgumentParser:
     pp.add_argument("--fidelity", choices=("paper", "full", "both"), default="both")
     pp.add_argument("--sensing", choices=(*PRESETS, "both"), default="both",
                     help="ideal (the paper's) or realistic sensing (twin.sensing.PRESETS), or both")
-    pp.add_argument("--workers", type=int, help="processes (default: the cores, at most 4)")
+    pp.add_argument("--workers", type=int, help="threads (default: the cores, at most 4)")
     pp.add_argument("--controllers", default=",".join(paper.CONTROLLERS),
                     help="comma-separated controller kinds (default: %(default)s; any "
                          "registered in twin.control.CONTROLLERS)")
@@ -352,7 +352,7 @@ def build_parser() -> argparse.ArgumentParser:
     pp.set_defaults(func=cmd_paper)
     sw = sub.add_parser("sweep", help="run a grid or Monte-Carlo sweep of scenarios")
     sw.add_argument("sweep", help="a sweep TOML file or the name of a shipped one")
-    sw.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
+    sw.add_argument("--workers", type=int, help="local worker threads (default: all cores)")
     sw.add_argument("--scheduler", help="address of a Dask scheduler, e.g. tcp://127.0.0.1:8786")
     sw.add_argument("--out", help="results CSV (default: <sweep>-results.csv); Parquet beside it")
     sw.add_argument("--resume", action="store_true", help="continue an interrupted sweep")
