@@ -20,7 +20,7 @@ import sys
 from pathlib import Path
 from typing import Any, NoReturn
 
-from twin import assembly, paper, scenario
+from twin import assembly, files, paper, scenario
 from twin.errors import ConfigError, DivergenceError, SweepInterruptedError
 
 EXIT_BAD_INPUT = 2
@@ -253,12 +253,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def cmd_list(args: argparse.Namespace) -> int:
     from twin import sweep
     print("scenarios:")
-    for name, path in sorted(scenario.shipped().items()):
-        data, _, _ = scenario.read_toml(path)
+    for name, path in sorted(files.shipped().items()):
+        data, _, _ = files.read_toml(path)
         print(f"  {name:26s} {data.get('description', '')}")
     print("sweeps:")
     for name, path in sorted(sweep.shipped().items()):
-        data = scenario.read_toml_file(path, "sweep")
+        data = files.read_toml_file(path, "sweep")
         print(f"  {name:26s} {data.get('description', '')}")
     return 0
 

@@ -17,9 +17,32 @@ from dataclasses import MISSING, Field, dataclass, field, fields
 from typing import Any, ClassVar, TypeVar
 
 from twin.errors import ConfigError
-from twin.params import check_value
 
 Check = Callable[[str, Any], Any]
+
+
+def range_text(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
+    left = "(" if lo_open else "["
+    right = ")" if hi_open or math.isinf(hi) else "]"
+    hi_s = "inf" if math.isinf(hi) else f"{hi:g}"
+    return f"{left}{lo:g}, {hi_s}{right}"
+
+
+def check_value(name: str, value: object, lo: float, hi: float, lo_open: bool, hi_open: bool,
+                unit: str = "") -> float:
+    """Return ``value`` as float if it is a finite real number in the range, else ConfigError."""
+    allowed = (f"a finite number in {range_text(lo, hi, lo_open, hi_open)}"
+               + (f" {unit}" if unit else ""))
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{name}: got {value!r} ({type(value).__name__}); allowed: {allowed}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ConfigError(f"{name}: got {v!r}; allowed: {allowed}")
+    below = v <= lo if lo_open else v < lo
+    above = v >= hi if hi_open else v > hi
+    if below or above:
+        raise ConfigError(f"{name}: got {v:g}; allowed: {allowed}")
+    return v
 
 
 def _meta(check: Check, unit: str, doc: str, **extra: Any) -> dict[str, Any]:
@@ -60,7 +83,8 @@ def num(default: Any = MISSING, unit: str = "", doc: str = "", lo: float = -math
         if allow_inf and isinstance(v, float) and v == math.inf:
             return v
         return check_value(key, v, lo, hi, lo_open, hi_open, unit)
-    return field(default=default, metadata=_meta(check, unit, doc, tune=tune))
+    return field(default=default, metadata=_meta(check, unit, doc, tune=tune,
+                                                  range=(lo, hi, lo_open, hi_open)))
 
 
 def integer(default: Any = MISSING, doc: str = "", lo: int = 0, hi: int | None = None) -> Any:

@@ -1,8 +1,9 @@
 """Plant parameters: frozen dataclasses in SI units, the paper's values as defaults.
 
-Every field carries its unit, a one-line doc and its allowed range in ``field.metadata``; the
-shared ``__post_init__`` validates all of them, so a bad value is a :class:`ConfigError` naming the
-parameter and the range, on construction. Variants are made with :func:`dataclasses.replace`.
+Every section is a :class:`twin.config.Config` like every other config of the project (one
+validation system): each field declared with ``num`` or ``choice`` carries its unit, a one-line
+doc and its allowed range, validated on construction, so a bad value is a :class:`ConfigError`
+naming ``<section>.<field>`` and the range. Variants are made with :func:`dataclasses.replace`.
 
 Pressures are absolute [Pa] everywhere. Pump displacements are per revolution [m^3/rev] and motor
 speeds are in revolutions per second [rev/s] (``n`` in the paper); the only non-SI values (rpm)
@@ -16,100 +17,41 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
-from typing import Any
 
+from twin.config import Config, choice, num
 from twin.errors import ConfigError
 
 #: The fidelities of the hydraulic circuit (see twin/hydraulics.py).
 FIDELITIES = ("paper", "full")
 
 
-def _p(default: float, unit: str, doc: str, lo: float, hi: float = math.inf,
-       lo_open: bool = True, hi_open: bool = False) -> Any:
-    """A parameter field: default, unit, doc and the allowed range (lo, hi)."""
-    return field(default=default, metadata={
-        "unit": unit, "doc": doc, "range": (lo, hi, lo_open, hi_open)})
-
-
-def _choice(default: str, options: tuple[str, ...], doc: str) -> Any:
-    """A parameter that is one of several named options."""
-    return field(default=default, metadata={"unit": "", "doc": doc, "choices": options})
-
-
-def range_text(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
-    left = "(" if lo_open else "["
-    right = ")" if hi_open or math.isinf(hi) else "]"
-    hi_s = "inf" if math.isinf(hi) else f"{hi:g}"
-    return f"{left}{lo:g}, {hi_s}{right}"
-
-
-def check_value(name: str, value: object, lo: float, hi: float, lo_open: bool, hi_open: bool,
-                unit: str = "") -> float:
-    """Return ``value`` as float if it is a finite real number in the range, else ConfigError."""
-    allowed = (f"a finite number in {range_text(lo, hi, lo_open, hi_open)}"
-               + (f" {unit}" if unit else ""))
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f"{name}: got {value!r} ({type(value).__name__}); allowed: {allowed}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ConfigError(f"{name}: got {v!r}; allowed: {allowed}")
-    below = v <= lo if lo_open else v < lo
-    above = v >= hi if hi_open else v > hi
-    if below or above:
-        raise ConfigError(f"{name}: got {v:g}; allowed: {allowed}")
-    return v
-
-
-class _Validated:
-    """Mixin: validate every field against its metadata range on construction."""
-
-    def __post_init__(self) -> None:
-        prefix = getattr(self, "_prefix", type(self).__name__.lower())
-        for f in fields(self):  # type: ignore[arg-type]
-            options = f.metadata.get("choices")
-            if options is not None and getattr(self, f.name) not in options:
-                raise ConfigError(f"{prefix}.{f.name}: got {getattr(self, f.name)!r}; allowed: "
-                                  f"{', '.join(options)}")
-            rng = f.metadata.get("range")
-            if rng is None:
-                continue
-            lo, hi, lo_open, hi_open = rng
-            v = check_value(f"{prefix}.{f.name}", getattr(self, f.name), lo, hi, lo_open, hi_open,
-                            f.metadata.get("unit", ""))
-            object.__setattr__(self, f.name, v)
-        self._check_relations()
-
-    def _check_relations(self) -> None:
-        """Constraints between fields; overridden where there are some."""
-
-
-@dataclass(frozen=True)
-class Cylinder(_Validated):
+@dataclass(frozen=True, kw_only=True)
+class Cylinder(Config):
     """Differential cylinder, moving mass and cylinder leakage (paper Table 1, eqs. 1-7)."""
 
-    _prefix = "cylinder"
-    bore_m: float = _p(0.060, "m", "piston diameter", 0.0)
-    rod_m: float = _p(0.030, "m", "rod diameter", 0.0)
-    stroke_m: float = _p(0.400, "m", "stroke; x in [0, stroke], 0 fully retracted", 0.0)
-    dead_volume_a_m3: float = _p(55.8e-6, "m^3", "chamber A volume at x = 0 (V_0A)", 0.0)
-    dead_volume_b_m3: float = _p(18.2e-6, "m^3", "chamber B volume at x = stroke (V_0B)", 0.0)
-    mass_kg: float = _p(100.0, "kg", "moving mass: piston, rod and load (M)", 0.0)
-    damping_N_s_per_m: float = _p(100.0, "N*s/m", "viscous damping of the piston (B)", 0.0,
+    where = "cylinder"
+    bore_m: float = num(0.060, "m", "piston diameter", 0.0)
+    rod_m: float = num(0.030, "m", "rod diameter", 0.0)
+    stroke_m: float = num(0.400, "m", "stroke; x in [0, stroke], 0 fully retracted", 0.0)
+    dead_volume_a_m3: float = num(55.8e-6, "m^3", "chamber A volume at x = 0 (V_0A)", 0.0)
+    dead_volume_b_m3: float = num(18.2e-6, "m^3", "chamber B volume at x = stroke (V_0B)", 0.0)
+    mass_kg: float = num(100.0, "kg", "moving mass: piston, rod and load (M)", 0.0)
+    damping_N_s_per_m: float = num(100.0, "N*s/m", "viscous damping of the piston (B)", 0.0,
                                   lo_open=False)
-    spring_N_per_m: float = _p(0.0, "N/m", "load spring stiffness (k; paper: 0)", 0.0,
+    spring_N_per_m: float = num(0.0, "N/m", "load spring stiffness (k; paper: 0)", 0.0,
                                lo_open=False)
-    internal_leakage_m3_per_s_Pa: float = _p(
+    internal_leakage_m3_per_s_Pa: float = num(
         0.0, "m^3/(s*Pa)", "leakage A->B across the piston (c_i; paper: none)", 0.0, lo_open=False)
-    external_leakage_m3_per_s_Pa: float = _p(
+    external_leakage_m3_per_s_Pa: float = num(
         0.0, "m^3/(s*Pa)", "leakage out of each chamber to the outside (c_e)", 0.0, lo_open=False)
-    coulomb_friction_N: float = _p(0.0, "N", "seal friction while sliding (F_c; MuJoCo "
+    coulomb_friction_N: float = num(0.0, "N", "seal friction while sliding (F_c; MuJoCo "
                                    "frictionloss)", 0.0, lo_open=False)
-    breakaway_friction_N: float = _p(0.0, "N", "seal friction at rest (F_s >= F_c; 0: equal to "
+    breakaway_friction_N: float = num(0.0, "N", "seal friction at rest (F_s >= F_c; 0: equal to "
                                      "F_c, no Stribeck effect)", 0.0, lo_open=False)
-    stribeck_velocity_m_per_s: float = _p(0.01, "m/s", "Stribeck velocity v_s: friction "
+    stribeck_velocity_m_per_s: float = num(0.01, "m/s", "Stribeck velocity v_s: friction "
                                           "F_c + (F_s - F_c) exp(-(v/v_s)^2)", 0.0)
 
-    def _check_relations(self) -> None:
+    def check_relations(self) -> None:
         if self.rod_m >= self.bore_m:
             raise ConfigError(
                 f"cylinder.rod_m: got {self.rod_m:g} m with bore {self.bore_m:g} m; "
@@ -145,8 +87,8 @@ class Cylinder(_Validated):
         return self.dead_volume_b_m3 + self.area_b_m2 * (self.stroke_m - x)
 
 
-@dataclass(frozen=True)
-class Fluid(_Validated):
+@dataclass(frozen=True, kw_only=True)
+class Fluid(Config):
     """The oil. ``linear``: a constant effective bulk modulus (the paper's beta_e), pressures may
     go anywhere. ``entrained-air``: the liquid (bulk modulus ``bulk_modulus_Pa``) carries a volume
     fraction ``air_fraction`` of undissolved air at ``air_reference_pressure_Pa``, compressed
@@ -154,24 +96,24 @@ class Fluid(_Validated):
     ``bulk_modulus``), and below ``vapour_pressure_Pa`` the oil cavitates at that pressure; each
     chamber then carries its oil mass as its state, so mass is conserved by construction."""
 
-    _prefix = "fluid"
-    bulk_modulus_Pa: float = _p(1.4e9, "Pa", "effective bulk modulus (beta_e); entrained-air: "
+    where = "fluid"
+    bulk_modulus_Pa: float = num(1.4e9, "Pa", "effective bulk modulus (beta_e); entrained-air: "
                                 "the pure liquid's", 0.0)
-    model: str = _choice("linear", ("linear", "entrained-air"),
+    model: str = choice("linear", ("linear", "entrained-air"),
                          "linear: constant bulk modulus (the paper); entrained-air: "
                          "pressure-dependent bulk modulus with air and a vapour pressure")
-    air_fraction: float = _p(0.005, "-", "entrained-air: air volume fraction at the reference "
+    air_fraction: float = num(0.005, "-", "entrained-air: air volume fraction at the reference "
                              "pressure", 0.0, 1.0, lo_open=False, hi_open=True)
-    air_reference_pressure_Pa: float = _p(1.01325e5, "Pa", "entrained-air: pressure at which "
+    air_reference_pressure_Pa: float = num(1.01325e5, "Pa", "entrained-air: pressure at which "
                                           "air_fraction holds, absolute", 0.0)
-    air_polytropic_index: float = _p(1.0, "-", "entrained-air: 1 isothermal, 1.4 adiabatic",
-                                     1.0, 1.67, lo_open=False)
-    vapour_pressure_Pa: float = _p(2000.0, "Pa", "entrained-air: the oil cavitates at this "
+    air_polytropic_index: float = num(1.0, "-", "entrained-air: 1 isothermal, 1.4 adiabatic",
+                                     1.0, 1.67, lo_open=False, hi_open=False)
+    vapour_pressure_Pa: float = num(2000.0, "Pa", "entrained-air: the oil cavitates at this "
                                    "absolute pressure", 0.0)
 
 
-@dataclass(frozen=True)
-class Pumps(_Validated):
+@dataclass(frozen=True, kw_only=True)
+class Pumps(Config):
     """The two fixed pumps on one shaft (paper Table 1, eqs. 5-6).
 
     ``paper`` fidelity delivers q = n D eta (eqs. 5-6). ``full`` fidelity delivers the geometric
@@ -180,28 +122,30 @@ class Pumps(_Validated):
     volumetric efficiency at a stated operating point.
     """
 
-    _prefix = "pumps"
-    displacement_a_m3_per_rev: float = _p(13.03e-6, "m^3/rev", "A-side pump (D_A)", 0.0)
-    displacement_b_m3_per_rev: float = _p(9.35e-6, "m^3/rev", "B-side pump (D_B)", 0.0)
-    efficiency_a: float = _p(0.85, "-", "pump A efficiency (eta_A)", 0.0, 1.0)
-    efficiency_b: float = _p(0.85, "-", "pump B efficiency (eta_B)", 0.0, 1.0)
-    rated_pressure_difference_Pa: float = _p(
+    where = "pumps"
+    displacement_a_m3_per_rev: float = num(13.03e-6, "m^3/rev", "A-side pump (D_A)", 0.0)
+    displacement_b_m3_per_rev: float = num(9.35e-6, "m^3/rev", "B-side pump (D_B)", 0.0)
+    efficiency_a: float = num(0.85, "-", "pump A efficiency (eta_A)", 0.0, 1.0,
+                               hi_open=False)
+    efficiency_b: float = num(0.85, "-", "pump B efficiency (eta_B)", 0.0, 1.0,
+                               hi_open=False)
+    rated_pressure_difference_Pa: float = num(
         100e5, "Pa", "full fidelity: pressure difference at which the efficiency holds", 0.0)
-    leakage_from: str = _choice(
+    leakage_from: str = choice(
         "efficiency", ("efficiency", "coefficient"),
         "efficiency: full fidelity derives each pump's laminar leakage from its efficiency at the "
         "rated point (paper fidelity: q = n D eta, no leakage); coefficient: the two coefficients "
         "below, in both fidelities, with q = n D less the leakage")
-    leakage_coefficient_a_m3_per_s_Pa: float = _p(
+    leakage_coefficient_a_m3_per_s_Pa: float = num(
         0.0, "m^3/(s*Pa)", "pump A internal leakage (leakage_from = coefficient)", 0.0,
         lo_open=False)
-    leakage_coefficient_b_m3_per_s_Pa: float = _p(
+    leakage_coefficient_b_m3_per_s_Pa: float = num(
         0.0, "m^3/(s*Pa)", "pump B internal leakage (leakage_from = coefficient)", 0.0,
         lo_open=False)
-    case_drain_a_m3_per_s_Pa: float = _p(
+    case_drain_a_m3_per_s_Pa: float = num(
         0.0, "m^3/(s*Pa)", "pump A external leakage from its chamber port to the case at "
         "circuit.tank_pressure_Pa, lost from the circuit (both fidelities)", 0.0, lo_open=False)
-    case_drain_b_m3_per_s_Pa: float = _p(
+    case_drain_b_m3_per_s_Pa: float = num(
         0.0, "m^3/(s*Pa)", "pump B external leakage, as pump A's", 0.0, lo_open=False)
 
     def leakage_a_m3_per_s_Pa(self, rated_speed_rev_per_s: float) -> float:
@@ -213,21 +157,21 @@ class Pumps(_Validated):
                 * rated_speed_rev_per_s / self.rated_pressure_difference_Pa)
 
 
-@dataclass(frozen=True)
-class Accumulator(_Validated):
+@dataclass(frozen=True, kw_only=True)
+class Accumulator(Config):
     """Gas-charged accumulator, the low-pressure reservoir (paper Table 1: 0.7 L).
 
     Polytropic gas p V^kappa = const. ``paper`` fidelity holds it at ``initial_pressure_Pa``.
     """
 
-    _prefix = "accumulator"
-    volume_m3: float = _p(0.7e-3, "m^3", "gas volume at precharge (0.7 L)", 0.0)
-    precharge_Pa: float = _p(5e5, "Pa", "gas precharge pressure, absolute (assumed)", 0.0)
-    initial_pressure_Pa: float = _p(10e5, "Pa", "pressure at the start, absolute (assumed)", 0.0)
-    polytropic_index: float = _p(1.4, "-", "kappa: 1 isothermal, 1.4 adiabatic", 1.0, 1.67,
+    where = "accumulator"
+    volume_m3: float = num(0.7e-3, "m^3", "gas volume at precharge (0.7 L)", 0.0)
+    precharge_Pa: float = num(5e5, "Pa", "gas precharge pressure, absolute (assumed)", 0.0)
+    initial_pressure_Pa: float = num(10e5, "Pa", "pressure at the start, absolute (assumed)", 0.0)
+    polytropic_index: float = num(1.4, "-", "kappa: 1 isothermal, 1.4 adiabatic", 1.0, 1.67,
                                  lo_open=False)
 
-    def _check_relations(self) -> None:
+    def check_relations(self) -> None:
         if self.initial_pressure_Pa < self.precharge_Pa:
             raise ConfigError(
                 f"accumulator.initial_pressure_Pa: got {self.initial_pressure_Pa:g} Pa below the "
@@ -239,28 +183,28 @@ class Accumulator(_Validated):
             1.0 / self.polytropic_index))
 
 
-@dataclass(frozen=True)
-class Valves(_Validated):
+@dataclass(frozen=True, kw_only=True)
+class Valves(Config):
     """Anti-cavitation check valve and relief valve per chamber (paper Figure 1; values assumed).
 
     Both are laminar (linear) orifices beyond their cracking pressure, with a quadratic blend of
     width ``*_transition_Pa`` so the flow is continuously differentiable (see hydraulics.ramp).
     """
 
-    _prefix = "valves"
-    check_cracking_Pa: float = _p(0.3e5, "Pa", "check valve opens at p_acc - p > this", 0.0,
+    where = "valves"
+    check_cracking_Pa: float = num(0.3e5, "Pa", "check valve opens at p_acc - p > this", 0.0,
                                   lo_open=False)
-    check_conductance_m3_per_s_Pa: float = _p(
+    check_conductance_m3_per_s_Pa: float = num(
         5e-9, "m^3/(s*Pa)", "check valve: 30 L/min at 1 bar past cracking", 0.0)
-    check_transition_Pa: float = _p(0.05e5, "Pa", "check valve opening blend", 0.0)
-    relief_cracking_Pa: float = _p(200e5, "Pa", "relief valve opens at p - p_acc > this", 0.0)
-    relief_conductance_m3_per_s_Pa: float = _p(
+    check_transition_Pa: float = num(0.05e5, "Pa", "check valve opening blend", 0.0)
+    relief_cracking_Pa: float = num(200e5, "Pa", "relief valve opens at p - p_acc > this", 0.0)
+    relief_conductance_m3_per_s_Pa: float = num(
         5e-10, "m^3/(s*Pa)", "relief valve: 30 L/min at 10 bar override", 0.0)
-    relief_transition_Pa: float = _p(1e5, "Pa", "relief valve opening blend", 0.0)
+    relief_transition_Pa: float = num(1e5, "Pa", "relief valve opening blend", 0.0)
 
 
-@dataclass(frozen=True)
-class Motor(_Validated):
+@dataclass(frozen=True, kw_only=True)
+class Motor(Config):
     """Servo motor and its drive (paper Table 1: 4.5 N*m, 2500 rpm; the rest assumed).
 
     ``full`` fidelity: a shaft of inertia J whose speed follows the command through a PI speed
@@ -268,21 +212,21 @@ class Motor(_Validated):
     fidelity: the motor is ideal (n = command), as the paper neglects its dynamics.
     """
 
-    _prefix = "motor"
-    rated_torque_Nm: float = _p(4.5, "N*m", "rated torque", 0.0)
-    rated_speed_rpm: float = _p(2500.0, "rpm", "rated speed", 0.0)
-    torque_limit_Nm: float = _p(13.5, "N*m", "drive torque limit (3x rated, a usual peak)", 0.0)
-    speed_limit_rpm: float = _p(3000.0, "rpm", "speed command limit (full fidelity)", 0.0)
-    inertia_kg_m2: float = _p(1.2e-3, "kg*m^2", "rotor plus both pumps", 0.0)
-    speed_loop_bandwidth_Hz: float = _p(200.0, "Hz", "PI speed loop bandwidth", 0.0)
-    friction_Nm_s_per_rad: float = _p(0.0, "N*m*s/rad", "viscous shaft friction", 0.0,
+    where = "motor"
+    rated_torque_Nm: float = num(4.5, "N*m", "rated torque", 0.0)
+    rated_speed_rpm: float = num(2500.0, "rpm", "rated speed", 0.0)
+    torque_limit_Nm: float = num(13.5, "N*m", "drive torque limit (3x rated, a usual peak)", 0.0)
+    speed_limit_rpm: float = num(3000.0, "rpm", "speed command limit (full fidelity)", 0.0)
+    inertia_kg_m2: float = num(1.2e-3, "kg*m^2", "rotor plus both pumps", 0.0)
+    speed_loop_bandwidth_Hz: float = num(200.0, "Hz", "PI speed loop bandwidth", 0.0)
+    friction_Nm_s_per_rad: float = num(0.0, "N*m*s/rad", "viscous shaft friction", 0.0,
                                       lo_open=False)
-    drive: str = _choice(
+    drive: str = choice(
         "auto", ("auto", "ideal", "pi"),
         "auto: ideal in paper fidelity, PI speed loop in full; ideal: the speed follows the "
         "command within speed_limit_rpm and slew_limit_rpm_per_s; pi: the PI speed loop with "
         "its torque limit, in either fidelity")
-    slew_limit_rpm_per_s: float = _p(0.0, "rpm/s", "ideal drive: largest speed change per second "
+    slew_limit_rpm_per_s: float = num(0.0, "rpm/s", "ideal drive: largest speed change per second "
                                      "(0: none)", 0.0, lo_open=False)
 
     @property
@@ -294,46 +238,47 @@ class Motor(_Validated):
         return self.speed_limit_rpm / 60.0
 
 
-@dataclass(frozen=True)
-class CircuitTopology(_Validated):
+@dataclass(frozen=True, kw_only=True)
+class CircuitTopology(Config):
     """Where the pumps draw from and return to: the accumulator of the paper's closed circuit,
     or a tank at a stated pressure (open circuit; check valves and relief valves to the tank)."""
 
-    _prefix = "circuit"
-    topology: str = _choice("closed", ("closed", "open"),
+    where = "circuit"
+    topology: str = choice("closed", ("closed", "open"),
                             "closed: the gas accumulator of the paper's Figure 1 (full fidelity; "
                             "paper fidelity holds it at its initial pressure); open: a tank at "
                             "tank_pressure_Pa, in both fidelities")
-    tank_pressure_Pa: float = _p(1e5, "Pa", "open circuit: tank pressure, absolute; both "
+    tank_pressure_Pa: float = num(1e5, "Pa", "open circuit: tank pressure, absolute; both "
                                  "circuits: the pumps' case (case drain) pressure", 0.0)
 
 
-@dataclass(frozen=True)
-class Mechanism(_Validated):
+@dataclass(frozen=True, kw_only=True)
+class Mechanism(Config):
     """What the cylinder drives: the paper's slide with its moving mass (model/ddh.xml), or the
     boom of a small crane arm under gravity (model/boom.xml, twin/boom.py), whose load and
     effective mass change with the angle and which can pick up a payload mid-run."""
 
-    _prefix = "mechanism"
-    model: str = _choice("cylinder", ("cylinder", "boom"),
+    where = "mechanism"
+    model: str = choice("cylinder", ("cylinder", "boom"),
                          "cylinder: model/ddh.xml, the moving mass cylinder.mass_kg on a slide; "
                          "boom: model/boom.xml (its masses are the MJCF's; cylinder.mass_kg "
                          "stays the controllers' nominal mass)")
-    payload_kg: float = _p(100.0, "kg", "boom: the payload's mass", 0.0)
-    attach_s: float = _p(0.0, "s", "boom: the payload hangs on the boom from this time (0: "
+    payload_kg: float = num(100.0, "kg", "boom: the payload's mass", 0.0)
+    attach_s: float = num(0.0, "s", "boom: the payload hangs on the boom from this time (0: "
                          "from the start); before it waits on its stand", 0.0, lo_open=False)
-    release_s: float = _p(0.0, "s", "boom: the payload is set on the stand where it is at this "
+    release_s: float = num(0.0, "s", "boom: the payload is set on the stand where it is at this "
                           "time (0: never)", 0.0, lo_open=False)
-    pick_angle_deg: float = _p(0.0, "deg", "boom: the boom angle at which the payload waits "
-                               "on its stand (attach_s > 0)", -90.0, 90.0, lo_open=False)
+    pick_angle_deg: float = num(0.0, "deg", "boom: the boom angle at which the payload waits "
+                                "on its stand (attach_s > 0)", -90.0, 90.0, lo_open=False,
+                                hi_open=False)
 
-    def _check_relations(self) -> None:
+    def check_relations(self) -> None:
         if self.release_s and self.release_s <= self.attach_s:
             raise ConfigError(f"mechanism.release_s: got {self.release_s:g} s, not after "
                               f"attach_s {self.attach_s:g} s; allowed: 0 (never) or later")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class PlantParams:
     """Everything about the machine. ``dataclasses.replace`` makes variants."""
 

@@ -17,6 +17,7 @@ import numpy as np
 
 from twin import hydraulics, jit, motor
 from twin.boom import Boom
+from twin.config import check_value
 from twin.coupling import (
     N_PLANT,
     N_STATE,
@@ -40,7 +41,7 @@ from twin.coupling import (
     advance,
 )
 from twin.errors import ConfigError, DivergenceError
-from twin.params import PlantParams, check_fidelity, check_value
+from twin.params import PlantParams, check_fidelity
 
 DEFAULT_DT_S = 1e-4
 

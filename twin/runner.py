@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from twin import jit
+from twin.config import check_value
 from twin.control.base import Controller
 from twin.coupling import (
     PLANT_CHANNELS,
@@ -41,7 +42,6 @@ from twin.coupling import (
 )
 from twin.errors import ConfigError, DivergenceError
 from twin.jit import njit
-from twin.params import check_value
 from twin.plant import Plant
 from twin.sensing import MEASURED_CHANNELS, N_SENSOR_PARAMS, N_SENSOR_STATE, sense
 from twin.signals import sample, sample_derivatives

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from twin import scenario
+from twin import files, scenario
 from twin.config import Config, from_fields, from_table, integer, num
 from twin.errors import ConfigError
 
@@ -144,7 +144,7 @@ def parse(data: dict[str, Any], *, name: str, base_dir: Path) -> Sweep:
     if not isinstance(base, str):
         raise ConfigError(f"base: got {base!r}; allowed: a scenario name or path")
     base_path = base_dir / base
-    base_data, base_name, scn_dir = scenario.read_toml(base_path if base_path.is_file() else base)
+    base_data, base_name, scn_dir = files.read_toml(base_path if base_path.is_file() else base)
     table = data.get("set", {})
     if not isinstance(table, dict):
         raise ConfigError(f"set: got {table!r}; allowed: a table of dotted scenario keys")
@@ -252,7 +252,7 @@ def load(source: str | Path) -> Sweep:
             raise ConfigError(f"sweep: {str(source)!r} is neither a file nor a shipped sweep; "
                               f"shipped: {', '.join(sorted(table))}")
         path = table[str(source)]
-    data = scenario.read_toml_file(path, "sweep")
+    data = files.read_toml_file(path, "sweep")
     name = path.stem[len("sweep-"):] if path.stem.startswith("sweep-") else path.stem
     return parse(data, name=name, base_dir=path.parent)
 

@@ -1,0 +1,73 @@
+"""Reading the project's TOML files (scenarios and sweeps, by path or shipped name) and the
+command line's ``key=value`` assignments: one way each, with a one-line ConfigError naming the
+file or the assignment."""
+
+from __future__ import annotations
+
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from twin.errors import ConfigError
+
+
+def shipped() -> dict[str, Path]:
+    """Scenario files shipped with the package, by name."""
+    root = resources.files("twin.scenarios")
+    return {Path(str(p)).stem: Path(str(p)) for p in root.iterdir()
+            if str(p).endswith(".toml") and not Path(str(p)).stem.startswith("sweep-")}
+
+
+def read_toml(source: str | Path) -> tuple[dict[str, Any], str, Path]:
+    """Read a scenario by path or shipped name: (data, name, base_dir)."""
+    path = Path(source)
+    if not path.is_file():
+        table = shipped()
+        if str(source) in table:
+            path = table[str(source)]
+        else:
+            raise ConfigError(f"scenario: {str(source)!r} is neither a file nor a shipped scenario;"
+                              f" shipped: {', '.join(sorted(table))}")
+    return read_toml_file(path, "scenario"), path.stem, path.parent
+
+
+def read_toml_file(path: Path, what: str) -> dict[str, Any]:
+    """The one way a TOML file (scenario or sweep) is read: a ConfigError naming ``what`` and
+    the file when it cannot be read or is not TOML."""
+    try:
+        raw = path.read_bytes()
+    except OSError as err:
+        raise ConfigError(f"{what}: cannot read {path}: {err.strerror}") from None
+    if len(raw) > 10_000_000:
+        raise ConfigError(f"{what}: {path.name} is {len(raw) / 1e6:.0f} MB; allowed: a TOML "
+                          "text file (at most 10 MB)")
+    try:
+        text = raw.decode("utf-8-sig")              # a byte-order mark is allowed
+    except UnicodeDecodeError as err:
+        kind = ("UTF-16 text" if raw[:2] in (b"\xff\xfe", b"\xfe\xff") else
+                "not text" if b"\x00" in raw[:1024] else "not UTF-8")
+        raise ConfigError(f"{what}: {path.name} is {kind} (byte {err.start}); allowed: a TOML "
+                          "file in UTF-8") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{what}: {path.name} is not valid TOML: {err}") from None
+
+
+def parse_assignment(assignment: str, where: str = "--set") -> tuple[str, Any]:
+    """``key.path=value`` -> (key, value): the value in TOML syntax, a bare word a string, a
+    ``*.file`` path taken from the current folder."""
+    key, sep, raw = assignment.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise ConfigError(f"{where}: got {assignment!r}; allowed: key.path=value")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    if key.endswith(".file") and isinstance(value, str):   # a table named on the command line:
+        value = str(Path(value).resolve())                  #   from the current folder
+    return key, value
+
+
