@@ -60,7 +60,11 @@ def test_ideal_drive_in_full_fidelity_follows_the_command_within_its_limits() ->
     assert np.max(np.abs(n)) <= 1200.0 / 60.0 + 1e-12
     assert np.max(np.abs(np.diff(n))) <= 30000.0 / 60.0 * 1e-4 * (1 + 1e-12)
     assert n[-1] == pytest.approx(20.0, rel=1e-12)          # clipped at 1200 rpm
-    assert np.array_equal(r["torque_motor"], r["torque_pumps"])   # an ideal drive's torque
+    # an ideal drive delivers what the pumps need: (D_A (p_A - p_acc) - D_B (p_B - p_acc)) / 2 pi
+    need = (P.pumps.displacement_a_m3_per_rev * (r["p_a"] - r["p_acc"])
+            - P.pumps.displacement_b_m3_per_rev * (r["p_b"] - r["p_acc"])) / (2.0 * np.pi)
+    assert np.allclose(r["torque_motor"], need, rtol=1e-12, atol=1e-12)
+    assert np.max(np.abs(need)) > 0.1                              # the pumps load the shaft
 
 
 def test_pi_drive_in_paper_fidelity_droops_under_its_torque_limit() -> None:
@@ -102,15 +106,25 @@ def test_open_circuit_p_runs_without_workarounds() -> None:
     source under plain P. A plain P loop on the pumps' integrator lags the reference by
     e = y_d' A_A / (D_A K_p): its max |e| is that at the largest y_d' = 0.15 pi/5 m/s, within 3 %
     (measured 25.93 mm vs 25.70 mm, 0.9 %: leakage and compressibility add the rest); the
-    low side stays at the tank pressure and no chamber pressure goes below 0."""
+    tank holds chamber B through its check valve at the valve law's pressure and no chamber
+    pressure goes below 0."""
     scn = scenario.load("open-circuit-p")
     r, m = assembly.execute(scn)
     kp_rev_per_m = scn.controller.kp
     lag = 0.15 * np.pi / 5.0 * CYL.area_a_m2 / (P.pumps.displacement_a_m3_per_rev * kp_rev_per_m)
     assert m["max_abs_error_after_settle_m"] == pytest.approx(lag, rel=0.03)
-    assert m["min_p_acc_Pa"] == m["max_p_acc_Pa"] == 1e5
     assert m["min_p_a_Pa"] > 0.0 and m["min_p_b_Pa"] > 0.0
-    assert r["q_check_b"].max() > 0.0                     # the tank feeds chamber B
+    # the tank feeds chamber B through its check valve: at the valve's largest flow p_B sits
+    # where the valve law puts it, p_tank - cracking - blend/2 - q/K (measured: 10 Pa apart,
+    # the flow being the step's linearised one)
+    v = P.valves
+    q = r["q_check_b"]
+    k = int(np.argmax(q))
+    assert q[k] > 1e-6
+    law = 1e5 - v.check_cracking_Pa - 0.5 * v.check_transition_Pa - q[k] / (
+        v.check_conductance_m3_per_s_Pa)
+    assert r["p_b"][k] == pytest.approx(law, abs=100.0)
+    assert m["min_p_b_Pa"] == pytest.approx(law, abs=100.0)
 
 
 # -- the entrained-air fluid ----------------------------------------------------------------------

@@ -92,22 +92,35 @@ def full_results() -> dict:
     return paper.run_all("full", paper.METRICS_ONLY, workers=2)
 
 
+#: Full fidelity is tested for completion and bounds, not golden values (a last-bit change
+#: moves its freely adapting loop): the worst RMS error of each controller over the six cases,
+#: about 4x what is measured (absmc 0.049, pid 22.0, p-ff 16.8, pi-ad 0.41 mm).
+FULL_RMS_BOUND_M = {"absmc": 2e-4, "pid": 0.09, "p-ff": 0.07, "pi-ad": 1.6e-3}
+
+
 def test_full_fidelity_runs_complete(full_results) -> None:
-    """Every controller runs the six cases to the end in full fidelity; the motor never exceeds
-    its torque limit; no pressure goes negative."""
+    """Every controller runs the six cases to the end in full fidelity within its bound; no
+    pressure goes negative; under F1 and F2 (6-14 kN) the pumps need more than the rated
+    4.5 N*m for much of the run: pump A alone needs (F / A_A) D_A / 2 pi = 10.3 N*m at
+    14 kN, so the drive's torque is above rated for over a tenth of it."""
     for case in paper.CASES:
         for ctl in paper.CONTROLLERS:
             m = full_results[case][ctl]
             assert m["status"] == "ok", (case, ctl, m)
-            assert m["rms_error_m"] < 0.15, (case, ctl)
-            assert m["peak_torque_Nm"] <= 13.5 + 1e-9
+            assert m["rms_error_m"] < FULL_RMS_BOUND_M[ctl], (case, ctl, m["rms_error_m"])
             assert m["min_p_a_Pa"] >= 0.0 and m["min_p_b_Pa"] >= 0.0
+            if case.endswith(("-f1", "-f2")):
+                assert m["share_above_rated_torque"] > 0.1, (case, ctl)
         assert not math.isnan(paper.best_baseline(full_results[case])[1])
 
 
-def test_full_fidelity_projection_tames_the_drift() -> None:
-    """Measured: with free adaptation the full-fidelity ABSMC sits at the torque limit all the
-    time (34 mm RMS on the simple sine); projection brings it to under 1 mm RMS."""
-    m = paper.run_case("simple-sine", "absmc", "full", {"controller.projection": True})
-    assert m["status"] == "ok" and m["rms_error_m"] < 1e-3
-    assert m["share_above_rated_torque"] < 0.05
+def test_full_fidelity_projection_costs_accuracy_without_load() -> None:
+    """Measured: started at rest (every valve shut), free adaptation tracks the unloaded simple
+    sine in full fidelity to 0.013 mm RMS and never needs more than the rated torque; projection
+    onto the known ranges costs accuracy there (0.69 mm RMS, 1.1 % of the time above rated).
+    (Started with check valve A open, as before, free adaptation drifted to 34 mm.)"""
+    free = paper.run_case("simple-sine", "absmc", "full")
+    proj = paper.run_case("simple-sine", "absmc", "full", {"controller.projection": True})
+    assert free["status"] == proj["status"] == "ok"
+    assert free["rms_error_m"] < 5e-5 and free["share_above_rated_torque"] == 0.0
+    assert 2e-4 < proj["rms_error_m"] < 3e-3 and proj["share_above_rated_torque"] < 0.05

@@ -68,7 +68,12 @@ def test_a_new_controller_runs_in_the_paper_cases(registered) -> None:
 
 def test_typed_changes_are_validated_and_name_the_key() -> None:
     scn = scenario.load("simple-sine-f1")
-    assert scenario.with_changes(scn, {"controller.projection": True}).controller.projection
+    projected = scenario.with_changes(scn, {"controller.projection": True})
+    assert projected == scenario.load("simple-sine-f1", ["controller.projection=true"])
+    from twin.control.absmc import LAYOUT
+    built = assembly.build_controller(projected)
+    assert built._p[LAYOUT.p.projection] == 1.0          # the law projects
+    assert assembly.build_controller(scn)._p[LAYOUT.p.projection] == 0.0
     for changes, key in (({"controller.k1": 0.0}, "controller.k1"),
                          ({"controller.colour": 1.0}, "controller.colour"),
                          ({"controller.kind": "lqr"}, "controller.kind"),
