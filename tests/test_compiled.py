@@ -202,3 +202,25 @@ def test_step_by_step_advance_equals_the_runner() -> None:
         plant.advance(0.0, 0.0, 2.5)  # type: ignore[arg-type]
     with pytest.raises(ConfigError, match=r"^load: got shape \(3,\); allowed"):
         plant.advance(0.0, np.zeros(3), 2)
+
+
+def test_mujocos_timer_callback_is_cleared_and_changes_nothing() -> None:
+    """The plant clears the bindings' clock callback once (twin.jit.mujoco_timer): MuJoCo's
+    step timer then stays at zero, and a run is bit for bit the run with the timers on."""
+    import mujoco
+
+    from twin import jit
+    scn = scenario.load("simple-sine-f1", ["fidelity=full", "duration_s=0.2"])
+    runs = {}
+    try:
+        for on in (True, False):
+            jit.mujoco_timer(on)
+            plant = Plant(scn.plant, scn.fidelity, scn.dt_s)
+            plant.advance(1.0, 0.0, 50)
+            step = plant.data.timer[int(mujoco.mjtTimer.mjTIMER_STEP)]
+            runs[on] = (assembly.execute(scn)[0], step.duration)
+    finally:
+        jit.mujoco_timer(jit.keep_mujoco_timers())
+    assert runs[True][1] > 0.0 and runs[False][1] == 0.0
+    assert np.array_equal(runs[True][0].data, runs[False][0].data, equal_nan=True)
+    assert np.array_equal(runs[True][0].steps, runs[False][0].steps, equal_nan=True)

@@ -3,6 +3,7 @@ scenarios, typed changes, ``paper`` runs and recordings; typed changes are valid
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -142,3 +143,8 @@ def test_every_tracking_controller_declares_what_may_be_tuned() -> None:
     assert set(CONTROLLERS["pi-ad"].tunables()) == {"kp", "ki", "kpl", "tau_hp_s"}
     assert set(CONTROLLERS["absmc"].tunables()) == {"k1", "k2", "c1", "c2", "h1", "h2",
                                                     "lambda"}
+    for kind, cfg in CONTROLLERS.items():     # structural options are fields, never searched
+        names = {f.name for f in dataclasses.fields(cfg)}
+        assert set(cfg.structural) <= names, kind
+        assert not set(cfg.structural) & set(cfg.tunables()), kind
+    assert "projection" in CONTROLLERS["absmc"].structural

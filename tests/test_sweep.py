@@ -176,3 +176,11 @@ def test_malformed_sweep_file(tmp_path: Path, text: str, key: str) -> None:
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and key in lines[0] and "Traceback" not in r.stderr, r.stderr
     assert not (tmp_path / "o.csv").exists()
+
+
+def test_every_shipped_sweep_loads_with_all_its_runs_valid() -> None:
+    """Each shipped sweep file validates every one of its runs before any starts (a tuned
+    controller finds its committed values for each fidelity it is swept over)."""
+    for name, path in sweep.shipped().items():
+        sw = sweep.load(path)
+        assert sw.runs, name

@@ -13,8 +13,9 @@ from twin.scenario import Scenario
 
 
 def build_controller(scn: Scenario) -> Controller:
-    """The scenario's controller, set up with the nominal plant (not the perturbed one)."""
-    return scn.controller.build(scn.nominal)
+    """The scenario's controller (its tuned values where it asks for them), set up with the
+    nominal plant (not the perturbed one)."""
+    return scn.controller_config().build(scn.nominal)
 
 
 def build_sensor(scn: Scenario) -> Any:

@@ -3,6 +3,7 @@
     ddh-twin run SCENARIO [--controller KIND] [--sensing PRESET] [--set key=value ...]
                  [--json PATH] [--rrd PATH]
     ddh-twin sweep SWEEP [--workers N] [--scheduler ADDRESS] [--out PATH] [--resume] [--rrd-dir DIR]
+    ddh-twin tune KIND [--fidelity F] [--sensing S] [--budget N] [--seed K] [--workers W]
     ddh-twin list
     ddh-twin paper [--fidelity paper|full|both] [--sensing ideal|realistic|both (every preset)]
                    [--workers N] [--json PATH] [--rrd-dir DIR]
@@ -141,6 +142,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                           "e.g. rerun+http://127.0.0.1:9876/proxy")
     _check_rate(args.series_hz, "--series-hz")
     _check_rate(args.scene_hz, "--scene-hz")
+    if args.tuned:
+        sets.append("controller.tuned=true")
     scn = scenario.load(args.scenario, sets, controller=args.controller, sensing=args.sensing)
     rrd = Path(args.rrd) if args.rrd else None
     recording = rrd is not None or args.spawn or args.connect
@@ -199,15 +202,17 @@ def cmd_paper(args: argparse.Namespace) -> int:
     results: dict[str, dict[str, Any]] = {}
     for fid in fidelities:
         for sensing in sensings:
+            rows_of = controllers + paper.tuned_for(controllers, fid, sensing)
             print(f"\nThe paper's experiments, {fid} fidelity, {sensing} sensing, 20 s each "
                   "(ABSMC: paper gains, nominal initial estimates, free adaptation; baselines: "
-                  "committed tuned gains)")
+                  "their design procedures' gains; kind*: tuned for this setting by ddh-twin "
+                  "tune)")
             traces: dict[tuple[str, str], dict[str, Any]] = {}
             want = rrd_dir is not None and sensing == "ideal"
             # rows at 1 kHz for the figures, else only every 100th (the metrics use every step)
             rows = {"record_every": 10} if want else paper.METRICS_ONLY
             res = paper.run_all(fid, {**paper.SENSINGS[sensing], **rows}, workers=workers,
-                                controllers=controllers,
+                                controllers=rows_of,
                                 trace_hz=1000.0 if want else None, traces_out=traces,
                                 progress=_Counter(f"{fid} fidelity, {sensing} sensing"))
             results[f"{fid}/{sensing}"] = res
@@ -247,6 +252,39 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     failed = sum(r["status"] != "ok" for r in rows)
     print(f"done: {len(rows)} runs, {failed} not ok; table also in {out.with_suffix('.parquet')}")
     print(sweep.summary(sw, rows))
+    return 0
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    """Tune a controller for a setting by the one procedure of twin/tune.py; resumable."""
+    from twin import tune
+    tune.check_setting(args.kind, args.fidelity, args.sensing)
+    if args.workers < 1:
+        raise ConfigError(f"--workers: got {args.workers}; allowed: an integer >= 1")
+    key = f"{args.kind}-{args.fidelity}-{args.sensing}"
+    journal = Path(args.journal) if args.journal else Path(f"tune-{key}.jsonl")
+    out = Path(args.out)
+    for path, what in ((journal, "--journal"), (out, "--out")):
+        if not path.exists():
+            _check_writable(path, what)
+    dims = tune.dimensions(args.kind)
+    pop, gens = tune.plan(len(dims), len(tune.TRAINING), args.budget)
+    print(f"tuning {args.kind} for {args.fidelity} fidelity, {args.sensing} sensing: "
+          f"{len(dims)} parameters, population {pop}, {gens + 1} generations, at most "
+          f"{args.budget} runs of {len(tune.TRAINING)} training cases; journal {journal}")
+    try:
+        result = tune.tune(args.kind, args.fidelity, args.sensing, budget=args.budget,
+                           seed=args.seed, workers=args.workers, journal=journal,
+                           say=tune.stderr)
+    except KeyboardInterrupt:
+        print(f"ddh-twin: tuning interrupted; the same command resumes from {journal}",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+    held = tune.evaluate(args.kind, args.fidelity, args.sensing, result.params,
+                         workers=args.workers)
+    tune.record(result, held, out)
+    print(tune.report(result, held))
+    print(f"written to {out}")
     return 0
 
 
@@ -324,6 +362,8 @@ def build_parser() -> argparse.ArgumentParser:
     from twin.sensing import PRESETS
     r.add_argument("--sensing", choices=tuple(PRESETS),
                    help="start the scenario's [sensing] from this preset (twin.sensing.PRESETS)")
+    r.add_argument("--tuned", action="store_true",
+                   help="the committed tuned values of the run's setting (controller.tuned)")
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a scenario key, e.g. --set load.kind=F1 (repeatable)")
     r.add_argument("--json", help="also write the metrics to this JSON file")
@@ -358,6 +398,20 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--resume", action="store_true", help="continue an interrupted sweep")
     sw.add_argument("--rrd-dir", help="also write a recording of every run here")
     sw.set_defaults(func=cmd_sweep)
+    tu = sub.add_parser("tune", help="tune a controller for a fidelity and sensing by the one "
+                        "procedure (twin/tune.py)")
+    tu.add_argument("kind", help="the controller kind (absmc, pid, p-ff, pi-ad)")
+    tu.add_argument("--fidelity", default="paper", help="paper | full (default paper)")
+    tu.add_argument("--sensing", default="ideal", help="a sensor preset (default ideal)")
+    tu.add_argument("--budget", type=int, default=2000,
+                    help="simulated runs at most (default 2000)")
+    tu.add_argument("--seed", type=int, default=0, help="the optimiser's seed (default 0)")
+    tu.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                    help="threads (default: the cores)")
+    tu.add_argument("--journal", help="the resumable journal (default tune-KIND-F-S.jsonl)")
+    tu.add_argument("--out", default="tuned.json",
+                    help="the tuned file to write or merge into (default tuned.json)")
+    tu.set_defaults(func=cmd_tune)
     ls = sub.add_parser("list", help="list the shipped scenarios")
     ls.set_defaults(func=cmd_list)
     return p

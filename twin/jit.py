@@ -98,6 +98,36 @@ else:
         return a.ctypes
 
 
+_TIMER: list[int | None] = []
+
+
+def mujoco_timer(enabled: bool) -> None:
+    """Turn MuJoCo's internal timers (``MjData.timer``) on or off for the whole process.
+
+    ``import mujoco`` installs a clock callback (``mjcb_time``) that ``mj_step`` reads about 16
+    times a step; with it cleared the step is 1.4-1.7x faster and every trajectory is bit for bit
+    the same (only ``MjData.timer`` stays zero; nothing in the twin reads it). The plant clears
+    it when it is built (twin.plant.Plant, once per process) unless ``DDH_TWIN_MUJOCO_TIMERS=1``;
+    ``mujoco_timer(True)`` puts the bindings' callback back. The bindings' own
+    ``set_mjcb_time(None)`` does not clear it: the C global is set here (ctypes)."""
+    cell = ctypes.c_void_p.in_dll(ctypes.CDLL(str(_LIB)), "mjcb_time")
+    if not _TIMER:
+        _TIMER.append(cell.value)           # the bindings' callback, to put back
+    cell.value = _TIMER[0] if enabled else None
+
+
+def settle_mujoco_timer() -> None:
+    """The plant's default, once per process: the timers off unless the user keeps them
+    (``DDH_TWIN_MUJOCO_TIMERS=1``) or has already chosen with :func:`mujoco_timer`."""
+    if not _TIMER:
+        mujoco_timer(keep_mujoco_timers())
+
+
+def keep_mujoco_timers() -> bool:
+    """Whether the user asked to keep MuJoCo's timers (``DDH_TWIN_MUJOCO_TIMERS=1``)."""
+    return os.environ.get("DDH_TWIN_MUJOCO_TIMERS", "") not in ("", "0")
+
+
 def entry(dispatcher: Any, *args: Any) -> Callable[..., Any]:
     """The compiled function for ``args``' types, callable without numba's per-call type
     dispatch (0.8 us instead of about 5 us for a call with named-tuple arguments). The first

@@ -24,7 +24,7 @@ METRIC_KEYS = (
     "rms_error_after_settle_m", "max_abs_error_last_period_m", "final_x_m", "peak_speed_rpm",
     "peak_torque_Nm", "share_above_rated_torque", "min_p_a_Pa", "max_p_a_Pa", "min_p_b_Pa",
     "max_p_b_Pa", "min_p_acc_Pa", "max_p_acc_Pa", "shaft_energy_J", "shaft_energy_positive_J",
-    "piston_work_J", "chattering_rev_per_s2",
+    "piston_work_J", "chattering_rev_per_s2", "share_at_limit",
 )
 
 
@@ -68,4 +68,19 @@ def summarize(result: Result, *, rated_torque_Nm: float, reference_period_s: flo
     out["piston_work_J"] = _trapz(result.step("force_hydraulic") * result.step("v"), t)
     u = result.step("n_cmd")
     out["chattering_rev_per_s2"] = float(np.sum(np.abs(np.diff(u))) / duration)
+    out["share_at_limit"] = share_at_limit(result)
     return out
+
+
+def share_at_limit(result: Result) -> float:
+    """The share of physics steps at a limit of the drive that ran (``meta["drive"]``): the
+    command at or beyond its speed limit, or the motor torque at its torque limit (0 for the
+    paper's ideal motor, which has none). A loop oscillating against a limit is not tracking."""
+    drive = result.meta.get("drive") or {}
+    n_max, t_max = drive.get("speed_limit_rev_per_s"), drive.get("torque_limit_Nm")
+    at = np.zeros(len(result.step("e")), dtype=bool)
+    if n_max is not None:
+        at |= np.abs(result.step("n_cmd")) >= n_max * (1.0 - 1e-9)
+    if t_max is not None:
+        at |= np.abs(result.step("torque_motor")) >= t_max * (1.0 - 1e-9)
+    return float(np.mean(at)) if at.size else 0.0

@@ -42,6 +42,17 @@ METRICS_ONLY: dict[str, Any] = {"record_every": METRICS_RECORD_EVERY}
 
 OnResult = Callable[[str, str, Any], None]
 
+#: A controller name ending in this runs with its tuned values (twin/tune.py) for the setting.
+TUNED_MARK = "*"
+
+
+def tuned_for(controllers: tuple[str, ...], fidelity: str, sensing: str) -> tuple[str, ...]:
+    """The tuned rows (``kind*``) that exist for a setting, of the given kinds."""
+    from twin.tune import read_tuned, setting_key
+    table = read_tuned()
+    return tuple(f"{c}{TUNED_MARK}" for c in controllers
+                 if setting_key(c, fidelity, sensing) in table)
+
 
 def run_case(case: str, controller: str, fidelity: str = "paper",
              changes: Mapping[str, Any] | None = None, on_result: OnResult | None = None
@@ -53,8 +64,10 @@ def run_case(case: str, controller: str, fidelity: str = "paper",
     result (the partial one if it diverged) before it is dropped: that is how figures are made
     without keeping every run.
     """
-    scn = scenario.with_changes(scenario.load(case), {"controller.kind": controller,
-                                                      "fidelity": fidelity, **(changes or {})})
+    tuned = controller.endswith(TUNED_MARK)       # "pi-ad*": its tuned values for the setting
+    scn = scenario.with_changes(scenario.load(case), {
+        "controller.kind": controller.removesuffix(TUNED_MARK), "fidelity": fidelity,
+        **(changes or {}), **({"controller.tuned": True} if tuned else {})})
     try:
         result, metrics = assembly.execute(scn)
     except DivergenceError as err:
@@ -134,7 +147,8 @@ class Traces:
 def best_baseline(row: dict[str, Any], key: str = "rms_error_m") -> tuple[str | None, float]:
     """(name, value) of the baseline (every controller but ABSMC) with the smallest ``key`` that
     ran to the end."""
-    ok = [(m[key], b) for b, m in row.items() if b != "absmc" and m["status"] == "ok"]
+    ok = [(m[key], b) for b, m in row.items()
+          if not b.startswith("absmc") and m["status"] == "ok"]
     if not ok:
         return None, math.nan
     v, b = min(ok)
@@ -149,20 +163,29 @@ def _mm(m: dict[str, Any], key: str) -> str:
 
 
 def table(results: dict[str, dict[str, Any]]) -> str:
-    """Per case: RMS error of every controller [mm], ABSMC's and the best baseline's max |e|
-    after 1 s [mm], and the ratio best baseline RMS / ABSMC RMS (< 1: the baseline is better)."""
+    """Per case: RMS error of every controller [mm] (``kind*``: tuned for the setting), ABSMC's
+    and the best baseline's max |e| after 1 s [mm], the ratio best baseline RMS / ABSMC RMS
+    (< 1: the baseline is better; against tuned ABSMC too where it ran), and the best
+    baseline's share of time at a drive limit."""
     ctls = list(dict.fromkeys(c for row in results.values() for c in row))
+    star = any(c == "absmc" + TUNED_MARK for c in ctls)
     head = (f"{'case':15s}" + "".join(f" {c + ' rms':>12s}" for c in ctls)
-            + f" {'absmc max>1s':>12s} {'best':>6s} {'best max>1s':>11s} {'best/absmc':>10s}")
+            + f" {'absmc max>1s':>12s} {'best':>7s} {'best max>1s':>11s} {'best/absmc':>10s}"
+            + (f" {'best/absmc*':>11s}" if star else "") + f" {'best lim':>8s}")
     lines = [head + "   [mm]", "-" * len(head)]
+
+    def ratio(v: float, a: dict[str, Any] | None) -> float:
+        return v / a["rms_error_m"] if a is not None and a["status"] == "ok" else math.nan
+
     for case, row in results.items():
         b, v = best_baseline(row)
         a = row.get("absmc")
-        ratio = (v / a["rms_error_m"] if a is not None and a["status"] == "ok" and b is not None
-                 else math.nan)
         cells = "".join(f" {_mm(row[c], 'rms_error_m'):>12s}" for c in ctls)
         best_max = _mm(row[b], "max_abs_error_after_settle_m") if b is not None else "-"
+        lim = f"{row[b].get('share_at_limit', math.nan):.1%}" if b is not None else "-"
         lines.append(f"{case:15s}{cells} "
                      f"{_mm(a, 'max_abs_error_after_settle_m') if a else '-':>12s} "
-                     f"{b or '-':>6s} {best_max:>11s} {ratio:10.3g}")
+                     f"{b or '-':>7s} {best_max:>11s} {ratio(v, a):10.3g}"
+                     + (f" {ratio(v, row.get('absmc' + TUNED_MARK)):11.3g}" if star else "")
+                     + f" {lim:>8s}")
     return "\n".join(lines)

@@ -84,6 +84,7 @@ class Plant:
         self.drive = motor.drive(self.params, self.fidelity)
         if mjcf is None:
             mjcf = shipped_model(self.params)
+        jit.settle_mujoco_timer()          # MuJoCo's clock callback off (twin.jit)
         try:
             self.model = mujoco.MjModel.from_xml_path(str(mjcf))
         except ValueError as err:

@@ -102,6 +102,8 @@ class Scenario(Config):
             raise ConfigError(f"reference.kind: got 'none' with controller "
                               f"{self.controller.kind!r}; allowed: "
                               + ", ".join(k for k in REFERENCES if k != "none"))
+        if self.controller.tuned:
+            self.controller_config()              # tuned values exist for this setting
         ctl, smp = self.controller.period_s, self.sensing.sample_period_s
         if ctl is not None and smp is not None and ctl != smp:
             raise ConfigError(f"sensing.sample_period_s: got {smp:g} s with controller.period_s "
@@ -133,6 +135,19 @@ class Scenario(Config):
                     raise ConfigError(f"reference: y_d = {ys[i]:g} m at t = {ts[i]:g} s; "
                                       f"allowed: positions within the stroke [0, {stroke:g}] "
                                       "m (metres, not mm)")
+
+    def controller_config(self) -> ControllerConfig:
+        """The controller's config as it runs: with ``tuned = true`` the committed tuned values
+        of this scenario's setting (fidelity, sensing preset) in its tunable fields; every value
+        decided elsewhere made explicit (``resolve``)."""
+        cfg = self.controller
+        if cfg.tuned:
+            from twin.tune import tuned_params
+            values = tuned_params(cfg.kind, self.fidelity, self.sensing.preset)
+            fields_: dict[str, Any] = {("lam" if k == "lambda" else k): (
+                tuple(v) if isinstance(v, list) else v) for k, v in values.items()}
+            cfg = replace(cfg, **fields_, tuned=False)
+        return cfg.resolve(self.nominal)
 
     @property
     def plant(self) -> PlantParams:

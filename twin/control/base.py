@@ -38,7 +38,7 @@ import numpy as np
 from numba import types
 
 from twin import jit
-from twin.config import Config, Tunable, num, tunable_fields
+from twin.config import Config, Tunable, flag, num, tunable_fields
 from twin.jit import njit
 from twin.params import PlantParams
 
@@ -260,9 +260,15 @@ class ControllerConfig(Config):
     needs_reference: ClassVar[bool] = True
     #: its colour in recordings and figures (RGB)
     colour: ClassVar[tuple[int, int, int]] = (150, 150, 150)
+    #: its structural options: fields a tuning leaves as the config gives them (a choice of
+    #: structure, compared as separate rows, not a number to search)
+    structural: ClassVar[tuple[str, ...]] = ()
     period_s: float | None = num(None, "s", "controller period, a whole number of physics steps "
                                  "(default: the physics step)", 0.0, math.inf, True, True,
                                  optional=True)
+    tuned: bool = flag(False, "take the committed tuned values (twin/control/tuned.json, "
+                       "ddh-twin tune) of the run's fidelity and sensing preset for the tunable "
+                       "fields")
 
     def resolve(self, nominal: PlantParams) -> Self:
         """The config with every value decided elsewhere made explicit (default: itself)."""
@@ -298,7 +304,7 @@ class BaselineConfig(ControllerConfig):
 
     def resolve(self, nominal: PlantParams) -> Self:
         tuned = tuned_gains(self.kind)
-        changes: dict[str, float] = {k: v for k, v in tuned.items() if getattr(self, k) is None}
+        changes: dict[str, Any] = {k: v for k, v in tuned.items() if getattr(self, k) is None}
         if self.limit_rpm is None:
             changes["limit_rpm"] = nominal.motor.speed_limit_rpm
         return replace(self, **changes) if changes else self

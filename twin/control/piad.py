@@ -81,6 +81,7 @@ def piad_law(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float, a:
 class PIADConfig(BaselineConfig):
     kind = "pi-ad"
     colour = (60, 190, 90)
+    structural = ("feedforward",)
     kpl: float | None = gain("rev/s per Pa", "load-pressure feedback gain K_L",
                              Tunable(1e-9, 1e-3, "log"))
     tau_hp_s: float | None = num(None, "s", "high-pass time constant", 0.0, math.inf,

@@ -212,7 +212,7 @@ def scenario_metadata(scn: Any) -> dict[str, Any]:
     """Static metadata of a scenario run: names, fidelity, controller settings, parameters."""
     return {"scenario": scn.name, "description": scn.description, "fidelity": scn.fidelity,
             "dt_s": scn.dt_s, "duration_s": scn.duration_s,
-            "controller": scn.controller.resolve(scn.nominal).as_table(),
+            "controller": scn.controller_config().as_table(),
             "reference": scn.reference.as_table(), "load": scn.load.as_table(),
             "sensing": scn.sensing.as_table(), "perturb": dict(scn.perturb),
             "plant": asdict(scn.plant), "rated_torque_Nm": scn.plant.motor.rated_torque_Nm}

@@ -1,0 +1,53 @@
+"""Reproduce the committed tuned parameters (twin/control/tuned.json): every (controller,
+fidelity, sensing) of SETTINGS tuned by the one procedure of twin/tune.py with its budget and
+seed, evaluated on the held-out cases, merged into the file.
+
+    python scripts/tune_all.py                 # every setting below (about 45 min on 2 cores)
+    python scripts/tune_all.py pi-ad/full/ideal --journal-dir /tmp/tune
+
+A journal per setting (``--journal-dir``, default the current folder) makes an interrupted run
+resume where it stopped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from twin import tune
+
+#: (kind, fidelity, sensing, budget in runs, seed): the settings committed so far.
+SETTINGS = (
+    ("pi-ad", "full", "ideal", 3840, 1),
+    ("absmc", "paper", "realistic", 5280, 1),
+    ("pi-ad", "paper", "realistic", 3840, 1),
+    ("absmc", "full", "ideal", 5280, 1),
+    ("pi-ad", "paper", "ideal", 3840, 1),
+    ("absmc", "paper", "ideal", 5280, 1),
+)
+OUT = Path(__file__).resolve().parent.parent / "twin" / "control" / tune.TUNED_FILE
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("only", nargs="*", help="kind/fidelity/sensing keys (default: all)")
+    ap.add_argument("--journal-dir", default=".", help="where the journals go")
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args()
+    for kind, fidelity, sensing, budget, seed in SETTINGS:
+        key = tune.setting_key(kind, fidelity, sensing)
+        if args.only and key not in args.only:
+            continue
+        journal = Path(args.journal_dir) / f"tune-{kind}-{fidelity}-{sensing}.jsonl"
+        print(f"== {key}: budget {budget} runs, seed {seed}", flush=True)
+        result = tune.tune(kind, fidelity, sensing, budget=budget, seed=seed,
+                           workers=args.workers, journal=journal, say=tune.stderr)
+        held = tune.evaluate(kind, fidelity, sensing, result.params, workers=args.workers)
+        tune.record(result, held, OUT)
+        print(tune.report(result, held), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

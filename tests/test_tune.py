@@ -1,0 +1,120 @@
+"""One tuning procedure for every controller (twin/tune.py): disjoint training and held-out
+sets, a reproducible and resumable search, tuned parameters that satisfy their own constraints
+when re-run, and ``--tuned`` picking the values of the run's setting."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+from conftest import run_cli
+
+from twin import assembly, scenario, tune
+from twin.errors import ConfigError
+
+#: Two short cases: what a test can afford (the shipped training set runs 4 x 10 s).
+SHORT = (tune.Case("sine F1 0.3 s, mass x 2", "simple-sine-f1",
+                   {"duration_s": 0.3, "perturb.cylinder.mass_kg": 2.0}),
+         tune.Case("sine F1 0.3 s, bulk modulus x 0.7", "simple-sine-f1",
+                   {"duration_s": 0.3, "perturb.fluid.bulk_modulus_Pa": 0.7}))
+
+
+def test_training_and_held_out_sets_are_disjoint() -> None:
+    train = {c.key for c in tune.TRAINING}
+    held = {c.key for c in tune.HELD_OUT}
+    assert not train & held
+    assert len(train) == len(tune.TRAINING) and len(held) == 6
+    for c in tune.TRAINING:                     # perturbed plants, never the nominal one
+        assert any(k.startswith("perturb.") for k in c.changes), c.name
+
+
+def test_a_tiny_tuning_is_reproducible_and_resumes(tmp_path: Path) -> None:
+    """Two generations of pi-ad on two short cases: the same seed gives the same parameters
+    and objective; started again on its journal it replays every candidate and ends the same."""
+    journal = tmp_path / "j.jsonl"
+    a = tune.tune("pi-ad", "paper", "ideal", budget=128, seed=3, workers=2, training=SHORT,
+                  journal=journal)
+    b = tune.tune("pi-ad", "paper", "ideal", budget=128, seed=3, workers=2, training=SHORT)
+    assert a.params == b.params and a.objective == b.objective
+    assert a.runs == 128 and a.objective < 1.0            # feasible: both cases survive
+    lines = journal.read_text().splitlines()
+    assert len(lines) == 64
+    said: list[str] = []
+    c = tune.tune("pi-ad", "paper", "ideal", budget=128, seed=3, workers=2, training=SHORT,
+                  journal=journal, say=said.append)
+    assert c.params == a.params and "(64 candidates replayed)" in said[-1]
+    assert len(journal.read_text().splitlines()) == 64     # nothing was simulated again
+    for key, (lo, hi, scale) in a.provenance["search_space"].items():
+        v = a.params[key]
+        assert lo <= v <= hi and scale == "log", (key, v)
+
+
+def test_the_budget_and_the_setting_are_checked() -> None:
+    with pytest.raises(ConfigError, match=r"^--budget: got 10 runs; allowed: at least 128 "):
+        tune.plan(len(tune.dimensions("pi-ad")), 4, 10)
+    with pytest.raises(ConfigError, match=r"^tune: got controller 'open-loop'"):
+        tune.check_setting("open-loop", "paper", "ideal")
+    with pytest.raises(ConfigError, match=r"^--sensing: got 'lab'"):
+        tune.check_setting("pi-ad", "paper", "lab")
+    r = run_cli("tune", "pi-ad", "--budget", "5")
+    assert r.returncode == 2 and "--budget" in r.stderr
+
+
+def test_an_infeasible_candidate_costs_more_than_any_feasible_one() -> None:
+    """ABSMC with the paper's gains under realistic sensing diverges within milliseconds: its
+    cost is 1 + the share of the run it did not survive; pi-ad in full fidelity with its shipped
+    gains sits at the torque limit: 0.5 + half that share; a refused value costs 2."""
+    case = SHORT[0]
+    div = tune.run_case(case, "absmc", "paper", "realistic", {})
+    assert div["status"] == "diverged" and 1.9 < div["cost"] <= 2.0
+    sat = tune.run_case(tune.Case("sine F1 5 s", "simple-sine-f1", {"duration_s": 5.0}),
+                        "pi-ad", "full", "ideal", {})
+    assert sat["status"] == "at limit" and 0.5 < sat["cost"] < 1.0
+    ok = tune.run_case(case, "pi-ad", "paper", "ideal", {})
+    assert ok["status"] == "ok" and ok["cost"] == ok["rms_error_m"] < 1e-3
+    bad = tune.run_case(case, "pi-ad", "paper", "ideal", {"controller.kp": -1.0})
+    assert bad["status"] == "refused" and bad["cost"] == 2.0
+
+
+def test_the_committed_tuned_values_meet_their_constraints_when_re_run() -> None:
+    """Every committed setting: its training cases re-run with its values survive, are at a limit
+    at most 5 % of the time, and reach the objective it records, bit for bit."""
+    table = tune.read_tuned()
+    assert table, "no committed tuned parameters"
+    for key, entry in table.items():
+        kind, fidelity, sensing = key.split("/")
+        params = {f"controller.{k}": v for k, v in entry["params"].items()}
+        training = [tune.Case(c["name"], c["scenario"], c["changes"])
+                    for c in entry["training"]]
+        assert [c.key for c in training] == [c.key for c in tune.TRAINING], key
+        cases = [tune.run_case(c, kind, fidelity, sensing, params) for c in training]
+        assert all(c["status"] == "ok" for c in cases), (key, cases)
+        # bit for bit on the machine that tuned; 1e-6 leaves room for another build's last bits
+        assert max(c["cost"] for c in cases) == pytest.approx(entry["objective_m"], rel=1e-6)
+        for got, want in zip(cases, entry["training_results"], strict=True):
+            assert got["status"] == want["status"], key
+            assert got["cost"] == pytest.approx(want["cost"], rel=1e-6), key
+
+
+def test_tuned_picks_the_values_of_the_runs_setting(monkeypatch: pytest.MonkeyPatch) -> None:
+    table = {"pi-ad/full/ideal": {"params": {"kp": 1000.0, "ki": 2000.0, "kpl": 1e-6,
+                                             "tau_hp_s": 0.1}},
+             "pi-ad/paper/realistic": {"params": {"kp": 500.0, "ki": 400.0, "kpl": 2e-6,
+                                                  "tau_hp_s": 0.2}}}
+    monkeypatch.setattr(tune, "read_tuned", lambda path=None: table)
+    full = scenario.load("simple-sine-f1", ["controller.kind=pi-ad", "controller.tuned=true",
+                                            "fidelity=full"])
+    ctl = assembly.build_controller(full)
+    assert (ctl.kp, ctl.ki, ctl.kpl, ctl.tau) == (1000.0, 2000.0, 1e-6, 0.1)
+    real = scenario.load("simple-sine-f1", ["controller.kind=pi-ad"], sensing="realistic")
+    real = scenario.with_changes(real, {"controller.tuned": True})
+    assert assembly.build_controller(real).kp == 500.0
+    with pytest.raises(ConfigError, match=r"^controller\.tuned: no tuned parameters for "
+                                          r"pi-ad/paper/ideal; tuned: pi-ad/full/ideal, "
+                                          r"pi-ad/paper/realistic"):
+        scenario.load("simple-sine-f1", ["controller.kind=pi-ad", "controller.tuned=true"])
+    r = run_cli("run", "simple-sine", "--controller", "pi-ad", "--tuned")
+    assert r.returncode == 2 and "no tuned parameters for pi-ad/paper/ideal" in r.stderr
+    assert not math.isnan(json.loads(json.dumps(table))["pi-ad/full/ideal"]["params"]["kp"])
