@@ -2,7 +2,7 @@
 fidelity, sensing) of SETTINGS tuned by the one procedure of twin/tune.py with its budget and
 seed, evaluated on the held-out cases, merged into the file.
 
-    python scripts/tune_all.py                 # every setting below (about 45 min on 2 cores)
+    python scripts/tune_all.py                 # every setting below (about an hour on 2 cores)
     python scripts/tune_all.py pi-ad/full/ideal --journal-dir /tmp/tune
 
 A journal per setting (``--journal-dir``, default the current folder) makes an interrupted run
@@ -25,6 +25,8 @@ SETTINGS = (
     ("absmc", "full", "ideal", 5280, 1),
     ("pi-ad", "paper", "ideal", 3840, 1),
     ("absmc", "paper", "ideal", 5280, 1),
+    ("pi-ad", "full", "realistic", 3840, 1),
+    ("absmc", "full", "realistic", 5280, 1),
 )
 OUT = Path(__file__).resolve().parent.parent / "twin" / "control" / tune.TUNED_FILE
 
