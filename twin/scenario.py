@@ -35,16 +35,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from twin.config import Config, check_value, choice, from_table, integer, num, text
+from twin.config import Config, choice, from_table, integer, num, text
 from twin.control import CONTROLLERS
 from twin.control.base import ControllerConfig
 from twin.errors import ConfigError
 from twin.files import parse_assignment, read_toml
-from twin.params import FIDELITIES, PlantParams
+from twin.params import FIDELITIES, PlantParams, perturb_table, perturbed, plant_table
 from twin.sensing import SensingParams, sensing_table
 from twin.signal_configs import (
     LOADS,
@@ -175,115 +175,6 @@ TOP_KEYS = ("name", "description", "fidelity", "duration_s", "dt_s", "x0_m", "re
             "seed", "p_a0_bar", "p_b0_bar")
 
 
-#: Datasheet units a plant key may be given in at the edge: a key ending in the first suffix
-#: sets the SI field ending in the second, times the factor (``tank_pressure_bar = 1`` sets
-#: ``tank_pressure_Pa = 1e5``). Longest suffixes first.
-EDGE_UNITS = (
-    ("_L_per_min_bar", "_m3_per_s_Pa", 1e-3 / 60.0 / 1e5, "L/(min*bar)"),   # leakage
-    ("_cm3_per_rev", "_m3_per_rev", 1e-6, "cm^3/rev"),                      # displacement
-    ("_bar", "_Pa", 1e5, "bar"),                                            # pressure
-    ("_cm3", "_m3", 1e-6, "cm^3"),                                          # volume
-    ("_L", "_m3", 1e-3, "L"),
-    ("_mm", "_m", 1e-3, "mm"),                                              # length
-)
-
-
-def plant_field(names: set[str] | frozenset[str], key: str) -> tuple[str, float, str] | None:
-    """The SI field a plant key sets, the factor to SI and the key's unit: (key, 1.0, "") for an
-    SI name, the converted name for a datasheet unit (EDGE_UNITS), None when it is neither."""
-    if key in names:
-        return key, 1.0, ""
-    for edge, si, factor, unit in EDGE_UNITS:
-        if key.endswith(edge) and key[: -len(edge)] + si in names:
-            return key[: -len(edge)] + si, factor, unit
-    return None
-
-
-def _field(section: Any, name: str) -> Any:
-    return next(f for f in fields(section) if f.name == name)
-
-
-def _edge_keys(names: set[str]) -> list[str]:
-    """Every key a section accepts: its SI fields and their datasheet-unit spellings."""
-    out = set(names)
-    for name in names:
-        for edge, si, _, _ in EDGE_UNITS:
-            if name.endswith(si):
-                out.add(name[: -len(si)] + edge)
-    return sorted(out)
-
-
-def _plant_params(table: object, where: str = "plant", base: PlantParams | None = None
-                  ) -> PlantParams:
-    """``base`` (default: the paper's machine) with the ``[plant.<section>]`` tables applied."""
-    if not isinstance(table, dict):
-        raise ConfigError(f"{where}: got {table!r}; allowed: a table of parameter sections")
-    base = base if base is not None else PlantParams()
-    parts: dict[str, Any] = {}
-    sections = {f.name: f for f in fields(PlantParams)}
-    for sec, values in table.items():
-        if sec not in sections:
-            raise ConfigError(f"{where}.{sec}: unknown section; allowed: {', '.join(sections)}")
-        if not isinstance(values, dict):
-            raise ConfigError(f"{where}.{sec}: got {values!r}; allowed: a table")
-        current = getattr(base, sec)
-        names = {f.name for f in fields(current) if not f.name.startswith("_")}
-        si_values: dict[str, Any] = {}
-        given: dict[str, str] = {}
-        for key, value in values.items():
-            target = plant_field(names, key)
-            if target is None:
-                raise ConfigError(f"{where}.{sec}.{key}: unknown key; allowed: "
-                                  f"{', '.join(_edge_keys(names))}")
-            name, factor, unit = target
-            if name in given:
-                raise ConfigError(f"{where}.{sec}.{key}: {name} is already set by "
-                                  f"{given[name]}; allowed: one of the two")
-            given[name] = key
-            if factor != 1.0:          # the range in the key's own unit
-                lo, hi, lo_open, hi_open = _field(current, name).metadata["range"]
-                value = check_value(f"{where}.{sec}.{key}", value, lo / factor, hi / factor,
-                                    lo_open, hi_open, unit) * factor
-            si_values[name] = value
-        try:
-            parts[sec] = replace(current, **si_values)
-        except ConfigError as err:
-            raise ConfigError(f"{where}.{err}") from None
-    return replace(base, **parts)
-
-
-def perturbed(params: PlantParams, factors: Mapping[str, float]) -> PlantParams:
-    """``params`` with each "section.field" multiplied by its factor."""
-    out = params
-    for dotted, factor in factors.items():
-        sec, _, name = dotted.partition(".")
-        part = getattr(out, sec)
-        try:
-            out = replace(out, **{sec: replace(part, **{name: getattr(part, name) * factor})})
-        except ConfigError as err:
-            raise ConfigError(f"perturb.{dotted}: makes {err}") from None
-    return out
-
-
-def _perturb_table(table: object, nominal: PlantParams) -> dict[str, float]:
-    if not isinstance(table, dict):
-        raise ConfigError(f"perturb: got {table!r}; allowed: a table of factors")
-    out = {}
-    for dotted, factor in table.items():
-        sec, _, name = dotted.partition(".")
-        part = getattr(nominal, sec, None) if sec in {f.name for f in fields(PlantParams)} \
-            else None
-        target = None if part is None else plant_field(
-            {f.name for f in fields(part) if "range" in f.metadata}, name)
-        if target is None:
-            raise ConfigError(f"perturb.{dotted}: unknown parameter; allowed: section.field (a "
-                              "number) of cylinder, fluid, pumps, accumulator, valves, motor, "
-                              "circuit")
-        out[f"{sec}.{target[0]}"] = check_value(f"perturb.{dotted}", factor, 0.0, math.inf,
-                                                False, True)
-    return out
-
-
 def parse(data: dict[str, Any], *, name: str = "scenario", base_dir: Path = Path(".")) -> Scenario:
     """Validate a scenario given as a dict (as read from TOML): TOML tables -> typed configs."""
     if not isinstance(data, dict):
@@ -295,8 +186,8 @@ def parse(data: dict[str, Any], *, name: str = "scenario", base_dir: Path = Path
                               f"and the sections {', '.join(SECTIONS)}")
     if "duration_s" not in top:
         raise ConfigError("duration_s: missing; it is required")
-    nominal = _plant_params(data.get("plant", {}))
-    perturb = _perturb_table(data.get("perturb", {}), nominal)
+    nominal = plant_table(data.get("plant", {}))
+    perturb = perturb_table(data.get("perturb", {}), nominal)
     if "controller" in data:
         controller = from_table(CONTROLLERS, data["controller"], "controller")
     else:
@@ -386,9 +277,9 @@ def _change(scn: Scenario, key: str, value: Any) -> Scenario:
     if head in TOP_KEYS and not rest:
         return replace(scn, **{head: value})
     if head == "plant" and len(rest) == 2:
-        return replace(scn, nominal=_plant_params({rest[0]: {rest[1]: value}}, base=scn.nominal))
+        return replace(scn, nominal=plant_table({rest[0]: {rest[1]: value}}, base=scn.nominal))
     if head == "perturb" and rest:
-        factors = {**scn.perturb, **_perturb_table({".".join(rest): value}, scn.nominal)}
+        factors = {**scn.perturb, **perturb_table({".".join(rest): value}, scn.nominal)}
         return replace(scn, perturb=factors)
     registries: dict[str, Any] = {"controller": CONTROLLERS, "reference": REFERENCES,
                                   "load": LOADS}
