@@ -2,7 +2,7 @@
 fidelity, sensing) of SETTINGS tuned by the one procedure of twin/tune.py with its budget and
 seed, evaluated on the held-out cases, merged into the file.
 
-    python scripts/tune_all.py                 # every setting below (about an hour on 2 cores)
+    python scripts/tune_all.py                 # every setting below (about 70 minutes on 2 cores)
     python scripts/tune_all.py pi-ad/full/ideal --journal-dir /tmp/tune
 
 A journal per setting (``--journal-dir``, default the current folder) makes an interrupted run
@@ -27,6 +27,10 @@ SETTINGS = (
     ("absmc", "paper", "ideal", 5280, 1),
     ("pi-ad", "full", "realistic", 3840, 1),
     ("absmc", "full", "realistic", 5280, 1),
+    ("p-ff", "paper", "ideal", 1920, 1),
+    ("p-ff", "paper", "realistic", 1920, 1),
+    ("p-ff", "full", "ideal", 1920, 1),
+    ("p-ff", "full", "realistic", 1920, 1),
 )
 OUT = Path(__file__).resolve().parent.parent / "twin" / "control" / tune.TUNED_FILE
 
