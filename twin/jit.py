@@ -46,7 +46,16 @@ def _cache_dir() -> Path:
         digest.update(f.read_bytes())
     base = os.environ.get("NUMBA_CACHE_DIR") or str(
         Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "ddh-twin")
-    return Path(base) / f"numba-{digest.hexdigest()[:16]}"
+    folder = Path(base) / f"numba-{digest.hexdigest()[:16]}"
+    try:                                   # a read-only home: the temporary folder instead
+        folder.mkdir(parents=True, exist_ok=True)
+        if not os.access(folder, os.W_OK):
+            raise OSError
+    except OSError:
+        import tempfile
+        folder = Path(tempfile.gettempdir()) / "ddh-twin" / folder.name
+        folder.mkdir(parents=True, exist_ok=True)
+    return folder
 
 
 CACHE_DIR = _cache_dir()
