@@ -17,21 +17,13 @@ from pathlib import Path
 
 from twin import tune
 
-#: (kind, fidelity, sensing, budget in runs, seed): the settings committed so far.
-SETTINGS = (
-    ("pi-ad", "full", "ideal", 3840, 1),
-    ("absmc", "paper", "realistic", 5280, 1),
-    ("pi-ad", "paper", "realistic", 3840, 1),
-    ("absmc", "full", "ideal", 5280, 1),
-    ("pi-ad", "paper", "ideal", 3840, 1),
-    ("absmc", "paper", "ideal", 5280, 1),
-    ("pi-ad", "full", "realistic", 3840, 1),
-    ("absmc", "full", "realistic", 5280, 1),
-    ("p-ff", "paper", "ideal", 1920, 1),
-    ("p-ff", "paper", "realistic", 1920, 1),
-    ("p-ff", "full", "ideal", 1920, 1),
-    ("p-ff", "full", "realistic", 1920, 1),
-)
+#: The budget of each kind in simulated runs (8 candidates per parameter, 30 or 15
+#: generations, 4 training cases) and the seed; every kind is tuned for every setting.
+BUDGETS = {"pi-ad": 3840, "absmc": 5280, "p-ff": 1920}
+SEED = 1
+SETTINGS = tuple((kind, fidelity, sensing, budget, SEED)
+                 for kind, budget in BUDGETS.items()
+                 for fidelity in ("paper", "full") for sensing in ("ideal", "realistic"))
 OUT = Path(__file__).resolve().parent.parent / "twin" / "control" / tune.TUNED_FILE
 
 
