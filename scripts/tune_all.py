@@ -2,8 +2,9 @@
 fidelity, sensing) of SETTINGS tuned by the one procedure of twin/tune.py with its budget and
 seed, evaluated on the held-out cases, merged into the file.
 
-    python scripts/tune_all.py                 # every setting below (about 70 minutes on 2 cores)
+    python scripts/tune_all.py                 # every setting below (about 100 minutes on 2 cores)
     python scripts/tune_all.py pi-ad/full/ideal --journal-dir /tmp/tune
+    python scripts/tune_all.py --evaluate-only      # judge the committed values again
 
 A journal per setting (``--journal-dir``, default the current folder) makes an interrupted run
 resume where it stopped.
@@ -17,9 +18,10 @@ from pathlib import Path
 
 from twin import tune
 
-#: The budget of each kind in simulated runs (8 candidates per parameter, 30 or 15
-#: generations, 4 training cases) and the seed; every kind is tuned for every setting.
-BUDGETS = {"pi-ad": 3840, "absmc": 5280, "p-ff": 1920}
+#: The budget of each kind in simulated runs (8 candidates per parameter x 6 training cases x
+#: 30 generations; 15 for ABSMC's 11 parameters) and the seed; every kind is tuned for every
+#: setting.
+BUDGETS = {"absmc": 7920, "pi-ad": 5760, "pid": 5760, "p-ff": 2880}
 SEED = 1
 SETTINGS = tuple((kind, fidelity, sensing, budget, SEED)
                  for kind, budget in BUDGETS.items()
@@ -32,7 +34,19 @@ def main() -> int:
     ap.add_argument("only", nargs="*", help="kind/fidelity/sensing keys (default: all)")
     ap.add_argument("--journal-dir", default=".", help="where the journals go")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--evaluate-only", action="store_true",
+                    help="judge the committed values on the evaluation set again, no tuning")
     args = ap.parse_args()
+    if args.evaluate_only:
+        for key, entry in tune.read_tuned(OUT).items():
+            if not args.only or key in args.only:
+                kind, fidelity, sensing = key.split("/")
+                held = tune.evaluate(kind, fidelity, sensing, entry["params"],
+                                     workers=args.workers)
+                tune.record_evaluation(key, held, OUT)
+                print(f"== {key}: judged on {len(held)} cases", flush=True)
+        print(tune.summary(tune.read_tuned(OUT)))
+        return 0
     for kind, fidelity, sensing, budget, seed in SETTINGS:
         key = tune.setting_key(kind, fidelity, sensing)
         if args.only and key not in args.only:
@@ -44,6 +58,7 @@ def main() -> int:
         held = tune.evaluate(kind, fidelity, sensing, result.params, workers=args.workers)
         tune.record(result, held, OUT)
         print(tune.report(result, held), flush=True)
+    print(tune.summary(tune.read_tuned(OUT)))
     return 0
 
 

@@ -11,23 +11,52 @@ from pathlib import Path
 import pytest
 from conftest import run_cli
 
-from twin import assembly, scenario, tune
+from twin import assembly, cases, scenario, tune
 from twin.errors import ConfigError
 
-#: Two short cases: what a test can afford (the shipped training set runs 4 x 10 s).
-SHORT = (tune.Case("sine F1 0.3 s, mass x 2", "simple-sine-f1",
+#: Two short cases: what a test can afford (the shipped training set runs 6 x 10 s).
+SHORT = (cases.Case("sine F1 0.3 s, mass x 2", "simple-sine-f1",
                    {"duration_s": 0.3, "perturb.cylinder.mass_kg": 2.0}),
-         tune.Case("sine F1 0.3 s, bulk modulus x 0.7", "simple-sine-f1",
+         cases.Case("sine F1 0.3 s, bulk modulus x 0.7", "simple-sine-f1",
                    {"duration_s": 0.3, "perturb.fluid.bulk_modulus_Pa": 0.7}))
 
 
 def test_training_and_held_out_sets_are_disjoint() -> None:
-    train = {c.key for c in tune.TRAINING}
-    held = {c.key for c in tune.HELD_OUT}
-    assert not train & held
-    assert len(train) == len(tune.TRAINING) and len(held) == 6
-    for c in tune.TRAINING:                     # perturbed plants, never the nominal one
+    train = {c.key for c in cases.TRAINING}
+    judged = {c.key for c in cases.EVALUATION}
+    assert not train & judged
+    assert len(train) == len(cases.TRAINING) and len(judged) == len(cases.EVALUATION)
+    assert {c.key for c in cases.HELD_OUT} <= judged and len(cases.HELD_OUT) == 6
+    for c in cases.TRAINING:                    # perturbed plants, never the nominal one
         assert any(k.startswith("perturb.") for k in c.changes), c.name
+    # no evaluation case is a training case in disguise: the same scenario, duration and plant
+    for c in cases.EVALUATION:
+        for t in cases.TRAINING:
+            assert not (c.scenario == t.scenario and c.changes.get("duration_s", 20.0) == 10.0
+                        and all(c.changes.get(k) == v for k, v in t.changes.items())), c.name
+
+
+def test_the_training_set_brackets_every_perturbed_parameter() -> None:
+    """Each uncertain parameter the training set perturbs is seen on both sides of nominal
+    (a one-sided set let the tuner put ABSMC at the edge of stability on the other side)."""
+    seen: dict[str, set[bool]] = {}
+    for c in cases.TRAINING:
+        for k, v in c.changes.items():
+            if k.startswith("perturb."):
+                seen.setdefault(k, set()).add(v > 1.0)
+    assert seen and all(sides == {True, False} for sides in seen.values()), seen
+
+
+def test_the_monte_carlo_cases_are_the_sweeps_own_samples() -> None:
+    """One way to draw a plant: the evaluation's Monte-Carlo cases are the first samples of the
+    shipped sweep monte-carlo-tuned, as its runs carry them."""
+    from twin.sweep import spec
+    sweep = spec.load("monte-carlo-tuned")
+    mc = cases.monte_carlo(3)
+    want = [{k: r.inputs[k] for k in sweep.mc_keys} for r in sweep.runs[:3]]
+    assert [dict(c.changes) for c in mc] == want
+    assert all(c.scenario == sweep.base_name for c in mc)
+    assert len({json.dumps(d, sort_keys=True) for d in want}) == 3
 
 
 def test_a_tiny_tuning_is_reproducible_and_resumes(tmp_path: Path) -> None:
@@ -51,6 +80,23 @@ def test_a_tiny_tuning_is_reproducible_and_resumes(tmp_path: Path) -> None:
         assert lo <= v <= hi and scale == "log", (key, v)
 
 
+def test_a_journal_of_another_training_set_is_refused(tmp_path: Path) -> None:
+    """A journal row's cost holds only for its setting and training set: resuming with another
+    one must not replay it."""
+    journal = tmp_path / "j.jsonl"
+    tune.tune("pi-ad", "paper", "ideal", budget=128, seed=3, workers=2, training=SHORT,
+              journal=journal)
+    with pytest.raises(ConfigError, match=r"^--journal: j\.jsonl line 1 was written for "
+                                          r"pi-ad/paper/ideal with 2 other training cases"):
+        tune.tune("pi-ad", "paper", "ideal", budget=64, seed=3, training=SHORT[:1],
+                  journal=journal)
+    with pytest.raises(ConfigError, match=r"^--journal: j\.jsonl line 1 was written for "
+                                          r"pi-ad/paper/ideal .*allowed: a journal of "
+                                          r"pi-ad/full/ideal"):
+        tune.tune("pi-ad", "full", "ideal", budget=128, seed=3, training=SHORT,
+                  journal=journal)
+
+
 def test_the_budget_and_the_setting_are_checked() -> None:
     with pytest.raises(ConfigError, match=r"^--budget: got 10 runs; allowed: at least 128 "):
         tune.plan(len(tune.dimensions("pi-ad")), 4, 10)
@@ -69,7 +115,7 @@ def test_an_infeasible_candidate_costs_more_than_any_feasible_one() -> None:
     case = SHORT[0]
     div = tune.run_case(case, "absmc", "paper", "realistic", {})
     assert div["status"] == "diverged" and 1.9 < div["cost"] <= 2.0
-    sat = tune.run_case(tune.Case("sine F1 5 s", "simple-sine-f1", {"duration_s": 5.0}),
+    sat = tune.run_case(cases.Case("sine F1 5 s", "simple-sine-f1", {"duration_s": 5.0}),
                         "pi-ad", "full", "ideal", {})
     assert sat["status"] == "at limit" and 0.5 < sat["cost"] < 1.0
     ok = tune.run_case(case, "pi-ad", "paper", "ideal", {})
@@ -86,9 +132,9 @@ def test_the_committed_tuned_values_meet_their_constraints_when_re_run() -> None
     for key, entry in table.items():
         kind, fidelity, sensing = key.split("/")
         params = {f"controller.{k}": v for k, v in entry["params"].items()}
-        training = [tune.Case(c["name"], c["scenario"], c["changes"])
+        training = [cases.Case(c["name"], c["scenario"], c["changes"])
                     for c in entry["training"]]
-        assert [c.key for c in training] == [c.key for c in tune.TRAINING], key
+        assert [c.key for c in training] == [c.key for c in cases.TRAINING], key
         cases = [tune.run_case(c, kind, fidelity, sensing, params) for c in training]
         assert all(c["status"] == "ok" for c in cases), (key, cases)
         # bit for bit on the machine that tuned; 1e-6 leaves room for another build's last bits

@@ -258,6 +258,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def cmd_tune(args: argparse.Namespace) -> int:
     """Tune a controller for a setting by the one procedure of twin/tune.py; resumable."""
     from twin import tune
+    from twin.cases import TRAINING
     tune.check_setting(args.kind, args.fidelity, args.sensing)
     if args.workers < 1:
         raise ConfigError(f"--workers: got {args.workers}; allowed: an integer >= 1")
@@ -268,10 +269,10 @@ def cmd_tune(args: argparse.Namespace) -> int:
         if not path.exists():
             _check_writable(path, what)
     dims = tune.dimensions(args.kind)
-    pop, gens = tune.plan(len(dims), len(tune.TRAINING), args.budget)
+    pop, gens = tune.plan(len(dims), len(TRAINING), args.budget)
     print(f"tuning {args.kind} for {args.fidelity} fidelity, {args.sensing} sensing: "
           f"{len(dims)} parameters, population {pop}, {gens + 1} generations, at most "
-          f"{args.budget} runs of {len(tune.TRAINING)} training cases; journal {journal}")
+          f"{args.budget} runs of {len(TRAINING)} training cases; journal {journal}")
     try:
         result = tune.tune(args.kind, args.fidelity, args.sensing, budget=args.budget,
                            seed=args.seed, workers=args.workers, journal=journal,

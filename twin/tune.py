@@ -32,9 +32,11 @@ from it and the population (:func:`plan`). Every evaluation goes to a journal (o
 candidate); a run started again with the same journal replays it (same seed, same candidates)
 and so resumes where it stopped.
 
-**Training and held-out sets** are disjoint and stated (:data:`TRAINING`, :data:`HELD_OUT`):
-training on perturbed plants of the loaded simple sine (10 s, from the retracted end stop),
-evaluation on the paper's six cases with the nominal plant (20 s).
+**Training and held-out sets** are disjoint and stated in twin/cases.py (:data:`TRAINING`,
+:data:`HELD_OUT`, :data:`EVALUATION`): training on perturbed plants of the loaded simple sine
+(10 s, from the retracted end stop, each parameter on both sides of nominal), evaluation on the
+paper's six cases with the nominal plant (20 s) and on other loads, starts, long runs, a
+Monte-Carlo sample and the boom.
 """
 
 from __future__ import annotations
@@ -45,7 +47,7 @@ import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from importlib import resources
 from pathlib import Path
@@ -54,6 +56,7 @@ from typing import Any
 import numpy as np
 
 from twin import assembly, scenario
+from twin.cases import EVALUATION, HELD_OUT, TRAINING, Case
 from twin.config import Tunable
 from twin.control import CONTROLLERS
 from twin.errors import ConfigError, DivergenceError
@@ -67,40 +70,6 @@ LIMIT_SHARE = 0.05
 POPSIZE, MUTATION, RECOMBINATION = 8, (0.5, 1.0), 0.7
 #: The committed tuned parameters, per "kind/fidelity/sensing".
 TUNED_FILE = "tuned.json"
-
-
-@dataclass(frozen=True)
-class Case:
-    """One run of a set: a shipped scenario and the typed changes that make the case."""
-
-    name: str
-    scenario: str
-    changes: Mapping[str, Any] = field(default_factory=dict)
-
-    @property
-    def key(self) -> str:
-        return json.dumps([self.scenario, dict(self.changes)], sort_keys=True)
-
-
-#: The training set: the loaded simple sine (F1) for 10 s from the retracted end stop, on
-#: plants the controller was not set up for (the controller keeps the nominal model).
-TRAINING: tuple[Case, ...] = (
-    Case("sine F1 10 s, bulk modulus x 0.7", "simple-sine-f1",
-         {"duration_s": 10.0, "perturb.fluid.bulk_modulus_Pa": 0.7}),
-    Case("sine F1 10 s, mass x 2", "simple-sine-f1",
-         {"duration_s": 10.0, "perturb.cylinder.mass_kg": 2.0}),
-    Case("sine F1 10 s, pump efficiency -5 %", "simple-sine-f1",
-         {"duration_s": 10.0, "perturb.pumps.efficiency_a": 0.95,
-          "perturb.pumps.efficiency_b": 0.95}),
-    Case("sine F1 10 s, pump efficiency +5 %", "simple-sine-f1",
-         {"duration_s": 10.0, "perturb.pumps.efficiency_a": 1.05,
-          "perturb.pumps.efficiency_b": 1.05}),
-)
-
-#: The held-out set: the paper's six cases, nominal plant, 20 s.
-HELD_OUT: tuple[Case, ...] = tuple(Case(name, name) for name in (
-    "simple-sine", "simple-sine-f1", "simple-sine-f2", "multi-sine", "multi-sine-f1",
-    "multi-sine-f2"))
 
 
 def check_setting(kind: str, fidelity: str, sensing: str) -> None:
@@ -229,7 +198,8 @@ def tune(kind: str, fidelity: str, sensing: str, *, budget: int = 2000, seed: in
     check_setting(kind, fidelity, sensing)
     dims = dimensions(kind)
     pop, generations = plan(len(dims), len(training), budget)
-    done = _read_journal(journal)
+    stamp = journal_stamp(kind, fidelity, sensing, training)
+    done = _read_journal(journal, stamp)
     counter = {"runs": 0, "replayed": 0}
     out = open(journal, "a", encoding="utf-8") if journal is not None else None  # noqa: SIM115
     say = say or (lambda s: None)
@@ -245,7 +215,7 @@ def tune(kind: str, fidelity: str, sensing: str, *, budget: int = 2000, seed: in
         worst = float(max(c["cost"] for c in cases))
         done[key] = {"cost": worst, "cases": cases}
         if out is not None:
-            out.write(json.dumps({"x": key, "cost": worst, "cases": cases}) + "\n")
+            out.write(json.dumps({"x": key, "cost": worst, "cases": cases, **stamp}) + "\n")
             out.flush()
         return worst
 
@@ -291,25 +261,43 @@ def tune(kind: str, fidelity: str, sensing: str, *, budget: int = 2000, seed: in
                   float(res.fun), cases, int(res.nfev) * len(training), provenance)
 
 
-def _read_journal(path: Path | None) -> dict[str, dict[str, Any]]:
+def journal_stamp(kind: str, fidelity: str, sensing: str, training: Sequence[Case]
+                  ) -> dict[str, Any]:
+    """What a journal row's cost depends on besides the candidate: the setting and the training
+    set (a row written for another setting or training set must not be replayed)."""
+    return {"setting": setting_key(kind, fidelity, sensing),
+            "training": [c.key for c in training]}
+
+
+def _read_journal(path: Path | None, stamp: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     if path is None or not path.exists():
         return {}
     out = {}
-    for i, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+    lines = path.read_text(encoding="utf-8").splitlines()
+    for i, line in enumerate(lines, 1):
         try:
             row = json.loads(line)
-            out[row["x"]] = {"cost": float(row["cost"]), "cases": row["cases"]}
+            entry = {"cost": float(row["cost"]), "cases": row["cases"]}
+            written_for = {k: row.get(k) for k in stamp}
         except (ValueError, KeyError, TypeError):
-            if i == len(path.read_text(encoding="utf-8").splitlines()):
+            if i == len(lines):
                 break                      # a torn last line: the interrupted candidate
             raise ConfigError(f"--journal: {path.name} line {i} is not a tuning journal "
                               "row") from None
+        if written_for != dict(stamp):
+            raise ConfigError(
+                f"--journal: {path.name} line {i} was written for "
+                f"{written_for.get('setting') or 'another version'} with "
+                f"{len(written_for.get('training') or [])} other training cases; allowed: a "
+                f"journal of {stamp['setting']} with this training set (or a new file)")
+        out[row["x"]] = entry
     return out
 
 
 def evaluate(kind: str, fidelity: str, sensing: str, params: Mapping[str, Any],
-             cases: Sequence[Case] = HELD_OUT, workers: int = 2) -> list[dict[str, Any]]:
-    """The held-out cases with the given controller parameters (keys as in the config)."""
+             cases: Sequence[Case] = EVALUATION, workers: int = 2) -> list[dict[str, Any]]:
+    """The evaluation cases (default: every held-out case, :data:`EVALUATION`) with the given
+    controller parameters (keys as in the config)."""
     changes = {f"controller.{k}": v for k, v in params.items()}
     with ThreadPoolExecutor(max(1, workers)) as pool:
         rows = list(pool.map(lambda c: run_case(c, kind, fidelity, sensing, changes), cases))
@@ -359,7 +347,45 @@ def record(tuning: Tuning, held_out: list[dict[str, Any]], path: Path) -> None:
     table[setting_key(tuning.kind, tuning.fidelity, tuning.sensing)] = {
         "params": tuning.params, "objective_m": tuning.objective,
         **tuning.provenance, "training_results": tuning.training, "held_out": held_out}
+    _write(table, path)
+
+
+def record_evaluation(key: str, held_out: list[dict[str, Any]], path: Path) -> None:
+    """Replace the held-out results of one committed setting (the evaluation set grew)."""
+    table = read_tuned(path)
+    table[key]["held_out"] = held_out
+    _write(table, path)
+
+
+def _write(table: dict[str, Any], path: Path) -> None:
     path.write_text(json.dumps(dict(sorted(table.items())), indent=1) + "\n", encoding="utf-8")
+
+
+def judged(held_out: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """One setting's held-out results in brief: the RMS range [m] over the paper's six cases
+    and over the rest, the cases that diverged or sat at a limit, the largest share at a
+    limit."""
+    paper = {c.name for c in HELD_OUT}
+    out: dict[str, Any] = {"failed": [r["name"] for r in held_out if r["status"] != "ok"]}
+    for part, rows in (("paper", [r for r in held_out if r["name"] in paper]),
+                       ("beyond", [r for r in held_out if r["name"] not in paper])):
+        rms = [r["rms_error_m"] for r in rows if r["status"] == "ok"]
+        out[part] = (min(rms), max(rms)) if rms else (math.nan, math.nan)
+    out["max_share_at_limit"] = max((r.get("share_at_limit", 0.0) for r in held_out
+                                     if r["status"] != "diverged"), default=math.nan)
+    return out
+
+
+def summary(table: Mapping[str, Any]) -> str:
+    """Every committed setting judged on its held-out cases, one line each (:func:`judged`)."""
+    lines = [f"{'setting':24s} {'paper six RMS [mm]':>22s} {'beyond RMS [mm]':>22s} "
+             f"{'max at limit':>12s}  diverged or at a limit"]
+    for key, entry in sorted(table.items()):
+        j = judged(entry["held_out"])
+        rng = [f"{lo * 1e3:.3g}-{hi * 1e3:.3g}" for lo, hi in (j["paper"], j["beyond"])]
+        lines.append(f"{key:24s} {rng[0]:>22s} {rng[1]:>22s} {j['max_share_at_limit']:>12.1%}"
+                     f"  {', '.join(j['failed']) or '-'} ({len(entry['held_out'])} cases)")
+    return "\n".join(lines)
 
 
 def report(tuning: Tuning, held_out: list[dict[str, Any]]) -> str:

@@ -134,6 +134,40 @@ def _sample(rng: np.random.Generator, key: str, spec: object) -> Callable[[], fl
     return dist.sampler(rng)
 
 
+def _monte_carlo(mc: Any, axes: dict[str, list[Any]]
+                 ) -> tuple[int, dict[str, Callable[[], float]]]:
+    """A sweep's [monte_carlo] table checked: its number of samples and a seeded sampler per
+    parameter (drawn in the table's order)."""
+    if mc is None:
+        return 1, {}
+    if not isinstance(mc, dict):
+        raise ConfigError(f"monte_carlo: got {mc!r}; allowed: a table")
+    top = from_fields(MonteCarlo, {k: v for k, v in mc.items() if k != "parameters"},
+                      "monte_carlo")
+    params = mc.get("parameters")
+    if not isinstance(params, dict) or not params:
+        raise ConfigError("monte_carlo.parameters: missing or empty; allowed: a table of "
+                          "distributions")
+    clash = sorted(set(params) & set(axes))
+    if clash:
+        raise ConfigError(f"monte_carlo.parameters.{clash[0]}: also a grid axis; allowed: "
+                          "each key in one place")
+    rng = np.random.Generator(np.random.PCG64(top.seed))
+    return top.samples, {k: _sample(rng, k, v) for k, v in params.items()}
+
+
+def monte_carlo_samples(source: str | Path, n: int) -> tuple[str, list[dict[str, float]]]:
+    """The base scenario of a sweep and the first ``n`` of its Monte-Carlo samples, drawn as
+    the sweep draws them (without building its grid)."""
+    path = _path(source)
+    data = files.read_toml_file(path, "sweep")
+    count, samplers = _monte_carlo(data.get("monte_carlo"), {})
+    if not samplers:
+        raise ConfigError(f"sweep {path.stem}: no monte_carlo table")
+    return str(data["base"]), [{k: f() for k, f in samplers.items()}
+                               for _ in range(min(n, count))]
+
+
 def parse(data: dict[str, Any], *, name: str, base_dir: Path) -> Sweep:
     unknown = sorted(set(data) - set(TOP_KEYS))
     if unknown:
@@ -171,27 +205,10 @@ def parse(data: dict[str, Any], *, name: str, base_dir: Path) -> Sweep:
         raise ConfigError("grid: empty and no monte_carlo; allowed: at least one axis (a sweep "
                           "of the base alone is `ddh-twin run`)")
     n_grid = math.prod(len(v) for v in axes.values())
-    samplers: dict[str, Callable[[], float]] = {}
-    n_samples = 1
-    if mc is not None:
-        if not isinstance(mc, dict):
-            raise ConfigError(f"monte_carlo: got {mc!r}; allowed: a table")
-        top = from_fields(MonteCarlo, {k: v for k, v in mc.items() if k != "parameters"},
-                          "monte_carlo")
-        params = mc.get("parameters")
-        if not isinstance(params, dict) or not params:
-            raise ConfigError("monte_carlo.parameters: missing or empty; allowed: a table of "
-                              "distributions")
-        clash = sorted(set(params) & set(axes))
-        if clash:
-            raise ConfigError(f"monte_carlo.parameters.{clash[0]}: also a grid axis; allowed: "
-                              "each key in one place")
-        n_samples = top.samples
-        if n_samples * n_grid > MAX_RUNS:
-            raise ConfigError(f"monte_carlo.samples: {n_samples} samples x {n_grid} grid points "
-                              f"= {n_samples * n_grid} runs; allowed: at most {MAX_RUNS}")
-        rng = np.random.Generator(np.random.PCG64(top.seed))
-        samplers = {k: _sample(rng, k, v) for k, v in params.items()}
+    n_samples, samplers = _monte_carlo(mc, axes)
+    if samplers and n_samples * n_grid > MAX_RUNS:
+        raise ConfigError(f"monte_carlo.samples: {n_samples} samples x {n_grid} grid points "
+                          f"= {n_samples * n_grid} runs; allowed: at most {MAX_RUNS}")
     if n_grid > MAX_RUNS:
         raise ConfigError(f"grid: {n_grid} runs; allowed: at most {MAX_RUNS}")
     keys = list(axes) + list(samplers) + [f"set.{k}" for k in fixed]
@@ -244,7 +261,7 @@ def default_summary_by(axes: dict[str, list[Any]], monte_carlo: bool) -> list[st
     return [k for k, vs in axes.items() if not all(isinstance(v, (int, float)) for v in vs)]
 
 
-def load(source: str | Path) -> Sweep:
+def _path(source: str | Path) -> Path:
     path = Path(source)
     if not path.is_file():
         table = shipped()
@@ -252,6 +269,11 @@ def load(source: str | Path) -> Sweep:
             raise ConfigError(f"sweep: {str(source)!r} is neither a file nor a shipped sweep; "
                               f"shipped: {', '.join(sorted(table))}")
         path = table[str(source)]
+    return path
+
+
+def load(source: str | Path) -> Sweep:
+    path = _path(source)
     data = files.read_toml_file(path, "sweep")
     name = path.stem[len("sweep-"):] if path.stem.startswith("sweep-") else path.stem
     return parse(data, name=name, base_dir=path.parent)
