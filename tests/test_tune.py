@@ -135,11 +135,11 @@ def test_the_committed_tuned_values_meet_their_constraints_when_re_run() -> None
         training = [cases.Case(c["name"], c["scenario"], c["changes"])
                     for c in entry["training"]]
         assert [c.key for c in training] == [c.key for c in cases.TRAINING], key
-        cases = [tune.run_case(c, kind, fidelity, sensing, params) for c in training]
-        assert all(c["status"] == "ok" for c in cases), (key, cases)
+        runs = [tune.run_case(c, kind, fidelity, sensing, params) for c in training]
+        assert all(c["status"] == "ok" for c in runs), (key, runs)
         # bit for bit on the machine that tuned; 1e-6 leaves room for another build's last bits
-        assert max(c["cost"] for c in cases) == pytest.approx(entry["objective_m"], rel=1e-6)
-        for got, want in zip(cases, entry["training_results"], strict=True):
+        assert max(c["cost"] for c in runs) == pytest.approx(entry["objective_m"], rel=1e-6)
+        for got, want in zip(runs, entry["training_results"], strict=True):
             assert got["status"] == want["status"], key
             assert got["cost"] == pytest.approx(want["cost"], rel=1e-6), key
 

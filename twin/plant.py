@@ -15,7 +15,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from twin import hydraulics, jit, motor
+from twin import hydraulics, jit, motor, physics_model
 from twin.boom import Boom
 from twin.config import check_value
 from twin.coupling import (
@@ -73,10 +73,13 @@ class Plant:
     """
 
     def __init__(self, params: PlantParams | None = None, fidelity: str = "paper",
-                 dt: float = DEFAULT_DT_S, mjcf: str | Path | None = None) -> None:
+                 dt: float = DEFAULT_DT_S, mjcf: str | Path | None = None,
+                 physics_only: bool = True) -> None:
         """``mjcf``: any MJCF in which the cylinder is the slide joint "slide" driven by the
         force actuators "hydraulic_force" (and "load_force"); default: the mechanism's shipped
-        model (``params.mechanism.model``: model/ddh.xml or model/boom.xml)."""
+        model (``params.mechanism.model``: model/ddh.xml or model/boom.xml). ``physics_only``:
+        run on the physics-only model derived from it (twin/physics_model.py; False: the file
+        as written, e.g. to render ``plant.model``)."""
         self.params = params if params is not None else PlantParams()
         self.fidelity = check_fidelity(fidelity)
         self.dt = check_value("dt", dt, 0.0, 1e-2, True, False, "s")
@@ -85,10 +88,7 @@ class Plant:
         if mjcf is None:
             mjcf = shipped_model(self.params)
         jit.settle_mujoco_timer()          # MuJoCo's clock callback off (twin.jit)
-        try:
-            self.model = mujoco.MjModel.from_xml_path(str(mjcf))
-        except ValueError as err:
-            raise ConfigError(f"mjcf: cannot load {mjcf}: {str(err).splitlines()[0]}") from None
+        self.model = physics_model.load(mjcf, physics_only)
         # recognised by its elements: a mechanism (x'' from MuJoCo's forward dynamics) unless
         # the slide is the model's only joint (model/ddh.xml: one moving mass)
         self.general = self.model.njnt > 1
@@ -178,8 +178,7 @@ class Plant:
                 m.body_inertia[pay] *= kg / m.body_mass[pay]
                 m.body_mass[pay] = kg
         else:
-            moving = [i for i in range(m.nbody) if m.body_rootid[i] == m.body("barrel").id
-                      and i != m.body("barrel").id]
+            moving = physics_model.moved_bodies(m, joint.id)
             total = float(sum(m.body_mass[i] for i in moving))
             scale = cyl.mass_kg / total
             for i in moving:
