@@ -224,3 +224,31 @@ def test_mujocos_timer_callback_is_cleared_and_changes_nothing() -> None:
     assert runs[True][1] > 0.0 and runs[False][1] == 0.0
     assert np.array_equal(runs[True][0].data, runs[False][0].data, equal_nan=True)
     assert np.array_equal(runs[True][0].steps, runs[False][0].steps, equal_nan=True)
+
+
+SENTINEL = -7.25e301
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+@pytest.mark.parametrize("changes", [
+    {},                                                        # ideal sensing, every step
+    {"sensing.preset": "realistic", "record_every": 7,         # sampled, noisy, 2 kHz control
+     "controller.kind": "pi-ad"},
+    {"controller.kind": "open-loop", "controller.speed.kind": "constant",
+     "controller.speed.speed_rpm": 300.0, "reference.kind": "none"},   # no reference
+    {"fidelity": "full", "controller.kind": "pi-ad", "controller.period_s": 3e-4},
+])
+def test_the_loop_writes_every_cell_of_its_result(compiled: bool, changes: dict[str, Any],
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    """The result arrays are allocated uninitialised (twin.runner.allocate): filled with a
+    sentinel instead, no cell of a finished run still holds it, in either loop and every
+    recording layout."""
+    from twin import runner
+    monkeypatch.setattr(runner, "allocate", lambda shape: np.full(shape, SENTINEL))
+    scn = scenario.with_changes(scenario.load("simple-sine-f1"), {"duration_s": 0.2, **changes})
+    if not compiled:                                           # the Python loop
+        ctl_type = type(assembly.build_controller(scn))
+        monkeypatch.setattr(ctl_type, "kernel", lambda self, times: None)
+    result, _ = assembly.execute(scn)
+    assert result.steps is not None and len(result.steps) == 2000
+    assert not (result.data == SENTINEL).any() and not (result.steps == SENTINEL).any()

@@ -49,6 +49,11 @@ from twin.signals import sample, sample_derivatives
 #: How often MuJoCo's instability counters are polled [physics steps].
 WARNING_POLL_STEPS = 1000
 
+#: How the result arrays are allocated: uninitialised, as the loop writes every cell of the
+#: rows it reaches and a result holds only those (a test fills them with a sentinel instead and
+#: finds none left).
+allocate = np.empty
+
 
 @dataclass
 class Result:
@@ -244,8 +249,8 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
     meas_names = MEASURED_CHANNELS if sensor is not None else ()
     names = ("t", "n_cmd", "load") + ref_names + PLANT_CHANNELS + meas_names + ctl_names
     n_rec = (n_steps + record_every - 1) // record_every
-    out = np.full((n_rec, len(names)), np.nan)
-    steps = np.full((n_steps, len(STEP_CHANNELS)), np.nan)
+    out = allocate((n_rec, len(names)))            # every cell is written before it is read
+    steps = allocate((n_steps, len(STEP_CHANNELS)))
     col_plant = 3 + len(ref_names)
     col_meas = col_plant + len(PLANT_CHANNELS)
     col_sig = col_meas + len(meas_names)
@@ -278,6 +283,7 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
 
 
 Block = Callable[[int, int], int]
+
 
 
 def _run(plant: Plant, controller: Controller, block: Block, status: np.ndarray, n_steps: int,

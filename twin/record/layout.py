@@ -156,7 +156,8 @@ def legend_layout(t: np.ndarray, columns: Sequence[np.ndarray], names: Sequence[
     inside: list[tuple[int, str]] = []
     for corner in _CORNERS:
         t_a, t_b, y_a, y_b = legend_box(t0, t1, (lo, hi), names, corner, plot_pt)
-        window = np.concatenate([v[(t >= t_a) & (t <= t_b)] for v in vals])
+        i_a, i_b = np.searchsorted(t, t_a, "left"), np.searchsorted(t, t_b, "right")
+        window = np.concatenate([v[i_a:i_b] for v in vals])   # t is sorted: the box's rows
         window = window[np.isfinite(window)]
         inside.append((int(np.count_nonzero((window > y_a) & (window < y_b))), corner))
         a, b = lo, hi
