@@ -5,11 +5,16 @@ runs, and the usual alternative.
 
 In one process, on the same MJCF model, 20 s of the simple sine with F1 (200 000 physics steps):
 
-* floor: a bare ``mujoco.mj_step`` loop over the same number of steps from Python, and the same
-  loop compiled (numba, mj_step called from compiled code as the twin calls it);
+* floor: a bare ``mujoco.mj_step`` loop over the same number of steps from Python on the shipped
+  model/ddh.xml as written, with MuJoCo's timer callback on (the bindings' default) and off (the
+  twin's), the same on the physics-only model the plant runs on (twin/physics_model.py), and
+  the same loop compiled (numba, mj_step called from compiled code as the twin calls it);
 * twin, full fidelity, ABSMC: metrics only (one recorded row; the per-step metric channels are
   always kept), every step recorded into the result arrays, and with the .rrd written;
-* twin, paper fidelity, every step recorded (the paper's case, ``ddh-twin run simple-sine-f1``);
+* twin, paper fidelity, every step recorded (the paper's case, ``ddh-twin run simple-sine-f1``),
+  and end to end as ``ddh-twin paper`` runs it (metrics only);
+* the boom (model/boom.xml, ``boom-lift``, paper fidelity, ABSMC): us per physics step;
+* writing the recording of the 20 s paper case (1 kHz series, 50 Hz scene) alone;
 * the first compile: a fresh process with an empty numba cache running 0.01 s, less the same
   with the cache warm;
 * a Monte-Carlo batch: ``--mc-runs`` samples of the shipped sweep-monte-carlo (ABSMC with
@@ -51,20 +56,54 @@ from twin.plant import Plant, model_path
 CASE = "simple-sine-f1"
 
 
-def _floor_model() -> tuple[mujoco.MjModel, mujoco.MjData]:
-    """The MJCF as the plant configures it (same options, e.g. collision detection off)."""
-    m = Plant(scenario.load(CASE).plant, "full").model
+def _floor_model(physics_only: bool = True) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    """The MJCF as the plant configures it (same options, e.g. collision detection off): the
+    physics-only model the plant runs on, or the file as written."""
+    m = Plant(scenario.load(CASE).plant, "full", physics_only=physics_only).model
     return m, mujoco.MjData(m)
 
 
-def time_floor(n_steps: int) -> float:
-    m, d = _floor_model()
+def time_floor(n_steps: int, physics_only: bool = False, timer: bool = False) -> float:
+    m, d = _floor_model(physics_only)
     d.qpos[0] = 0.2
     step = mujoco.mj_step
+    jit.mujoco_timer(timer)
+    try:
+        t0 = time.perf_counter()
+        for _ in range(n_steps):
+            step(m, d)
+        return time.perf_counter() - t0
+    finally:
+        jit.mujoco_timer(False)
+
+
+def time_paper_case() -> float:
+    """The 20 s paper case end to end as ``ddh-twin paper`` runs it (metrics only)."""
+    scn = scenario.with_changes(scenario.load(CASE), {"record_every": 100})
     t0 = time.perf_counter()
-    for _ in range(n_steps):
-        step(m, d)
+    assembly.execute(scn)
     return time.perf_counter() - t0
+
+
+def time_boom() -> tuple[float, int]:
+    """(wall [s], physics steps) of the boom-lift case, paper fidelity, ABSMC."""
+    scn = scenario.with_changes(scenario.load("boom-lift"), {"record_every": 100})
+    t0 = time.perf_counter()
+    assembly.execute(scn)
+    return time.perf_counter() - t0, round(scn.duration_s / scn.dt_s)
+
+
+def time_recording_write() -> float:
+    """Writing the .rrd of the 20 s paper case, every step recorded, at the default rates."""
+    scn = scenario.load(CASE)
+    result, _ = assembly.execute(scn)
+    model = mujoco.MjModel.from_xml_path(str(model_path()))
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        record.write(Path(tmp) / "r.rrd", result, model=model,
+                     metadata=record.scenario_metadata(scn),
+                     stability=result.meta.get("stability"))
+        return time.perf_counter() - t0
 
 
 def time_floor_compiled(n_steps: int) -> float:
@@ -243,7 +282,11 @@ def main() -> None:
     n = round(scn.duration_s / scn.dt_s)
     time_twin("full", None)                      # compile (or load the cache) first
     rows: dict[str, list[float]] = {
+        "floor: mj_step (Python), ddh.xml, timer on": [time_floor(n, False, True)
+                                                        for _ in range(args.repeats)],
         "floor: bare mj_step loop (Python)": [time_floor(n) for _ in range(args.repeats)],
+        "floor: mj_step (Python), physics-only": [time_floor(n, True)
+                                                  for _ in range(args.repeats)],
         "floor: mj_step loop, compiled": [time_floor_compiled(n) for _ in range(args.repeats)],
         "twin full, ABSMC, metrics only": [time_twin("full", None) for _ in range(args.repeats)],
         "twin full, ABSMC, every step recorded": [time_twin("full", 1)
@@ -272,7 +315,18 @@ def main() -> None:
         print(f"{name:44s} {med / n * 1e6:7.2f} ({min(ts) / n * 1e6:.2f}-{max(ts) / n * 1e6:.2f})"
               f" {scn.duration_s / med:10.1f} {med / floor:8.2f} {med / floor_c:10.2f}")
     paper_wall = statistics.median(rows["twin paper, ABSMC, every step recorded"])
-    print(f"the 20 s paper case: {paper_wall:.3f} s wall (compile excluded)")
+    print(f"the 20 s paper case: {paper_wall:.3f} s wall (compile excluded), every step "
+          "recorded")
+    ends = [time_paper_case() for _ in range(args.repeats)]
+    print(f"the 20 s paper case end to end as `ddh-twin paper` runs it: median "
+          f"{statistics.median(ends):.3f} s (min {min(ends):.3f}, max {max(ends):.3f})")
+    booms = [time_boom() for _ in range(args.repeats)]
+    us = [w / k * 1e6 for w, k in booms]
+    print(f"boom (boom-lift, ABSMC): {statistics.median(us):.2f} us per physics step "
+          f"({min(us):.2f}-{max(us):.2f}), end to end")
+    writes = [time_recording_write() for _ in range(args.repeats)]
+    print(f"writing the 20 s recording (1 kHz series, 50 Hz scene): median "
+          f"{statistics.median(writes):.3f} s (min {min(writes):.3f}, max {max(writes):.3f})")
     for fidelity, (rtol, target, d) in matched.items():
         twin_key = "twin paper, ABSMC, every step recorded" if fidelity == "paper" else \
             "twin full, ABSMC, every step recorded"
@@ -284,11 +338,14 @@ def main() -> None:
     cold, warm = first_compile_s()
     print(f"first compile: a 0.01 s run takes {cold:.1f} s with an empty numba cache, "
           f"{warm:.1f} s with it warm: compiling costs {cold - warm:.1f} s once")
+    rates = {}
     for workers in (1, 2):
-        rate, worst = monte_carlo(args.mc_runs if workers == 2 else max(args.mc_runs // 10, 4),
+        rate, worst = monte_carlo(args.mc_runs if workers == 2 else max(args.mc_runs // 5, 4),
                                   workers)
+        rates[workers] = rate
         print(f"Monte-Carlo of the 20 s case on {workers} thread(s): {rate:.0f} runs per minute; "
               f"five runs repeated alone differ by {worst:.1g} (relative)")
+    print(f"Monte-Carlo speed-up, 2 threads over 1: {rates[2] / rates[1]:.2f}x")
     for dur in (20.0, 100.0):
         rss, arrays = peak_rss_mb(dur)
         print(f"peak memory, {dur:g} s full-fidelity run: {rss:.0f} MB = recorded arrays "

@@ -55,6 +55,34 @@ def test_relations_are_checked_on_the_changed_scenario() -> None:
         scenario.load("simple-sine-f1", ["controller.k1=0"])
 
 
+def test_relations_are_checked_whatever_other_threads_change() -> None:
+    """The "checked once, after the changes" state is per thread: a sweep's threads changing
+    their scenarios at the same time neither skip a check nor leave it off (it was one flag for
+    the process, so a thread finishing could leave the checks off for every later scenario)."""
+    import threading
+    base = scenario.load("simple-sine")
+    errors: list[str] = []
+
+    def work() -> None:
+        for i in range(150):
+            scenario.with_changes(base, {"perturb.cylinder.mass_kg": 1.0 + i * 1e-3,
+                                         "controller.k1": 100.0 + i})
+            try:
+                scenario.with_changes(base, {"plant.cylinder.stroke_m": 0.25})
+                errors.append("a reference beyond the stroke was not refused")
+            except ConfigError:
+                pass
+
+    threads = [threading.Thread(target=work) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == []
+    with pytest.raises(ConfigError, match=r"^reference: y_d = 0\.25 m"):
+        scenario.with_changes(base, {"plant.cylinder.stroke_m": 0.25})
+
+
 def test_a_step_reference_outside_the_stroke_is_refused_wherever_it_leaves() -> None:
     """Checked at every physics step the run samples: a step placed between coarse samples
     near the end (0.4 ms before it) is caught too."""

@@ -96,6 +96,7 @@ class Plant:
         self.data = mujoco.MjData(self.model)
         mujoco.mj_setConst(self.model, self.data)   # derived constants after the edits above
         self._site_xpos = self.data.site_xpos
+        self._warning_numbers = self.data.warning.number
         self.boom: Boom | None = (Boom(self.model, self.data, self.params.mechanism)
                                   if Boom.present(self.model) else None)
         self.geometry = None if self.boom is None else self.boom.geometry
@@ -388,9 +389,7 @@ class Plant:
 
     def mujoco_warnings(self) -> dict[str, int]:
         """MuJoCo's warning counters that are not zero (instabilities are not raised by MuJoCo)."""
-        out = {}
-        for name, w in _WARNINGS:
-            num = int(self.data.warning[w].number)
-            if num:
-                out[name] = num
-        return out
+        numbers = self._warning_numbers          # a live view of MjData.warning[:].number
+        if not numbers.any():
+            return {}
+        return {name: int(numbers[w]) for name, w in _WARNINGS if numbers[w]}

@@ -33,7 +33,9 @@ values by dotted key, through dataclasses.replace): ``--set`` (:func:`load`), a 
 
 from __future__ import annotations
 
+import functools
 import math
+import threading
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -96,7 +98,7 @@ class Scenario(Config):
     base_dir: Path = Path(".")
 
     def check_relations(self) -> None:
-        if _DEFERRED[0]:            # inside with_changes: checked once, on the final scenario
+        if _DEFERRED_STATE.on:      # inside with_changes: checked once, on the final scenario
             return
         if self.controller.needs_reference and self.reference.kind == "none":
             raise ConfigError(f"reference.kind: got 'none' with controller "
@@ -122,19 +124,10 @@ class Scenario(Config):
             raise ConfigError(f"x0_m: got {self.x0_m:g} m; allowed: within the stroke "
                               f"[0, {stroke:g}] m")
         if self.reference.kind != "none":      # at every physics step, as the run samples it
-            import numpy as np
-
-            from twin.signals import sample
-            ref = self.reference.build()
-            for k0 in range(0, n_steps + 1, 1_000_000):
-                ts = np.arange(k0, min(k0 + 1_000_000, n_steps + 1)) * self.dt_s
-                ys = sample(ref, ts)
-                bad = np.nonzero((ys < -1e-9) | (ys > stroke + 1e-9) | ~np.isfinite(ys))[0]
-                if bad.size:
-                    i = int(bad[0])
-                    raise ConfigError(f"reference: y_d = {ys[i]:g} m at t = {ts[i]:g} s; "
-                                      f"allowed: positions within the stroke [0, {stroke:g}] "
-                                      "m (metres, not mm)")
+            try:
+                _check_reference(self.reference, self.dt_s, n_steps, stroke)
+            except TypeError:                  # a config holding a list: not hashable
+                _check_reference.__wrapped__(self.reference, self.dt_s, n_steps, stroke)
 
     def controller_config(self) -> ControllerConfig:
         """The controller's config as it runs: with ``tuned = true`` the committed tuned values
@@ -161,14 +154,40 @@ class Scenario(Config):
         return smp if smp is not None else self.controller.period_s
 
 
-_DEFERRED = [False]
+class _Deferred(threading.local):
+    """Per thread (a sweep's runs change their scenarios on several threads at once)."""
+
+    on = False
+
+
+_DEFERRED_STATE = _Deferred()
 
 
 def set_deferred(on: bool) -> None:
     """While on, a Scenario skips its relations between keys (the reference within the stroke,
     the period against dt, ...): a file that is changed before it runs is checked once, after
-    the changes (:func:`load`, :func:`with_changes`, a sweep's ``[set]``)."""
-    _DEFERRED[0] = on
+    the changes (:func:`load`, :func:`with_changes`, a sweep's ``[set]``). Per thread."""
+    _DEFERRED_STATE.on = on
+
+
+@functools.lru_cache(maxsize=64)
+def _check_reference(reference: ReferenceConfig, dt_s: float, n_steps: int, stroke: float
+                     ) -> None:
+    """The reference within the stroke at every physics step, as the run samples it (cached:
+    a sweep checks the same reference for every run)."""
+    import numpy as np
+
+    from twin.signals import sample
+    ref = reference.build()
+    for k0 in range(0, n_steps + 1, 1_000_000):
+        ts = np.arange(k0, min(k0 + 1_000_000, n_steps + 1)) * dt_s
+        ys = sample(ref, ts)
+        bad = np.nonzero((ys < -1e-9) | (ys > stroke + 1e-9) | ~np.isfinite(ys))[0]
+        if bad.size:
+            i = int(bad[0])
+            raise ConfigError(f"reference: y_d = {ys[i]:g} m at t = {ts[i]:g} s; "
+                              f"allowed: positions within the stroke [0, {stroke:g}] "
+                              "m (metres, not mm)")
 
 #: Top-level keys of a scenario file.
 TOP_KEYS = ("name", "description", "fidelity", "duration_s", "dt_s", "x0_m", "record_every",
@@ -233,13 +252,13 @@ def with_changes(scn: Scenario, changes: Mapping[str, Any]) -> Scenario:
     first = [(k, v) for k, v in rest.items() if k.endswith(".preset") or k in
              ("controller", "reference", "load")]
     ordered = first + grouped + [(k, v) for k, v in rest.items() if (k, v) not in first]
-    outer = _DEFERRED[0]
-    _DEFERRED[0] = True              # relations between keys: once, on the final scenario
+    outer = _DEFERRED_STATE.on
+    _DEFERRED_STATE.on = True        # relations between keys: once, on the final scenario
     try:
         for key, value in ordered:
             scn = _change(scn, key, value)
     finally:
-        _DEFERRED[0] = outer
+        _DEFERRED_STATE.on = outer
     if not outer:
         scn.check_relations()
     return scn

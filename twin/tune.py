@@ -41,6 +41,8 @@ Monte-Carlo sample and the boom.
 
 from __future__ import annotations
 
+import copy
+import functools
 import json
 import math
 import sys
@@ -312,14 +314,22 @@ def setting_key(kind: str, fidelity: str, sensing: str) -> str:
 
 def read_tuned(path: Path | None = None) -> dict[str, Any]:
     """The tuned parameters with their provenance, by :func:`setting_key` (the package's
-    twin/control/tuned.json, or ``path``)."""
-    if path is None:
-        text = (resources.files("twin.control") / TUNED_FILE).read_text(encoding="utf-8")
-    else:
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as err:
-            raise ConfigError(f"tuned file: cannot read {path}: {err.strerror}") from None
+    twin/control/tuned.json, or ``path``); read once per version of the file and shared:
+    treat as read-only (:func:`record` copies before it changes it)."""
+    where = Path(str(resources.files("twin.control") / TUNED_FILE)) if path is None else path
+    try:
+        stamp = where.stat().st_mtime_ns
+    except OSError as err:
+        raise ConfigError(f"tuned file: cannot read {where}: {err.strerror}") from None
+    return _read_tuned(str(where), stamp)
+
+
+@functools.lru_cache(maxsize=8)
+def _read_tuned(path: str, stamp: int) -> dict[str, Any]:
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as err:
+        raise ConfigError(f"tuned file: cannot read {path}: {err.strerror}") from None
     try:
         data = json.loads(text)
     except ValueError as err:
@@ -343,7 +353,7 @@ def tuned_params(kind: str, fidelity: str, sensing: str) -> dict[str, Any]:
 def record(tuning: Tuning, held_out: list[dict[str, Any]], path: Path) -> None:
     """Write (merge) a tuning into a tuned file: parameters, objective, provenance, the
     training and held-out results."""
-    table = read_tuned(path) if path.exists() else {}
+    table = copy.deepcopy(read_tuned(path)) if path.exists() else {}
     table[setting_key(tuning.kind, tuning.fidelity, tuning.sensing)] = {
         "params": tuning.params, "objective_m": tuning.objective,
         **tuning.provenance, "training_results": tuning.training, "held_out": held_out}
@@ -352,7 +362,7 @@ def record(tuning: Tuning, held_out: list[dict[str, Any]], path: Path) -> None:
 
 def record_evaluation(key: str, held_out: list[dict[str, Any]], path: Path) -> None:
     """Replace the held-out results of one committed setting (the evaluation set grew)."""
-    table = read_tuned(path)
+    table = copy.deepcopy(read_tuned(path))
     table[key]["held_out"] = held_out
     _write(table, path)
 
