@@ -133,9 +133,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--rrd: got {args.rrd!r}, a folder; allowed: a file path, e.g. "
                           "run.rrd")
     if args.json:
-        _check_writable(Path(args.json), "--json")
+        files.check_writable(Path(args.json), "--json")
     if args.rrd:
-        _check_writable(Path(args.rrd), "--rrd")
+        files.check_writable(Path(args.rrd), "--rrd")
     if args.connect is not None and not args.connect.startswith(("rerun://", "rerun+http://",
                                                                   "rerun+https://")):
         raise ConfigError(f"--connect: got {args.connect!r}; allowed: a viewer's gRPC URL, "
@@ -182,14 +182,14 @@ def _check_rate(value: float, what: str) -> None:
 
 def cmd_paper(args: argparse.Namespace) -> int:
     out = Path(args.json)
-    _check_writable(out, "--json")
+    files.check_writable(out, "--json")
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"--workers: got {args.workers}; allowed: an integer >= 1")
     workers = args.workers or min(os.cpu_count() or 1, 4)
     rrd_dir = Path(args.rrd_dir) if args.rrd_dir else None
     if rrd_dir is not None:
-        _check_dir(rrd_dir, "--rrd-dir")
-        _check_writable(rrd_dir / "fig5_paper.rrd", "--rrd-dir")
+        files.check_dir(rrd_dir, "--rrd-dir")
+        files.check_writable(rrd_dir / "fig5_paper.rrd", "--rrd-dir")
     from twin.control import CONTROLLERS
     controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
     allowed = [k for k, cfg in CONTROLLERS.items() if cfg.needs_reference]
@@ -241,9 +241,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise ConfigError(f"--out: got {str(out)!r}; allowed: a .csv file (the journal; the "
                           "Parquet table is written beside it)")
     if not out.exists():
-        _check_writable(out, "--out")
+        files.check_writable(out, "--out")
     if args.rrd_dir:
-        _check_dir(Path(args.rrd_dir), "--rrd-dir")
+        files.check_dir(Path(args.rrd_dir), "--rrd-dir")
     workers = args.workers or (os.cpu_count() or 1)
     where = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{workers} worker(s)"
     print(f"sweep {sw.name}: {len(sw.runs)} runs on {where}; results appended to {out}")
@@ -267,7 +267,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     out = Path(args.out)
     for path, what in ((journal, "--journal"), (out, "--out")):
         if not path.exists():
-            _check_writable(path, what)
+            files.check_writable(path, what)
     dims = tune.dimensions(args.kind)
     pop, gens = tune.plan(len(dims), len(TRAINING), args.budget)
     print(f"tuning {args.kind} for {args.fidelity} fidelity, {args.sensing} sensing: "
@@ -289,6 +289,24 @@ def cmd_tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_analyze(args: argparse.Namespace) -> int:
+    """The twin linearised at rest at each --at position (twin/linearize.py)."""
+    from twin import linearize
+    from twin.plant import Plant
+    scn = scenario.load(args.scenario, args.set)
+    at = []
+    for text in args.at or ["0.25", "0.5", "0.75"]:
+        value = text.removeprefix("x=")
+        try:
+            at.append(float(value) * (1.0 if args.at else scn.plant.cylinder.stroke_m))
+        except ValueError:
+            raise ConfigError(f"--at: got {text!r}; allowed: a position in m, e.g. x=0.2"
+                              ) from None
+    plant = Plant(scn.plant, scn.fidelity, scn.dt_s)
+    print(linearize.report(plant, at, args.load, args.output))
+    return 0
+
+
 def cmd_list(args: argparse.Namespace) -> int:
     from twin import sweep
     print("scenarios:")
@@ -300,21 +318,6 @@ def cmd_list(args: argparse.Namespace) -> int:
         data = files.read_toml_file(path, "sweep")
         print(f"  {name:26s} {data.get('description', '')}")
     return 0
-
-
-def _check_dir(path: Path, what: str) -> None:
-    """A folder to write into: made if missing (its parent must exist), never a file."""
-    if path.exists() and not path.is_dir():
-        raise ConfigError(f"{what}: {path} is a file; allowed: a folder")
-    if not path.exists():
-        if not path.parent.is_dir():
-            raise ConfigError(f"{what}: cannot make {path}: no folder {path.parent}")
-        try:
-            path.mkdir()
-        except OSError as err:
-            raise ConfigError(f"{what}: cannot make {path}: {err.strerror}") from None
-    if not os.access(path, os.W_OK):
-        raise ConfigError(f"{what}: cannot write into {path} (read-only)")
 
 
 def _check_address(address: str) -> None:
@@ -334,20 +337,6 @@ def _check_address(address: str) -> None:
     except OSError as err:
         raise ConfigError(f"--scheduler: nothing answers at {address} ({err.strerror or err}); "
                           "allowed: the address of a running Dask scheduler") from None
-
-
-def _check_writable(path: Path, what: str) -> None:
-    parent = path.parent if str(path.parent) else Path(".")
-    if path.is_dir() or not parent.is_dir():
-        raise ConfigError(f"{what}: cannot write {path} (no such folder, or it is a folder)")
-    existed = path.exists()
-    try:
-        with open(path, "a", encoding="utf-8"):
-            pass
-    except OSError as err:
-        raise ConfigError(f"{what}: cannot write {path}: {err.strerror}") from None
-    if not existed:
-        path.unlink()             # leave nothing behind: the file is written after the run
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -413,6 +402,16 @@ def build_parser() -> argparse.ArgumentParser:
     tu.add_argument("--out", default="tuned.json",
                     help="the tuned file to write or merge into (default tuned.json)")
     tu.set_defaults(func=cmd_tune)
+    an = sub.add_parser("analyze", help="analyse a scenario's plant (frequency: linearised at "
+                        "rest, natural frequency, damping, Bode table)")
+    an.add_argument("what", choices=["frequency"])
+    an.add_argument("scenario", help="a scenario TOML file or the name of a shipped one")
+    an.add_argument("--at", action="append", help="a position in m (x=0.2 or 0.2; repeatable;"
+                    " default: a quarter, half and three quarters of the stroke)")
+    an.add_argument("--load", type=float, default=0.0, help="load force at rest [N]")
+    an.add_argument("--output", default="x", choices=["x", "v", "p_a", "p_b", "p_l"])
+    an.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    an.set_defaults(func=cmd_analyze)
     ls = sub.add_parser("list", help="list the shipped scenarios")
     ls.set_defaults(func=cmd_list)
     return p

@@ -4,6 +4,7 @@ file or the assignment."""
 
 from __future__ import annotations
 
+import os
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -71,3 +72,32 @@ def parse_assignment(assignment: str, where: str = "--set") -> tuple[str, Any]:
     return key, value
 
 
+def check_dir(path: Path, what: str) -> None:
+    """A folder to write into: made if missing (its parent must exist), never a file."""
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"{what}: {path} is a file; allowed: a folder")
+    if not path.exists():
+        if not path.parent.is_dir():
+            raise ConfigError(f"{what}: cannot make {path}: no folder {path.parent}")
+        try:
+            path.mkdir()
+        except OSError as err:
+            raise ConfigError(f"{what}: cannot make {path}: {err.strerror}") from None
+    if not os.access(path, os.W_OK):
+        raise ConfigError(f"{what}: cannot write into {path} (read-only)")
+
+
+def check_writable(path: Path, what: str) -> None:
+    """A file to write after the run: its folder exists and it can be written (checked before
+    the run, leaving nothing behind)."""
+    parent = path.parent if str(path.parent) else Path(".")
+    if path.is_dir() or not parent.is_dir():
+        raise ConfigError(f"{what}: cannot write {path} (no such folder, or it is a folder)")
+    existed = path.exists()
+    try:
+        with open(path, "a", encoding="utf-8"):
+            pass
+    except OSError as err:
+        raise ConfigError(f"{what}: cannot write {path}: {err.strerror}") from None
+    if not existed:
+        path.unlink()             # leave nothing behind: the file is written after the run

@@ -231,8 +231,7 @@ class Plant:
         # the low side: the accumulator, or the open circuit's tank
         p_low = (c.acc_p_fixed if self.params.circuit.topology == "open"
                  else self.params.accumulator.initial_pressure_Pa)
-        force = (self.holding_force_N(load0) if self.general      # what holds it at rest
-                 else load0 + cyl.spring_N_per_m * x0)
+        force = self.force_at_rest_N(x0, load0)
         if p_b0 is None and p_a0 is None:
             p_a0, p_b0 = hydraulics.rest_pressures(c, force, p_low)
         elif p_b0 is None:
@@ -256,6 +255,12 @@ class Plant:
         t_p = hydraulics.pump_torque_Nm(c, float(st[S_PA]), float(st[S_PB]), float(st[S_PACC]))
         dr = self.drive
         st[S_Z] = 0.0 if dr.ideal else t_p / (motor.TWO_PI * dr.ki)
+
+    def force_at_rest_N(self, x0: float, load0: float) -> float:
+        """The piston force that holds the plant at rest at x0 under load0 (a mechanism's weight
+        through its linkage, at the pose :meth:`reset` set)."""
+        return (self.holding_force_N(load0) if self.general
+                else load0 + self.params.cylinder.spring_N_per_m * x0)
 
     def drive_info(self) -> dict[str, Any]:
         """The drive that runs, as a result reports it: ``kind`` ideal | pi, its limits (None:

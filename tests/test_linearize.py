@@ -1,0 +1,106 @@
+"""The twin linearised as it runs (twin/linearize.py): the hydraulic natural frequency against
+the analytic sqrt(beta A^2 / (V M)) form, and the linear model's frequency response against a
+simulated frequency-response analysis of the nonlinear twin (ramped sine excitation, as a lab
+does it) at 20 frequencies up to 0.95 of the resonance at three positions."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from conftest import run_cli
+
+from twin import linearize
+from twin.errors import ConfigError
+from twin.params import PlantParams
+from twin.plant import Plant
+
+P = PlantParams()
+#: The full circuit with pumps that do not leak and seals without dry friction: a rest point
+#: that is an equilibrium with every valve shut (see the test below for the leaking pumps).
+TIGHT = replace(P, cylinder=replace(P.cylinder, coulomb_friction_N=0.0, breakaway_friction_N=0.0),
+                pumps=replace(P.pumps, leakage_from="coefficient"))
+POSITIONS = (0.05, 0.2, 0.35)
+
+
+@pytest.mark.parametrize(("fidelity", "params", "tol"), [
+    ("paper", P, 3e-3),          # measured 2.5e-4
+    ("full", TIGHT, 1e-2),       # measured 3.5e-3 (the motor's speed loop couples in)
+])
+def test_the_natural_frequency_is_the_analytic_one(fidelity: str, params: PlantParams,
+                                                   tol: float) -> None:
+    plant = Plant(params, fidelity)
+    for x in POSITIONS:
+        mode = linearize.hydraulic_mode(linearize.linearize(plant, x))
+        want = linearize.analytic_natural_frequency_Hz(plant, x)
+        assert mode.frequency_Hz == pytest.approx(want, rel=tol), x
+        assert 0.0 < mode.damping < 0.1
+
+
+@pytest.mark.parametrize(("fidelity", "params"), [("paper", P), ("full", TIGHT)])
+def test_the_linear_model_agrees_with_a_simulated_frequency_analysis(
+        fidelity: str, params: PlantParams) -> None:
+    """Gain within 0.2 dB and phase within 2 deg at 20 log-spaced frequencies from 1 Hz to
+    0.95 f_n at three positions (measured: paper 0.021 dB / 0.21 deg, full 0.013 dB /
+    0.12 deg; the issue asks 0.5 dB / 3 deg)."""
+    plant = Plant(params, fidelity)
+    worst_db = worst_deg = 0.0
+    for x in POSITIONS:
+        lin = linearize.linearize(plant, x)
+        f_n = linearize.hydraulic_mode(lin).frequency_Hz
+        freqs = np.geomspace(1.0, 0.95 * f_n, 20)
+        for f, h in zip(freqs, linearize.frequency_response(lin, freqs), strict=True):
+            sim = linearize.simulated_response(plant, x, float(f))
+            worst_db = max(worst_db, abs(20.0 * math.log10(abs(sim) / abs(h))))
+            worst_deg = max(worst_deg, abs(math.degrees(np.angle(sim / h))))
+    assert worst_db < 0.2 and worst_deg < 2.0, (worst_db, worst_deg)
+
+
+def test_low_frequencies_are_the_pumps_flow_into_the_piston_area() -> None:
+    """Well below the resonance x/n is an integrator, -90 deg, of the velocity per speed the two
+    chambers agree on when the force balance holds them (A_A dp_A = A_B dp_B):
+    v/n = (A_A q_A/V_A + A_B q_B/V_B) / (A_A^2/V_A + A_B^2/V_B), q = D eta (paper fidelity)."""
+    plant = Plant(P, "paper")
+    lin = linearize.linearize(plant, 0.2)
+    h = linearize.frequency_response(lin, [0.5])[0]
+    cyl, pumps = P.cylinder, P.pumps
+    va, vb, aa, ab = cyl.volume_a_m3(0.2), cyl.volume_b_m3(0.2), cyl.area_a_m2, cyl.area_b_m2
+    v_per_n = ((aa * pumps.displacement_a_m3_per_rev * pumps.efficiency_a / va
+                + ab * pumps.displacement_b_m3_per_rev * pumps.efficiency_b / vb)
+               / (aa**2 / va + ab**2 / vb))
+    want = v_per_n / (2.0 * math.pi * 0.5)
+    assert abs(h) == pytest.approx(want, rel=3e-4)          # measured 3.1e-5 at 0.5 Hz
+    assert math.degrees(np.angle(h)) == pytest.approx(-90.0, abs=0.1)   # -90.0096
+
+
+def test_leaking_pumps_rest_on_an_open_check_valve_and_the_boom_linearises() -> None:
+    """With the full circuit's leaking pumps the rest point needs the pumps turning, and the
+    lower chamber drains until its check valve opens (a kink the report names); the boom's
+    mechanism (nine degrees of freedom, the linkage closed) linearises with its slower mode."""
+    plant = Plant(P, "full")
+    lin = linearize.linearize(plant, 0.2)
+    assert lin.point.valves_open == ("check valve A",) and lin.point.n_cmd != 0.0
+    boom = Plant(replace(P, mechanism=replace(P.mechanism, model="boom")), "paper")
+    lin = linearize.linearize(boom, 0.2)
+    assert len(lin.states) == 20
+    assert 5.0 < linearize.hydraulic_mode(lin).frequency_Hz < 50.0
+
+
+def test_the_control_package_takes_the_model_and_bad_requests_are_refused() -> None:
+    import control
+    lin = linearize.linearize(Plant(P, "paper"), 0.2)
+    sys = linearize.to_control(lin, "p_l")
+    ours = linearize.frequency_response(lin, [10.0], "p_l")[0]
+    theirs = complex(sys(np.exp(2j * math.pi * 10.0 * lin.dt)))
+    assert abs(theirs - ours) < 1e-9 * abs(ours)
+    assert isinstance(sys, control.StateSpace)
+    with pytest.raises(ConfigError, match=r"^--at: x = 0\.4 m; allowed: off the end stops"):
+        linearize.linearize(Plant(P, "paper"), 0.4)
+    with pytest.raises(ConfigError, match=r"^output: got 'q'"):
+        linearize.frequency_response(lin, [1.0], "q")
+    r = run_cli("analyze", "frequency", "simple-sine", "--at", "x=0.2")
+    assert r.returncode == 0 and "90.3" in r.stdout
+    r = run_cli("analyze", "frequency", "simple-sine", "--at", "x=abc")
+    assert r.returncode == 2 and r.stderr.strip().endswith("allowed: a position in m, e.g. x=0.2")
