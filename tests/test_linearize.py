@@ -104,3 +104,46 @@ def test_the_control_package_takes_the_model_and_bad_requests_are_refused() -> N
     assert r.returncode == 0 and "90.3" in r.stdout
     r = run_cli("analyze", "frequency", "simple-sine", "--at", "x=abc")
     assert r.returncode == 2 and r.stderr.strip().endswith("allowed: a position in m, e.g. x=0.2")
+
+
+def test_the_design_pi_ad_keeps_its_6_dB_and_loses_it_on_the_full_circuit() -> None:
+    """The shipped pi-ad gains were designed for a 6 dB gain margin on the linearised paper
+    plant (twin/control/linear.py, mid-stroke): the loop of the twin's own linearisation gives
+    2.005 there (within 5 %); on the full circuit the same gains leave the loop unstable at
+    mid-stroke, as the runs that ride the drive's limits say (docs/results.md)."""
+    from twin import assembly, loop, scenario
+    scn = scenario.with_changes(scenario.load("simple-sine"), {"controller.kind": "pi-ad"})
+    lp = loop.loop(Plant(P, "paper"), assembly.build_controller(scn), 0.2)
+    assert lp.stable and lp.gain_margin == pytest.approx(2.0, rel=0.05)
+    assert 40.0 < lp.phase_margin_deg < 70.0                   # measured 54.2
+    full = scenario.with_changes(scn, {"fidelity": "full"})
+    lp = loop.loop(Plant(full.plant, "full"), assembly.build_controller(full), 0.2)
+    assert not lp.stable and lp.largest_pole > 1.001           # measured 1.0037
+    with pytest.raises(ConfigError, match=r"^controller: got 'absmc'; allowed: a controller "
+                                          r"with a linear form"):
+        loop.loop(Plant(P, "paper"), assembly.build_controller(scenario.load("simple-sine")),
+                  0.2)
+
+
+def test_the_gain_margin_is_where_the_nonlinear_twin_starts_to_oscillate() -> None:
+    """p-ff's gain margin at mid-stroke from the linear loop (2.05), checked on the nonlinear
+    twin held at 200 mm and nudged by a 200 N load step: with Kp at 0.9 x the margin the
+    oscillation at the hydraulic frequency decays over 3 s, at 1.1 x it grows (measured
+    6.8 -> 5.9 um and 7.0 -> 8.2 um)."""
+    from twin import assembly, loop, scenario
+    base = scenario.with_changes(scenario.load("simple-sine"), {"controller.kind": "p-ff"})
+    ctl = assembly.build_controller(base)
+    gm = loop.loop(Plant(P, "paper"), ctl, 0.2).gain_margin
+    assert 1.9 < gm < 2.2
+    growth = {}
+    for factor in (0.9, 1.1):
+        scn = scenario.with_changes(base, {
+            "controller.kp": ctl.kp * gm * factor, "reference.kind": "step",
+            "reference.before_m": 0.2, "reference.after_m": 0.2, "reference.rise_time_s": 1.0,
+            "load.kind": "step", "load.after_N": 200.0, "load.t0_s": 0.05, "duration_s": 3.6})
+        result, _ = assembly.execute(scn)
+        e, t = result["e"], result.t
+        band = e - np.convolve(e, np.ones(200) / 200, mode="same")   # above ~50 Hz
+        growth[factor] = (np.max(np.abs(band[(t > 3.0) & (t < 3.5)]))
+                          / np.max(np.abs(band[(t > 0.1) & (t < 0.6)])))
+    assert growth[0.9] < 0.95 and growth[1.1] > 1.05, growth

@@ -294,16 +294,14 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     from twin import linearize
     from twin.plant import Plant
     scn = scenario.load(args.scenario, args.set)
-    at = []
-    for text in args.at or ["0.25", "0.5", "0.75"]:
-        value = text.removeprefix("x=")
-        try:
-            at.append(float(value) * (1.0 if args.at else scn.plant.cylinder.stroke_m))
-        except ValueError:
-            raise ConfigError(f"--at: got {text!r}; allowed: a position in m, e.g. x=0.2"
-                              ) from None
+    at = linearize.positions(args.at, scn.plant.cylinder.stroke_m)
     plant = Plant(scn.plant, scn.fidelity, scn.dt_s)
     print(linearize.report(plant, at, args.load, args.output))
+    if args.controller:
+        from twin import assembly, loop
+        scn = scenario.with_changes(scn, {"controller.kind": args.controller,
+                                          "controller.tuned": args.tuned})
+        print(loop.report(plant, assembly.build_controller(scn), at, args.load))
     return 0
 
 
@@ -410,6 +408,9 @@ def build_parser() -> argparse.ArgumentParser:
                     " default: a quarter, half and three quarters of the stroke)")
     an.add_argument("--load", type=float, default=0.0, help="load force at rest [N]")
     an.add_argument("--output", default="x", choices=["x", "v", "p_a", "p_b", "p_l"])
+    an.add_argument("--controller", choices=["pid", "p-ff", "pi-ad"],
+                    help="also its loop: margins, crossover, bandwidth, closed-loop poles")
+    an.add_argument("--tuned", action="store_true", help="the controller's tuned values")
     an.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     an.set_defaults(func=cmd_analyze)
     ls = sub.add_parser("list", help="list the shipped scenarios")

@@ -375,6 +375,21 @@ def simulated_response(plant: Plant, x0_m: float, f_Hz: float, *, load_N: float 
     return complex(alpha, -beta) / complex(0.0, -amplitude_rev_per_s)
 
 
+def positions(texts: list[str] | None, stroke_m: float) -> list[float]:
+    """The --at values in m ("x=0.2" or "0.2"); none: a quarter, half and three quarters of
+    the stroke."""
+    if not texts:
+        return [0.25 * stroke_m, 0.5 * stroke_m, 0.75 * stroke_m]
+    out = []
+    for text in texts:
+        try:
+            out.append(float(text.removeprefix("x=")))
+        except ValueError:
+            raise ConfigError(f"--at: got {text!r}; allowed: a position in m, e.g. x=0.2"
+                              ) from None
+    return out
+
+
 def report(plant: Plant, positions_m: Any, load_N: float = 0.0, output: str = "x",
            freqs_Hz: Any = None) -> str:
     """The text of ``ddh-twin analyze frequency``: per position the operating point, the
