@@ -8,7 +8,7 @@ import itertools
 import json
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -55,8 +55,23 @@ class Sweep:
     def input_columns(self) -> tuple[str, ...]:
         return tuple(self.axes) + self.mc_keys
 
+    #: every run's scenario, built and checked once when the sweep is read (a sweep's set-up is
+    #: Python holding the GIL: built here it is not built again on a worker thread)
+    prepared: dict[int, scenario.Scenario] = field(default_factory=dict, compare=False,
+                                                    repr=False)
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickled (a Dask cluster's task) without the prepared scenarios: a worker builds its
+        run's own."""
+        return {k: v for k, v in self.__dict__.items() if k != "prepared"}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state, prepared={})
+
     def scenario_of(self, run: Run) -> scenario.Scenario:
         """The run's scenario: the base with the run's inputs as typed changes."""
+        if run.run_id in self.prepared and self.runs[run.run_id] is run:
+            return self.prepared[run.run_id]
         scn = scenario.with_changes(self.base, run.inputs)
         return replace(scn, name=f"{self.name}#{run.run_id}")
 
@@ -242,6 +257,7 @@ def parse(data: dict[str, Any], *, name: str, base_dir: Path) -> Sweep:
             scn.load.build()
         except ConfigError as err:
             raise ConfigError(f"run {run.run_id} ({_inputs_text(run)}): {err}") from None
+        sweep.prepared[run.run_id] = scn
     return sweep
 
 
