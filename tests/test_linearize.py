@@ -6,7 +6,9 @@ does it) at 20 frequencies up to 0.95 of the resonance at three positions."""
 from __future__ import annotations
 
 import math
+import tempfile
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -102,6 +104,13 @@ def test_the_control_package_takes_the_model_and_bad_requests_are_refused() -> N
         linearize.frequency_response(lin, [1.0], "q")
     r = run_cli("analyze", "frequency", "simple-sine", "--at", "x=0.2")
     assert r.returncode == 0 and "90.3" in r.stdout
+    png = Path(tempfile.mkdtemp()) / "bode.png"
+    r = run_cli("analyze", "frequency", "simple-sine", "--at", "0.2", "--controller", "p-ff",
+                "--png", str(png))
+    assert r.returncode == 0 and "gain margin" in r.stdout and png.stat().st_size > 20_000
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    r = run_cli("analyze", "frequency", "simple-sine", "--png", "/nonexistent/dir/b.png")
+    assert r.returncode == 2 and "--png: cannot write" in r.stderr
     r = run_cli("analyze", "frequency", "simple-sine", "--at", "x=abc")
     assert r.returncode == 2 and r.stderr.strip().endswith("allowed: a position in m, e.g. x=0.2")
 

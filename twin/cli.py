@@ -290,18 +290,11 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
-    """The twin linearised at rest at each --at position (twin/linearize.py)."""
-    from twin import linearize
-    from twin.plant import Plant
+    """The twin linearised at rest at each --at position (twin/linearize.py, twin/loop.py)."""
+    from twin import linearize, loop
     scn = scenario.load(args.scenario, args.set)
     at = linearize.positions(args.at, scn.plant.cylinder.stroke_m)
-    plant = Plant(scn.plant, scn.fidelity, scn.dt_s)
-    print(linearize.report(plant, at, args.load, args.output))
-    if args.controller:
-        from twin import assembly, loop
-        scn = scenario.with_changes(scn, {"controller.kind": args.controller,
-                                          "controller.tuned": args.tuned})
-        print(loop.report(plant, assembly.build_controller(scn), at, args.load))
+    print(loop.analyze(scn, at, args.load, args.output, args.controller, args.tuned, args.png))
     return 0
 
 
@@ -411,6 +404,7 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--controller", choices=["pid", "p-ff", "pi-ad"],
                     help="also its loop: margins, crossover, bandwidth, closed-loop poles")
     an.add_argument("--tuned", action="store_true", help="the controller's tuned values")
+    an.add_argument("--png", help="also Bode plots into this PNG (extra plots)")
     an.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     an.set_defaults(func=cmd_analyze)
     ls = sub.add_parser("list", help="list the shipped scenarios")

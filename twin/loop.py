@@ -202,3 +202,29 @@ def report(plant: Plant, controller: Controller, positions_m: Any, load_N: float
                      f"{lp.phase_margin_deg:12.1f}° {lp.crossover_Hz:15.3g} "
                      f"{lp.bandwidth_Hz:15.3g} {lp.largest_pole:11.7f}")
     return "\n".join(lines)
+
+
+def analyze(scn: Any, positions_m: list[float], load_N: float, output: str,
+            controller: str | None, tuned: bool, png: str | None) -> str:
+    """``ddh-twin analyze frequency``: the plant's report, the loop of ``controller`` (a kind,
+    with its tuned values when ``tuned``), and Bode plots into ``png``."""
+    from pathlib import Path
+
+    from twin import assembly, files, linearize, scenario
+    if png:
+        files.check_writable(Path(png), "--png")
+    plant = Plant(scn.plant, scn.fidelity, scn.dt_s)
+    text = [linearize.report(plant, positions_m, load_N, output)]
+    loops = []
+    if controller:
+        scn = scenario.with_changes(scn, {"controller.kind": controller,
+                                          "controller.tuned": tuned})
+        ctl = assembly.build_controller(scn)
+        text.append(report(plant, ctl, positions_m, load_N))
+        loops = [(f"{ctl.name} at {x * 1e3:.0f} mm", loop(plant, ctl, x, load_N))
+                 for x in positions_m]
+    if png:
+        linearize.bode_png(png, [linearize.linearize(plant, x, load_N) for x in positions_m],
+                           output, loops)
+        text.append(f"written to {png}")
+    return "\n".join(text)
