@@ -258,34 +258,19 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def cmd_tune(args: argparse.Namespace) -> int:
     """Tune a controller for a setting by the one procedure of twin/tune.py; resumable."""
     from twin import tune
-    from twin.cases import TRAINING
-    tune.check_setting(args.kind, args.fidelity, args.sensing)
-    if args.workers < 1:
-        raise ConfigError(f"--workers: got {args.workers}; allowed: an integer >= 1")
-    key = f"{args.kind}-{args.fidelity}-{args.sensing}"
-    journal = Path(args.journal) if args.journal else Path(f"tune-{key}.jsonl")
-    out = Path(args.out)
-    for path, what in ((journal, "--journal"), (out, "--out")):
-        if not path.exists():
-            files.check_writable(path, what)
-    dims = tune.dimensions(args.kind)
-    pop, gens = tune.plan(len(dims), len(TRAINING), args.budget)
-    print(f"tuning {args.kind} for {args.fidelity} fidelity, {args.sensing} sensing: "
-          f"{len(dims)} parameters, population {pop}, {gens + 1} generations, at most "
-          f"{args.budget} runs of {len(TRAINING)} training cases; journal {journal}")
-    try:
-        result = tune.tune(args.kind, args.fidelity, args.sensing, budget=args.budget,
-                           seed=args.seed, workers=args.workers, journal=journal,
-                           say=tune.stderr)
-    except KeyboardInterrupt:
-        print(f"ddh-twin: tuning interrupted; the same command resumes from {journal}",
-              file=sys.stderr)
-        return EXIT_INTERRUPTED
-    held = tune.evaluate(args.kind, args.fidelity, args.sensing, result.params,
-                         workers=args.workers)
-    tune.record(result, held, out)
-    print(tune.report(result, held))
-    print(f"written to {out}")
+    return tune.command(args)
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """The twin replayed against a measured log (twin/rig_log.py)."""
+    from twin import rig_log
+    mapping = dict(files.parse_assignment(m, "--map") for m in args.map)
+    log = rig_log.read(args.log, {k: str(v) for k, v in mapping.items()})
+    _, residuals = rig_log.replay(log, scenario.load(args.scenario, args.set), args.drive)
+    print(rig_log.report(residuals))
+    if args.json:
+        _dump_json(Path(args.json), {r.channel: {"rms": r.rms, "max_abs": r.max_abs,
+                                                 "unit": r.unit} for r in residuals})
     return 0
 
 
@@ -407,6 +392,15 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--png", help="also Bode plots into this PNG (extra plots)")
     an.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     an.set_defaults(func=cmd_analyze)
+    rp = sub.add_parser("replay", help="drive the twin as a measured log says and show where it "
+                        "disagrees (residual per channel)")
+    rp.add_argument("log", help="a CSV or Parquet log (docs/usage.md: the log format)")
+    rp.add_argument("--scenario", required=True, help="the scenario whose plant is replayed")
+    rp.add_argument("--drive", default="speed", choices=["speed", "reference"])
+    rp.add_argument("--map", action="append", default=[], metavar="THEIRS=OURS")
+    rp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    rp.add_argument("--json", help="also write the residuals to this JSON file")
+    rp.set_defaults(func=cmd_replay)
     ls = sub.add_parser("list", help="list the shipped scenarios")
     ls.set_defaults(func=cmd_list)
     return p

@@ -413,3 +413,37 @@ def report(tuning: Tuning, held_out: list[dict[str, Any]]) -> str:
 
 def stderr(text: str) -> None:
     print(text, file=sys.stderr, flush=True)
+
+
+def command(args: Any) -> int:
+    """``ddh-twin tune``: tune a controller for a setting, resumable (Ctrl-C: exit 130)."""
+    from twin.cli import EXIT_INTERRUPTED
+    from twin.files import check_writable
+    check_setting(args.kind, args.fidelity, args.sensing)
+    if args.workers < 1:
+        raise ConfigError(f"--workers: got {args.workers}; allowed: an integer >= 1")
+    key = f"{args.kind}-{args.fidelity}-{args.sensing}"
+    journal = Path(args.journal) if args.journal else Path(f"tune-{key}.jsonl")
+    out = Path(args.out)
+    for path, what in ((journal, "--journal"), (out, "--out")):
+        if not path.exists():
+            check_writable(path, what)
+    dims = dimensions(args.kind)
+    pop, gens = plan(len(dims), len(TRAINING), args.budget)
+    print(f"tuning {args.kind} for {args.fidelity} fidelity, {args.sensing} sensing: "
+          f"{len(dims)} parameters, population {pop}, {gens + 1} generations, at most "
+          f"{args.budget} runs of {len(TRAINING)} training cases; journal {journal}")
+    try:
+        result = tune(args.kind, args.fidelity, args.sensing, budget=args.budget,
+                           seed=args.seed, workers=args.workers, journal=journal,
+                           say=stderr)
+    except KeyboardInterrupt:
+        print(f"ddh-twin: tuning interrupted; the same command resumes from {journal}",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+    held = evaluate(args.kind, args.fidelity, args.sensing, result.params,
+                         workers=args.workers)
+    record(result, held, out)
+    print(report(result, held))
+    print(f"written to {out}")
+    return 0
