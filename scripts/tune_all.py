@@ -2,7 +2,7 @@
 fidelity, sensing) of SETTINGS tuned by the one procedure of twin/tune.py with its budget and
 seed, evaluated on the held-out cases, merged into the file.
 
-    python scripts/tune_all.py                 # every setting below (about 100 minutes on 2 cores)
+    python scripts/tune_all.py                 # every setting below (about 110 minutes on 2 cores)
     python scripts/tune_all.py pi-ad/full/ideal --journal-dir /tmp/tune
     python scripts/tune_all.py --evaluate-only      # judge the committed values again
 
@@ -19,9 +19,9 @@ from pathlib import Path
 from twin import tune
 
 #: The budget of each kind in simulated runs (8 candidates per parameter x 6 training cases x
-#: 30 generations; 15 for ABSMC's 11 parameters) and the seed; every kind is tuned for every
-#: setting.
-BUDGETS = {"absmc": 7920, "pi-ad": 5760, "pid": 5760, "p-ff": 2880}
+#: 30 generations for pi-ad and p-ff, 15 for ABSMC's 11 parameters and for pid) and the seed;
+#: every kind is tuned for every setting.
+BUDGETS = {"absmc": 7920, "pi-ad": 5760, "p-ff": 2880, "pid": 2880}
 SEED = 1
 SETTINGS = tuple((kind, fidelity, sensing, budget, SEED)
                  for kind, budget in BUDGETS.items()

@@ -131,11 +131,10 @@ def test_the_committed_tuned_values_meet_their_constraints_when_re_run() -> None
     assert table, "no committed tuned parameters"
     for key, entry in table.items():
         kind, fidelity, sensing = key.split("/")
-        params = {f"controller.{k}": v for k, v in entry["params"].items()}
         training = [cases.Case(c["name"], c["scenario"], c["changes"])
                     for c in entry["training"]]
         assert [c.key for c in training] == [c.key for c in cases.TRAINING], key
-        runs = [tune.run_case(c, kind, fidelity, sensing, params) for c in training]
+        runs = tune.evaluate(kind, fidelity, sensing, entry["params"], training, workers=2)
         assert all(c["status"] == "ok" for c in runs), (key, runs)
         # bit for bit on the machine that tuned; 1e-6 leaves room for another build's last bits
         assert max(c["cost"] for c in runs) == pytest.approx(entry["objective_m"], rel=1e-6)
@@ -164,3 +163,21 @@ def test_tuned_picks_the_values_of_the_runs_setting(monkeypatch: pytest.MonkeyPa
     r = run_cli("run", "simple-sine", "--controller", "pi-ad", "--tuned")
     assert r.returncode == 2 and "no tuned parameters for pi-ad/paper/ideal" in r.stderr
     assert not math.isnan(json.loads(json.dumps(table))["pi-ad/full/ideal"]["params"]["kp"])
+
+
+def test_a_settings_verdict_names_what_failed() -> None:
+    """judged(): the RMS ranges over the paper's six and over the rest, the cases that diverged
+    or sat at a limit, the largest share at a limit of the runs that finished."""
+    rows = [{"name": "simple-sine", "status": "ok", "rms_error_m": 2e-6, "share_at_limit": 0.0},
+            {"name": "multi-sine-f2", "status": "ok", "rms_error_m": 5e-6,
+             "share_at_limit": 0.01},
+            {"name": "boom-pick", "status": "diverged", "diverged_at_s": 4.8},
+            {"name": "sine F1 120 s", "status": "at limit", "rms_error_m": 1e-3,
+             "share_at_limit": 0.3},
+            {"name": "Monte-Carlo sample 1", "status": "ok", "rms_error_m": 7e-6,
+             "share_at_limit": 0.0}]
+    j = tune.judged(rows)
+    assert j["paper"] == (2e-6, 5e-6) and j["beyond"] == (7e-6, 7e-6)
+    assert j["failed"] == ["boom-pick", "sine F1 120 s"] and j["max_share_at_limit"] == 0.3
+    line = tune.summary({"pi-ad/paper/ideal": {"held_out": rows}}).splitlines()[1]
+    assert line.startswith("pi-ad/paper/ideal") and "boom-pick, sine F1 120 s (5 cases)" in line
