@@ -77,7 +77,7 @@ class Linear:
         return OUTPUTS.index(name)
 
 
-class _Stepper:
+class Stepper:
     """Sets a plant to operating point + a state deviation, steps once, reads the deviation."""
 
     def __init__(self, plant: Plant, load_N: float, u0: float) -> None:
@@ -141,7 +141,7 @@ class _Stepper:
         return out
 
 
-def _scales(stepper: _Stepper) -> np.ndarray:
+def state_scales(stepper: Stepper) -> np.ndarray:
     """The central-difference step of each state: 1e-6 of its typical size."""
     sizes = {"p_a": 1e7, "p_b": 1e7, "gas_volume": 1e-3, "n": 50.0, "z": 1.0}
     nv = stepper.nv
@@ -219,9 +219,9 @@ def linearize(plant: Plant, x0_m: float, load_N: float = 0.0) -> Linear:
         raise ConfigError(f"--at: x = {x0_m:g} m; allowed: off the end stops, 0 < x < "
                           f"{stroke:g} m")
     op = trim(plant, x0_m, load_N)                  # leaves the plant at the point
-    stepper = _Stepper(plant, load_N, op.n_cmd)
+    stepper = Stepper(plant, load_N, op.n_cmd)
     n = len(stepper.names)
-    h = _scales(stepper)
+    h = state_scales(stepper)
     zero = np.zeros(n)
     drift = stepper.step(zero, 0.0)                 # the affine part: leakage settling
     A = np.zeros((n, n))

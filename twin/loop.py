@@ -26,7 +26,7 @@ import numpy as np
 
 from twin.control.base import CompiledController, Controller
 from twin.errors import ConfigError
-from twin.linearize import Linear, _scales, _Stepper, linearize
+from twin.linearize import Linear, Stepper, linearize, state_scales
 from twin.plant import Plant
 
 #: The controllers whose law is linear at rest (a clamp not reached, no switching).
@@ -80,9 +80,9 @@ class Loop:
 def _outputs_of_controller(plant: Plant, lin: Linear) -> np.ndarray:
     """C_y: the rows of (x, x', x'', p_A, p_B) in the plant's linear state; x'' by central
     differences of ``Plant.outputs`` over the states."""
-    stepper = _Stepper(plant, lin.load_N, lin.point.n_cmd)
+    stepper = Stepper(plant, lin.load_N, lin.point.n_cmd)
     n = len(lin.states)
-    h = _scales(stepper)
+    h = state_scales(stepper)
     rows = np.zeros((len(INPUTS), n))
     for j in range(n):
         e = np.zeros(n)
