@@ -9,8 +9,9 @@ A :class:`Case` is a shipped scenario and the typed changes that make it (applie
 * :data:`HELD_OUT`: the paper's six cases on the nominal plant, 20 s (the table of
   ``ddh-twin paper``).
 * :data:`EVALUATION`: the held-out six and beyond them what training never showed: other loads
-  (a 14 kN load step, a constant 20 kN), a start in mid-stroke (a step reference from 50 mm,
-  loaded), long runs (120 s), a Monte-Carlo sample of plants (the first
+  (a 14 kN load step, a constant 12 kN), a start in mid-stroke (a step reference from 50 mm to
+  250 mm over 3 s, loaded: its peak speed 0.15 m/s needs 2 270 rpm, within every drive's and
+  clamp's 3 000 rpm), long runs (120 s), a Monte-Carlo sample of plants (the first
   :data:`MONTE_CARLO_CASES` samples of the shipped sweep ``monte-carlo-tuned``, both sides of
   nominal) and the boom (``boom-lift``, ``boom-pick`` with its payload picked and released).
 """
@@ -67,11 +68,11 @@ BEYOND: tuple[Case, ...] = (
     Case("sine, load step 14 kN at 5 s", "simple-sine",
          {"load.kind": "step", "load.after_N": 14000.0, "load.t0_s": 5.0,
           "load.rise_time_s": 0.2}),
-    Case("multi-sine, constant 20 kN", "multi-sine",
-         {"load.kind": "constant", "load.force_N": 20000.0}),
-    Case("step 50 -> 250 mm at 2 s, F1, 8 s", "simple-sine-f1",
+    Case("multi-sine, constant 12 kN", "multi-sine",
+         {"load.kind": "constant", "load.force_N": 12000.0}),
+    Case("step 50 -> 250 mm over 3 s, F1, 10 s", "simple-sine-f1",
          {"reference.kind": "step", "reference.before_m": 0.05, "reference.after_m": 0.25,
-          "reference.t0_s": 2.0, "reference.rise_time_s": 1.0, "duration_s": 8.0}),
+          "reference.t0_s": 2.0, "reference.rise_time_s": 3.0, "duration_s": 10.0}),
     Case("sine F1 120 s", "simple-sine-f1", {"duration_s": 120.0}),
     Case("multi-sine F2 120 s", "multi-sine-f2", {"duration_s": 120.0}),
     Case("boom-lift", "boom-lift"),
