@@ -138,8 +138,24 @@ class BoomReference:
         return x, x1, x2, x3
 
     def sample_derivatives(self, times: Any) -> Any:
-        return np.array([self.derivatives(float(t)) for t in times], dtype=float).reshape(
-            len(times), 4)
+        """:meth:`derivatives` at every time, vectorised (the angle signal's own
+        ``sample_derivatives`` and the same chain rule on arrays)."""
+        from twin.signals import sample_derivatives
+        ang = sample_derivatives(self.angle_signal, np.asarray(times, dtype=float))
+        th, th1, th2, th3 = ang[:, 0], ang[:, 1], ang[:, 2], ang[:, 3]
+        g = self.geometry
+        u = th + g.alpha - g.beta
+        cd = g.c * g.d
+        ln = np.sqrt(g.c**2 + g.d**2 + 2.0 * cd * np.cos(u))
+        l1 = -cd * np.sin(u) / ln
+        l2 = (-cd * np.cos(u) - l1 * l1) / ln
+        l3 = (cd * np.sin(u) - 3.0 * l1 * l2) / ln
+        out = np.empty((len(th), 4))
+        out[:, 0] = ln - g.l_min
+        out[:, 1] = l1 * th1
+        out[:, 2] = l2 * th1 * th1 + l1 * th2
+        out[:, 3] = l3 * th1**3 + 3.0 * l2 * th1 * th2 + l1 * th3
+        return out
 
     def sample(self, times: Any) -> Any:
         return self.sample_derivatives(times)[:, 0].copy()

@@ -160,6 +160,8 @@ class Plant:
         if not (m.geom_contype.any() or m.geom_conaffinity.any()):
             # no geom can collide (all visual): skip collision detection, 15 % of mj_step
             m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+        # (island discovery stays on: off, the boom's step is 4.1 -> 3.5 us, but with the parked
+        # payload a second island and the solver's rounding moves x by 1e-11 m from 0.08 s)
         for kind, name in ((mujoco.mjtObj.mjOBJ_JOINT, "slide"),
                            (mujoco.mjtObj.mjOBJ_ACTUATOR, "hydraulic_force"),
                            (mujoco.mjtObj.mjOBJ_ACTUATOR, "load_force")):
