@@ -71,7 +71,9 @@ def test_same_results_with_one_two_workers_and_dask(tmp_path: Path) -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["SIGINT", "SIGKILL"])
 def test_interrupt_and_resume(tmp_path: Path, sig: int) -> None:
-    text = SMALL.format(duration=12.0).replace('"load.kind" = ["F1", "F2"]',
+    # 40 s runs (about 0.4 s each since the compiled loop got faster): the sweep is still
+    # running when the third row is in and the signal comes
+    text = SMALL.format(duration=40.0).replace('"load.kind" = ["F1", "F2"]',
                                               '"load.kind" = ["F1", "F2", "none"]')
     f = _write(tmp_path, text)
     out = tmp_path / "r.csv"
