@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from conftest import run_cli
 
-from twin import linearize
+from twin import fra, linearize
 from twin.errors import ConfigError
 from twin.params import PlantParams
 from twin.plant import Plant
@@ -54,7 +54,7 @@ def test_the_linear_model_agrees_with_a_simulated_frequency_analysis(
         f_n = linearize.hydraulic_mode(lin).frequency_Hz
         freqs = np.geomspace(1.0, 0.95 * f_n, 20)
         for f, h in zip(freqs, linearize.frequency_response(lin, freqs), strict=True):
-            sim = linearize.simulated_response(plant, x, float(f))
+            sim = fra.response(plant, x, float(f))
             worst_db = max(worst_db, abs(20.0 * math.log10(abs(sim) / abs(h))))
             worst_deg = max(worst_deg, abs(math.degrees(np.angle(sim / h))))
     assert worst_db < 0.2 and worst_deg < 2.0, (worst_db, worst_deg)

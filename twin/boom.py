@@ -74,14 +74,15 @@ class BoomGeometry(NamedTuple):
         u = theta + self.alpha - self.beta
         return math.sqrt(self.c**2 + self.d**2 + 2.0 * self.c * self.d * math.cos(u))
 
-    def derivatives(self, theta: float) -> tuple[float, float, float, float]:
-        """(L, dL/dtheta, d2L/dtheta2, d3L/dtheta3) (module doc)."""
+    def derivatives(self, theta: Any, xp: Any = math) -> tuple[Any, Any, Any, Any]:
+        """(L, dL/dtheta, d2L/dtheta2, d3L/dtheta3) (module doc) at theta: a float (``xp`` the
+        math module), or an array with ``xp = numpy``."""
         u = theta + self.alpha - self.beta
         cd = self.c * self.d
-        ln = math.sqrt(self.c**2 + self.d**2 + 2.0 * cd * math.cos(u))
-        l1 = -cd * math.sin(u) / ln
-        l2 = (-cd * math.cos(u) - l1 * l1) / ln
-        l3 = (cd * math.sin(u) - 3.0 * l1 * l2) / ln
+        ln = xp.sqrt(self.c**2 + self.d**2 + 2.0 * cd * xp.cos(u))
+        l1 = -cd * xp.sin(u) / ln
+        l2 = (-cd * xp.cos(u) - l1 * l1) / ln
+        l3 = (cd * xp.sin(u) - 3.0 * l1 * l2) / ln
         return ln, l1, l2, l3
 
     def angle(self, length: float) -> float:
@@ -94,7 +95,7 @@ class BoomGeometry(NamedTuple):
 
     def lever_arm(self, theta: float) -> float:
         """|dL/dtheta| [m]: the cylinder force's lever arm about O."""
-        return abs(self.derivatives(theta)[1])
+        return float(abs(self.derivatives(theta)[1]))
 
     def barrel_angle(self, theta: float) -> float:
         """The barrel's angle [rad] (from +x, up positive) when the boom is at theta."""
@@ -130,32 +131,22 @@ class BoomReference:
 
     def derivatives(self, t: float) -> tuple[float, float, float, float]:
         th, th1, th2, th3 = self.angle_signal.derivatives(t)
-        ln, l1, l2, l3 = self.geometry.derivatives(th)
-        x = ln - self.geometry.l_min
-        x1 = l1 * th1
-        x2 = l2 * th1 * th1 + l1 * th2
-        x3 = l3 * th1**3 + 3.0 * l2 * th1 * th2 + l1 * th3
+        x, x1, x2, x3 = self._chain(th, th1, th2, th3, math)
         return x, x1, x2, x3
+
+    def _chain(self, th: Any, th1: Any, th2: Any, th3: Any, xp: Any) -> tuple[Any, ...]:
+        """(x and its first three derivatives) from the angle's, by the chain rule, for floats
+        (``xp = math``) or arrays (``xp = numpy``)."""
+        ln, l1, l2, l3 = self.geometry.derivatives(th, xp)
+        return (ln - self.geometry.l_min, l1 * th1, l2 * th1 * th1 + l1 * th2,
+                l3 * th1**3 + 3.0 * l2 * th1 * th2 + l1 * th3)
 
     def sample_derivatives(self, times: Any) -> Any:
         """:meth:`derivatives` at every time, vectorised (the angle signal's own
         ``sample_derivatives`` and the same chain rule on arrays)."""
         from twin.signals import sample_derivatives
         ang = sample_derivatives(self.angle_signal, np.asarray(times, dtype=float))
-        th, th1, th2, th3 = ang[:, 0], ang[:, 1], ang[:, 2], ang[:, 3]
-        g = self.geometry
-        u = th + g.alpha - g.beta
-        cd = g.c * g.d
-        ln = np.sqrt(g.c**2 + g.d**2 + 2.0 * cd * np.cos(u))
-        l1 = -cd * np.sin(u) / ln
-        l2 = (-cd * np.cos(u) - l1 * l1) / ln
-        l3 = (cd * np.sin(u) - 3.0 * l1 * l2) / ln
-        out = np.empty((len(th), 4))
-        out[:, 0] = ln - g.l_min
-        out[:, 1] = l1 * th1
-        out[:, 2] = l2 * th1 * th1 + l1 * th2
-        out[:, 3] = l3 * th1**3 + 3.0 * l2 * th1 * th2 + l1 * th3
-        return out
+        return np.column_stack(self._chain(ang[:, 0], ang[:, 1], ang[:, 2], ang[:, 3], np))
 
     def sample(self, times: Any) -> Any:
         return self.sample_derivatives(times)[:, 0].copy()
