@@ -71,14 +71,15 @@ def test_same_results_with_one_two_workers_and_dask(tmp_path: Path) -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["SIGINT", "SIGKILL"])
 def test_interrupt_and_resume(tmp_path: Path, sig: int) -> None:
-    # 40 s runs (about 0.4 s each since the compiled loop got faster): the sweep is still
-    # running when the third row is in and the signal comes
-    text = SMALL.format(duration=40.0).replace('"load.kind" = ["F1", "F2"]',
+    text = SMALL.format(duration=12.0).replace('"load.kind" = ["F1", "F2"]',
                                               '"load.kind" = ["F1", "F2", "none"]')
     f = _write(tmp_path, text)
     out = tmp_path / "r.csv"
     cmd = [sys.executable, "-m", "twin.cli", "sweep", str(f), "--workers", "1", "--out", str(out)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # Ctrl-C as a user sends it: a shell without job control starts background commands with
+    # SIGINT ignored, and Python keeps an ignored SIGINT ignored, so restore the default first
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
         if out.exists() and out.read_text().count("\n") >= 4:        # header + 3 runs
