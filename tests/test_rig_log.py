@@ -47,8 +47,8 @@ def logged(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.mark.parametrize("drive", ["speed", "reference"])
 def test_the_true_plant_replays_to_the_noise(logged: Path, drive: str) -> None:
-    """Residual RMS within 1.6x the noise for x (measured 1.12 um open loop, 1.04 um closed)
-    and 2x for the pressures (0.33 / 0.38 bar both ways: the ~1 kHz command interpolated where
+    """Residual RMS within 1.6x the noise for x (measured 1.05 um open loop, 1.04 um closed)
+    and 2x for the pressures (0.30 / 0.33 bar both ways: the ~1 kHz command interpolated where
     the run held it over 0.1 ms adds a little)."""
     base = scenario.with_changes(scenario.load("simple-sine-f1"), {"controller.kind": "pi-ad"})
     _, residuals = rig_log.replay(rig_log.read(logged), base, drive)

@@ -26,9 +26,10 @@ two rows, more than MAX_ROWS rows.
 **Replay.** Open loop (``drive = "speed"``): the twin's motor gets the logged speed command
 (``n_cmd``, or the logged speed ``n`` when there is no command) interpolated linearly at every
 physics step, the drive as the scenario says; closed loop (``drive = "reference"``): the
-scenario's controller tracks the logged reference ``y_d``. The run starts at the logged x(0)
-(and p_A(0), p_B(0) when logged), under the logged load when there is one (else the
-scenario's). Every logged channel the twin also has is compared at the log's own times: the
+scenario's controller tracks the logged reference ``y_d``. The run starts at the logged x, p_A
+and p_B (when logged: the median over the first START_WINDOW_S, the log starting at rest),
+under the logged load when there is one (else the scenario's). Every logged channel the twin
+also has is compared at the log's own times: the
 residual (twin - measured) RMS and max per channel.
 """
 
@@ -59,6 +60,10 @@ CHANNELS: dict[str, dict[str, float]] = {
 TIME_COLUMN = "t_s"
 MAX_ROWS = 20_000_000
 MAX_GAP_FACTOR = 20.0
+#: The replay starts from the median of the samples in the log's first START_WINDOW_S (a log
+#: starts at rest): a closed circuit keeps its pressure level, so one noisy first sample of p_A
+#: or p_B would offset the whole replay.
+START_WINDOW_S = 0.01
 #: the channels the twin computes too, with their result column
 COMPARED = {"x": "x", "v": "v", "p_a": "p_a", "p_b": "p_b", "p_acc": "p_acc", "n": "n"}
 
@@ -247,12 +252,15 @@ def replay(log: RigLog, scn: Any, drive: str = "speed") -> tuple[Any, list[Resid
         reference = SplineReference(shifted.t.tolist(), ch["y_d"].tolist(), smoothing=0.0)
         controller = assembly.build_controller(scn)
     plant = Plant(scn.plant, scn.fidelity, scn.dt_s)
-    stroke = scn.plant.cylinder.stroke_m        # a noisy x(0) at an end stop stays inside
-    x0 = min(max(float(ch["x"][0]), 0.0), stroke) if "x" in ch else scn.x0_m
+    start = shifted.t <= START_WINDOW_S         # the start state: the median of its samples
+    stroke = scn.plant.cylinder.stroke_m        # (a noisy x(0) at an end stop stays inside)
+
+    def initial(name: str) -> float | None:
+        return float(np.median(ch[name][start])) if name in ch else None
+    x0 = min(max(initial("x") or 0.0, 0.0), stroke) if "x" in ch else scn.x0_m
     result = simulate(plant, controller, load, duration, reference=reference,
                       control_period_s=scn.controller_period_s, x0=x0,
-                      p_a0=float(ch["p_a"][0]) if "p_a" in ch else None,
-                      p_b0=float(ch["p_b"][0]) if "p_b" in ch else None)
+                      p_a0=initial("p_a"), p_b0=initial("p_b"))
     inside = shifted.t <= result.t[-1] + 1e-12
     out = []
     for name, col in COMPARED.items():
