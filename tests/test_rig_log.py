@@ -107,3 +107,19 @@ def test_a_mapping_and_parquet(tmp_path: Path) -> None:
         rig_log.read(path, {"Foo": "x_mm"})
     with pytest.raises(ConfigError, match=r"^--drive speed: the log has neither n_cmd nor n"):
         rig_log.replay(log, scenario.load("simple-sine"), "speed")
+
+
+def test_the_replay_recording_shows_the_log_beside_the_twin(logged: Path, tmp_path: Path) -> None:
+    """--rrd: the rig's channels are the recording's "measured" series, beside the twin's in the
+    same panel, equal to the log (within the 1 kHz interpolation) at the recorded times."""
+    from test_record import read_component
+    out = tmp_path / "replay.rrd"
+    r = run_cli("replay", str(logged), "--scenario", "simple-sine-f1", "--set",
+                "controller.kind=pi-ad", "--rrd", str(out))
+    assert r.returncode == 0, r.stderr
+    t, v = read_component(out, "signals/measured/position")
+    assert v.shape[1] == 2                                    # x (twin) and x measured (rig)
+    log = rig_log.read(logged)
+    want = np.interp(t, log.t - log.t[0], log.channels["x"]) * 1e3
+    assert np.nanmax(np.abs(v[:, 1] - want)) < 0.01           # mm
+    assert np.nanmax(np.abs(v[:, 0] - v[:, 1])) < 0.02        # the twin tracks the rig

@@ -266,8 +266,15 @@ def cmd_replay(args: argparse.Namespace) -> int:
     from twin import rig_log
     mapping = dict(files.parse_assignment(m, "--map") for m in args.map)
     log = rig_log.read(args.log, {k: str(v) for k, v in mapping.items()})
-    _, residuals = rig_log.replay(log, scenario.load(args.scenario, args.set), args.drive)
+    scn = scenario.load(args.scenario, args.set)
+    if args.rrd:
+        files.check_writable(Path(args.rrd), "--rrd")
+    result, residuals = rig_log.replay(log, scn, args.drive)
     print(rig_log.report(residuals))
+    if args.rrd:
+        from twin import record
+        record.write_scenario_run(args.rrd, result, scn)
+        print(f"recording (rig's log beside the twin) written to {args.rrd}")
     if args.json:
         _dump_json(Path(args.json), {r.channel: {"rms": r.rms, "max_abs": r.max_abs,
                                                  "unit": r.unit} for r in residuals})
@@ -400,6 +407,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--map", action="append", default=[], metavar="THEIRS=OURS")
     rp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     rp.add_argument("--json", help="also write the residuals to this JSON file")
+    rp.add_argument("--rrd", help="also a rerun recording, the log beside the twin")
     rp.set_defaults(func=cmd_replay)
     ls = sub.add_parser("list", help="list the shipped scenarios")
     ls.set_defaults(func=cmd_list)

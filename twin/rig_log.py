@@ -261,6 +261,7 @@ def replay(log: RigLog, scn: Any, drive: str = "speed") -> tuple[Any, list[Resid
     result = simulate(plant, controller, load, duration, reference=reference,
                       control_period_s=scn.controller_period_s, x0=x0,
                       p_a0=initial("p_a"), p_b0=initial("p_b"))
+    result = with_measured(result, shifted)
     inside = shifted.t <= result.t[-1] + 1e-12
     out = []
     for name, col in COMPARED.items():
@@ -274,6 +275,29 @@ def replay(log: RigLog, scn: Any, drive: str = "speed") -> tuple[Any, list[Resid
                             float(np.max(np.abs(r))) * f,
                             float(np.std(measured)) * f))
     return result, out
+
+
+#: the twin's channel a logged one is drawn beside in a recording (twin.record: "x measured" in
+#: orange beside x; in a replay "measured" is the rig's log)
+MEASURED_COLUMNS = {"x": "x_meas", "v": "v_meas", "p_a": "p_a_meas", "p_b": "p_b_meas"}
+
+
+def with_measured(result: Any, log: RigLog) -> Any:
+    """The result with the logged channels added as its ``*_meas`` columns, interpolated at its
+    rows (NaN before the log starts or after it ends, or where a channel is not logged): the
+    recorder draws them beside the twin's own."""
+    from twin.runner import Result
+    from twin.sensing import MEASURED_CHANNELS
+    if any(name in result for name in MEASURED_CHANNELS):
+        return result
+    t = result.t
+    cols = np.full((len(t), len(MEASURED_CHANNELS)), math.nan)
+    for channel, column in MEASURED_COLUMNS.items():
+        if channel in log.channels:
+            cols[:, MEASURED_CHANNELS.index(column)] = np.interp(
+                t, log.t, log.channels[channel], left=math.nan, right=math.nan)
+    return Result(result.names + MEASURED_CHANNELS, np.hstack([result.data, cols]),
+                  result.meta, result.steps)
 
 
 def report(residuals: list[Residual]) -> str:
