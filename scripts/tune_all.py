@@ -16,7 +16,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from twin import tune
+from twin import tune, tuned
 
 #: The budget of each kind in simulated runs (8 candidates per parameter x 6 training cases x
 #: 30 generations for pi-ad and p-ff, 15 for ABSMC's 11 parameters and for pid) and the seed;
@@ -26,7 +26,7 @@ SEED = 1
 SETTINGS = tuple((kind, fidelity, sensing, budget, SEED)
                  for kind, budget in BUDGETS.items()
                  for fidelity in ("paper", "full") for sensing in ("ideal", "realistic"))
-OUT = Path(__file__).resolve().parent.parent / "twin" / "control" / tune.TUNED_FILE
+OUT = Path(__file__).resolve().parent.parent / "twin" / "control" / tuned.TUNED_FILE
 
 
 def main() -> int:
@@ -38,17 +38,17 @@ def main() -> int:
                     help="judge the committed values on the evaluation set again, no tuning")
     args = ap.parse_args()
     if args.evaluate_only:
-        for key, entry in tune.read_tuned(OUT).items():
+        for key, entry in tuned.read_tuned(OUT).items():
             if not args.only or key in args.only:
                 kind, fidelity, sensing = key.split("/")
                 held = tune.evaluate(kind, fidelity, sensing, entry["params"],
                                      workers=args.workers)
                 tune.record_evaluation(key, held, OUT)
                 print(f"== {key}: judged on {len(held)} cases", flush=True)
-        print(tune.summary(tune.read_tuned(OUT)))
+        print(tune.summary(tuned.read_tuned(OUT)))
         return 0
     for kind, fidelity, sensing, budget, seed in SETTINGS:
-        key = tune.setting_key(kind, fidelity, sensing)
+        key = tuned.setting_key(kind, fidelity, sensing)
         if args.only and key not in args.only:
             continue
         journal = Path(args.journal_dir) / f"tune-{kind}-{fidelity}-{sensing}.jsonl"
@@ -58,7 +58,7 @@ def main() -> int:
         held = tune.evaluate(kind, fidelity, sensing, result.params, workers=args.workers)
         tune.record(result, held, OUT)
         print(tune.report(result, held), flush=True)
-    print(tune.summary(tune.read_tuned(OUT)))
+    print(tune.summary(tuned.read_tuned(OUT)))
     return 0
 
 

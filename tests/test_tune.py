@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from conftest import run_cli
 
-from twin import assembly, cases, scenario, tune
+from twin import assembly, cases, scenario, tune, tuned
 from twin.errors import ConfigError
 
 #: Two short cases: what a test can afford (the shipped training set runs 6 x 10 s).
@@ -127,7 +127,7 @@ def test_an_infeasible_candidate_costs_more_than_any_feasible_one() -> None:
 def test_the_committed_tuned_values_meet_their_constraints_when_re_run() -> None:
     """Every committed setting: its training cases re-run with its values survive, are at a limit
     at most 5 % of the time, and reach the objective it records, bit for bit."""
-    table = tune.read_tuned()
+    table = tuned.read_tuned()
     assert table, "no committed tuned parameters"
     for key, entry in table.items():
         kind, fidelity, sensing = key.split("/")
@@ -148,7 +148,7 @@ def test_tuned_picks_the_values_of_the_runs_setting(monkeypatch: pytest.MonkeyPa
                                              "tau_hp_s": 0.1}},
              "pi-ad/paper/realistic": {"params": {"kp": 500.0, "ki": 400.0, "kpl": 2e-6,
                                                   "tau_hp_s": 0.2}}}
-    monkeypatch.setattr(tune, "read_tuned", lambda path=None: table)
+    monkeypatch.setattr(tuned, "read_tuned", lambda path=None: table)
     full = scenario.load("simple-sine-f1", ["controller.kind=pi-ad", "controller.tuned=true",
                                             "fidelity=full"])
     ctl = assembly.build_controller(full)

@@ -22,11 +22,14 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from twin import assembly, files, paper, scenario
-from twin.errors import ConfigError, DivergenceError, SweepInterruptedError
-
-EXIT_BAD_INPUT = 2
-EXIT_DIVERGED = 3
-EXIT_INTERRUPTED = 130
+from twin.errors import (
+    EXIT_BAD_INPUT,
+    EXIT_DIVERGED,
+    EXIT_INTERRUPTED,
+    ConfigError,
+    DivergenceError,
+    SweepInterruptedError,
+)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -36,3 +36,7 @@ class SweepInterruptedError(TwinError):
     def __init__(self, done: int, total: int) -> None:
         super().__init__(f"sweep interrupted: {done} of {total} runs done; continue with --resume")
         self.done, self.total = done, total
+
+
+#: The command line's exit codes (twin/cli.py; the tuner's resumable interruption uses the last).
+EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED = 2, 3, 130

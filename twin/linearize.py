@@ -154,8 +154,7 @@ def operating_pressures(plant: Plant, x0_m: float, load_N: float) -> tuple[float
     VALVE_MARGIN_PA above the low-pressure side (the plant is left reset at x0_m)."""
     plant.reset(x0_m, load_N)                       # poses a mechanism at x0 first
     c = plant.circuit
-    p_low = (c.acc_p_fixed if plant.params.circuit.topology == "open"
-             else plant.params.accumulator.initial_pressure_Pa)
+    p_low = plant.low_side_pressure_Pa()
     force = plant.force_at_rest_N(x0_m, load_N)
     p_b = p_low + VALVE_MARGIN_PA                   # both chambers clear of their check valves
     p_a = (force + p_b * c.area_b) / c.area_a

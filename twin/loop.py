@@ -96,17 +96,18 @@ def _outputs_of_controller(plant: Plant, lin: Linear) -> np.ndarray:
     return rows
 
 
-def _controller_model(controller: Controller, y0: np.ndarray, ref: tuple[float, ...]
+def _controller_model(controller: CompiledController, y0: np.ndarray,
+                      ref: tuple[float, float, float, float]
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(A_c, B_c, C_c, D_c) of a compiled controller's law at y0 with the reference ref."""
-    st0 = np.array(controller._st, copy=True)  # type: ignore[attr-defined]
-    sig0 = np.array(controller._sig, copy=True)  # type: ignore[attr-defined]
+    st0 = np.array(controller._st, copy=True)
+    sig0 = np.array(controller._sig, copy=True)
 
     def call(st: np.ndarray, y: np.ndarray) -> tuple[float, np.ndarray]:
-        controller._st[:] = st  # type: ignore[attr-defined]
-        controller._sig[:] = sig0  # type: ignore[attr-defined]
-        u = controller.update(0.0, tuple(float(v) for v in y), ref)  # type: ignore[arg-type]
-        return u, np.array(controller._st, copy=True)  # type: ignore[attr-defined]
+        controller._st[:] = st
+        controller._sig[:] = sig0
+        u = controller.update(0.0, tuple(float(v) for v in y), ref)
+        return u, np.array(controller._st, copy=True)
 
     m, k = len(st0), len(y0)
     size_y = np.array([0.4, 0.1, 10.0, 1e7, 1e7]) * 1e-6
@@ -124,7 +125,7 @@ def _controller_model(controller: Controller, y0: np.ndarray, ref: tuple[float, 
         (u1, s1), (u2, s2) = call(st0, y0 + e), call(st0, y0 - e)
         b_c[:, j], d_c[0, j] = (s1 - s2) / (2 * e[j]), (u1 - u2) / (2 * e[j])
     call(st0, y0)
-    controller._st[:] = st0  # type: ignore[attr-defined]
+    controller._st[:] = st0
     return a_c, b_c, c_c, d_c
 
 

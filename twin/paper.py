@@ -48,7 +48,7 @@ TUNED_MARK = "*"
 
 def tuned_for(controllers: tuple[str, ...], fidelity: str, sensing: str) -> tuple[str, ...]:
     """The tuned rows (``kind*``) that exist for a setting, of the given kinds."""
-    from twin.tune import read_tuned, setting_key
+    from twin.tuned import read_tuned, setting_key
     table = read_tuned()
     return tuple(f"{c}{TUNED_MARK}" for c in controllers
                  if setting_key(c, fidelity, sensing) in table)

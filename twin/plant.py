@@ -230,9 +230,7 @@ class Plant:
         c, st = self.circuit, self.state
         st[:] = 0.0
         st[S_X] = x0
-        # the low side: the accumulator, or the open circuit's tank
-        p_low = (c.acc_p_fixed if self.params.circuit.topology == "open"
-                 else self.params.accumulator.initial_pressure_Pa)
+        p_low = self.low_side_pressure_Pa()
         force = self.force_at_rest_N(x0, load0)
         if p_b0 is None and p_a0 is None:
             p_a0, p_b0 = hydraulics.rest_pressures(c, force, p_low)
@@ -257,6 +255,11 @@ class Plant:
         t_p = hydraulics.pump_torque_Nm(c, float(st[S_PA]), float(st[S_PB]), float(st[S_PACC]))
         dr = self.drive
         st[S_Z] = 0.0 if dr.ideal else t_p / (motor.TWO_PI * dr.ki)
+
+    def low_side_pressure_Pa(self) -> float:
+        """The circuit's low side at the start: the accumulator's, or the open circuit's tank."""
+        return float(self.circuit.acc_p_fixed if self.params.circuit.topology == "open"
+                     else self.params.accumulator.initial_pressure_Pa)
 
     def force_at_rest_N(self, x0: float, load0: float) -> float:
         """The piston force that holds the plant at rest at x0 under load0 (a mechanism's weight

@@ -135,7 +135,7 @@ class Scenario(Config):
         decided elsewhere made explicit (``resolve``)."""
         cfg = self.controller
         if cfg.tuned:
-            from twin.tune import tuned_params
+            from twin.tuned import tuned_params
             values = tuned_params(cfg.kind, self.fidelity, self.sensing.preset)
             fields_: dict[str, Any] = {("lam" if k == "lambda" else k): (
                 tuple(v) if isinstance(v, list) else v) for k, v in values.items()}

@@ -42,7 +42,6 @@ Monte-Carlo sample and the boom.
 from __future__ import annotations
 
 import copy
-import functools
 import json
 import math
 import sys
@@ -51,7 +50,6 @@ from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from datetime import UTC, datetime
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -65,13 +63,12 @@ from twin.errors import ConfigError, DivergenceError
 from twin.metrics import METRICS_RECORD_EVERY
 from twin.params import FIDELITIES
 from twin.sensing import PRESETS
+from twin.tuned import read_tuned, setting_key
 
 #: A run at a drive limit longer than this share of its steps is not tracking (infeasible).
 LIMIT_SHARE = 0.05
 #: DE's population per dimension, its mutation and recombination.
 POPSIZE, MUTATION, RECOMBINATION = 8, (0.5, 1.0), 0.7
-#: The committed tuned parameters, per "kind/fidelity/sensing".
-TUNED_FILE = "tuned.json"
 
 
 def check_setting(kind: str, fidelity: str, sensing: str) -> None:
@@ -306,49 +303,7 @@ def evaluate(kind: str, fidelity: str, sensing: str, params: Mapping[str, Any],
     return [{"name": c.name, **r} for c, r in zip(cases, rows, strict=True)]
 
 
-# -- the committed tuned parameters ---------------------------------------------------------------
-
-def setting_key(kind: str, fidelity: str, sensing: str) -> str:
-    return f"{kind}/{fidelity}/{sensing}"
-
-
-def read_tuned(path: Path | None = None) -> dict[str, Any]:
-    """The tuned parameters with their provenance, by :func:`setting_key` (the package's
-    twin/control/tuned.json, or ``path``); read once per version of the file and shared:
-    treat as read-only (:func:`record` copies before it changes it)."""
-    where = Path(str(resources.files("twin.control") / TUNED_FILE)) if path is None else path
-    try:
-        stamp = where.stat().st_mtime_ns
-    except OSError as err:
-        raise ConfigError(f"tuned file: cannot read {where}: {err.strerror}") from None
-    return _read_tuned(str(where), stamp)
-
-
-@functools.lru_cache(maxsize=8)
-def _read_tuned(path: str, stamp: int) -> dict[str, Any]:
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as err:
-        raise ConfigError(f"tuned file: cannot read {path}: {err.strerror}") from None
-    try:
-        data = json.loads(text)
-    except ValueError as err:
-        raise ConfigError(f"tuned file: not JSON: {err}") from None
-    return data if isinstance(data, dict) else {}
-
-
-def tuned_params(kind: str, fidelity: str, sensing: str) -> dict[str, Any]:
-    """The committed tuned parameters of a controller for a setting, or a ConfigError naming
-    the settings that have some."""
-    table = read_tuned()
-    key = setting_key(kind, fidelity, sensing)
-    if key not in table:
-        have = sorted(table) or ["none"]
-        raise ConfigError(f"controller.tuned: no tuned parameters for {key}; tuned: "
-                          f"{', '.join(have)} (ddh-twin tune {kind} --fidelity {fidelity} "
-                          f"--sensing {sensing})")
-    return dict(table[key]["params"])
-
+# -- the committed tuned parameters (read in twin/tuned.py) ------------------------------------
 
 def record(tuning: Tuning, held_out: list[dict[str, Any]], path: Path) -> None:
     """Write (merge) a tuning into a tuned file: parameters, objective, provenance, the
@@ -417,7 +372,7 @@ def stderr(text: str) -> None:
 
 def command(args: Any) -> int:
     """``ddh-twin tune``: tune a controller for a setting, resumable (Ctrl-C: exit 130)."""
-    from twin.cli import EXIT_INTERRUPTED
+    from twin.errors import EXIT_INTERRUPTED
     from twin.files import check_writable
     check_setting(args.kind, args.fidelity, args.sensing)
     if args.workers < 1:
