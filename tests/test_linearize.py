@@ -118,12 +118,12 @@ def test_the_control_package_takes_the_model_and_bad_requests_are_refused() -> N
 def test_the_design_pi_ad_keeps_its_6_dB_and_loses_it_on_the_full_circuit() -> None:
     """The shipped pi-ad gains were designed for a 6 dB gain margin on the linearised paper
     plant (twin/control/linear.py, mid-stroke): the loop of the twin's own linearisation gives
-    2.005 there (within 5 %); on the full circuit the same gains leave the loop unstable at
+    2.005 there (within 1 %); on the full circuit the same gains leave the loop unstable at
     mid-stroke, as the runs that ride the drive's limits say (docs/results.md)."""
     from twin import assembly, loop, scenario
     scn = scenario.with_changes(scenario.load("simple-sine"), {"controller.kind": "pi-ad"})
     lp = loop.loop(Plant(P, "paper"), assembly.build_controller(scn), 0.2)
-    assert lp.stable and lp.gain_margin == pytest.approx(2.0, rel=0.05)
+    assert lp.stable and lp.gain_margin == pytest.approx(2.0, rel=0.01)     # measured 2.005
     assert 40.0 < lp.phase_margin_deg < 70.0                   # measured 54.2
     full = scenario.with_changes(scn, {"fidelity": "full"})
     lp = loop.loop(Plant(full.plant, "full"), assembly.build_controller(full), 0.2)
