@@ -13,7 +13,7 @@ import pytest
 
 from twin import hydraulics
 from twin.control.open_loop import OpenLoop
-from twin.coupling import PLANT_CHANNELS, S_GAS
+from twin.coupling import ROW, S_GAS
 from twin.params import PlantParams
 from twin.plant import Plant
 from twin.runner import simulate
@@ -97,7 +97,7 @@ def test_entrained_air_contents_and_accumulator_balance() -> None:
         s0, (p_a, p_b, _), gas0 = plant.oil_content_m3, plant.pressures, plant.state[S_GAS]
         row = plant.step(30.0 if k < 1500 else -30.0, 2000.0)
         s1, gas1 = plant.oil_content_m3, plant.state[S_GAS]
-        flows = row[len(PLANT_CHANNELS) - len(hydraulics.FLOW_NAMES):]
+        flows = row[ROW.q_pump_a:ROW.q_pump_a + len(hydraulics.FLOW_NAMES)]
         into_a, into_b, into_acc = hydraulics.net_port_flows(flows)
         res = ((s1[0] - s0[0]) * hydraulics.specific_volume(c, p_a) - dt * into_a,
                (s1[1] - s0[1]) * hydraulics.specific_volume(c, p_b) - dt * into_b,

@@ -285,11 +285,10 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
-    """The twin linearised at rest at each --at position (twin/linearize.py, twin/loop.py)."""
-    from twin import linearize, loop
-    scn = scenario.load(args.scenario, args.set)
-    at = linearize.positions(args.at, scn.plant.cylinder.stroke_m)
-    print(loop.analyze(scn, at, args.load, args.output, args.controller, args.tuned, args.png))
+    """frequency: the twin linearised at rest (twin/loop.py); energy: a run's energy per
+    component (twin/energy_report.py)."""
+    from twin import energy_report, loop
+    print((energy_report if args.what == "energy" else loop).command(args))
     return 0
 
 
@@ -388,18 +387,21 @@ def build_parser() -> argparse.ArgumentParser:
     tu.add_argument("--out", default="tuned.json",
                     help="the tuned file to write or merge into (default tuned.json)")
     tu.set_defaults(func=cmd_tune)
-    an = sub.add_parser("analyze", help="analyse a scenario's plant (frequency: linearised at "
-                        "rest, natural frequency, damping, Bode table)")
-    an.add_argument("what", choices=["frequency"])
+    an = sub.add_parser("analyze", help="frequency: the plant linearised at rest (natural "
+                        "frequency, damping, Bode table); energy: a run's energy per component")
+    an.add_argument("what", choices=["frequency", "energy"])
     an.add_argument("scenario", help="a scenario TOML file or the name of a shipped one")
-    an.add_argument("--at", action="append", help="a position in m (x=0.2 or 0.2; repeatable;"
-                    " default: a quarter, half and three quarters of the stroke)")
-    an.add_argument("--load", type=float, default=0.0, help="load force at rest [N]")
-    an.add_argument("--output", default="x", choices=["x", "v", "p_a", "p_b", "p_l"])
-    an.add_argument("--controller", choices=["pid", "p-ff", "pi-ad"],
-                    help="also its loop: margins, crossover, bandwidth, closed-loop poles")
+    an.add_argument("--at", action="append", help="frequency: a position in m (x=0.2 or 0.2; "
+                    "repeatable; default: a quarter, half and three quarters of the stroke)")
+    an.add_argument("--load", type=float, help="frequency: load force at rest [N] (default 0)")
+    an.add_argument("--output", choices=["x", "v", "p_a", "p_b", "p_l"], help="frequency: the "
+                    "Bode table's output (default x)")
+    an.add_argument("--controller", help="frequency: also the loop of pid, p-ff or pi-ad; "
+                    "energy: run this controller kind")
     an.add_argument("--tuned", action="store_true", help="the controller's tuned values")
-    an.add_argument("--png", help="also Bode plots into this PNG (extra plots)")
+    an.add_argument("--cycles", action="store_true", help="energy: every cycle's balance too")
+    an.add_argument("--json", help="energy: the balance as JSON into this file")
+    an.add_argument("--png", help="a picture (extra plots): Bode plots or energy bars")
     an.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     an.set_defaults(func=cmd_analyze)
     rp = sub.add_parser("replay", help="drive the twin as a measured log says and show where it "

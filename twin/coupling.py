@@ -35,7 +35,8 @@ import math
 from collections import namedtuple
 from typing import Any, NamedTuple
 
-from twin import hydraulics, jit, motor
+from twin import energy, hydraulics, jit, motor
+from twin.energy import ENERGY_CHANNELS, N_ENERGY
 from twin.hydraulics import FLOW_NAMES, Circuit, pump_torque_Nm
 from twin.jit import njit
 from twin.motor import TWO_PI, Drive
@@ -44,7 +45,7 @@ from twin.motor import TWO_PI, Drive
 PLANT_CHANNELS = (
     "x", "v", "a", "p_a", "p_b", "p_acc", "n", "torque_motor", "torque_pumps", "power_shaft",
     "force_hydraulic", "force_end_stop", "force_friction", "constraint_gap",
-) + FLOW_NAMES
+) + FLOW_NAMES + ENERGY_CHANNELS
 
 #: Indices of a plant row by channel name (``row[ROW.p_a]``; compile-time constants).
 ROW: Any = namedtuple("Row", PLANT_CHANNELS)(*range(len(PLANT_CHANNELS)))
@@ -55,10 +56,12 @@ PRESSURE_BOUND_PA = 1e10
 #: The plant's state vector (``Plant.state``), by position: position [m], velocity [m/s],
 #: pressures [Pa], accumulator gas volume [m^3], shaft speed [rev/s], speed-loop integral [rev],
 #: the last step's end-stop and friction forces [N], the oil contents [m^3 at p0] (entrained-air
-#: fluid), and the values a step rejected as divergence (p_A, p_B [Pa], v [m/s]).
+#: fluid), the values a step rejected as divergence (p_A, p_B [Pa], v [m/s]), then from S_E0
+#: the cumulative energies of twin.energy.ENERGY_CHANNELS [J] since the last reset.
 (S_X, S_V, S_PA, S_PB, S_PACC, S_GAS, S_N, S_Z, S_FSTOP, S_FFRIC, S_SA, S_SB,
  S_BAD_PA, S_BAD_PB, S_BAD_V) = range(15)
-N_STATE = 15
+S_E0 = 15
+N_STATE = S_E0 + N_ENERGY
 N_PLANT = len(PLANT_CHANNELS)
 
 
@@ -179,6 +182,12 @@ def plant_step(m: Mechanics, c: Circuit, dr: Drive, dt: float, qpos: Any, qvel: 
     row[ROW.force_end_stop] = f_stop
     row[ROW.force_friction] = f_friction
     row[ROW.constraint_gap] = gap
+    for j in range(N_ENERGY):              # the energies at t_k, then step k's (twin.energy)
+        row[ROW.energy_input_J + j] = state[S_E0 + j]
+    p_acc1 = hydraulics.accumulator_pressure(c, gas1) if c.acc_dynamic else p_acc
+    energy.accumulate(m, c, dr, dt, state, S_E0, row, ROW.q_pump_a, x, v, x1, v1, p_a, p_b,
+                      p_a1, p_b1, p_acc, p_acc1, n_old, n, t_m, t_p, f_hyd, load, f_stop,
+                      f_friction)
     state[S_SA] = s_a1
     state[S_SB] = s_b1
     state[S_X] = x1
@@ -188,8 +197,7 @@ def plant_step(m: Mechanics, c: Circuit, dr: Drive, dt: float, qpos: Any, qvel: 
     state[S_GAS] = gas1
     state[S_FSTOP] = f_stop
     state[S_FFRIC] = f_friction
-    if c.acc_dynamic:
-        state[S_PACC] = hydraulics.accumulator_pressure(c, gas1)
+    state[S_PACC] = p_acc1
     state[S_N] = n
     return True
 

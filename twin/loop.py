@@ -205,6 +205,21 @@ def report(plant: Plant, controller: Controller, positions_m: Any, load_N: float
     return "\n".join(lines)
 
 
+def command(args: Any) -> str:
+    """``ddh-twin analyze frequency SCENARIO``: the CLI's arguments checked, the report."""
+    from twin import linearize, scenario
+    if args.cycles or args.json:
+        raise ConfigError(f"{'--cycles' if args.cycles else '--json'}: only with analyze "
+                          "energy")
+    if args.controller not in (None, *LINEAR_FORMS):
+        raise ConfigError(f"--controller: got {args.controller!r}; allowed with analyze "
+                          f"frequency: {', '.join(LINEAR_FORMS)} (the kinds with a linear form)")
+    scn = scenario.load(args.scenario, args.set)
+    at = linearize.positions(args.at, scn.plant.cylinder.stroke_m)
+    return analyze(scn, at, 0.0 if args.load is None else args.load, args.output or "x",
+                   args.controller, args.tuned, args.png)
+
+
 def analyze(scn: Any, positions_m: list[float], load_N: float, output: str,
             controller: str | None, tuned: bool, png: str | None) -> str:
     """``ddh-twin analyze frequency``: the plant's report, the loop of ``controller`` (a kind,

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from twin.coupling import STEP_CHANNELS
+from twin.energy import LINE_KEYS as ENERGY_LINE_KEYS
 from twin.jit import njit
 from twin.runner import Result
 
@@ -21,9 +22,10 @@ METRIC_KEYS = (
     "duration_s", "rms_error_m", "max_abs_error_m", "max_abs_error_after_settle_m",
     "rms_error_after_settle_m", "max_abs_error_last_period_m", "final_x_m", "peak_speed_rpm",
     "peak_torque_Nm", "share_above_rated_torque", "min_p_a_Pa", "max_p_a_Pa", "min_p_b_Pa",
-    "max_p_b_Pa", "min_p_acc_Pa", "max_p_acc_Pa", "shaft_energy_J", "shaft_energy_positive_J",
-    "piston_work_J", "chattering_rev_per_s2", "share_at_limit",
-)
+    "max_p_b_Pa", "min_p_acc_Pa", "max_p_acc_Pa", "shaft_energy_positive_J",
+    "chattering_rev_per_s2", "share_at_limit",
+) + tuple(f"energy_{key}_J" for key in ENERGY_LINE_KEYS) + (
+    "energy_losses_J", "energy_stored_J", "loss_share", "energy_closure_relative")
 
 
 def _first_step_at(t_s: float, dt: float, n: int) -> int:
@@ -40,19 +42,20 @@ def _first_step_at(t_s: float, dt: float, n: int) -> int:
 #: The sums and extremes :func:`_one_pass` returns, in order.
 _PASS = ("sum_e2", "max_e", "sum_e2_after", "max_e_after", "max_e_last", "max_n", "max_torque",
          "above_rated", "min_p_a", "max_p_a", "min_p_b", "max_p_b", "min_p_acc", "max_p_acc",
-         "energy", "energy_positive", "work", "chatter", "at_limit")
+         "energy_positive", "chatter", "at_limit")
 
 
 @njit
 def _one_pass(steps: Any, cols: Any, dt: float, k_settle: int, k_last: int, rated: float,
               n_max: float, t_max: float) -> Any:
     """Every sum and extreme of :func:`summarize` in one pass over the per-step channels
-    (``cols``: the columns of e, n, torque_motor, p_a, p_b, p_acc, power_shaft,
-    force_hydraulic, v, n_cmd). Energies are trapezoids on the uniform grid t_k = k dt; a limit
-    is reached at |n_cmd| >= n_max (1 - 1e-9) or |torque| >= t_max (1 - 1e-9) (inf: none)."""
-    ce, cn, ct, ca, cb, cc, cp, cf, cv, cu = (cols[0], cols[1], cols[2], cols[3], cols[4],
-                                              cols[5], cols[6], cols[7], cols[8], cols[9])
-    o = np.zeros(19)
+    (``cols``: the columns of e, n, torque_motor, p_a, p_b, p_acc, power_shaft, n_cmd). The
+    energy drawn while motoring is a trapezoid on the uniform grid t_k = k dt (every other
+    energy is the run's balance, twin/energy.py); a limit is reached at |n_cmd| >= n_max
+    (1 - 1e-9) or |torque| >= t_max (1 - 1e-9) (inf: none)."""
+    ce, cn, ct, ca, cb, cc, cp, cu = (cols[0], cols[1], cols[2], cols[3], cols[4], cols[5],
+                                      cols[6], cols[7])
+    o = np.zeros(17)
     o[8] = o[10] = o[12] = math.inf
     o[9] = o[11] = o[13] = -math.inf
     n_lim, t_lim = n_max * (1.0 - 1e-9), t_max * (1.0 - 1e-9)
@@ -78,13 +81,11 @@ def _one_pass(steps: Any, cols: Any, dt: float, k_settle: int, k_last: int, rate
             o[j + 1] = max(o[j + 1], v)
         u = steps[k, cu]
         if abs(u) >= n_lim or tq >= t_lim:
-            o[18] += 1.0
+            o[16] += 1.0
         if k > 0:
             p0, p1 = steps[k - 1, cp], steps[k, cp]
-            o[14] += 0.5 * (p0 + p1) * dt
-            o[15] += 0.5 * (max(p0, 0.0) + max(p1, 0.0)) * dt
-            o[16] += 0.5 * (steps[k - 1, cf] * steps[k - 1, cv] + steps[k, cf] * steps[k, cv]) * dt
-            o[17] += abs(u - steps[k - 1, cu])
+            o[14] += 0.5 * (max(p0, 0.0) + max(p1, 0.0)) * dt
+            o[15] += abs(u - steps[k - 1, cu])
     return o
 
 
@@ -103,8 +104,8 @@ def summarize(result: Result, *, rated_torque_Nm: float, reference_period_s: flo
     if steps is None or n_steps == 0:
         return out
     cols = np.array([STEP_CHANNELS.index(c) for c in (
-        "e", "n", "torque_motor", "p_a", "p_b", "p_acc", "power_shaft", "force_hydraulic", "v",
-        "n_cmd")], dtype=np.int64)
+        "e", "n", "torque_motor", "p_a", "p_b", "p_acc", "power_shaft", "n_cmd")],
+        dtype=np.int64)
     n_max, t_max = _limits(result)
     k_settle = _first_step_at(settle_s, dt, n_steps)
     periodic = math.isfinite(reference_period_s) and reference_period_s <= duration + 1e-9 * dt
@@ -127,11 +128,24 @@ def summarize(result: Result, *, rated_torque_Nm: float, reference_period_s: flo
     for name in ("p_a", "p_b", "p_acc"):
         out[f"min_{name}_Pa"] = o[f"min_{name}"]
         out[f"max_{name}_Pa"] = o[f"max_{name}"]
-    out["shaft_energy_J"] = o["energy"]
     out["shaft_energy_positive_J"] = o["energy_positive"]
-    out["piston_work_J"] = o["work"]
     out["chattering_rev_per_s2"] = o["chatter"] / duration
     out["share_at_limit"] = o["at_limit"] / n_steps
+    out.update(energy_metrics(result.meta.get("energy")))
+    return out
+
+
+def energy_metrics(balance: dict[str, Any] | None) -> dict[str, float]:
+    """The energy columns of a run's balance (``meta["energy"]``, twin.energy.Balance.as_dict):
+    every line, the losses and what was stored in total, and the losses' share of the input."""
+    if not balance:
+        return {}
+    out = {f"energy_{key}_J": float(balance[f"{key}_J"]) for key in ENERGY_LINE_KEYS}
+    out["energy_losses_J"] = float(balance["total_loss_J"])
+    out["energy_stored_J"] = float(balance["total_stored_J"])
+    inp = out["energy_input_J"]
+    out["loss_share"] = out["energy_losses_J"] / inp if inp > 0.0 else math.nan
+    out["energy_closure_relative"] = float(balance["closure_relative"])
     return out
 
 

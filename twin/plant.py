@@ -15,7 +15,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from twin import hydraulics, jit, motor, physics_model
+from twin import energy, hydraulics, jit, motor, physics_model
 from twin.boom import Boom
 from twin.config import check_value
 from twin.coupling import (
@@ -25,6 +25,7 @@ from twin.coupling import (
     S_BAD_PA,
     S_BAD_PB,
     S_BAD_V,
+    S_E0,
     S_GAS,
     S_N,
     S_PA,
@@ -255,6 +256,45 @@ class Plant:
         t_p = hydraulics.pump_torque_Nm(c, float(st[S_PA]), float(st[S_PB]), float(st[S_PACC]))
         dr = self.drive
         st[S_Z] = 0.0 if dr.ideal else t_p / (motor.TWO_PI * dr.ki)
+        self._stored0 = self.stored()
+        self._t0 = float(self.data.time)
+
+    # -- energy (twin/energy.py) ---------------------------------------------------------------
+    def stored(self) -> energy.Stored:
+        """The energies the state holds now [J] (twin.energy.Stored)."""
+        st, c, dr = self.state, self.circuit, self.drive
+        v, x = float(st[S_V]), float(st[S_X])
+        w = motor.TWO_PI * float(st[S_N])
+        mech = 0.0
+        if self.general:          # MuJoCo's kinetic + potential energy of the mechanism now
+            m, d = self.model, self.data
+            mujoco.mj_forward(m, d)
+            mujoco.mj_energyPos(m, d)
+            mujoco.mj_energyVel(m, d)
+            mech = float(d.energy[0] + d.energy[1])
+        gas = (energy.gas_energy_J(c.acc_p0, c.acc_v0, c.acc_kappa, float(st[S_GAS]))
+               if c.acc_dynamic else 0.0)
+        return energy.Stored(
+            shaft=0.0 if dr.ideal else 0.5 * dr.inertia * w * w,
+            moving_mass=0.0 if self.general else 0.5 * self.moving_mass_kg * v * v,
+            spring=0.0 if self.general else 0.5 * self.mechanics.spring * x * x,
+            gas=gas, mechanism=mech)
+
+    def energy_coefficients(self) -> dict[str, Any]:
+        """What :func:`twin.energy.stored_at` needs to find the stored energies of a recorded
+        row (a result's ``meta["energy_coefficients"]``)."""
+        c, dr = self.circuit, self.drive
+        return {"inertia": 0.0 if dr.ideal else dr.inertia, "mass": self.moving_mass_kg,
+                "spring": self.mechanics.spring, "acc_dynamic": c.acc_dynamic,
+                "acc_p0": c.acc_p0, "acc_v0": c.acc_v0, "acc_kappa": c.acc_kappa,
+                "general": self.general}
+
+    def energy_balance(self) -> energy.Balance:
+        """Energy per component since the last :meth:`reset` (twin.energy.Balance)."""
+        n = len(energy.ENERGY_CHANNELS)
+        return energy.balance(self.state[S_E0:S_E0 + n], np.zeros(n), self.stored(),
+                              self._stored0, float(self.data.time) - self._t0,
+                              self.circuit.acc_dynamic, self.general)
 
     def low_side_pressure_Pa(self) -> float:
         """The circuit's low side at the start: the accumulator's, or the open circuit's tank."""

@@ -326,6 +326,7 @@ def _run(plant: Plant, controller: Controller, block: Block, status: np.ndarray,
         err.partial.meta["diverged_at_s"] = err.time_s
         raise
     meta["mujoco_warnings"] = plant.mujoco_warnings()
+    meta["energy"] = plant.energy_balance().as_dict()      # twin/energy.py
     return Result(names, out, meta, steps)
 
 
@@ -418,4 +419,5 @@ def _meta(plant: Plant, controller: Controller, n_steps: int, ctrl_every: int,
             "controller": controller.name, "mujoco_warnings": plant.mujoco_warnings(),
             "controller_channels": tuple(controller.channels),
             "drive": plant.drive_info(), "mechanism": plant.mechanism_info(),
+            "energy_coefficients": plant.energy_coefficients(),
             "events": events, **controller.meta}

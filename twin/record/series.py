@@ -29,6 +29,18 @@ FLOW_LABELS = {
     "q_drain_b": "pump B case drain",
 }
 
+#: The power-flow panel: each component's mean power between recorded rows [W] (the rate of its
+#: cumulative energy, twin/energy.py), the input first.
+POWER_LABELS = {
+    "energy_input_J": "shaft input", "energy_motor_friction_J": "motor friction",
+    "energy_pump_a_J": "pump A loss", "energy_pump_b_J": "pump B loss",
+    "energy_drains_J": "case drains", "energy_check_valves_J": "check valves",
+    "energy_relief_valves_J": "relief valves", "energy_cylinder_leakage_J": "cylinder leakage",
+    "energy_seal_friction_J": "seal friction", "energy_damping_J": "damping",
+    "energy_end_stops_J": "end stops", "energy_oil_J": "oil compression",
+    "energy_accumulator_port_J": "into the accumulator", "energy_load_J": "work on the load",
+}
+
 #: Time-series entities: path -> [(series name, channel, factor)], in display units; the unit is
 #: in the panel's title (:data:`PANEL_TITLES`), so the legends stay small.
 SERIES: dict[str, list[tuple[str, str, float]]] = {
@@ -40,6 +52,7 @@ SERIES: dict[str, list[tuple[str, str, float]]] = {
     "signals/motor/torque": [("T_motor", "torque_motor", 1.0), ("T_pumps", "torque_pumps", 1.0)],
     "signals/power": [("P_shaft", "power_shaft", 1.0)],
     "signals/flows": [(label, ch, L_PER_MIN) for ch, label in FLOW_LABELS.items()],
+    "signals/power_flows": [(label, f"rate:{ch}", 1.0) for ch, label in POWER_LABELS.items()],
     "signals/load": [("F", "load", KN), ("F_hydraulic", "force_hydraulic", KN),
                      ("F_end_stop", "force_end_stop", KN), ("F_friction", "force_friction", KN)],
     # what the controller saw (only with a non-ideal sensor model)
@@ -58,6 +71,7 @@ PANEL_TITLES = {
     "signals/motor/speed": "Motor speed [rpm]", "signals/motor/command":
     "Raw command [rpm]", "signals/motor/torque": "Motor torque [N*m]",
     "signals/power": "Shaft power [W]", "signals/flows": "Flows [L/min]",
+    "signals/power_flows": "Power per component [W]",
     "signals/load": "Load and forces [kN]", "signals/measured/position": "x measured [mm]",
     "signals/measured/velocity": "v estimated [mm/s]",
     "signals/measured/acceleration": "a estimated [m/s^2]",
@@ -72,10 +86,23 @@ def channel_values(result: Result, channel: str) -> np.ndarray | None:
         nominal = result.meta.get("nominal_estimates", {})
         name = channel[len("nominal:"):]
         return np.full(len(result), float(nominal[name])) if name in nominal else None
+    if channel.startswith("rate:"):             # rate:<cumulative channel>, per recorded row
+        name = channel[len("rate:"):]
+        return rate(result, name) if name in result else None
     if channel.startswith("limited:"):          # limited:<limit>:<channel>, clipped to +-limit
         _, lim, name = channel.split(":", 2)
         return np.clip(result[name], -float(lim), float(lim)) if name in result else None
     return result[channel] if channel in result else None
+
+
+def rate(result: Result, name: str) -> np.ndarray:
+    """The mean rate of a cumulative channel between each recorded row and the next (the last
+    row repeats the one before; one row: 0)."""
+    e, t = result[name], result.t
+    if len(e) < 2:
+        return np.zeros(len(e))
+    r = np.diff(e) / np.diff(t)
+    return np.append(r, r[-1])
 
 
 def values(result: Result, channel: str) -> np.ndarray:
@@ -122,6 +149,8 @@ def series_for(result: Result) -> dict[str, list[tuple[str, str, float]]]:
         table["signals/motor/command"] = [("n_cmd from the controller", "n_cmd", RPM)]
     for path, items in table.items():
         have = [it for it in items if channel_values(result, it[1]) is not None]
+        if path == "signals/power_flows":       # the components this circuit has
+            have = [it for it in have if np.any(values(result, it[1]) != 0.0)]
         if any(it[1].endswith("_meas") for it in items) and not any(
                 it[1].endswith("_meas") for it in have):
             continue                      # a measured-vs-true panel needs the measured value
