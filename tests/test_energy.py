@@ -21,8 +21,7 @@ from twin.linearize import trim
 from twin.metrics import METRIC_KEYS
 from twin.params import PlantParams
 from twin.plant import Plant
-from twin.record import series_for
-from twin.record.series import values
+from twin.record import series_for, values
 
 #: Closure |input - sum of lines| over the scale of the lines: measured 1e-15 to 4.3e-12
 #: (the largest with the paper's ideal drive under the PI speed loop).

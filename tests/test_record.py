@@ -67,7 +67,8 @@ def run_and_recording(tmp_path_factory):
 
 def test_every_series_is_present_and_equals_the_result(run_and_recording) -> None:
     """Each series entity holds the result's channel in display units at the 1 kHz samples
-    (scalars are float64: equal to 1e-12 relative)."""
+    (scalars are float64: equal to 1e-12 relative); a component's power is its mean power
+    between those samples."""
     result, path = run_and_recording
     paths = entity_paths(path)
     stride = record.stride_for(result, 1000.0)
@@ -84,7 +85,7 @@ def test_every_series_is_present_and_equals_the_result(run_and_recording) -> Non
         assert np.allclose(t, t_expected, atol=1e-9)
         v = v.reshape(len(t), -1)
         for j, (_, ch, factor) in enumerate(items):
-            want = record.channel_values(result, ch)[::stride] * factor
+            want = record.values(result, ch, slice(None, None, stride)) * factor
             assert np.allclose(v[:, j], want, rtol=1e-12, atol=1e-12), (entity, ch)
     assert len(series["signals/flows"]) == len(hydraulics.FLOW_NAMES) == 13
     nominal = [it for it in series["controller/estimates/a4_hat"] if it[1] == "nominal:a4_hat"]

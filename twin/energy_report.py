@@ -66,8 +66,8 @@ def analyze(scn: Any, json_path: str | None = None, png: str | None = None,
             files.check_writable(Path(path), flag)
     result, metrics = assembly.execute(scn)
     bal = result_balance(result)
-    text = [f"{scn.name}: {scn.fidelity} fidelity, {result.meta['controller']}, "
-            f"{bal.duration_s:g} s", bal.table()]
+    who = result.meta["controller"] + ("*" if scn.controller.tuned else "")
+    text = [f"{scn.name}: {scn.fidelity} fidelity, {who}, {bal.duration_s:g} s", bal.table()]
     if math.isfinite(metrics.get("loss_share", math.nan)):
         text.append(f"losses {100 * metrics['loss_share']:.2f} % of the shaft input")
     if cycles:
@@ -83,7 +83,7 @@ def analyze(scn: Any, json_path: str | None = None, png: str | None = None,
         Path(json_path).write_text(json.dumps(result.meta["energy"], indent=2) + "\n")
         text.append(f"balance written to {json_path}")
     if png:
-        bars_png(png, {f"{scn.name} ({result.meta['controller']})": bal})
+        bars_png(png, {f"{scn.name} ({who})": bal})
         text.append(f"written to {png}")
     return "\n".join(text)
 

@@ -46,6 +46,7 @@ from twin.record.series import (
     series_colors,
     series_for,
     stride_for,
+    values,
 )
 from twin.record.writing import (
     LiveStream,
@@ -63,6 +64,6 @@ __all__ = [
     "channel_values", "controller_colour", "controller_panels", "error_unit", "events",
     "legend_box", "legend_layout", "legend_size", "live_sink", "live_stream", "panel_paths",
     "pressure_colors", "pressure_scale_bar", "run_grid", "run_time_range", "scenario_metadata",
-    "scenario_model", "series_colors", "series_for", "stride_for", "write", "write_figure",
-    "write_scenario_run",
+    "scenario_model", "series_colors", "series_for", "stride_for", "values", "write",
+    "write_figure", "write_scenario_run",
 ]

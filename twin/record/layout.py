@@ -245,7 +245,8 @@ def blueprint(series: dict[str, list[tuple[str, str, float]]], result: Result, *
     def legend(path: str, shown: bool = True, extra: Sequence[tuple[str, float]] = ()
                ) -> dict[str, Any]:
         items = series.get(path, [])
-        cols = ([] if t is None else [values(result, ch)[::stride] * f for _, ch, f in items]
+        cols = ([] if t is None else [values(result, ch, slice(None, None, stride)) * f
+                                      for _, ch, f in items]
                 + [np.full(len(t), v) for _, v in extra])
         names = [n for n, *_ in items] + [n for n, _ in extra] if shown else []
         return legend_args(t, cols, names, plot_pt)

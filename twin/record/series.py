@@ -4,6 +4,7 @@ controller's declared channels), their colours, the pressure colour scale and th
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -95,21 +96,35 @@ def channel_values(result: Result, channel: str) -> np.ndarray | None:
     return result[channel] if channel in result else None
 
 
-def rate(result: Result, name: str) -> np.ndarray:
-    """The mean rate of a cumulative channel between each recorded row and the next (the last
-    row repeats the one before; one row: 0)."""
-    e, t = result[name], result.t
+def rate(result: Result, name: str, rows: Any = slice(None)) -> np.ndarray:
+    """The mean rate of a cumulative channel between each of the result's ``rows`` (all, or a
+    stride's) and the next (the last repeats the one before; one row: 0)."""
+    e, t = result[name][rows], result.t[rows]
     if len(e) < 2:
         return np.zeros(len(e))
     r = np.diff(e) / np.diff(t)
     return np.append(r, r[-1])
 
 
-def values(result: Result, channel: str) -> np.ndarray:
+def has(result: Result, channel: str) -> bool:
+    """Whether :func:`values` has this channel for the result (without computing it)."""
+    if channel.startswith("rate:"):
+        name = channel[len("rate:"):]
+        if name not in result or len(result) == 0:
+            return False
+        col = result[name]
+        return bool(col[-1] != 0.0 or np.any(col != 0.0))
+    return channel_values(result, channel) is not None
+
+
+def values(result: Result, channel: str, rows: Any = slice(None)) -> np.ndarray:
+    """A channel (:func:`channel_values`) at the result's ``rows``; a rate between those rows."""
+    if channel.startswith("rate:") and channel[len("rate:"):] in result:
+        return rate(result, channel[len("rate:"):], rows)
     v = channel_values(result, channel)
     if v is None:
         raise KeyError(f"no channel {channel!r} in this result")
-    return v
+    return np.asarray(v[rows])
 
 
 def error_unit(result: Result) -> tuple[str, float]:
@@ -148,9 +163,7 @@ def series_for(result: Result) -> dict[str, list[tuple[str, str, float]]]:
             ("n", "n", RPM)]
         table["signals/motor/command"] = [("n_cmd from the controller", "n_cmd", RPM)]
     for path, items in table.items():
-        have = [it for it in items if channel_values(result, it[1]) is not None]
-        if path == "signals/power_flows":       # the components this circuit has
-            have = [it for it in have if np.any(values(result, it[1]) != 0.0)]
+        have = [it for it in items if has(result, it[1])]     # (a rate: a part that worked)
         if any(it[1].endswith("_meas") for it in items) and not any(
                 it[1].endswith("_meas") for it in have):
             continue                      # a measured-vs-true panel needs the measured value

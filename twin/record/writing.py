@@ -122,7 +122,7 @@ def _send_series(rec: rr.RecordingStream, result: Result,
         return
     idx = [rr.TimeColumn("sim_time", duration=result.t[rows])]
     for ent, items in series.items():
-        cols = np.column_stack([values(result, ch)[rows] * f for _, ch, f in items])
+        cols = np.column_stack([values(result, ch, rows) * f for _, ch, f in items])
         rec.send_columns(ent, indexes=idx, columns=rr.Scalars.columns(
             scalars=cols if cols.shape[1] > 1 else cols[:, 0]))
 
