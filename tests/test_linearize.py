@@ -156,3 +156,58 @@ def test_the_gain_margin_is_where_the_nonlinear_twin_starts_to_oscillate() -> No
         growth[factor] = (np.max(np.abs(band[(t > 3.0) & (t < 3.5)]))
                           / np.max(np.abs(band[(t > 0.1) & (t < 0.6)])))
     assert growth[0.9] < 0.95 and growth[1.1] > 1.05, growth
+
+
+# -- the baselines' design procedures on this linearisation (twin.loop.TwinMargins) -------------
+
+def test_design_on_the_twin_is_the_analytic_design_on_the_paper_plant() -> None:
+    """On the paper plant the twin's own linearisation (discrete, at dt) and the hand-derived
+    continuous model give the same designs: p-ff Kp 128.03 vs 127.84 (0.15 %), pi-ad Kp
+    0.08 %, K_L 1.8 % (measured; its optimum is flat)."""
+    from twin.control import tuning
+    from twin.loop import TwinMargins
+    margins = TwinMargins(P, "paper")
+    assert tuning.design_pff(P, margins)["kp"] == pytest.approx(
+        tuning.design_pff(P)["kp"], rel=2e-3)
+    twin_piad, analytic = tuning.design_piad(P, margins), tuning.design_piad(P)
+    assert twin_piad["kp"] == pytest.approx(analytic["kp"], rel=2e-3)
+    assert twin_piad["kpl"] == pytest.approx(analytic["kpl"], rel=5e-2)
+
+
+def test_a_design_for_the_full_circuit_is_one_option_away() -> None:
+    """The same procedure on the full circuit: a pi-ad whose loop keeps its 6 dB over the stroke
+    (worst 2.033 measured) where the paper design's is unstable, and which tracks the loaded
+    simple sine there 14x better, off the drive's limits (0.028 mm, 0.0065 % of the time at a
+    limit, against 0.41 mm at its limit 57 % of the time, measured)."""
+    from twin import assembly, scenario
+    from twin.control import tuning
+    from twin.loop import TwinMargins, assembly_controller
+    scn = scenario.load("simple-sine-f1", ("fidelity=full",), controller="pi-ad")
+    margins = TwinMargins(scn.nominal, "full")
+    gains = {k: v for k, v in tuning.design_piad(scn.nominal, margins).items()
+             if k != "tau_hp_s"}
+    worst, _ = margins.worst_margin(assembly_controller(scn, "pi-ad", gains))
+    assert tuning.GAIN_MARGIN <= worst < 2.2
+    rms = {}
+    for label, sets in (("paper design", {}), ("full design", gains)):
+        changed = scenario.with_changes(scn, {f"controller.{k}": v for k, v in sets.items()})
+        _, m = assembly.execute(changed)
+        rms[label] = m["rms_error_m"]
+        if label == "full design":
+            assert m["share_at_limit"] < 1e-3          # measured 6.5e-5
+    assert rms["full design"] < 0.1e-3 < rms["paper design"]
+
+
+def test_cli_design_and_bode_recording(tmp_path: Path) -> None:
+    from rerun.chunk import RrdReader
+    out = tmp_path / "bode.rrd"
+    r = run_cli("analyze", "frequency", "simple-sine", "--controller", "p-ff", "--design",
+                "--rrd", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "--set controller.kp=" in r.stdout and "worst gain margin" in r.stdout
+    paths = {str(ch.entity_path) for ch in RrdReader(str(out)).stream()}
+    for group in ("plant", "loop"):
+        for q in ("magnitude", "phase"):
+            assert f"/bode/{group}/{q}/0" in paths, (group, q, paths)
+    bad = run_cli("analyze", "frequency", "simple-sine", "--controller", "pid", "--design")
+    assert bad.returncode == 2 and "--design" in bad.stderr

@@ -1,12 +1,5 @@
-"""The ``ddh-twin`` command line.
-
-    ddh-twin run SCENARIO [--controller KIND] [--sensing PRESET] [--set key=value ...]
-                 [--json PATH] [--rrd PATH]
-    ddh-twin sweep SWEEP [--workers N] [--scheduler ADDRESS] [--out PATH] [--resume] [--rrd-dir DIR]
-    ddh-twin tune KIND [--fidelity F] [--sensing S] [--budget N] [--seed K] [--workers W]
-    ddh-twin list
-    ddh-twin paper [--fidelity paper|full|both] [--sensing ideal|realistic|both (every preset)]
-                   [--workers N] [--json PATH] [--rrd-dir DIR]
+"""The ``ddh-twin`` command line: run, paper, sweep, tune, analyze (frequency, energy),
+replay, list; ``ddh-twin COMMAND --help`` for each (docs/usage.md "Command line").
 
 Exit codes: 0 done, 2 bad input (one line naming what was wrong and what is allowed),
 3 the simulation diverged (one line with the time), 130 interrupted (a sweep says how to resume).
@@ -393,12 +386,15 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("scenario", help="a scenario TOML file or the name of a shipped one")
     an.add_argument("--at", action="append", help="frequency: a position in m (x=0.2 or 0.2; "
                     "repeatable; default: a quarter, half and three quarters of the stroke)")
-    an.add_argument("--load", type=float, help="frequency: load force at rest [N] (default 0)")
-    an.add_argument("--output", choices=["x", "v", "p_a", "p_b", "p_l"], help="frequency: the "
-                    "Bode table's output (default x)")
+    an.add_argument("--load", type=float, help="frequency: load at rest [N] (default 0)")
+    an.add_argument("--output", choices=["x", "v", "p_a", "p_b", "p_l"], help="frequency: "
+                    "the Bode output (default x)")
     an.add_argument("--controller", help="frequency: also the loop of pid, p-ff or pi-ad; "
                     "energy: run this controller kind")
     an.add_argument("--tuned", action="store_true", help="the controller's tuned values")
+    an.add_argument("--design", action="store_true", help="frequency: --controller p-ff|pi-ad "
+                    "designed by its procedure on this plant")
+    an.add_argument("--rrd", help="frequency: the Bode plots as a rerun recording")
     an.add_argument("--cycles", action="store_true", help="energy: every cycle's balance too")
     an.add_argument("--json", help="energy: the balance as JSON into this file")
     an.add_argument("--png", help="a picture (extra plots): Bode plots or energy bars")

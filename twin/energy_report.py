@@ -46,8 +46,9 @@ def command(args: Any) -> str:
     """``ddh-twin analyze energy SCENARIO``: the CLI's arguments checked, the report."""
     from twin import scenario
     from twin.errors import ConfigError
-    given = [f for f, v in (("--at", args.at), ("--load", args.load),
-                            ("--output", args.output)) if v is not None]
+    given = [f for f, v in (("--at", args.at), ("--load", args.load), ("--output", args.output),
+                            ("--rrd", args.rrd), ("--design", args.design or None))
+             if v is not None]
     if given:
         raise ConfigError(f"{given[0]}: only with analyze frequency; analyze energy takes "
                           "--controller, --tuned, --cycles, --json, --png, --set")

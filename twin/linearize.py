@@ -375,6 +375,22 @@ def report(plant: Plant, positions_m: Any, load_N: float = 0.0, output: str = "x
     return "\n".join(lines)
 
 
+def bode_curves(lins: list[Linear], output: str = "x", loops: Any = None
+                ) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
+    """The curves of the Bode plots: (group ``plant`` | ``loop``, label, frequencies [Hz],
+    complex response) of the plant at each position (``output`` / n_cmd) and of each loop L
+    (``loops``: (label, Loop) pairs, below their Nyquist frequency); from 0.5 Hz to four times
+    the highest hydraulic natural frequency."""
+    f_n = max(hydraulic_mode(lin).frequency_Hz for lin in lins)
+    freqs = np.geomspace(0.5, min(4.0 * f_n, 0.45 / lins[0].dt), 600)
+    out = [("plant", f"x = {lin.x0_m * 1e3:.0f} mm", freqs,
+            frequency_response(lin, freqs, output)) for lin in lins]
+    for label, lp in loops or []:
+        fl = freqs[freqs < 0.5 / lp.period_s]
+        out.append(("loop", label, fl, lp.L(fl)))
+    return out
+
+
 def bode_png(path: str, lins: list[Linear], output: str = "x", loops: Any = None) -> None:
     """Bode plots of the linearised plant at each position (and of each controller loop L,
     ``loops``: (label, Loop) pairs) into a PNG: needs the extra ``plots`` (matplotlib)."""
@@ -385,23 +401,15 @@ def bode_png(path: str, lins: list[Linear], output: str = "x", loops: Any = None
     except ImportError:
         raise ConfigError("--png: needs matplotlib; allowed after pip install "
                           "'ddh-twin[plots]'") from None
-    f_n = max(hydraulic_mode(lin).frequency_Hz for lin in lins)
-    freqs = np.geomspace(0.5, min(4.0 * f_n, 0.45 / lins[0].dt), 600)
     rows = 2 if not loops else 4
     fig, axes = plt.subplots(rows, 1, figsize=(7.5, 2.4 * rows), sharex=True)
-    for lin in lins:
-        h = frequency_response(lin, freqs, output)
-        label = f"x = {lin.x0_m * 1e3:.0f} mm"
-        axes[0].semilogx(freqs, 20.0 * np.log10(np.abs(h)), label=label)
-        axes[1].semilogx(freqs, np.degrees(np.unwrap(np.angle(h))), label=label)
+    for group, label, f, h in bode_curves(lins, output, loops):
+        i = 0 if group == "plant" else 2
+        axes[i].semilogx(f, 20.0 * np.log10(np.abs(h)), label=label)
+        axes[i + 1].semilogx(f, np.degrees(np.unwrap(np.angle(h))), label=label)
     axes[0].set_ylabel(f"|{output}/n_cmd| [dB]")
     axes[1].set_ylabel("phase [deg]")
     axes[0].legend(fontsize=8)
-    for label, lp in loops or []:
-        ell = lp.L(freqs[freqs < 0.5 / lp.period_s])
-        fl = freqs[freqs < 0.5 / lp.period_s]
-        axes[2].semilogx(fl, 20.0 * np.log10(np.abs(ell)), label=label)
-        axes[3].semilogx(fl, np.degrees(np.unwrap(np.angle(ell))), label=label)
     if loops:
         axes[2].axhline(0.0, color="0.6", lw=0.8)
         axes[3].axhline(-180.0, color="0.6", lw=0.8)

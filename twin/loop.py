@@ -129,10 +129,23 @@ def _controller_model(controller: CompiledController, y0: np.ndarray,
     return a_c, b_c, c_c, d_c
 
 
-def loop(plant: Plant, controller: Controller, x0_m: float, load_N: float = 0.0,
-         period_s: float | None = None) -> Loop:
-    """The loop of ``controller`` (a compiled controller: ``Controller.update`` with its state
-    arrays) around the plant at rest at x0_m under load_N (module doc)."""
+@dataclass(frozen=True)
+class PlantPart:
+    """The plant's side of a loop at one operating point, over one control period (module doc):
+    s+ = a_n s + b_n u, y = c_y s; y0 the outputs there."""
+
+    lin: Linear
+    a_n: np.ndarray
+    b_n: np.ndarray
+    c_y: np.ndarray
+    y0: np.ndarray
+    steps: int
+
+
+def plant_part(plant: Plant, x0_m: float, load_N: float = 0.0,
+               period_s: float | None = None) -> PlantPart:
+    """The plant at rest at x0_m under load_N, held over the control period (a multiple of dt);
+    the plant is left at the point."""
     lin = linearize(plant, x0_m, load_N)
     period = plant.dt if period_s is None else period_s
     steps = max(1, round(period / plant.dt))
@@ -140,23 +153,120 @@ def loop(plant: Plant, controller: Controller, x0_m: float, load_N: float = 0.0,
     b_n = sum((np.linalg.matrix_power(lin.A, i) @ lin.B for i in range(steps)),
               np.zeros_like(lin.B))
     c_y = _outputs_of_controller(plant, lin)
+    return PlantPart(lin, a_n, b_n, c_y, np.array(plant.outputs(load_N), dtype=float), steps)
+
+
+def controller_part(plant: Plant, controller: Controller, part: PlantPart
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(A_c, B_c, C_c, D_c): the controller's law linearised at the point of ``part``."""
     if not isinstance(controller, CompiledController) or controller.name not in LINEAR_FORMS:
         raise ConfigError(f"controller: got {controller.name!r}; allowed: a controller with a "
                           f"linear form ({', '.join(LINEAR_FORMS)}; ABSMC switches on sgn(s) "
                           "and adapts, so it has none)")
-    controller.reset(plant, steps * plant.dt)
-    y0 = np.array(plant.outputs(load_N), dtype=float)
-    ref = (x0_m, 0.0, 0.0, 0.0)
+    controller.reset(plant, part.steps * plant.dt)
+    ref = (part.lin.x0_m, 0.0, 0.0, 0.0)
     for _ in range(3):          # its first updates start its filters at the operating point
-        controller.update(0.0, tuple(y0.tolist()), ref)
-    a_c, b_c, c_c, d_c = _controller_model(controller, y0, ref)
+        controller.update(0.0, tuple(part.y0.tolist()), ref)
+    return _controller_model(controller, part.y0, ref)
+
+
+def closed_loop(part: PlantPart, ctl: tuple[np.ndarray, ...], g: float = 1.0) -> np.ndarray:
+    """The closed loop's state matrix, the controller's output scaled by g."""
+    a_c, b_c, c_c, d_c = ctl
+    a_n, b_n, c_y = part.a_n, part.b_n, part.c_y
+    return np.block([[a_n + g * b_n @ d_c @ c_y, g * b_n @ c_c], [b_c @ c_y, a_c]])
+
+
+#: Poles this close to z = 1 are the structural neutral modes (the position's and an
+#: integral's at low gain, the leak-free common pressure level), whose |z| the differences
+#: put at 1 +- 1e-9; a margin is where another pole leaves the unit circle.
+AT_ONE = 1e-6
+
+
+def stable_at(part: PlantPart, ctl: tuple[np.ndarray, ...], g: float) -> bool:
+    """Every closed-loop pole but those within AT_ONE of z = 1 inside the unit circle (or
+    within NEUTRAL of it) at gain g."""
+    z = np.linalg.eigvals(closed_loop(part, ctl, g))
+    rest = np.abs(z[np.abs(z - 1.0) > AT_ONE])
+    return bool(rest.size == 0 or np.max(rest) <= 1.0 + NEUTRAL)
+
+
+class TwinMargins:
+    """The design procedures' linear model (twin.control.tuning.Margins) as the twin itself
+    linearised (twin/linearize.py): any fidelity, circuit option and mechanism, at rest under
+    no load, at the control period ``period_s`` (default: every physics step). The gain margin
+    is the smallest factor g > 1 on the controller's output at which a closed-loop pole leaves
+    the unit circle (a log grid, then bisection to 1e-6), as the analytic model's."""
+
+    #: The positions over the stroke at which the worst margin is sought (the ends, where the
+    #: piston rests on a stop, left out).
+    FRACTIONS = tuple(i / 20.0 for i in range(1, 20))
+
+    def __init__(self, params: Any, fidelity: str, dt: float = 1e-4,
+                 period_s: float | None = None) -> None:
+        self.plant = Plant(params, fidelity, dt)
+        self.period_s = period_s
+        self.stroke = params.cylinder.stroke_m
+        self._parts: dict[float, PlantPart] = {}
+
+    def part(self, x0: float) -> PlantPart:
+        if x0 not in self._parts:
+            self._parts[x0] = plant_part(self.plant, x0, 0.0, self.period_s)
+        return self._parts[x0]
+
+    def gain_margin(self, controller: Controller, x0: float, g_max: float = 1e6) -> float:
+        part = self.part(x0)
+        ctl = controller_part(self.plant, controller, part)
+        prev = None
+        for g in np.geomspace(1e-3, g_max, 361):
+            if not stable_at(part, ctl, float(g)):
+                if prev is None:
+                    return 0.0
+                lo, hi = prev, float(g)
+                while hi / lo - 1.0 > 1e-6:
+                    mid = math.sqrt(lo * hi)
+                    lo, hi = (mid, hi) if stable_at(part, ctl, mid) else (lo, mid)
+                return hi
+            prev = float(g)
+        return math.inf
+
+    def worst_margin(self, controller: Controller) -> tuple[float, float]:
+        best = (math.inf, 0.0)
+        for f in self.FRACTIONS:
+            gm = self.gain_margin(controller, f * self.stroke)
+            if gm < best[0]:
+                best = (gm, f * self.stroke)
+        return best
+
+    def lowest_frequency_position(self) -> float:
+        """A grid over FRACTIONS, refined by a bounded search around its lowest point."""
+        from scipy.optimize import minimize_scalar
+
+        from twin.linearize import hydraulic_mode
+
+        def f_n(x: float) -> float:
+            return hydraulic_mode(self.part(float(x)).lin).frequency_Hz
+        xs = [f * self.stroke for f in self.FRACTIONS]
+        i = int(np.argmin([f_n(x) for x in xs]))
+        lo, hi = xs[max(i - 1, 0)], xs[min(i + 1, len(xs) - 1)]
+        res = minimize_scalar(f_n, bounds=(lo, hi), method="bounded",
+                              options={"xatol": 1e-4 * self.stroke})
+        return float(res.x)
+
+
+def loop(plant: Plant, controller: Controller, x0_m: float, load_N: float = 0.0,
+         period_s: float | None = None) -> Loop:
+    """The loop of ``controller`` (a compiled controller: ``Controller.update`` with its state
+    arrays) around the plant at rest at x0_m under load_N (module doc)."""
+    part = plant_part(plant, x0_m, load_N, period_s)
+    a_c, b_c, c_c, d_c = controller_part(plant, controller, part)
+    a_n, b_n, c_y, steps = part.a_n, part.b_n, part.c_y, part.steps
     n, m = a_n.shape[0], a_c.shape[0]
     # the loop broken at u: w -> plant -> controller -> -u
     A = np.block([[a_n, np.zeros((n, m))], [b_c @ c_y, a_c]])
     B = np.vstack([b_n, np.zeros((m, 1))])
     C = -np.hstack([d_c @ c_y, c_c])
-    closed = np.block([[a_n + b_n @ d_c @ c_y, b_n @ c_c], [b_c @ c_y, a_c]])
-    poles = np.linalg.eigvals(closed)
+    poles = np.linalg.eigvals(closed_loop(part, (a_c, b_c, c_c, d_c)))
     t = steps * plant.dt
     proto = Loop(A, B, C, t, poles, math.inf, 0.0, math.inf, math.nan, math.nan)
     nyquist = 0.5 / t * 0.999
@@ -216,31 +326,79 @@ def command(args: Any) -> str:
                           f"frequency: {', '.join(LINEAR_FORMS)} (the kinds with a linear form)")
     scn = scenario.load(args.scenario, args.set)
     at = linearize.positions(args.at, scn.plant.cylinder.stroke_m)
-    return analyze(scn, at, 0.0 if args.load is None else args.load, args.output or "x",
-                   args.controller, args.tuned, args.png)
+    text = []
+    if args.design:
+        gains, note = design(scn, args.controller)
+        scn = scenario.with_changes(scn, {"controller.kind": args.controller,
+                                          **{f"controller.{k}": v for k, v in gains.items()}})
+        text.append(note)
+    text.append(analyze(scn, at, 0.0 if args.load is None else args.load, args.output or "x",
+                        args.controller, args.tuned, args.png, args.rrd, keep=args.design))
+    return "\n".join(text)
+
+
+#: The baselines whose design procedure is closed-form on a linear model (pid's is a search
+#: over simulated runs: scripts/tune_baselines.py).
+DESIGNED = ("p-ff", "pi-ad")
+
+
+def design(scn: Any, kind: str | None) -> tuple[dict[str, float], str]:
+    """``--design``: ``kind``'s procedure (twin.control.tuning) on the scenario's nominal plant
+    as the twin linearises it (:class:`TwinMargins`: its fidelity, circuit, dt and the
+    controller's period). Returns the gains and a note with the --set line that runs them."""
+    from twin.control import tuning
+    if kind not in DESIGNED:
+        raise ConfigError(f"--design: got --controller {kind}; allowed: {', '.join(DESIGNED)} "
+                          "(pid's procedure is a search over simulated runs, "
+                          "scripts/tune_baselines.py)")
+    margins = TwinMargins(scn.nominal, scn.fidelity, scn.dt_s, scn.controller_period_s)
+    gains = (tuning.design_pff if kind == "p-ff" else tuning.design_piad)(scn.nominal, margins)
+    gains = {k: v for k, v in gains.items() if k != "tau_hp_s"}
+    sets = " ".join(f"--set controller.{k}={v:.6g}" for k, v in gains.items())
+    worst = margins.worst_margin(assembly_controller(scn, kind, gains))
+    return gains, (f"{kind} designed by its procedure on the twin linearised ({scn.fidelity} "
+                   f"fidelity): {sets}\n  worst gain margin over the stroke {worst[0]:.3f} at "
+                   f"{worst[1] * 1e3:.0f} mm (the design's {tuning.GAIN_MARGIN:g})")
+
+
+def assembly_controller(scn: Any, kind: str, gains: dict[str, float]) -> Controller:
+    """The scenario's ``kind`` controller with these gains, built as a run builds it."""
+    from twin import assembly, scenario
+    return assembly.build_controller(scenario.with_changes(scn, {
+        "controller.kind": kind, **{f"controller.{k}": v for k, v in gains.items()}}))
 
 
 def analyze(scn: Any, positions_m: list[float], load_N: float, output: str,
-            controller: str | None, tuned: bool, png: str | None) -> str:
+            controller: str | None, tuned: bool, png: str | None, rrd: str | None = None,
+            keep: bool = False) -> str:
     """``ddh-twin analyze frequency``: the plant's report, the loop of ``controller`` (a kind,
-    with its tuned values when ``tuned``), and Bode plots into ``png``."""
+    with its tuned values when ``tuned``; the scenario's controller settings as they are when
+    ``keep``), and Bode plots into ``png`` and the recording ``rrd``."""
     from pathlib import Path
 
     from twin import assembly, files, linearize, scenario
-    if png:
-        files.check_writable(Path(png), "--png")
+    for path, flag in ((png, "--png"), (rrd, "--rrd")):
+        if path:
+            files.check_writable(Path(path), flag)
     plant = Plant(scn.plant, scn.fidelity, scn.dt_s)
     text = [linearize.report(plant, positions_m, load_N, output)]
     loops = []
     if controller:
-        scn = scenario.with_changes(scn, {"controller.kind": controller,
-                                          "controller.tuned": tuned})
+        if not keep:
+            scn = scenario.with_changes(scn, {"controller.kind": controller,
+                                              "controller.tuned": tuned})
         ctl = assembly.build_controller(scn)
         text.append(report(plant, ctl, positions_m, load_N))
         loops = [(f"{ctl.name} at {x * 1e3:.0f} mm", loop(plant, ctl, x, load_N))
                  for x in positions_m]
+    lins = ([linearize.linearize(plant, x, load_N) for x in positions_m] if png or rrd
+            else [])
     if png:
-        linearize.bode_png(png, [linearize.linearize(plant, x, load_N) for x in positions_m],
-                           output, loops)
+        linearize.bode_png(png, lins, output, loops)
         text.append(f"written to {png}")
+    if rrd:
+        from twin.record.bode import write_bode
+        write_bode(rrd, linearize.bode_curves(lins, output, loops),
+                   f"{scn.name}, {scn.fidelity} fidelity", output)
+        text.append(f"recording written to {rrd}")
     return "\n".join(text)
