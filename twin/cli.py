@@ -8,13 +8,13 @@ Exit codes: 0 done, 2 bad input (one line naming what was wrong and what is allo
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 from pathlib import Path
 from typing import Any, NoReturn
 
 from twin import assembly, files, paper, scenario
+from twin.cli_analysis import add_analysis_commands
 from twin.errors import (
     EXIT_BAD_INPUT,
     EXIT_DIVERGED,
@@ -28,31 +28,6 @@ from twin.errors import (
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:   # one line, exit 2 (argparse's own code)
         self.exit(EXIT_BAD_INPUT, f"ddh-twin: error: {message}\n")
-
-
-def json_safe(value: Any) -> Any:
-    """``value`` with every NaN or infinity replaced by None (JSON has neither); the keys that
-    held one are listed, with the reason, under "null_because" of each dictionary."""
-    import math
-    if isinstance(value, dict):
-        out = {k: json_safe(v) for k, v in value.items()}
-        nulls = {k: ("not defined for this run (e.g. a run shorter than the settling time, or "
-                     "one that diverged)" if isinstance(v, float) and math.isnan(v)
-                     else "infinite") for k, v in value.items()
-                 if isinstance(v, float) and not math.isfinite(v)}
-        if nulls:
-            out["null_because"] = nulls
-        return out
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
-def _dump_json(path: Path, value: Any) -> None:
-    path.write_text(json.dumps(json_safe(value), indent=2, allow_nan=False, default=str) + "\n",
-                    encoding="utf-8")
 
 
 def _fmt(key: str, value: float) -> str:
@@ -164,7 +139,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     for k, v in metrics.items():
         print("  " + _fmt(k, v))
     if args.json:
-        _dump_json(Path(args.json), {"scenario": scn.name, "metrics": metrics})
+        files.dump_json(Path(args.json), {"scenario": scn.name, "metrics": metrics})
     if args.rrd:
         print(f"recording written to {args.rrd} (open it with: rerun {args.rrd})")
     return 0
@@ -219,7 +194,7 @@ def cmd_paper(args: argparse.Namespace) -> int:
                     p = record.write_figure(rrd_dir / f"fig{fig}_{fid}.rrd", fig, cases,
                                             traces, fidelity=fid, controllers=controllers)
                     print(f"figure {fig} ({fid}) written to {p}")
-    _dump_json(out, results)
+    files.dump_json(out, results)
     print(f"metrics of every run written to {out}")
     return 0
 
@@ -255,34 +230,6 @@ def cmd_tune(args: argparse.Namespace) -> int:
     """Tune a controller for a setting by the one procedure of twin/tune.py; resumable."""
     from twin import tune
     return tune.command(args)
-
-
-def cmd_replay(args: argparse.Namespace) -> int:
-    """The twin replayed against a measured log (twin/rig_log.py)."""
-    from twin import rig_log
-    mapping = dict(files.parse_assignment(m, "--map") for m in args.map)
-    log = rig_log.read(args.log, {k: str(v) for k, v in mapping.items()})
-    scn = scenario.load(args.scenario, args.set)
-    if args.rrd:
-        files.check_writable(Path(args.rrd), "--rrd")
-    result, residuals = rig_log.replay(log, scn, args.drive)
-    print(rig_log.report(residuals))
-    if args.rrd:
-        from twin import record
-        record.write_scenario_run(args.rrd, result, scn)
-        print(f"recording (rig's log beside the twin) written to {args.rrd}")
-    if args.json:
-        _dump_json(Path(args.json), {r.channel: {"rms": r.rms, "max_abs": r.max_abs,
-                                                 "unit": r.unit} for r in residuals})
-    return 0
-
-
-def cmd_analyze(args: argparse.Namespace) -> int:
-    """frequency: the twin linearised at rest (twin/loop.py); energy: a run's energy per
-    component (twin/energy_report.py)."""
-    from twin import energy_report, loop
-    print((energy_report if args.what == "energy" else loop).command(args))
-    return 0
 
 
 def cmd_list(args: argparse.Namespace) -> int:
@@ -380,36 +327,7 @@ def build_parser() -> argparse.ArgumentParser:
     tu.add_argument("--out", default="tuned.json",
                     help="the tuned file to write or merge into (default tuned.json)")
     tu.set_defaults(func=cmd_tune)
-    an = sub.add_parser("analyze", help="frequency: the plant linearised at rest (natural "
-                        "frequency, damping, Bode table); energy: a run's energy per component")
-    an.add_argument("what", choices=["frequency", "energy"])
-    an.add_argument("scenario", help="a scenario TOML file or the name of a shipped one")
-    an.add_argument("--at", action="append", help="frequency: a position in m (x=0.2 or 0.2; "
-                    "repeatable; default: a quarter, half and three quarters of the stroke)")
-    an.add_argument("--load", type=float, help="frequency: load at rest [N] (default 0)")
-    an.add_argument("--output", choices=["x", "v", "p_a", "p_b", "p_l"], help="frequency: "
-                    "the Bode output (default x)")
-    an.add_argument("--controller", help="frequency: also the loop of pid, p-ff or pi-ad; "
-                    "energy: run this controller kind")
-    an.add_argument("--tuned", action="store_true", help="the controller's tuned values")
-    an.add_argument("--design", action="store_true", help="frequency: --controller p-ff|pi-ad "
-                    "designed by its procedure on this plant")
-    an.add_argument("--rrd", help="frequency: the Bode plots as a rerun recording")
-    an.add_argument("--cycles", action="store_true", help="energy: every cycle's balance too")
-    an.add_argument("--json", help="energy: the balance as JSON into this file")
-    an.add_argument("--png", help="a picture (extra plots): Bode plots or energy bars")
-    an.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    an.set_defaults(func=cmd_analyze)
-    rp = sub.add_parser("replay", help="drive the twin as a measured log says and show where it "
-                        "disagrees (residual per channel)")
-    rp.add_argument("log", help="a CSV or Parquet log (docs/usage.md: the log format)")
-    rp.add_argument("--scenario", required=True, help="the scenario whose plant is replayed")
-    rp.add_argument("--drive", default="speed", choices=["speed", "reference"])
-    rp.add_argument("--map", action="append", default=[], metavar="THEIRS=OURS")
-    rp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    rp.add_argument("--json", help="also write the residuals to this JSON file")
-    rp.add_argument("--rrd", help="also a rerun recording, the log beside the twin")
-    rp.set_defaults(func=cmd_replay)
+    add_analysis_commands(sub)          # analyze, replay, calibrate (twin/cli_analysis.py)
     ls = sub.add_parser("list", help="list the shipped scenarios")
     ls.set_defaults(func=cmd_list)
     return p

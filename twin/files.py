@@ -101,3 +101,30 @@ def check_writable(path: Path, what: str) -> None:
         raise ConfigError(f"{what}: cannot write {path}: {err.strerror}") from None
     if not existed:
         path.unlink()             # leave nothing behind: the file is written after the run
+
+
+def json_safe(value: Any) -> Any:
+    """``value`` with every NaN or infinity replaced by None (JSON has neither); the keys that
+    held one are listed, with the reason, under "null_because" of each dictionary."""
+    import math
+    if isinstance(value, dict):
+        out = {k: json_safe(v) for k, v in value.items()}
+        nulls = {k: ("not defined for this run (e.g. a run shorter than the settling time, or "
+                     "one that diverged)" if isinstance(v, float) and math.isnan(v)
+                     else "infinite") for k, v in value.items()
+                 if isinstance(v, float) and not math.isfinite(v)}
+        if nulls:
+            out["null_because"] = nulls
+        return out
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def dump_json(path: Path, value: Any) -> None:
+    """The one way a JSON result is written: NaN and infinities as null (:func:`json_safe`)."""
+    import json
+    path.write_text(json.dumps(json_safe(value), indent=2, allow_nan=False, default=str) + "\n",
+                    encoding="utf-8")

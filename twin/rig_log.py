@@ -28,9 +28,10 @@ two rows, more than MAX_ROWS rows.
 physics step, the drive as the scenario says; closed loop (``drive = "reference"``): the
 scenario's controller tracks the logged reference ``y_d``. The run starts at the logged x, p_A
 and p_B (when logged: the median over the first START_WINDOW_S, the log starting at rest),
-under the logged load when there is one (else the scenario's). Every logged channel the twin
-also has is compared at the log's own times: the
-residual (twin - measured) RMS and max per channel.
+under the logged load when there is one (else the scenario's); a scenario's ``p_a0_bar`` and
+``p_b0_bar`` replace the logged start pressures (what ``ddh-twin calibrate`` fits them as).
+Every logged channel the twin also has is compared at the log's own times: the residual
+(twin - measured) RMS and max per channel.
 """
 
 from __future__ import annotations
@@ -258,9 +259,13 @@ def replay(log: RigLog, scn: Any, drive: str = "speed") -> tuple[Any, list[Resid
     def initial(name: str) -> float | None:
         return float(np.median(ch[name][start])) if name in ch else None
     x0 = min(max(initial("x") or 0.0, 0.0), stroke) if "x" in ch else scn.x0_m
+    p_a0, p_b0 = initial("p_a"), initial("p_b")      # the scenario's, when it gives them
+    if scn.p_a0_bar is not None:
+        p_a0 = scn.p_a0_bar * 1e5
+    if scn.p_b0_bar is not None:
+        p_b0 = scn.p_b0_bar * 1e5
     result = simulate(plant, controller, load, duration, reference=reference,
-                      control_period_s=scn.controller_period_s, x0=x0,
-                      p_a0=initial("p_a"), p_b0=initial("p_b"))
+                      control_period_s=scn.controller_period_s, x0=x0, p_a0=p_a0, p_b0=p_b0)
     result = with_measured(result, shifted)
     inside = shifted.t <= result.t[-1] + 1e-12
     out = []
@@ -306,3 +311,38 @@ def report(residuals: list[Residual]) -> str:
         lines.append(f"{r.channel:8s} {r.rms:10.4g} {r.unit:>3s} {r.max_abs:10.4g} {r.unit:>3s}"
                      f" {r.rms_measured:12.4g} {r.unit:>3s}")
     return "\n".join(lines)
+
+
+#: The noise a synthetic log carries by default (sigma, SI): a 1 um encoder, pressure
+#: transducers of 0.1 % of 250 bar (twin.sensing's realistic preset).
+SYNTHETIC_NOISE = {"x": 1e-6, "p_a": 25e3, "p_b": 25e3}
+
+
+def synthesize(scn: Any, t: Any, n_cmd: Any, noise: dict[str, float] | None = None,
+               seed: int = 0, delay_s: float = 0.0) -> RigLog:
+    """A log made by the twin itself: the scenario's plant driven open loop by the speed
+    command n_cmd [rev/s] at the times t [s] (linear between them, as a replay drives it),
+    each channel of ``noise`` (default SYNTHETIC_NOISE) logged at t with that Gaussian noise
+    (seeded), ``delay_s`` late. For testing a calibration against known parameters."""
+    t = np.asarray(t, dtype=float)
+    base = RigLog("synthetic", t, {"n_cmd": np.asarray(n_cmd, dtype=float)})
+    result, _ = replay(base, scn, "speed")
+    rng = np.random.default_rng(seed)
+    channels = {"n_cmd": base.channels["n_cmd"]}
+    for name, sigma in (SYNTHETIC_NOISE if noise is None else noise).items():
+        clean = np.interp(t - delay_s, result.t, result[COMPARED[name]])
+        channels[name] = clean + rng.normal(0.0, sigma, len(t))
+    return RigLog("synthetic", t, channels)
+
+
+def write_csv(log: RigLog, path: str | Path) -> None:
+    """A log as CSV in the log format (SI columns: t_s, n_cmd_rev_per_s, x_m, p_a_Pa, ...)."""
+    si = {"n": "n_rev_per_s", "n_cmd": "n_cmd_rev_per_s", "y_d": "y_d_m", "x": "x_m",
+          "v": "v_m_per_s", "p_a": "p_a_Pa", "p_b": "p_b_Pa", "p_acc": "p_acc_Pa",
+          "load": "load_N"}
+    names = list(log.channels)
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow([TIME_COLUMN] + [si[n] for n in names])
+        for i, ti in enumerate(log.t):
+            w.writerow([repr(float(ti))] + [repr(float(log.channels[n][i])) for n in names])

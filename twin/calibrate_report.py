@@ -1,0 +1,129 @@
+"""What ``ddh-twin calibrate`` prints and writes: the estimates with their intervals and
+correlations, the residuals in the training and held-out windows, the calibrated scenario as
+TOML (twin/calibrate.py fits)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from twin import rig_log, scenario
+from twin.calibrate import Calibration, calibrate, fit_keys
+from twin.errors import ConfigError
+
+
+def report(cal: Calibration) -> str:
+    lines = [f"{'key':40s} {'start':>11s} {'estimate':>11s} {'95 % interval':>25s}"]
+    for e in cal.estimates:
+        lo = "open" if e.lo95 is None else f"{e.lo95:.5g}"
+        hi = "open" if e.hi95 is None else f"{e.hi95:.5g}"
+        note = "" if e.identified else "  NOT IDENTIFIABLE from this log" + (
+            "" if (e.lo95 is None and e.hi95 is None) else
+            f" ({'below' if e.lo95 is None else 'above'} the estimate)")
+        lines.append(f"{e.key:40s} {e.start:11.5g} {e.value:11.5g} {lo:>12s} .. {hi:<11s}{note}")
+    if len(cal.estimates) > 1:
+        lines.append("correlation (Gauss-Newton at the optimum; nan: a key without effect):")
+        for e, row in zip(cal.estimates, cal.correlation, strict=True):
+            lines.append(f"  {e.key:38s} " + " ".join(f"{v:6.3f}" for v in row))
+    lines.append(f"cost |r|^2 = {cal.cost:.4g} over {cal.n} weighted residuals (misfit scale "
+                 f"{cal.scale:.3g}), {cal.runs} runs")
+    lines.append(f"training window {cal.train[0]:g}-{cal.train[1]:g} s:")
+    lines.append(rig_log.report(cal.residuals_train))
+    if cal.validate:
+        lines.append(f"validation window {cal.validate[0]:g}-{cal.validate[1]:g} s "
+                     "(held out):")
+        lines.append(rig_log.report(cal.residuals_validate))
+    return "\n".join(lines)
+
+
+# -- the calibrated scenario as TOML ------------------------------------------------------------
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(float(v)) if isinstance(v, float) else str(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise ConfigError(f"calibrate --out: cannot write {v!r} as TOML")
+
+
+def _toml_tables(table: dict[str, Any], prefix: str = "") -> list[str]:
+    scalars = [(k, v) for k, v in table.items() if not isinstance(v, dict)]
+    tables = [(k, v) for k, v in table.items() if isinstance(v, dict)]
+    lines = []
+    if prefix and scalars:
+        lines.append(f"\n[{prefix}]")
+    lines += [f"{k} = {_toml_value(v)}" for k, v in scalars]
+    for k, v in tables:
+        lines += _toml_tables(v, f"{prefix}.{k}" if prefix else k)
+    return lines
+
+
+def scenario_toml(base: str, sets: list[str], cal: Calibration, log_name: str) -> str:
+    """The base scenario's file with the --set changes and the calibrated keys, as TOML, the
+    intervals in its header."""
+    from twin import files
+    data, name, _ = files.read_toml(base)
+    changes = dict(files.parse_assignment(s) for s in sets)
+    changes.update(cal.values())
+    for key in sorted((k for k in changes if k.endswith(".kind")), key=len):
+        node = data                        # a new kind: a fresh table (its keys follow)
+        parts = key.split(".")[:-1]
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = {}
+    for key, value in changes.items():
+        node = data
+        parts = key.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = value
+    head = [f"# {name} calibrated to the log {log_name} (ddh-twin calibrate)"]
+    for e in cal.estimates:
+        lo = "open" if e.lo95 is None else f"{e.lo95:.6g}"
+        hi = "open" if e.hi95 is None else f"{e.hi95:.6g}"
+        head.append(f"# {e.key} = {e.value:.6g}, 95 % interval {lo} .. {hi}")
+    data["description"] = f"{data.get('description', name)} (calibrated to {log_name})"
+    return "\n".join(head + _toml_tables(data)) + "\n"
+
+
+def command(args: Any) -> str:
+    """``ddh-twin calibrate LOG --scenario BASE --fit KEY[,KEY...]``: the CLI's body."""
+    from twin import files
+
+    def window(text: str | None, flag: str) -> tuple[float, float] | None:
+        if text is None:
+            return None
+        try:
+            a, b = (float(v) for v in text.split(":"))
+        except ValueError:
+            raise ConfigError(f"{flag} {text}: allowed: START:END in seconds from the log's "
+                              "start (e.g. 0:3.5)") from None
+        return a, b
+    bounds: dict[str, tuple[float, float]] = {}
+    for b in args.bounds:
+        key, _, rng = b.partition("=")
+        try:
+            lo, hi = (float(v) for v in rng.split(":"))
+        except ValueError:
+            raise ConfigError(f"--bounds {b}: allowed: KEY=LO:HI (numbers in the key's "
+                              "unit)") from None
+        bounds[key] = (lo, hi)
+    if args.out:
+        files.check_writable(Path(args.out), "--out")
+    mapping = dict(files.parse_assignment(m, "--map") for m in args.map)
+    log = rig_log.read(args.log, {k: str(v) for k, v in mapping.items()})
+    scn = scenario.load(args.scenario, args.set)
+    keys = fit_keys(scn, [k for k in ",".join(args.fit).split(",") if k], bounds, log,
+                    not args.keep_start)
+    train = window(args.train, "--train")
+    validate = window(args.validate, "--validate")
+    cal = calibrate(log, scn, keys, args.drive, train, validate, args.workers)
+    text = [report(cal)]
+    if args.out:
+        Path(args.out).write_text(scenario_toml(args.scenario, args.set, cal, log.name))
+        text.append(f"calibrated scenario written to {args.out}")
+    return "\n".join(text)

@@ -1,0 +1,100 @@
+"""The command line's analysis commands: ``analyze`` (frequency, energy), ``replay`` and
+``calibrate`` (twin/cli.py registers them; each body lives beside what it analyses)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+from typing import Any
+
+from twin import files, scenario
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """The twin replayed against a measured log (twin/rig_log.py)."""
+    from twin import rig_log
+    mapping = dict(files.parse_assignment(m, "--map") for m in args.map)
+    log = rig_log.read(args.log, {k: str(v) for k, v in mapping.items()})
+    scn = scenario.load(args.scenario, args.set)
+    if args.rrd:
+        files.check_writable(Path(args.rrd), "--rrd")
+    result, residuals = rig_log.replay(log, scn, args.drive)
+    print(rig_log.report(residuals))
+    if args.rrd:
+        from twin import record
+        record.write_scenario_run(args.rrd, result, scn)
+        print(f"recording (rig's log beside the twin) written to {args.rrd}")
+    if args.json:
+        files.dump_json(Path(args.json), {r.channel: {"rms": r.rms, "max_abs": r.max_abs,
+                                                      "unit": r.unit} for r in residuals})
+    return 0
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    """frequency: the twin linearised at rest (twin/loop.py); energy: a run's energy per
+    component (twin/energy_report.py)."""
+    from twin import energy_report, loop
+    print((energy_report if args.what == "energy" else loop).command(args))
+    return 0
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """The twin's plant keys fitted to a measured log (twin/calibrate.py)."""
+    from twin import calibrate_report
+    print(calibrate_report.command(args))
+    return 0
+
+
+def add_analysis_commands(sub: Any) -> None:
+    """The parsers of analyze, replay and calibrate."""
+    an = sub.add_parser("analyze", help="frequency: the plant linearised at rest (natural "
+                        "frequency, damping, Bode table); energy: a run's energy per component")
+    an.add_argument("what", choices=["frequency", "energy"])
+    an.add_argument("scenario", help="a scenario TOML file or the name of a shipped one")
+    an.add_argument("--at", action="append", help="frequency: a position in m (x=0.2 or 0.2; "
+                    "repeatable; default: a quarter, half and three quarters of the stroke)")
+    an.add_argument("--load", type=float, help="frequency: load at rest [N] (default 0)")
+    an.add_argument("--output", choices=["x", "v", "p_a", "p_b", "p_l"], help="frequency: "
+                    "the Bode output (default x)")
+    an.add_argument("--controller", help="frequency: also the loop of pid, p-ff or pi-ad; "
+                    "energy: run this controller kind")
+    an.add_argument("--tuned", action="store_true", help="the controller's tuned values")
+    an.add_argument("--design", action="store_true", help="frequency: --controller p-ff|pi-ad "
+                    "designed by its procedure on this plant")
+    an.add_argument("--rrd", help="frequency: the Bode plots as a rerun recording")
+    an.add_argument("--cycles", action="store_true", help="energy: every cycle's balance too")
+    an.add_argument("--json", help="energy: the balance as JSON into this file")
+    an.add_argument("--png", help="a picture (extra plots): Bode plots or energy bars")
+    an.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    an.set_defaults(func=cmd_analyze)
+    rp = sub.add_parser("replay", help="drive the twin as a measured log says and show where it "
+                        "disagrees (residual per channel)")
+    _log_arguments(rp)
+    rp.add_argument("--json", help="also write the residuals to this JSON file")
+    rp.add_argument("--rrd", help="also a rerun recording, the log beside the twin")
+    rp.set_defaults(func=cmd_replay)
+    ca = sub.add_parser("calibrate", help="fit plant keys to a measured log: estimates with 95 % "
+                        "intervals, what the log cannot identify, the calibrated scenario")
+    _log_arguments(ca)
+    ca.add_argument("--fit", action="append", required=True, metavar="KEY[,KEY...]",
+                    help="plant keys to fit, e.g. plant.fluid.bulk_modulus_Pa")
+    ca.add_argument("--bounds", action="append", default=[], metavar="KEY=LO:HI",
+                    help="a fitted key's bounds (default: 1/10 to 10 x its start)")
+    ca.add_argument("--train", metavar="T0:T1", help="training window [s from the log's "
+                    "start] (default: the first 70 %%)")
+    ca.add_argument("--validate", metavar="T0:T1", help="held-out window (default: the rest)")
+    ca.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                    help="threads for each Jacobian's runs (default: the cores)")
+    ca.add_argument("--keep-start", action="store_true", help="take the start pressures from "
+                    "the log (default: fit them too, as nuisance keys)")
+    ca.add_argument("--out", help="write the calibrated scenario to this TOML file")
+    ca.set_defaults(func=cmd_calibrate)
+
+
+def _log_arguments(p: Any) -> None:
+    p.add_argument("log", help="a CSV or Parquet log (docs/usage.md: the log format)")
+    p.add_argument("--scenario", required=True, help="the scenario whose plant is replayed")
+    p.add_argument("--drive", default="speed", choices=["speed", "reference"])
+    p.add_argument("--map", action="append", default=[], metavar="THEIRS=OURS")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
