@@ -110,6 +110,20 @@ def test_intervals_are_honest_over_seeds() -> None:
     assert all(h >= 10 for h in hits.values()), hits
 
 
+def test_a_sensor_delay_is_recovered() -> None:
+    """The log's sensors 2 ms late: the delay is fitted with the oil stiffness, each inside its
+    interval (measured 1.998 ms, 1.986 to 2.009)."""
+    log = _log(6, duration=0.6, delay_s=2e-3, true={"plant.fluid.bulk_modulus_Pa": 1.1e9})
+    base = _base()
+    keys = calibrate.fit_keys(base, ["plant.fluid.bulk_modulus_Pa", "delay_s"], {}, log)
+    cal = calibrate.calibrate(log, base, keys, workers=2, starts=1,
+                              intervals={"plant.fluid.bulk_modulus_Pa", "delay_s"})
+    got = {e.key: e for e in cal.estimates}
+    print(got["delay_s"])
+    assert got["delay_s"].covers(2e-3) and got["plant.fluid.bulk_modulus_Pa"].covers(1.1e9)
+    assert got["delay_s"].hi95 - got["delay_s"].lo95 < 2e-4
+
+
 def test_a_parameter_the_log_cannot_see_is_named() -> None:
     """The relief valve's cracking pressure in paper fidelity (no valves): its profile is flat
     to both bounds, the report says NOT IDENTIFIABLE, its correlations are undefined; the oil
@@ -124,6 +138,7 @@ def test_a_parameter_the_log_cannot_see_is_named() -> None:
     assert "NOT IDENTIFIABLE" in calibrate_report.report(cal)
     assert np.isnan(cal.correlation[0]).all() and np.isnan(cal.correlation[:, 0]).all()
     assert cal.correlation[1, 1] == pytest.approx(1.0)
+    assert cal.values()["plant.valves.relief_cracking_Pa"] == relief.start   # kept
     assert beta.identified and beta.covers(1.1e9)
 
 

@@ -73,6 +73,8 @@ class FitKey:
 
 #: Start-state keys that can be fitted beside the plant's (the replay's start pressures).
 START_KEYS = ("p_a0_bar", "p_b0_bar")
+#: The sensors' delay [s]: the logged channels lag the twin's by it (the speed command not).
+DELAY_KEY = "delay_s"
 
 
 def fit_keys(scn: Any, keys: list[str], bounds: dict[str, tuple[float, float]],
@@ -84,7 +86,10 @@ def fit_keys(scn: Any, keys: list[str], bounds: dict[str, tuple[float, float]],
     out = []
     for key in keys:
         parts = key.split(".")
-        if key in START_KEYS:
+        if key == DELAY_KEY:
+            value = 1e-3                             # a first guess: one millisecond
+            bounds.setdefault(key, (1e-5, 0.05))
+        elif key in START_KEYS:
             value = getattr(scn, key)
             if value is None and log is not None and key[:3] in log.channels:
                 t = log.t - log.t[0]
@@ -97,7 +102,7 @@ def fit_keys(scn: Any, keys: list[str], bounds: dict[str, tuple[float, float]],
         elif len(parts) != 3 or parts[0] != "plant":
             raise ConfigError(f"--fit {key}: allowed: a plant key plant.SECTION.FIELD with its "
                               "unit in the name (e.g. plant.fluid.bulk_modulus_Pa), or "
-                              + ", ".join(START_KEYS))
+                              + ", ".join((*START_KEYS, DELAY_KEY)))
         else:
             section = getattr(scn.nominal, parts[1], None)
             value = getattr(section, parts[2], None) if section is not None else None
@@ -170,21 +175,26 @@ class Problem:
         return {k.key: k.start * math.exp(float(ui)) for k, ui in zip(self.keys, u, strict=True)}
 
     def changed(self, values: dict[str, float]) -> Any:
-        return scenario.with_changes(self.scn, values)
+        """The scenario with the fitted keys (the sensor delay is the comparison's, not the
+        scenario's)."""
+        return scenario.with_changes(self.scn, {k: v for k, v in values.items()
+                                                if k != DELAY_KEY})
 
     def residual(self, u: np.ndarray) -> np.ndarray:
         """r(u): every channel's (twin - measured) / sigma at the training samples; a run that
         diverges gives a large finite residual (the optimiser steps back)."""
         self.runs += 1
+        theta = self.theta(u)
+        delay = theta.get(DELAY_KEY, 0.0)
         try:
-            result, _ = rig_log.replay(self.fit_log, self.changed(self.theta(u)), self.drive)
+            result, _ = rig_log.replay(self.fit_log, self.changed(theta), self.drive)
         except DivergenceError:
             return np.full(self.n, 1e6)
         t = self.fit_log.t - self.fit_log.t[0]
         mask = self.mask[:len(t)] & (t <= result.t[-1] + 1e-12)
         parts = []
         for c in self.channels:
-            twin_at = np.interp(t[mask], result.t, result[rig_log.COMPARED[c]])
+            twin_at = np.interp(t[mask] - delay, result.t, result[rig_log.COMPARED[c]])
             r = (twin_at - self.fit_log.channels[c][mask]) / self.sigma[c]
             if c == "x" and r.size:     # the position's offset, eliminated (module doc)
                 r = r - float(np.mean(r))
@@ -283,7 +293,8 @@ def _global(problem: Problem, starts: int) -> tuple[np.ndarray, float]:
                                                   dict(problem.sigma))
         if k == 0 and starts > 1:
             from scipy.stats import qmc
-            unit = qmc.Sobol(p, scramble=True, seed=0).random(starts - 1)
+            m = max(0, math.ceil(math.log2(starts - 1)))
+            unit = qmc.Sobol(p, scramble=True, seed=0).random_base2(m)[:starts - 1]
             points = [u] + [lo + (hi - lo) * row for row in unit]
             tried = [_solve(stage, x, list(range(p)), {}, COARSE_NFEV) for x in points]
             u = min(tried, key=lambda t: t[1])[0]
@@ -329,7 +340,9 @@ class Calibration:
     residuals_validate: list[rig_log.Residual]
 
     def values(self) -> dict[str, float]:
-        return {e.key: e.value for e in self.estimates}
+        """The calibrated keys: each estimate, but a key the log cannot identify (its
+        interval open on a side) keeps its start value: the log says nothing about it."""
+        return {e.key: e.value if e.identified else e.start for e in self.estimates}
 
 
 def gauss_newton(jac: np.ndarray, scale: float) -> tuple[np.ndarray, np.ndarray]:

@@ -19,7 +19,8 @@ def report(cal: Calibration) -> str:
         hi = "open" if e.hi95 is None else f"{e.hi95:.5g}"
         note = "" if e.identified else "  NOT IDENTIFIABLE from this log" + (
             "" if (e.lo95 is None and e.hi95 is None) else
-            f" ({'below' if e.lo95 is None else 'above'} the estimate)")
+            f" ({'below' if e.lo95 is None else 'above'} the estimate)") + (
+            ": kept at its start")
         lines.append(f"{e.key:40s} {e.start:11.5g} {e.value:11.5g} {lo:>12s} .. {hi:<11s}{note}")
     if len(cal.estimates) > 1:
         lines.append("correlation (Gauss-Newton at the optimum; nan: a key without effect):")
@@ -68,7 +69,7 @@ def scenario_toml(base: str, sets: list[str], cal: Calibration, log_name: str) -
     from twin import files
     data, name, _ = files.read_toml(base)
     changes = dict(files.parse_assignment(s) for s in sets)
-    changes.update(cal.values())
+    changes.update({k: v for k, v in cal.values().items() if k != "delay_s"})
     for key in sorted((k for k in changes if k.endswith(".kind")), key=len):
         node = data                        # a new kind: a fresh table (its keys follow)
         parts = key.split(".")[:-1]
@@ -85,7 +86,8 @@ def scenario_toml(base: str, sets: list[str], cal: Calibration, log_name: str) -
     for e in cal.estimates:
         lo = "open" if e.lo95 is None else f"{e.lo95:.6g}"
         hi = "open" if e.hi95 is None else f"{e.hi95:.6g}"
-        head.append(f"# {e.key} = {e.value:.6g}, 95 % interval {lo} .. {hi}")
+        head.append(f"# {e.key} = {e.value:.6g}, 95 % interval {lo} .. {hi}" if e.identified
+                    else f"# {e.key}: not identifiable from this log, kept at {e.start:.6g}")
     data["description"] = f"{data.get('description', name)} (calibrated to {log_name})"
     return "\n".join(head + _toml_tables(data)) + "\n"
 
