@@ -74,7 +74,7 @@ def add_analysis_commands(sub: Any) -> None:
     rp.add_argument("--json", help="also write the residuals to this JSON file")
     rp.add_argument("--rrd", help="also a rerun recording, the log beside the twin")
     rp.set_defaults(func=cmd_replay)
-    ca = sub.add_parser("calibrate", help="fit plant keys to a measured log: estimates with 95 % "
+    ca = sub.add_parser("calibrate", help="fit plant keys to a measured log: estimates with 95 %% "
                         "intervals, what the log cannot identify, the calibrated scenario")
     _log_arguments(ca)
     ca.add_argument("--fit", action="append", required=True, metavar="KEY[,KEY...]",
