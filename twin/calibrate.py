@@ -84,6 +84,7 @@ def fit_keys(scn: Any, keys: list[str], bounds: dict[str, tuple[float, float]],
     default bounds 0.8 to 1.25 times it). With ``start_state`` the start pressures the log has
     are fitted too, as nuisance keys (module doc)."""
     out = []
+    value: Any
     for key in keys:
         parts = key.split(".")
         if key == DELAY_KEY:

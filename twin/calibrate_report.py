@@ -39,57 +39,19 @@ def report(cal: Calibration) -> str:
 
 # -- the calibrated scenario as TOML ------------------------------------------------------------
 
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(float(v)) if isinstance(v, float) else str(v)
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise ConfigError(f"calibrate --out: cannot write {v!r} as TOML")
-
-
-def _toml_tables(table: dict[str, Any], prefix: str = "") -> list[str]:
-    scalars = [(k, v) for k, v in table.items() if not isinstance(v, dict)]
-    tables = [(k, v) for k, v in table.items() if isinstance(v, dict)]
-    lines = []
-    if prefix and scalars:
-        lines.append(f"\n[{prefix}]")
-    lines += [f"{k} = {_toml_value(v)}" for k, v in scalars]
-    for k, v in tables:
-        lines += _toml_tables(v, f"{prefix}.{k}" if prefix else k)
-    return lines
-
-
 def scenario_toml(base: str, sets: list[str], cal: Calibration, log_name: str) -> str:
     """The base scenario's file with the --set changes and the calibrated keys, as TOML, the
     intervals in its header."""
     from twin import files
-    data, name, _ = files.read_toml(base)
     changes = dict(files.parse_assignment(s) for s in sets)
     changes.update({k: v for k, v in cal.values().items() if k != "delay_s"})
-    for key in sorted((k for k in changes if k.endswith(".kind")), key=len):
-        node = data                        # a new kind: a fresh table (its keys follow)
-        parts = key.split(".")[:-1]
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-        node[parts[-1]] = {}
-    for key, value in changes.items():
-        node = data
-        parts = key.split(".")
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-        node[parts[-1]] = value
-    head = [f"# {name} calibrated to the log {log_name} (ddh-twin calibrate)"]
+    head = [f"{base} calibrated to the log {log_name} (ddh-twin calibrate)"]
     for e in cal.estimates:
         lo = "open" if e.lo95 is None else f"{e.lo95:.6g}"
         hi = "open" if e.hi95 is None else f"{e.hi95:.6g}"
-        head.append(f"# {e.key} = {e.value:.6g}, 95 % interval {lo} .. {hi}" if e.identified
-                    else f"# {e.key}: not identifiable from this log, kept at {e.start:.6g}")
-    data["description"] = f"{data.get('description', name)} (calibrated to {log_name})"
-    return "\n".join(head + _toml_tables(data)) + "\n"
+        head.append(f"{e.key} = {e.value:.6g}, 95 % interval {lo} .. {hi}" if e.identified
+                    else f"{e.key}: not identifiable from this log, kept at {e.start:.6g}")
+    return files.scenario_text(base, changes, head, f"calibrated to {log_name}")
 
 
 def command(args: Any) -> str:

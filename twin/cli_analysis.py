@@ -1,5 +1,6 @@
-"""The command line's analysis commands: ``analyze`` (frequency, energy), ``replay`` and
-``calibrate`` (twin/cli.py registers them; each body lives beside what it analyses)."""
+"""The command line's analysis and export commands: ``analyze`` (frequency, energy),
+``replay``, ``calibrate`` and ``export-fmu`` (twin/cli.py registers them; each body lives
+beside what it works on)."""
 
 from __future__ import annotations
 
@@ -46,8 +47,15 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export_fmu(args: argparse.Namespace) -> int:
+    """The scenario's plant as an FMI 2.0 co-simulation FMU (twin/fmu.py)."""
+    from twin import fmu
+    print(fmu.command(args))
+    return 0
+
+
 def add_analysis_commands(sub: Any) -> None:
-    """The parsers of analyze, replay and calibrate."""
+    """The parsers of analyze, replay, calibrate and export-fmu."""
     an = sub.add_parser("analyze", help="frequency: the plant linearised at rest (natural "
                         "frequency, damping, Bode table); energy: a run's energy per component")
     an.add_argument("what", choices=["frequency", "energy"])
@@ -90,6 +98,12 @@ def add_analysis_commands(sub: Any) -> None:
                     "the log (default: fit them too, as nuisance keys)")
     ca.add_argument("--out", help="write the calibrated scenario to this TOML file")
     ca.set_defaults(func=cmd_calibrate)
+    ex = sub.add_parser("export-fmu", help="the scenario's plant as an FMI 2.0 co-simulation "
+                        "FMU (inputs: speed command, load; extra fmu)")
+    ex.add_argument("scenario", help="a scenario TOML file or the name of a shipped one")
+    ex.add_argument("out", help="the FMU file to write (NAME.fmu)")
+    ex.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ex.set_defaults(func=cmd_export_fmu)
 
 
 def _log_arguments(p: Any) -> None:

@@ -128,3 +128,51 @@ def dump_json(path: Path, value: Any) -> None:
     import json
     path.write_text(json.dumps(json_safe(value), indent=2, allow_nan=False, default=str) + "\n",
                     encoding="utf-8")
+
+
+# -- a scenario written back as TOML (a calibrated scenario, an FMU's baked-in plant) ---------
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(float(v)) if isinstance(v, float) else str(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise ConfigError(f"scenario as TOML: cannot write {v!r}")
+
+
+def _toml_tables(table: dict[str, Any], prefix: str = "") -> list[str]:
+    scalars = [(k, v) for k, v in table.items() if not isinstance(v, dict)]
+    tables = [(k, v) for k, v in table.items() if isinstance(v, dict)]
+    lines = []
+    if prefix and scalars:
+        lines.append(f"\n[{prefix}]")
+    lines += [f"{k} = {_toml_value(v)}" for k, v in scalars]
+    for k, v in tables:
+        lines += _toml_tables(v, f"{prefix}.{k}" if prefix else k)
+    return lines
+
+
+def scenario_text(base: str, changes: dict[str, Any], header: list[str], note: str) -> str:
+    """A scenario file (path or shipped name) with typed changes by dotted key, as TOML text:
+    a ``*.kind`` change starts that table afresh (the keys given with it follow), ``header``
+    lines become comments, ``note`` is appended to the description. (A relative ``*.file`` of
+    the base stays relative: write the text beside the base, or give absolute paths.)"""
+    data, name, _ = read_toml(base)
+    for key in sorted((k for k in changes if k.endswith(".kind")), key=len):
+        node = data
+        parts = key.split(".")[:-1]
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = {}
+    for key, value in changes.items():
+        node = data
+        parts = key.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = value
+    data["description"] = f"{data.get('description', name)} ({note})"
+    return "\n".join([f"# {h}" for h in header] + _toml_tables(data)) + "\n"

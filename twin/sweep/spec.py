@@ -149,10 +149,10 @@ def _sample(rng: np.random.Generator, key: str, spec: object) -> Callable[[], fl
     return dist.sampler(rng)
 
 
-def _monte_carlo(mc: Any, axes: dict[str, list[Any]]
+def _monte_carlo(mc: Any, axes: dict[str, list[Any]], seed: int | None = None
                  ) -> tuple[int, dict[str, Callable[[], float]]]:
     """A sweep's [monte_carlo] table checked: its number of samples and a seeded sampler per
-    parameter (drawn in the table's order)."""
+    parameter (drawn in the table's order; ``seed`` instead of the table's)."""
     if mc is None:
         return 1, {}
     if not isinstance(mc, dict):
@@ -167,7 +167,7 @@ def _monte_carlo(mc: Any, axes: dict[str, list[Any]]
     if clash:
         raise ConfigError(f"monte_carlo.parameters.{clash[0]}: also a grid axis; allowed: "
                           "each key in one place")
-    rng = np.random.Generator(np.random.PCG64(top.seed))
+    rng = np.random.Generator(np.random.PCG64(top.seed if seed is None else seed))
     return top.samples, {k: _sample(rng, k, v) for k, v in params.items()}
 
 
@@ -181,6 +181,16 @@ def monte_carlo_samples(source: str | Path, n: int) -> tuple[str, list[dict[str,
         raise ConfigError(f"sweep {path.stem}: no monte_carlo table")
     return str(data["base"]), [{k: f() for k, f in samplers.items()}
                                for _ in range(min(n, count))]
+
+
+def monte_carlo_draw(source: str | Path, seed: int) -> dict[str, float]:
+    """One sample of a sweep's Monte-Carlo table drawn with ``seed`` (a Gymnasium episode's
+    plant, twin/gym.py)."""
+    data = files.read_toml_file(_path(source), "sweep")
+    _, samplers = _monte_carlo(data.get("monte_carlo"), {}, seed)
+    if not samplers:
+        raise ConfigError(f"sweep {source}: no monte_carlo table")
+    return {k: f() for k, f in samplers.items()}
 
 
 def parse(data: dict[str, Any], *, name: str, base_dir: Path) -> Sweep:
