@@ -7,7 +7,8 @@ scenario file: ``gymnasium.make("ddh-twin/Track-v0", scenario="multi-sine-f2")``
   runner runs it (twin/runner.py), the command held.
 * **Observation** (float64, SI, OBSERVATION order): what the scenario's sensor model hands a
   controller, (x, x', x'', p_A, p_B) (with realistic sensing: sampled, noisy, delayed, x' and
-  x'' from the observer), then the reference y_d and its three derivatives at that instant.
+  x'' from the observer), then the reference y_d and its three derivatives at that instant;
+  the space's bounds are the twin's divergence bounds (pressures +-1e10 Pa, |v| 1e3 m/s).
 * **Action**: the motor speed command, normalised: a in [-1, 1] is a * n_max, n_max the drive's
   speed limit (``plant.motor.speed_limit_rev_per_s``); the drive keeps its own limits.
 * **Reward** per step: -(mean of e^2 over the period's physics steps) / error_scale_m^2 -
@@ -68,7 +69,11 @@ class DDHEnv(gymnasium.Env):
         self.error_scale_m, self.effort_weight = error_scale_m, effort_weight
         self.end_stop_force_N = end_stop_force_N
         self.n_max = float(self.base.plant.motor.speed_limit_rev_per_s)
-        self.observation_space = spaces.Box(-np.inf, np.inf, (len(OBSERVATION),), np.float64)
+        stroke = float(self.base.plant.cylinder.stroke_m)
+        high = np.array([2.0 * stroke, 1e3, 1e7, 1e10, 1e10, 2.0 * stroke, 1e3, 1e7, 1e11])
+        low = -high
+        low[0] = low[5] = -stroke
+        self.observation_space = spaces.Box(low, high, dtype=np.float64)
         self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float64)
         self.plant: Plant | None = None
         self.scn = self.base
