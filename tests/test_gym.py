@@ -103,3 +103,40 @@ def test_bad_actions_and_scenarios_are_refused() -> None:
         tg.DDHEnv("open-loop-step")
     obs, *_ = env.step([5.0])                 # clipped to the drive's limit, not refused
     assert np.all(np.isfinite(obs))
+
+
+@pytest.mark.parametrize("sensing", ["ideal", "realistic"])
+def test_the_vector_env_is_its_lone_envs(sensing: str) -> None:
+    """VectorDDHEnv (three plants, numba's threads) against three lone DDHEnv with the same
+    seeded resets and random actions over 1200 steps, through two autoresets (NEXT_STEP):
+    observations, rewards, terminations and truncations bit for bit."""
+    from twin.gym_vector import VectorDDHEnv
+    sets = ("duration_s=0.5", f"sensing.preset={sensing}") + (
+        ("controller.period_s=5e-4",) if sensing == "realistic" else ())
+    n = 3
+    vec = VectorDDHEnv(n, workers=2, scenario_name="simple-sine-f1", sets=sets)
+    lone = [tg.DDHEnv("simple-sine-f1", sets) for _ in range(n)]
+    ov, _ = vec.reset(seed=5)
+    assert np.array_equal(ov, [e.reset(seed=5 + i)[0] for i, e in enumerate(lone)])
+    rng = np.random.default_rng(0)
+    was_done = np.zeros(n, dtype=bool)
+    resets = 0
+    for _ in range(1200):
+        a = rng.uniform(-0.05, 0.05, (n, 1))
+        ov, rv, tv, trv, _ = vec.step(a)
+        for i, e in enumerate(lone):
+            if was_done[i]:
+                o, r, t_, tr = (*e.reset()[:1], 0.0, False, False)
+                resets += 1
+            else:
+                o, r, t_, tr, _ = e.step(a[i])
+            assert np.array_equal(ov[i], o) and rv[i] == r and tv[i] == t_ and trv[i] == tr
+        was_done = tv | trv
+    assert resets >= n                  # every env truncated at 0.5 s and was reset
+
+
+def test_the_vector_env_refuses_scheduled_events() -> None:
+    from twin.gym_vector import VectorDDHEnv
+    vec = VectorDDHEnv(2, scenario_name="boom-pick")
+    with pytest.raises(ConfigError, match="events"):
+        vec.reset()

@@ -14,7 +14,8 @@ scenario file: ``gymnasium.make("ddh-twin/Track-v0", scenario="multi-sine-f2")``
 * **Reward** per step: -(mean of e^2 over the period's physics steps) / error_scale_m^2 -
   effort_weight * a^2, e = x - y_d (true, not measured); over an episode the first term is
   -RMS(e)^2 / scale^2 times the number of steps.
-* **Termination**: divergence (info["diverged_at_s"]) or MuJoCo's instability warnings, and
+* **Termination**: divergence (info["diverged_at_s"]) or MuJoCo's instability warnings (read
+  every WARNING_POLL_STEPS physics steps, as the runner reads them), and
   with ``end_stop_force_N`` a stop pressed harder than that; **truncation** at the scenario's
   duration.
 * **Plants**: the scenario's, or with ``monte_carlo = "sweep-monte-carlo"`` each episode's
@@ -34,8 +35,9 @@ from gymnasium import spaces
 from twin import scenario
 from twin.coupling import N_PLANT, REC_PLANT, S_FSTOP, STEP, STEP_CHANNELS
 from twin.errors import ConfigError
+from twin.jit import njit
 from twin.plant import Plant
-from twin.runner import event_steps, steps_per, whole_steps
+from twin.runner import WARNING_POLL_STEPS, event_steps, steps_per, whole_steps
 from twin.signals import sample, sample_derivatives
 
 #: The observation vector, in order (SI).
@@ -143,10 +145,9 @@ class DDHEnv(gymnasium.Env):
                                    self.row, self.steps, self.out, self.ctrl_every, REC_PLANT)
         self.k = k0 + done
         info: dict[str, Any] = {"t_s": self.k * self.scn.dt_s}
-        terminated = done < m or bool(self.plant.mujoco_warnings())
-        e = self.steps[k0:self.k, STEP.e]
-        reward = (-float(np.mean(e * e)) / self.error_scale_m ** 2 if done else 0.0) \
-            - self.effort_weight * a * a
+        terminated = done < m or (self.polled(k0) and self.warned())
+        reward = (-mean_square(self.steps, k0, self.k) / self.error_scale_m ** 2 if done
+                  else 0.0) - self.effort_weight * a * a
         if terminated:
             info["diverged_at_s"] = self.k * self.scn.dt_s
             reward -= 1e3
@@ -158,10 +159,30 @@ class DDHEnv(gymnasium.Env):
         obs = self._observe() if not terminated else np.zeros(len(OBSERVATION))
         return obs, reward, terminated, truncated, info
 
+    def polled(self, k0: int) -> bool:
+        """Whether MuJoCo's warning counters are read after the step from k0: every
+        WARNING_POLL_STEPS physics steps, as the runner reads them, and at the episode's end."""
+        return self.k >= self.n_steps or self.k // WARNING_POLL_STEPS != k0 // WARNING_POLL_STEPS
+
+    def warned(self) -> bool:
+        assert self.plant is not None
+        return bool(self.plant.mujoco_warnings())
+
     def rms_error_m(self) -> float:
         """RMS of e = x - y_d over the physics steps so far (the runner's rms_error_m)."""
         e = self.steps[:self.k, STEP.e]
         return float(np.sqrt(np.mean(e * e))) if self.k else math.nan
+
+
+@njit
+def mean_square(steps: Any, k0: int, k1: int) -> float:
+    """The mean of e^2 over the physics steps k0..k1-1 (k1 > k0): the reward's tracking term,
+    summed in step order (the vector env's compiled step sums it the same way)."""
+    s = 0.0
+    for j in range(k0, k1):
+        e = steps[j, STEP.e]
+        s += e * e
+    return s / (k1 - k0)
 
 
 def register() -> None:

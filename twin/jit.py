@@ -68,6 +68,12 @@ def njit(fn: Callable[..., Any]) -> Any:
     return numba.njit(cache=True, nogil=True)(fn)
 
 
+def njit_parallel(fn: Callable[..., Any]) -> Any:
+    """:func:`njit` whose ``numba.prange`` loops run on numba's own threads (``parallel=True``;
+    ``numba.set_num_threads`` sets how many)."""
+    return numba.njit(cache=True, nogil=True, parallel=True)(fn)
+
+
 def _mujoco_library() -> Path:
     here = Path(mujoco.__file__).parent
     for pattern in ("libmujoco.so*", "libmujoco*.dylib", "mujoco*.dll"):

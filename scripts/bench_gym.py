@@ -1,0 +1,98 @@
+"""Benchmarks of the Gymnasium environment (twin/gym.py): one env step against the compiled
+runner's cost per control period, and vector environments' throughput.
+
+    python scripts/bench_gym.py
+"""
+
+from __future__ import annotations
+
+import time
+
+import gymnasium
+import numpy as np
+
+from twin import assembly, scenario
+from twin.gym import DDHEnv
+
+SETS = ("controller.period_s=1e-3", "duration_s=20.0")
+
+
+def env_step_us(repeats: int = 3) -> float:
+    env = DDHEnv("simple-sine-f1", SETS)
+    best = np.inf
+    for _ in range(repeats):
+        env.reset()
+        t0 = time.perf_counter()
+        for _ in range(10_000):
+            env.step([0.002])
+        best = min(best, (time.perf_counter() - t0) / 10_000)
+    return best * 1e6
+
+
+def runner_period_us(repeats: int = 3) -> float:
+    scn = scenario.load("simple-sine-f1", list(SETS), controller="p-ff")
+    assembly.execute(scn)
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        assembly.execute(scn)
+        best = min(best, (time.perf_counter() - t0) / 20_000)
+    return best * 1e6
+
+
+def vector_steps_per_s(n: int, kind: str) -> float:
+    fns = [lambda: DDHEnv("simple-sine-f1", SETS) for _ in range(n)]
+    v = (gymnasium.vector.SyncVectorEnv(fns) if kind == "sync"
+         else gymnasium.vector.AsyncVectorEnv(fns))
+    v.reset(seed=1)
+    a = np.full((n, 1), 0.002)
+    for _ in range(100):
+        v.step(a)
+    t0 = time.perf_counter()
+    for _ in range(3000):
+        v.step(a)
+    rate = 3000 * n / (time.perf_counter() - t0)
+    v.close()
+    return rate
+
+
+def main() -> None:
+    env_us, run_us = env_step_us(), runner_period_us()
+    print(f"one env step (1 ms control period = 10 physics steps): {env_us:.1f} us; the "
+          f"compiled runner per control period (p-ff): {run_us:.1f} us; "
+          f"ratio {env_us / run_us:.2f}")
+    one = vector_steps_per_s(1, "sync")
+    for kind in ("sync", "async"):
+        for n in (2, 4):
+            r = vector_steps_per_s(n, kind)
+            print(f"{kind} vector env, {n} envs: {r:.0f} env steps/s ({r / one:.2f}x one env's "
+                  f"{one:.0f})")
+
+
+def compiled_vector_steps_per_s(n: int, workers: int) -> float:
+    from twin.gym_vector import VectorDDHEnv
+    v = VectorDDHEnv(n, workers=workers, scenario_name="simple-sine-f1", sets=SETS)
+    v.reset(seed=1)
+    a = np.full((n, 1), 0.002)
+    for _ in range(100):
+        v.step(a)
+    t0 = time.perf_counter()
+    for _ in range(3000):
+        v.step(a)
+    rate = 3000 * n / (time.perf_counter() - t0)
+    v.close()
+    return rate
+
+
+def compiled_main() -> None:
+    one = vector_steps_per_s(1, "sync")
+    for n in (2, 4, 8, 16):
+        r1 = compiled_vector_steps_per_s(n, 1)
+        r2 = compiled_vector_steps_per_s(n, 2)
+        print(f"VectorDDHEnv, {n} envs: 1 thread {r1:.0f}, 2 threads {r2:.0f} env steps/s "
+              f"({r2 / r1:.2f}x its 1 thread, {r2 / one:.2f}x one DDHEnv's {one:.0f})")
+
+
+if __name__ == "__main__":
+    main()
+    compiled_main()
