@@ -33,12 +33,8 @@ interval when the model does not reach the noise level (model error is not noise
 the others refitted, until |r|^2 / s^2 has risen by chi^2_1(0.95) = 3.84; the crossing
 (linear between the steps) bounds its 95 % interval. A profile that stays below the threshold
 up to the key's bound on a side leaves the interval open there: **not identifiable** from this
-log on that side. The correlation matrix is the Gauss-Newton one at the optimum,
-(J^T J)^-1 normalised (a parameter with no effect on the log gives a singular J^T J: NaN).
-mujoco.sysid was weighed and not used: it needs the heavy ``mujoco[sysid]`` extra
-(matplotlib, plotly, imageio, ...) and rolls out MuJoCo states, while here half the state
-(the chamber pressures) lives in the twin's own compiled step; scipy is already a dependency
-(docs/usage.md).
+log on that side. Correlations: Gauss-Newton at the optimum (NaN: a key without effect).
+Why scipy and not mujoco.sysid: docs/usage.md.
 """
 
 from __future__ import annotations
@@ -434,22 +430,5 @@ def calibrate(log: rig_log.RigLog, scn: Any, keys: list[FitKey], drive: str = "s
     fitted = problem.changed(problem.theta(u_hat))
     result, _ = rig_log.replay(log, fitted, drive)
     return Calibration(estimates, corr, cost, problem.n, scale, problem.runs, train, validate,
-                       window_residuals(result, log, train),
-                       window_residuals(result, log, validate) if validate else [])
-
-
-def window_residuals(result: Any, log: rig_log.RigLog, window: tuple[float, float]
-                     ) -> list[rig_log.Residual]:
-    """The replay's residual per channel over a window of the log [s from its start]."""
-    t = log.t - log.t[0]
-    m = (t >= window[0]) & (t <= min(window[1], float(result.t[-1])))
-    out = []
-    for name, col in rig_log.COMPARED.items():
-        if name not in log.channels or not m.any():
-            continue
-        r = np.interp(t[m], result.t, result[col]) - log.channels[name][m]
-        unit, f = rig_log.UNITS[name]
-        out.append(rig_log.Residual(name, unit, float(np.sqrt(np.mean(r * r))) * f,
-                                    float(np.max(np.abs(r))) * f,
-                                    float(np.std(log.channels[name][m])) * f))
-    return out
+                       rig_log.residuals(result, log, train),
+                       rig_log.residuals(result, log, validate) if validate else [])

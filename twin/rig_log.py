@@ -267,19 +267,26 @@ def replay(log: RigLog, scn: Any, drive: str = "speed") -> tuple[Any, list[Resid
     result = simulate(plant, controller, load, duration, reference=reference,
                       control_period_s=scn.controller_period_s, x0=x0, p_a0=p_a0, p_b0=p_b0)
     result = with_measured(result, shifted)
-    inside = shifted.t <= result.t[-1] + 1e-12
+    return result, residuals(result, log)
+
+
+def residuals(result: Any, log: RigLog, window: tuple[float, float] | None = None
+              ) -> list[Residual]:
+    """A replay's residual (twin - measured) per logged channel at the log's samples in
+    ``window`` [s from the log's start] (default: all the run covers)."""
+    t = log.t - log.t[0]
+    lo, hi = window or (0.0, math.inf)
+    inside = (t >= lo) & (t <= min(hi, float(result.t[-1]) + 1e-12))
     out = []
     for name, col in COMPARED.items():
-        if name not in ch:
+        if name not in log.channels or not inside.any():
             continue
-        twin_at_log = np.interp(shifted.t[inside], result.t, result[col])
-        measured = ch[name][inside]
-        r = twin_at_log - measured
+        measured = log.channels[name][inside]
+        r = np.interp(t[inside], result.t, result[col]) - measured
         unit, f = UNITS[name]
         out.append(Residual(name, unit, float(np.sqrt(np.mean(r * r))) * f,
-                            float(np.max(np.abs(r))) * f,
-                            float(np.std(measured)) * f))
-    return result, out
+                            float(np.max(np.abs(r))) * f, float(np.std(measured)) * f))
+    return out
 
 
 #: the twin's channel a logged one is drawn beside in a recording (twin.record: "x measured" in
