@@ -34,7 +34,7 @@ the others refitted, until |r|^2 / s^2 has risen by chi^2_1(0.95) = 3.84; the cr
 (linear between the steps) bounds its 95 % interval. A profile that stays below the threshold
 up to the key's bound on a side leaves the interval open there: **not identifiable** from this
 log on that side. Correlations: Gauss-Newton at the optimum (NaN: a key without effect).
-Why scipy and not mujoco.sysid: docs/usage.md.
+Why scipy and not mujoco.sysid (measured: scripts/compare_sysid.py): docs/usage.md.
 """
 
 from __future__ import annotations
