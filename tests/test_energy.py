@@ -199,6 +199,17 @@ def test_cli_analyze_energy(tmp_path: Path) -> None:
     assert data["closure_relative"] < CLOSURE and math.isfinite(data["input_J"])
 
 
+def test_cli_warns_when_the_numerical_work_is_large() -> None:
+    """pi-ad's design gains on the boom ring at the hydraulic mode: the coupling's numerical
+    work is 68 % of the input (measured; 46 % at dt/2, so first order), and the report says
+    the energies are not converged; the full circuit's simple sine (below 1e-6) gets none."""
+    r = run_cli("analyze", "energy", "boom-lift", "--controller", "pi-ad", "--set",
+                "duration_s=4.0")
+    assert r.returncode == 0 and "not converged" in r.stdout
+    quiet = run_cli("analyze", "energy", "simple-sine", "--set", "fidelity=full")
+    assert quiet.returncode == 0 and "not converged" not in quiet.stdout
+
+
 @pytest.mark.parametrize("args,key", [
     (["analyze", "energy", "simple-sine-f1", "--at", "0.2"], "--at"),
     (["analyze", "energy", "open-loop-step", "--cycles"], "--cycles"),

@@ -10,6 +10,9 @@ from typing import Any
 from twin import energy
 from twin.energy import Balance
 
+#: Above this share of the input the coupling's numerical work is reported as a warning.
+SCHEME_WARNING = 0.01
+
 #: The bar chart's segments: (label, lines of a balance summed into it).
 SEGMENTS = (
     ("pumps (volumetric)", ("pump A", "pump B", "case drains")),
@@ -71,6 +74,12 @@ def analyze(scn: Any, json_path: str | None = None, png: str | None = None,
     text = [f"{scn.name}: {scn.fidelity} fidelity, {who}, {bal.duration_s:g} s", bal.table()]
     if math.isfinite(metrics.get("loss_share", math.nan)):
         text.append(f"losses {100 * metrics['loss_share']:.2f} % of the shaft input")
+    share = abs(bal.lines["scheme"]) / max(abs(bal.input_J), 1e-300)
+    if share > SCHEME_WARNING:
+        text.append(f"warning: the coupling's numerical work is {100 * share:.3g} % of the "
+                    "input: this run has motion too fast for its step, so its energies are "
+                    "not converged (it is first order in dt: compare with --set "
+                    f"dt_s={scn.dt_s / 2:g})")
     if cycles:
         period = getattr(scn.reference.build(), "period_s", math.inf)
         if not math.isfinite(period) or result.meta["energy_coefficients"]["general"]:
