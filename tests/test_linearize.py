@@ -158,14 +158,14 @@ def test_the_gain_margin_is_where_the_nonlinear_twin_starts_to_oscillate() -> No
     assert growth[0.9] < 0.95 and growth[1.1] > 1.05, growth
 
 
-# -- the baselines' design procedures on this linearisation (twin.loop.TwinMargins) -------------
+# -- the baselines' design procedures on this linearisation (twin.loop_design.TwinMargins) --
 
 def test_design_on_the_twin_is_the_analytic_design_on_the_paper_plant() -> None:
     """On the paper plant the twin's own linearisation (discrete, at dt) and the hand-derived
     continuous model give the same designs: p-ff Kp 128.03 vs 127.84 (0.15 %), pi-ad Kp
     0.08 %, K_L 1.8 % (measured; its optimum is flat)."""
     from twin.control import tuning
-    from twin.loop import TwinMargins
+    from twin.loop_design import TwinMargins
     margins = TwinMargins(P, "paper")
     assert tuning.design_pff(P, margins)["kp"] == pytest.approx(
         tuning.design_pff(P)["kp"], rel=2e-3)
@@ -181,7 +181,7 @@ def test_a_design_for_the_full_circuit_is_one_option_away() -> None:
     limit, against 0.41 mm at its limit 57 % of the time, measured)."""
     from twin import assembly, scenario
     from twin.control import tuning
-    from twin.loop import TwinMargins, assembly_controller
+    from twin.loop_design import TwinMargins, assembly_controller
     scn = scenario.load("simple-sine-f1", ("fidelity=full",), controller="pi-ad")
     margins = TwinMargins(scn.nominal, "full")
     gains = {k: v for k, v in tuning.design_piad(scn.nominal, margins).items()
@@ -211,3 +211,39 @@ def test_cli_design_and_bode_recording(tmp_path: Path) -> None:
             assert f"/bode/{group}/{q}/0" in paths, (group, q, paths)
     bad = run_cli("analyze", "frequency", "simple-sine", "--controller", "pid", "--design")
     assert bad.returncode == 2 and "--design" in bad.stderr
+
+
+def test_the_realistic_loop_margin_is_where_the_twin_with_its_sensors_starts_to_oscillate(
+        ) -> None:
+    """The design pi-ad seen through the realistic sensor model (2 kHz, 1 kHz pressure
+    filters, the observer, one sample of delay; noise and quantisation off: the small-signal
+    loop): its gain margin at mid-stroke from the loop with the sensor linearised (measured
+    2.00 against 2.005 ideal; at 100 mm 1.74 against 2.45), checked on the nonlinear twin with
+    the same sensors nudged by a 200 N load step: at 0.9 x the margin the oscillation decays,
+    at 1.1 x it grows."""
+    from twin import assembly, loop, scenario
+    quiet = {"sensing.preset": "realistic", "sensing.pressure_noise_Pa": 0.0,
+             "sensing.position_noise_m": 0.0, "sensing.position_resolution_m": 0.0}
+    base = scenario.with_changes(scenario.load("simple-sine"),
+                                 {"controller.kind": "pi-ad", **quiet})
+    ctl = assembly.build_controller(base)
+    plant = Plant(P, "paper")
+    lp = loop.loop(plant, ctl, 0.1, 0.0, base.controller_period_s,
+                   assembly.build_sensor(base))
+    ideal = loop.loop(plant, ctl, 0.1).gain_margin
+    gm = lp.gain_margin
+    assert lp.stable and 1.5 < gm < ideal
+    growth = {}
+    for factor in (0.9, 1.1):
+        g = gm * factor
+        scn = scenario.with_changes(base, {
+            "controller.kp": ctl.kp * g, "controller.ki": ctl.ki * g,
+            "controller.kpl": ctl.kpl * g, "reference.kind": "step",
+            "reference.before_m": 0.1, "reference.after_m": 0.1, "reference.rise_time_s": 1.0,
+            "load.kind": "step", "load.after_N": 200.0, "load.t0_s": 0.05, "duration_s": 3.6})
+        result, _ = assembly.execute(scn)
+        e, t = result["e"], result.t
+        band = e - np.convolve(e, np.ones(200) / 200, mode="same")   # above ~50 Hz
+        growth[factor] = (np.max(np.abs(band[(t > 3.0) & (t < 3.5)]))
+                          / np.max(np.abs(band[(t > 0.1) & (t < 0.6)])))
+    assert growth[0.9] < 1e-3 and growth[1.1] > 0.3, growth

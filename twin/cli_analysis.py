@@ -35,8 +35,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
 def cmd_analyze(args: argparse.Namespace) -> int:
     """frequency: the twin linearised at rest (twin/loop.py); energy: a run's energy per
     component (twin/energy_report.py)."""
-    from twin import energy_report, loop
-    print((energy_report if args.what == "energy" else loop).command(args))
+    from twin import energy_report, loop_design
+    print((energy_report if args.what == "energy" else loop_design).command(args))
     return 0
 
 

@@ -56,16 +56,16 @@ class Loop:
 
     @property
     def stable(self) -> bool:
-        """Every closed-loop pole inside the unit circle, or on it within NEUTRAL (the
-        structural integrators neither input nor output sees: the leak-free plant's common
-        pressure level, a disabled integral)."""
-        return bool(np.max(np.abs(self.poles)) <= 1.0 + NEUTRAL)
+        """Every closed-loop pole inside the unit circle (within NEUTRAL) but the structural
+        neutral modes within AT_ONE of z = 1 (integrators neither input nor output sees: the
+        leak-free plant's common pressure level, a disabled integral, which the differences
+        put at 1 +- 1e-9; more with a sensor model's filters)."""
+        return self.largest_pole <= 1.0 + NEUTRAL
 
     @property
     def largest_pole(self) -> float:
-        """The largest closed-loop |z| other than the neutral modes (|z| within NEUTRAL of 1)."""
-        r = np.abs(self.poles)
-        rest = r[np.abs(r - 1.0) > NEUTRAL]
+        """The largest closed-loop |z| other than the neutral modes (within AT_ONE of z = 1)."""
+        rest = np.abs(self.poles[np.abs(self.poles - 1.0) > AT_ONE])
         return float(rest.max()) if rest.size else 1.0
 
     def L(self, freqs_Hz: Any) -> np.ndarray:
@@ -143,9 +143,10 @@ class PlantPart:
 
 
 def plant_part(plant: Plant, x0_m: float, load_N: float = 0.0,
-               period_s: float | None = None) -> PlantPart:
-    """The plant at rest at x0_m under load_N, held over the control period (a multiple of dt);
-    the plant is left at the point."""
+               period_s: float | None = None, sensor: Any = None) -> PlantPart:
+    """The plant at rest at x0_m under load_N, held over the control period (a multiple of dt),
+    and seen through ``sensor`` (a twin.sensing.Sensor; None or ideal: the true outputs); the
+    plant is left at the point."""
     lin = linearize(plant, x0_m, load_N)
     period = plant.dt if period_s is None else period_s
     steps = max(1, round(period / plant.dt))
@@ -153,7 +154,62 @@ def plant_part(plant: Plant, x0_m: float, load_N: float = 0.0,
     b_n = sum((np.linalg.matrix_power(lin.A, i) @ lin.B for i in range(steps)),
               np.zeros_like(lin.B))
     c_y = _outputs_of_controller(plant, lin)
-    return PlantPart(lin, a_n, b_n, c_y, np.array(plant.outputs(load_N), dtype=float), steps)
+    y0 = np.array(plant.outputs(load_N), dtype=float)
+    if sensor is not None and not sensor.ideal:
+        a_n, b_n, c_y = _seen(a_n, b_n, c_y, sensor, y0, steps * plant.dt)
+    return PlantPart(lin, a_n, b_n, c_y, y0, steps)
+
+
+def _seen(a_n: np.ndarray, b_n: np.ndarray, c_y: np.ndarray, sensor: Any, y0: np.ndarray,
+          period_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The plant as the controller sees it through the sensor model (twin.sensing.sense,
+    noise and the encoder's quantisation off: a small-signal model): the law's filter and
+    observer states linearised by central differences at the rest point, then its delay as a
+    shift register of d samples. States (plant, sensor, delay line); output the measured y."""
+    from twin.sensing import N_SENSOR_STATE, sense
+    sensor.reset(tuple(y0.tolist()), period_s)
+    sp = np.array(sensor.sp, copy=True)
+    d = int(sp[15])
+    sp[0] = sp[1] = sp[2] = sp[15] = 0.0           # noise, quantisation and delay off
+    keep = [0, 1] + ([2, 3, 4, 5] if sp[4] > 0.5 else [])   # p filters (+ the observer)
+    s0 = np.array(sensor.ss[:N_SENSOR_STATE], copy=True)
+
+    def law(s: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        ss = s0.copy()
+        ss[keep] = s
+        out = sense(sp, ss, 0.0, 0.0, 0.0, *(float(v) for v in y))
+        return ss[keep].copy(), np.array(out, dtype=float)
+    size_s = 1e-6 * np.maximum(np.abs(s0[keep]), 1.0)
+    size_y = 1e-6 * np.array([0.4, 0.1, 10.0, 1e7, 1e7])
+    ns, ny = len(keep), 5
+    a_s, b_s = np.zeros((ns, ns)), np.zeros((ns, ny))
+    c_s, d_s = np.zeros((ny, ns)), np.zeros((ny, ny))
+    for j in range(ns):
+        e = np.zeros(ns)
+        e[j] = size_s[j]
+        (s1, o1), (s2, o2) = law(s0[keep] + e, y0), law(s0[keep] - e, y0)
+        a_s[:, j], c_s[:, j] = (s1 - s2) / (2 * e[j]), (o1 - o2) / (2 * e[j])
+    for j in range(ny):
+        e = np.zeros(ny)
+        e[j] = size_y[j]
+        (s1, o1), (s2, o2) = law(s0[keep], y0 + e), law(s0[keep], y0 - e)
+        b_s[:, j], d_s[:, j] = (s1 - s2) / (2 * e[j]), (o1 - o2) / (2 * e[j])
+    n, nq = a_n.shape[0], ns + ny * d
+    a_q = np.zeros((nq, nq))            # the sensor's states, then the delay line (newest first)
+    b_q = np.zeros((nq, ny))
+    a_q[:ns, :ns], b_q[:ns] = a_s, b_s
+    if d:
+        a_q[ns:ns + ny, :ns], b_q[ns:ns + ny] = c_s, d_s          # today's output goes in
+        for k in range(1, d):
+            a_q[ns + ny * k:ns + ny * (k + 1), ns + ny * (k - 1):ns + ny * k] = np.eye(ny)
+        h, jy = np.zeros((ny, nq)), np.zeros((ny, ny))
+        h[:, ns + ny * (d - 1):] = np.eye(ny)                     # the oldest comes out
+    else:
+        h, jy = np.hstack([c_s, np.zeros((ny, nq - ns))]), d_s
+    a = np.block([[a_n, np.zeros((n, nq))], [b_q @ c_y, a_q]])
+    b = np.vstack([b_n, np.zeros((nq, b_n.shape[1]))])
+    c = np.hstack([jy @ c_y, h])
+    return a, b, c
 
 
 def controller_part(plant: Plant, controller: Controller, part: PlantPart
@@ -191,74 +247,12 @@ def stable_at(part: PlantPart, ctl: tuple[np.ndarray, ...], g: float) -> bool:
     return bool(rest.size == 0 or np.max(rest) <= 1.0 + NEUTRAL)
 
 
-class TwinMargins:
-    """The design procedures' linear model (twin.control.tuning.Margins) as the twin itself
-    linearised (twin/linearize.py): any fidelity, circuit option and mechanism, at rest under
-    no load, at the control period ``period_s`` (default: every physics step). The gain margin
-    is the smallest factor g > 1 on the controller's output at which a closed-loop pole leaves
-    the unit circle (a log grid, then bisection to 1e-6), as the analytic model's."""
-
-    #: The positions over the stroke at which the worst margin is sought (the ends, where the
-    #: piston rests on a stop, left out).
-    FRACTIONS = tuple(i / 20.0 for i in range(1, 20))
-
-    def __init__(self, params: Any, fidelity: str, dt: float = 1e-4,
-                 period_s: float | None = None) -> None:
-        self.plant = Plant(params, fidelity, dt)
-        self.period_s = period_s
-        self.stroke = params.cylinder.stroke_m
-        self._parts: dict[float, PlantPart] = {}
-
-    def part(self, x0: float) -> PlantPart:
-        if x0 not in self._parts:
-            self._parts[x0] = plant_part(self.plant, x0, 0.0, self.period_s)
-        return self._parts[x0]
-
-    def gain_margin(self, controller: Controller, x0: float, g_max: float = 1e6) -> float:
-        part = self.part(x0)
-        ctl = controller_part(self.plant, controller, part)
-        prev = None
-        for g in np.geomspace(1e-3, g_max, 361):
-            if not stable_at(part, ctl, float(g)):
-                if prev is None:
-                    return 0.0
-                lo, hi = prev, float(g)
-                while hi / lo - 1.0 > 1e-6:
-                    mid = math.sqrt(lo * hi)
-                    lo, hi = (mid, hi) if stable_at(part, ctl, mid) else (lo, mid)
-                return hi
-            prev = float(g)
-        return math.inf
-
-    def worst_margin(self, controller: Controller) -> tuple[float, float]:
-        best = (math.inf, 0.0)
-        for f in self.FRACTIONS:
-            gm = self.gain_margin(controller, f * self.stroke)
-            if gm < best[0]:
-                best = (gm, f * self.stroke)
-        return best
-
-    def lowest_frequency_position(self) -> float:
-        """A grid over FRACTIONS, refined by a bounded search around its lowest point."""
-        from scipy.optimize import minimize_scalar
-
-        from twin.linearize import hydraulic_mode
-
-        def f_n(x: float) -> float:
-            return hydraulic_mode(self.part(float(x)).lin).frequency_Hz
-        xs = [f * self.stroke for f in self.FRACTIONS]
-        i = int(np.argmin([f_n(x) for x in xs]))
-        lo, hi = xs[max(i - 1, 0)], xs[min(i + 1, len(xs) - 1)]
-        res = minimize_scalar(f_n, bounds=(lo, hi), method="bounded",
-                              options={"xatol": 1e-4 * self.stroke})
-        return float(res.x)
-
-
 def loop(plant: Plant, controller: Controller, x0_m: float, load_N: float = 0.0,
-         period_s: float | None = None) -> Loop:
+         period_s: float | None = None, sensor: Any = None) -> Loop:
     """The loop of ``controller`` (a compiled controller: ``Controller.update`` with its state
-    arrays) around the plant at rest at x0_m under load_N (module doc)."""
-    part = plant_part(plant, x0_m, load_N, period_s)
+    arrays) around the plant at rest at x0_m under load_N (module doc), seen through
+    ``sensor`` (None: ideal sensing)."""
+    part = plant_part(plant, x0_m, load_N, period_s, sensor)
     a_c, b_c, c_c, d_c = controller_part(plant, controller, part)
     a_n, b_n, c_y, steps = part.a_n, part.b_n, part.c_y, part.steps
     n, m = a_n.shape[0], a_c.shape[0]
@@ -299,73 +293,21 @@ def loop(plant: Plant, controller: Controller, x0_m: float, load_N: float = 0.0,
     return Loop(A, B, C, t, poles, gm, gm_low, pm, fc, bw)
 
 
-def report(plant: Plant, controller: Controller, positions_m: Any, load_N: float = 0.0) -> str:
+def report(name: str, sensing: str, positions_m: Any, loops: list[Loop]) -> str:
     """The loop table of ``ddh-twin analyze frequency --controller``: per position."""
-    lines = [f"\nloop of {controller.name} (broken at the speed command, ideal sensing):",
+    period = loops[0].period_s if loops else math.nan
+    lines = [f"\nloop of {name} (broken at the speed command, {sensing} sensing, control "
+             f"period {period * 1e3:g} ms):",
              f"{'x [mm]':>8s} {'stable':>7s} {'gain margin':>12s} {'phase margin':>13s} "
              f"{'crossover [Hz]':>15s} {'bandwidth [Hz]':>15s} {'max |pole|':>11s}",
              "(max |pole|: the largest closed-loop |z| but the neutral modes at 1)"]
-    for x in positions_m:
-        lp = loop(plant, controller, float(x), load_N)
+    for x, lp in zip(positions_m, loops, strict=True):
         gm = f"{lp.gain_margin:.3g}" + (f" (>{lp.lower_gain_margin:.2g})"
                                          if lp.lower_gain_margin > 0.0 else "")
         lines.append(f"{x * 1e3:8.1f} {'yes' if lp.stable else 'NO':>7s} {gm:>12s} "
                      f"{lp.phase_margin_deg:12.1f}° {lp.crossover_Hz:15.3g} "
                      f"{lp.bandwidth_Hz:15.3g} {lp.largest_pole:11.7f}")
     return "\n".join(lines)
-
-
-def command(args: Any) -> str:
-    """``ddh-twin analyze frequency SCENARIO``: the CLI's arguments checked, the report."""
-    from twin import linearize, scenario
-    if args.cycles or args.json:
-        raise ConfigError(f"{'--cycles' if args.cycles else '--json'}: only with analyze "
-                          "energy")
-    if args.controller not in (None, *LINEAR_FORMS):
-        raise ConfigError(f"--controller: got {args.controller!r}; allowed with analyze "
-                          f"frequency: {', '.join(LINEAR_FORMS)} (the kinds with a linear form)")
-    scn = scenario.load(args.scenario, args.set)
-    at = linearize.positions(args.at, scn.plant.cylinder.stroke_m)
-    text = []
-    if args.design:
-        gains, note = design(scn, args.controller)
-        scn = scenario.with_changes(scn, {"controller.kind": args.controller,
-                                          **{f"controller.{k}": v for k, v in gains.items()}})
-        text.append(note)
-    text.append(analyze(scn, at, 0.0 if args.load is None else args.load, args.output or "x",
-                        args.controller, args.tuned, args.png, args.rrd, keep=args.design))
-    return "\n".join(text)
-
-
-#: The baselines whose design procedure is closed-form on a linear model (pid's is a search
-#: over simulated runs: scripts/tune_baselines.py).
-DESIGNED = ("p-ff", "pi-ad")
-
-
-def design(scn: Any, kind: str | None) -> tuple[dict[str, float], str]:
-    """``--design``: ``kind``'s procedure (twin.control.tuning) on the scenario's nominal plant
-    as the twin linearises it (:class:`TwinMargins`: its fidelity, circuit, dt and the
-    controller's period). Returns the gains and a note with the --set line that runs them."""
-    from twin.control import tuning
-    if kind not in DESIGNED:
-        raise ConfigError(f"--design: got --controller {kind}; allowed: {', '.join(DESIGNED)} "
-                          "(pid's procedure is a search over simulated runs, "
-                          "scripts/tune_baselines.py)")
-    margins = TwinMargins(scn.nominal, scn.fidelity, scn.dt_s, scn.controller_period_s)
-    gains = (tuning.design_pff if kind == "p-ff" else tuning.design_piad)(scn.nominal, margins)
-    gains = {k: v for k, v in gains.items() if k != "tau_hp_s"}
-    sets = " ".join(f"--set controller.{k}={v:.6g}" for k, v in gains.items())
-    worst = margins.worst_margin(assembly_controller(scn, kind, gains))
-    return gains, (f"{kind} designed by its procedure on the twin linearised ({scn.fidelity} "
-                   f"fidelity): {sets}\n  worst gain margin over the stroke {worst[0]:.3f} at "
-                   f"{worst[1] * 1e3:.0f} mm (the design's {tuning.GAIN_MARGIN:g})")
-
-
-def assembly_controller(scn: Any, kind: str, gains: dict[str, float]) -> Controller:
-    """The scenario's ``kind`` controller with these gains, built as a run builds it."""
-    from twin import assembly, scenario
-    return assembly.build_controller(scenario.with_changes(scn, {
-        "controller.kind": kind, **{f"controller.{k}": v for k, v in gains.items()}}))
 
 
 def analyze(scn: Any, positions_m: list[float], load_N: float, output: str,
@@ -388,9 +330,12 @@ def analyze(scn: Any, positions_m: list[float], load_N: float, output: str,
             scn = scenario.with_changes(scn, {"controller.kind": controller,
                                               "controller.tuned": tuned})
         ctl = assembly.build_controller(scn)
-        text.append(report(plant, ctl, positions_m, load_N))
-        loops = [(f"{ctl.name} at {x * 1e3:.0f} mm", loop(plant, ctl, x, load_N))
-                 for x in positions_m]
+        sensor = assembly.build_sensor(scn)
+        at = [loop(plant, ctl, x, load_N, scn.controller_period_s, sensor)
+              for x in positions_m]
+        text.append(report(ctl.name, scn.sensing.preset, positions_m, at))
+        loops = [(f"{ctl.name} at {x * 1e3:.0f} mm", lp)
+                 for x, lp in zip(positions_m, at, strict=True)]
     lins = ([linearize.linearize(plant, x, load_N) for x in positions_m] if png or rrd
             else [])
     if png:

@@ -7,8 +7,8 @@ twin/control/baseline_gains.json; the tests check them against these procedures.
 
 The linear model is a ``margins`` object (:class:`Margins`): by default
 :class:`AnalyticMargins`, the hand-derived ``paper`` plant of :mod:`twin.control.linear` (the
-committed gains' model); :class:`twin.loop.TwinMargins` is the twin itself linearised in any
-fidelity and circuit option (twin/linearize.py), so a design for the full circuit is
+committed gains' model); :class:`twin.loop_design.TwinMargins` is the twin itself linearised
+in any fidelity and circuit option (twin/linearize.py), so a design for the full circuit is
 ``design_piad(params, TwinMargins(params, "full"))`` (``ddh-twin analyze frequency --design``).
 """
 
