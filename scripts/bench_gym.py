@@ -7,6 +7,7 @@ runner's cost per control period, and vector environments' throughput.
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import gymnasium
 import numpy as np
@@ -40,10 +41,16 @@ def runner_period_us(repeats: int = 3) -> float:
     return best * 1e6
 
 
-def vector_steps_per_s(n: int, kind: str) -> float:
-    fns = [lambda: DDHEnv("simple-sine-f1", SETS) for _ in range(n)]
-    v = (gymnasium.vector.SyncVectorEnv(fns) if kind == "sync"
-         else gymnasium.vector.AsyncVectorEnv(fns))
+def vector_steps_per_s(n: int, kind: str, workers: int = 2) -> float:
+    """Env steps per second of a vector env of n: gymnasium's ``sync`` or ``async``, or
+    ``compiled`` (twin.gym_vector.VectorDDHEnv on ``workers`` threads)."""
+    if kind == "compiled":
+        from twin.gym_vector import VectorDDHEnv
+        v: Any = VectorDDHEnv(n, workers=workers, scenario_name="simple-sine-f1", sets=SETS)
+    else:
+        fns = [lambda: DDHEnv("simple-sine-f1", SETS) for _ in range(n)]
+        v = (gymnasium.vector.SyncVectorEnv(fns) if kind == "sync"
+             else gymnasium.vector.AsyncVectorEnv(fns))
     v.reset(seed=1)
     a = np.full((n, 1), 0.002)
     for _ in range(100):
@@ -67,32 +74,12 @@ def main() -> None:
             r = vector_steps_per_s(n, kind)
             print(f"{kind} vector env, {n} envs: {r:.0f} env steps/s ({r / one:.2f}x one env's "
                   f"{one:.0f})")
-
-
-def compiled_vector_steps_per_s(n: int, workers: int) -> float:
-    from twin.gym_vector import VectorDDHEnv
-    v = VectorDDHEnv(n, workers=workers, scenario_name="simple-sine-f1", sets=SETS)
-    v.reset(seed=1)
-    a = np.full((n, 1), 0.002)
-    for _ in range(100):
-        v.step(a)
-    t0 = time.perf_counter()
-    for _ in range(3000):
-        v.step(a)
-    rate = 3000 * n / (time.perf_counter() - t0)
-    v.close()
-    return rate
-
-
-def compiled_main() -> None:
-    one = vector_steps_per_s(1, "sync")
     for n in (2, 4, 8, 16):
-        r1 = compiled_vector_steps_per_s(n, 1)
-        r2 = compiled_vector_steps_per_s(n, 2)
+        r1 = vector_steps_per_s(n, "compiled", 1)
+        r2 = vector_steps_per_s(n, "compiled", 2)
         print(f"VectorDDHEnv, {n} envs: 1 thread {r1:.0f}, 2 threads {r2:.0f} env steps/s "
               f"({r2 / r1:.2f}x its 1 thread, {r2 / one:.2f}x one DDHEnv's {one:.0f})")
 
 
 if __name__ == "__main__":
     main()
-    compiled_main()

@@ -134,6 +134,16 @@ def test_the_design_pi_ad_keeps_its_6_dB_and_loses_it_on_the_full_circuit() -> N
                   0.2)
 
 
+def _oscillation_growth(scn) -> float:
+    """A run's oscillation above ~50 Hz in 3.0-3.5 s over that in 0.1-0.6 s (its growth)."""
+    from twin import assembly
+    result, _ = assembly.execute(scn)
+    e, t = result["e"], result.t
+    band = e - np.convolve(e, np.ones(200) / 200, mode="same")
+    return float(np.max(np.abs(band[(t > 3.0) & (t < 3.5)]))
+                 / np.max(np.abs(band[(t > 0.1) & (t < 0.6)])))
+
+
 def test_the_gain_margin_is_where_the_nonlinear_twin_starts_to_oscillate() -> None:
     """p-ff's gain margin at mid-stroke from the linear loop (2.05), checked on the nonlinear
     twin held at 200 mm and nudged by a 200 N load step: with Kp at 0.9 x the margin the
@@ -150,11 +160,7 @@ def test_the_gain_margin_is_where_the_nonlinear_twin_starts_to_oscillate() -> No
             "controller.kp": ctl.kp * gm * factor, "reference.kind": "step",
             "reference.before_m": 0.2, "reference.after_m": 0.2, "reference.rise_time_s": 1.0,
             "load.kind": "step", "load.after_N": 200.0, "load.t0_s": 0.05, "duration_s": 3.6})
-        result, _ = assembly.execute(scn)
-        e, t = result["e"], result.t
-        band = e - np.convolve(e, np.ones(200) / 200, mode="same")   # above ~50 Hz
-        growth[factor] = (np.max(np.abs(band[(t > 3.0) & (t < 3.5)]))
-                          / np.max(np.abs(band[(t > 0.1) & (t < 0.6)])))
+        growth[factor] = _oscillation_growth(scn)
     assert growth[0.9] < 0.95 and growth[1.1] > 1.05, growth
 
 
@@ -241,9 +247,5 @@ def test_the_realistic_loop_margin_is_where_the_twin_with_its_sensors_starts_to_
             "controller.kpl": ctl.kpl * g, "reference.kind": "step",
             "reference.before_m": 0.1, "reference.after_m": 0.1, "reference.rise_time_s": 1.0,
             "load.kind": "step", "load.after_N": 200.0, "load.t0_s": 0.05, "duration_s": 3.6})
-        result, _ = assembly.execute(scn)
-        e, t = result["e"], result.t
-        band = e - np.convolve(e, np.ones(200) / 200, mode="same")   # above ~50 Hz
-        growth[factor] = (np.max(np.abs(band[(t > 3.0) & (t < 3.5)]))
-                          / np.max(np.abs(band[(t > 0.1) & (t < 0.6)])))
+        growth[factor] = _oscillation_growth(scn)
     assert growth[0.9] < 1e-3 and growth[1.1] > 0.3, growth
