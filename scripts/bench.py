@@ -7,7 +7,7 @@ In one process, on the same MJCF model, 20 s of the simple sine with F1 (200 000
 
 * floor: a bare ``mujoco.mj_step`` loop over the same number of steps from Python on the shipped
   model/ddh.xml as written, with MuJoCo's timer callback on (the bindings' default) and off (the
-  twin's), the same on the physics-only model the plant runs on (twin/physics_model.py), and
+  twin's), the same on the physics-only model the plant runs on (twin/physics/physics_model.py), and
   the same loop compiled (numba, mj_step called from compiled code as the twin calls it);
 * twin, full fidelity, ABSMC: metrics only (one recorded row; the per-step metric channels are
   always kept), every step recorded into the result arrays, and with the .rrd written;
@@ -20,8 +20,8 @@ In one process, on the same MJCF model, 20 s of the simple sine with F1 (200 000
 * a Monte-Carlo batch: ``--mc-runs`` samples of the shipped sweep-monte-carlo (ABSMC with
   projection only) on 2 threads, runs per minute, and five of its runs repeated alone
   (identical metrics);
-* scipy alternative, for each fidelity: the same plant equations (twin.hydraulics.evaluate,
-  twin.motor.rates, Newton's law) and the same ABSMC (eqs. 10-29, continuous in time) as one
+* scipy alternative, for each fidelity: the same plant equations (twin.physics.hydraulics.evaluate,
+  twin.physics.motor.rates, Newton's law) and the same ABSMC (eqs. 10-29, continuous in time) as one
   ``solve_ivp`` right-hand side, the way a Python user would write it without this project (no
   MuJoCo, so no end stops). Method RK45. Accuracy is matched on each one's own error estimate:
   the twin's is the RMS change of x(t) when its step is halved; scipy's rtol goes down by decades
@@ -48,10 +48,14 @@ import mujoco
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from twin import assembly, hydraulics, jit, motor, record, scenario, signals, sweep
+from twin import record, scenario
 from twin.control.absmc import ABSMCConfig, NominalModel
-from twin.params import PlantParams
-from twin.plant import Plant, model_path
+from twin.core import jit
+from twin.experiments import sweep
+from twin.physics import hydraulics, motor, signals
+from twin.physics.params import PlantParams
+from twin.physics.plant import Plant, model_path
+from twin.scenario import assembly
 
 CASE = "simple-sine-f1"
 

@@ -1,5 +1,5 @@
-"""Benchmarks of the Gymnasium environment (twin/gym.py): one env step against the compiled
-runner's cost per control period, and vector environments' throughput.
+"""Benchmarks of the Gymnasium environment (twin/interfaces/gym.py): one env step against the
+compiled runner's cost per control period, and vector environments' throughput.
 
     python scripts/bench_gym.py
 """
@@ -12,8 +12,9 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from twin import assembly, scenario
-from twin.gym import DDHEnv
+from twin import scenario
+from twin.interfaces.gym import DDHEnv
+from twin.scenario import assembly
 
 SETS = ("controller.period_s=1e-3", "duration_s=20.0")
 
@@ -43,9 +44,9 @@ def runner_period_us(repeats: int = 3) -> float:
 
 def vector_steps_per_s(n: int, kind: str, workers: int = 2) -> float:
     """Env steps per second of a vector env of n: gymnasium's ``sync`` or ``async``, or
-    ``compiled`` (twin.gym_vector.VectorDDHEnv on ``workers`` threads)."""
+    ``compiled`` (twin.interfaces.gym_vector.VectorDDHEnv on ``workers`` threads)."""
     if kind == "compiled":
-        from twin.gym_vector import VectorDDHEnv
+        from twin.interfaces.gym_vector import VectorDDHEnv
         v: Any = VectorDDHEnv(n, workers=workers, scenario_name="simple-sine-f1", sets=SETS)
     else:
         fns = [lambda: DDHEnv("simple-sine-f1", SETS) for _ in range(n)]

@@ -16,8 +16,9 @@ from pathlib import Path
 
 import mujoco
 
-from twin import assembly, record, scenario
-from twin.plant import model_path
+from twin import record, scenario
+from twin.physics.plant import model_path
+from twin.scenario import assembly
 
 
 def main() -> None:

@@ -3,7 +3,7 @@
     python scripts/bench_sweep.py [--runs 8] [--duration 20]
 
 The grid is the simple sine with F1 under ABSMC at `--runs` masses (paper fidelity); the same
-runs go through twin.sweep.execute with 1 worker (in process) and 2 worker processes.
+runs go through twin.experiments.sweep.execute with 1 worker (in process) and 2 worker processes.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from twin import sweep
+from twin.experiments import sweep
 
 
 def main() -> None:

@@ -12,7 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from twin import calibrate, rig_log, scenario
+from twin import scenario
+from twin.rig import calibrate
+from twin.rig import log as rig_log
 
 ROOT = Path(__file__).resolve().parent.parent
 SETS = ("fidelity=paper", "load.kind=constant", "load.force_N=3000.0", "x0_m=0.2")

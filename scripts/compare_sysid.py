@@ -1,5 +1,5 @@
-"""mujoco.sysid against twin/calibrate.py on the worked example's log (docs/usage.md
-"Calibrating the twin to a log"): the same weighted residual (twin.calibrate.Problem, a custom
+"""mujoco.sysid against twin/rig/calibrate.py on the worked example's log (docs/usage.md
+"Calibrating the twin to a log"): the same weighted residual (twin.rig.calibrate.Problem, a custom
 rollout of the twin), the same parameters in ln(theta / start) with the same bounds, from the
 same start; mujoco.sysid's ``optimize`` (its own ``mujoco`` least squares, and ``scipy``) and
 its Gauss-Newton ``calculate_intervals`` beside ``ddh-twin calibrate``'s growing-horizon fit and
@@ -17,7 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from twin import calibrate, rig_log, scenario
+from twin import scenario
+from twin.rig import calibrate
+from twin.rig import log as rig_log
 
 ROOT = Path(__file__).resolve().parent.parent
 SETS = ["fidelity=paper", "load.kind=constant", "load.force_N=3000.0", "x0_m=0.2"]

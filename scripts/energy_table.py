@@ -6,7 +6,7 @@
 
 Every controller runs with its tuned values for the setting (``kind*``, twin/control/tuned.json);
 a diverged run is marked. Lines are J over the 20 s of each case, from the run's balance
-(twin/energy.py).
+(twin/physics/energy.py).
 """
 
 from __future__ import annotations
@@ -14,9 +14,10 @@ from __future__ import annotations
 import argparse
 import time
 
-from twin import energy, paper
-from twin.energy import Balance
-from twin.energy_report import bars_png, segments
+from twin.analysis.energy_report import bars_png, segments
+from twin.experiments import paper
+from twin.physics import energy
+from twin.physics.energy import Balance
 
 CONTROLLERS = ("absmc*", "pi-ad*", "p-ff*", "pid*")
 

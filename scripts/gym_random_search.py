@@ -1,5 +1,5 @@
 """A linear feedback policy improved by random search against the Gymnasium environment's
-reward (twin/gym.py), shown beside p-ff on the same episode (docs/usage.md "Gymnasium").
+reward (twin/interfaces/gym.py), shown beside p-ff on the same episode (docs/usage.md "Gymnasium").
 
     python scripts/gym_random_search.py [--seconds 90] [--episode-s 4]
 
@@ -19,8 +19,9 @@ import time
 
 import numpy as np
 
-from twin import assembly, scenario
-from twin.gym import DDHEnv
+from twin import scenario
+from twin.interfaces.gym import DDHEnv
+from twin.scenario import assembly
 
 SETS = ("controller.period_s=1e-3",)
 

@@ -3,8 +3,8 @@
     python scripts/make_golden.py
 
 The six cases x four controllers (ABSMC, pid, p-ff, pi-ad) at ``paper`` fidelity with ideal
-sensing (the paper's case), and the same with the realistic sensing of twin/paper.py. Run it only
-when a change of the physics or the controllers is intended, and say why in the commit;
+sensing (the paper's case), and the same with the realistic sensing of twin/experiments/paper.py.
+Run it only when a change of the physics or the controllers is intended, and say why in the commit;
 tests/test_paper.py compares every run against this file with the tolerances it names.
 """
 
@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from twin import paper
+from twin.experiments import paper
 
 KEYS = ("rms_error_m", "max_abs_error_m", "max_abs_error_after_settle_m", "peak_speed_rpm",
         "peak_torque_Nm", "max_p_a_Pa", "min_p_b_Pa")

@@ -33,8 +33,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from twin import paper  # noqa: E402
-from twin.plant import model_path  # noqa: E402
+from twin.experiments import paper  # noqa: E402
+from twin.physics.plant import model_path  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "pictures"
 
@@ -56,7 +56,7 @@ def render_scene(path: Path) -> None:
 
 def render_boom(path: Path, angle_deg: float = 25.0) -> None:
     """model/boom_scene.xml with the boom at ``angle_deg``, the payload on the hook."""
-    from twin.boom import BoomGeometry, set_pose
+    from twin.physics.boom import BoomGeometry, set_pose
     m = mujoco.MjModel.from_xml_path(str(model_path("boom_scene.xml")))
     d = mujoco.MjData(m)
     g = BoomGeometry.of(m)

@@ -1,6 +1,6 @@
 """Reproduce the committed tuned parameters (twin/control/tuned.json): every (controller,
-fidelity, sensing) of SETTINGS tuned by the one procedure of twin/tune.py with its budget and
-seed, evaluated on the held-out cases, merged into the file.
+fidelity, sensing) of SETTINGS tuned by the one procedure of twin/experiments/tune.py with its
+budget and seed, evaluated on the held-out cases, merged into the file.
 
     python scripts/tune_all.py                 # every setting below (about 110 minutes on 2 cores)
     python scripts/tune_all.py pi-ad/full/ideal --journal-dir /tmp/tune
@@ -16,7 +16,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from twin import tune, tuned
+from twin.control import tuned
+from twin.experiments import tune
 
 #: The budget of each kind in simulated runs (8 candidates per parameter x 6 training cases x
 #: 30 generations for pi-ad and p-ff, 15 for ABSMC's 11 parameters and for pid) and the seed;

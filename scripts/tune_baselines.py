@@ -7,12 +7,12 @@
   (Kp, Ki, Kd), derivative filter T_f = 2 ms fixed, seed 1, population 18, 12 generations, no
   local polish -- minimising the RMS error of the undisturbed simple sine over one reference
   period (10 s, paper fidelity, dt = 1e-4 s); gains without a 6 dB gain margin at every position
-  of the stroke (twin.control.tuning.pid_margin_ok) are rejected before they are simulated.
+  of the stroke (twin.control.design.pid_margin_ok) are rejected before they are simulated.
 * ``p-ff``: Kp = half the plain-P stability limit over the stroke (6 dB), Ki = 0, 100 % velocity
-  feed-forward (twin.control.tuning.design_pff).
+  feed-forward (twin.control.design.design_pff).
 * ``pi-ad``: at the position of the lowest hydraulic eigenfrequency, the pressure gain that lets
   the largest Kp keep a 6 dB margin, that Kp, Ki a factor 5 below crossover; checked over the whole
-  stroke (twin.control.tuning.design_piad).
+  stroke (twin.control.design.design_piad).
 """
 
 from __future__ import annotations
@@ -26,14 +26,14 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import differential_evolution
 
-from twin import signals
-from twin.control import linear, tuning
+from twin.control import design, linear
 from twin.control.pff import PFF, PFFConfig
 from twin.control.piad import PIAD, PIADConfig
 from twin.control.pid import PID, PIDConfig
-from twin.params import PlantParams
-from twin.plant import Plant
-from twin.runner import simulate
+from twin.physics import signals
+from twin.physics.params import PlantParams
+from twin.physics.plant import Plant
+from twin.simulation.runner import simulate
 
 TF_S = 2e-3
 BOUNDS = [(0.0, 3.0), (-3.0, 3.0), (-4.0, 1.0)]     # log10 Kp, Ki, Kd
@@ -48,7 +48,7 @@ def rms_error(ctl, duration_s: float = 10.0) -> float:
 
 def pid_objective(logk: np.ndarray) -> float:
     kp, ki, kd = (10.0 ** float(v) for v in logk)
-    if not tuning.pid_margin_ok(PlantParams(), kp, ki, kd, TF_S):
+    if not design.pid_margin_ok(PlantParams(), kp, ki, kd, TF_S):
         return 1.0 + float(np.sum(np.asarray(logk) ** 2))    # rejected: worse than any stable
     try:
         return rms_error(PID(PIDConfig(kp=kp, ki=ki, kd=kd, tf_s=TF_S)))
@@ -85,7 +85,7 @@ def main() -> None:
         ap.error(f"unknown baseline {bad[0]!r}; allowed: pid, p-ff, pi-ad")
     params = PlantParams()
     data = json.loads(OUT.read_text(encoding="utf-8")) if OUT.is_file() else {}
-    limit, x_lim = tuning.plain_p_limit(params)
+    limit, x_lim = design.plain_p_limit(params)
     print(f"plain P stability limit: {limit:.2f} rev/s per m (weakest at x = {x_lim:.3f} m)")
     for which in args.which:
         if which == "pid":
@@ -95,11 +95,11 @@ def main() -> None:
                    "evaluations, RMS error of the undisturbed simple sine over 10 s, paper "
                    "fidelity; 6 dB gain margin at 21 positions over the stroke")
         elif which == "p-ff":
-            gains = tuning.design_pff(params)
+            gains = design.design_pff(params)
             ctl = PFF(PFFConfig(**gains), params)
             how = "Kp = plain-P stability limit over the stroke / 2 (6 dB), Ki = 0"
         else:
-            gains = tuning.design_piad(params)
+            gains = design.design_piad(params)
             ctl = PIAD(PIADConfig(**gains), params)
             how = ("at the lowest-eigenfrequency position: pressure gain maximising the Kp "
                    "that keeps 6 dB, that Kp, Ki = Kp w_c / 5; margin checked over the stroke")

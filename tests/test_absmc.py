@@ -5,11 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from twin import assembly, paper, scenario, signals
+from twin import scenario
 from twin.control.absmc import ABSMC, NominalModel, stability_check
-from twin.params import PlantParams
-from twin.plant import Plant
-from twin.runner import simulate
+from twin.experiments import paper
+from twin.physics import signals
+from twin.physics.params import PlantParams
+from twin.physics.plant import Plant
+from twin.scenario import assembly
+from twin.simulation.runner import simulate
 
 
 def test_recorded_signals_satisfy_their_defining_equations() -> None:

@@ -11,11 +11,11 @@ import pytest
 from conftest import run_cli
 
 from twin.control.open_loop import OpenLoop
-from twin.errors import ConfigError
-from twin.params import Accumulator, Cylinder, Fluid, Motor, PlantParams, Pumps
-from twin.plant import Plant
-from twin.runner import simulate
-from twin.signals import Constant
+from twin.core.errors import ConfigError
+from twin.physics.params import Accumulator, Cylinder, Fluid, Motor, PlantParams, Pumps
+from twin.physics.plant import Plant
+from twin.physics.signals import Constant
+from twin.simulation.runner import simulate
 
 
 @pytest.mark.parametrize(("make", "names"), [
@@ -49,7 +49,7 @@ def test_invalid_parameter_names_itself_and_the_range(make, names: str) -> None:
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
 def test_non_finite_speed_command_is_rejected(bad: float) -> None:
-    from twin.errors import DivergenceError
+    from twin.core.errors import DivergenceError
     with pytest.raises(DivergenceError, match="controller command"):
         simulate(Plant(), OpenLoop(Constant(bad)), Constant(0.0), 0.01, x0=0.2)
 

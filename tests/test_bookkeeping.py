@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from test_plant import EXTEND_THEN_RETRACT, LEAKY, run
 
-from twin import hydraulics, signals
 from twin.control.absmc import ABSMC, ABSMCConfig
-from twin.hydraulics import net_port_flows
-from twin.params import PlantParams
-from twin.signals import Constant
+from twin.physics import hydraulics, signals
+from twin.physics.hydraulics import net_port_flows
+from twin.physics.params import PlantParams
+from twin.physics.signals import Constant
 
 P = PlantParams()
 

@@ -1,6 +1,6 @@
-"""The boom (model/boom.xml, twin/boom.py): the linkage against the law of cosines, the holding
-pressure against the analytic torque balance, the oscillation on the hydraulic spring against
-the effective-mass formula, the closed loop's gap, and the scenarios."""
+"""The boom (model/boom.xml, twin/physics/boom.py): the linkage against the law of cosines, the
+holding pressure against the analytic torque balance, the oscillation on the hydraulic spring
+against the effective-mass formula, the closed loop's gap, and the scenarios."""
 
 from __future__ import annotations
 
@@ -12,13 +12,14 @@ import numpy as np
 import pytest
 from conftest import upward_crossing_period
 
-from twin import assembly, scenario
-from twin.boom import BoomGeometry, set_pose
+from twin import scenario
 from twin.control.open_loop import OpenLoop
-from twin.params import PlantParams
-from twin.plant import Plant, model_path
-from twin.runner import simulate
-from twin.signals import Constant
+from twin.physics.boom import BoomGeometry, set_pose
+from twin.physics.params import PlantParams
+from twin.physics.plant import Plant, model_path
+from twin.physics.signals import Constant
+from twin.scenario import assembly
+from twin.simulation.runner import simulate
 
 P = PlantParams()
 BOOM = replace(P, mechanism=replace(P.mechanism, model="boom"))
@@ -44,8 +45,8 @@ def _rot(theta: float, v: np.ndarray) -> np.ndarray:
 
 
 def test_cylinder_length_follows_the_law_of_cosines() -> None:
-    """Over the working range: MuJoCo's pin-to-pin distance with the pose of twin/boom.py equals
-    the law of cosines to 4e-15 m (measured 3.5e-16; the issue asks 1e-9 m), the loop closes
+    """Over the working range: MuJoCo's pin-to-pin distance with the pose of twin/physics/boom.py
+    equals the law of cosines to 4e-15 m (measured 3.5e-16; the issue asks 1e-9 m), the loop closes
     (gap < 4e-15 m) and the inverse gives the angle back."""
     m = mujoco.MjModel.from_xml_path(str(model_path("boom.xml")))
     d = mujoco.MjData(m)
@@ -169,10 +170,10 @@ def test_boom_recording_moves_the_boom_and_the_payload(tmp_path) -> None:
 
 
 def test_pi_ad_redesigned_for_the_boom_tracks_it() -> None:
-    """PI-AD designed by its own procedure (twin.control.tuning.design_piad) for the boom's
+    """PI-AD designed by its own procedure (twin.control.design.design_piad) for the boom's
     nominal plant (2200 kg): it tracks boom-pick through the pick-up and the release (measured
     11.4 um RMS, 0.275 mm max after 1 s), where the 100 kg design swings and ABSMC diverges."""
-    from twin.control.tuning import design_piad
+    from twin.control.design import design_piad
     scn = scenario.load("boom-pick", controller="pi-ad")
     gains = design_piad(scn.nominal)
     scn = scenario.with_changes(scn, {**{f"controller.{k}": v for k, v in gains.items()},

@@ -1,4 +1,4 @@
-"""Calibration against a measured log (issue 24, twin/calibrate.py): logs made by the twin with
+"""Calibration against a measured log (issue 24, twin/rig/calibrate.py): logs made by the twin with
 known parameters, sensor noise and delay, calibrated from a perturbed start; every identifiable
 parameter inside its stated interval, the interval honest over seeds, an unidentifiable one
 named, the truth's replay at the noise level, bad requests refused in one line."""
@@ -12,7 +12,9 @@ import numpy as np
 import pytest
 from conftest import run_cli
 
-from twin import calibrate, calibrate_report, rig_log, scenario
+from twin import scenario
+from twin.rig import calibrate, calibrate_report
+from twin.rig import log as rig_log
 
 SETS = ("fidelity=paper", "load.kind=constant", "load.force_N=3000.0", "x0_m=0.2")
 TRUE = {"plant.fluid.bulk_modulus_Pa": 1.1e9, "plant.cylinder.damping_N_s_per_m": 400.0,
@@ -61,7 +63,7 @@ def test_replay_of_the_truth_is_at_the_noise_level() -> None:
 
 
 def _rest_pressures_bar(scn) -> tuple[float, float]:
-    from twin.plant import Plant
+    from twin.physics.plant import Plant
     plant = Plant(scn.plant, scn.fidelity, scn.dt_s)
     plant.reset(scn.x0_m, 3000.0)
     p = plant.pressures

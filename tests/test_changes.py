@@ -8,9 +8,10 @@ from pathlib import Path
 import pytest
 from conftest import run_cli
 
-from twin import paper, scenario, sweep
-from twin.errors import ConfigError
-from twin.sensing import PRESETS, SensingParams
+from twin import scenario
+from twin.core.errors import ConfigError
+from twin.experiments import paper, sweep
+from twin.physics.sensing import PRESETS, SensingParams
 
 
 def test_set_and_with_changes_give_the_same_scenario(tmp_path: Path) -> None:

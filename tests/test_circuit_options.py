@@ -11,13 +11,15 @@ import numpy as np
 import pytest
 from conftest import LoadStep
 
-from twin import assembly, hydraulics, scenario
+from twin import scenario
 from twin.control.open_loop import OpenLoop
-from twin.errors import ConfigError
-from twin.params import Cylinder, Fluid, Motor, PlantParams, Pumps
-from twin.plant import Plant
-from twin.runner import simulate
-from twin.signals import Constant, Step
+from twin.core.errors import ConfigError
+from twin.physics import hydraulics
+from twin.physics.params import Cylinder, Fluid, Motor, PlantParams, Pumps
+from twin.physics.plant import Plant
+from twin.physics.signals import Constant, Step
+from twin.scenario import assembly
+from twin.simulation.runner import simulate
 
 P = PlantParams()
 CYL = P.cylinder
@@ -26,7 +28,7 @@ CYL = P.cylinder
 @pytest.mark.parametrize("fidelity", ["paper", "full"])
 def test_pump_leakage_coefficient_is_c_times_dp(fidelity: str) -> None:
     """leakage_from = coefficient: each pump's leakage flow over a step is c (p_chamber - p_acc)
-    at the step's implicit end pressure p(t_k+1) (twin.hydraulics.step), in both fidelities,
+    at the step's implicit end pressure p(t_k+1) (twin.physics.hydraulics.step), in both fidelities,
     and the delivered flow is the geometric n(t_k+1) D less it."""
     pumps = replace(P.pumps, leakage_from="coefficient", leakage_coefficient_a_m3_per_s_Pa=1e-12,
                     leakage_coefficient_b_m3_per_s_Pa=2e-12)
@@ -234,7 +236,7 @@ def test_open_circuit_quasi_static_velocity(fidelity: str) -> None:
 @pytest.mark.parametrize("fidelity", ["paper", "full"])
 def test_case_drain_is_c_times_dp_and_leaves_the_circuit(fidelity: str) -> None:
     """pumps.case_drain_*: q = c_d (p_chamber - p_case) with the case at the tank pressure (at the
-    step's end pressure, as every flow of twin.hydraulics.step), and
+    step's end pressure, as every flow of twin.physics.hydraulics.step), and
     the net port flows sum to minus all flows out (cylinder external leakage and drains)."""
     pumps = replace(P.pumps, case_drain_a_m3_per_s_Pa=2e-12, case_drain_b_m3_per_s_Pa=3e-12)
     params = replace(P, pumps=pumps)

@@ -13,18 +13,19 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from twin import scenario, signals
-from twin.control import linear, tuning
+from twin import scenario
+from twin.control import design, linear
 from twin.control.absmc import ABSMC
 from twin.control.base import Controller, tuned_gains
 from twin.control.pff import PFF, PFFConfig
 from twin.control.piad import PIAD, PIADConfig
 from twin.control.pid import PID, PIDConfig
-from twin.metrics import summarize
-from twin.params import PlantParams
-from twin.plant import Plant
-from twin.runner import simulate
-from twin.sensing import SensingParams, Sensor
+from twin.physics import signals
+from twin.physics.params import PlantParams
+from twin.physics.plant import Plant
+from twin.physics.sensing import SensingParams, Sensor
+from twin.simulation.metrics import summarize
+from twin.simulation.runner import simulate
 
 P = PlantParams()
 
@@ -145,15 +146,15 @@ def test_absmc_under_f1_agrees_with_an_independent_integration() -> None:
 # -- baselines: committed gains, margins, the linear analysis against the simulated loop -----------
 
 def test_plain_p_limit_is_the_documented_one() -> None:
-    limit, where = tuning.plain_p_limit(P)
+    limit, where = design.plain_p_limit(P)
     assert limit == pytest.approx(255.67, rel=1e-4) and where == 0.0     # DESIGN.md: about 256
 
 
 def test_committed_gains_follow_their_procedures_and_margins() -> None:
     pff, piad, pid = tuned_gains("p-ff"), tuned_gains("pi-ad"), tuned_gains("pid")
-    for k, v in tuning.design_pff(P).items():
+    for k, v in design.design_pff(P).items():
         assert pff[k] == pytest.approx(v, rel=1e-9, abs=1e-12), k
-    for k, v in tuning.design_piad(P).items():
+    for k, v in design.design_piad(P).items():
         assert piad[k] == pytest.approx(v, rel=1e-6), k
     gm_pff = linear.worst_margin(P, PFF(PFFConfig(**pff)).linear())[0]
     gm_piad = linear.worst_margin(P, PIAD(PIADConfig(**piad)).linear())[0]
@@ -161,7 +162,7 @@ def test_committed_gains_follow_their_procedures_and_margins() -> None:
     assert gm_pff == pytest.approx(2.0, rel=1e-5)          # designed exactly at 6 dB
     assert 2.0 <= gm_piad < 2.05                          # 6 dB at x*, at least 6 dB elsewhere
     assert gm_pid >= 2.0
-    assert tuning.pid_margin_ok(P, pid["kp"], pid["ki"], pid["kd"], pid["tf_s"])
+    assert design.pid_margin_ok(P, pid["kp"], pid["ki"], pid["kd"], pid["tf_s"])
 
 
 def _regulate(ctl, x0: float, duration_s: float) -> np.ndarray:
@@ -260,7 +261,7 @@ def test_sensor_quantises_delays_and_filters() -> None:
 
 
 def test_sensing_keys_are_checked() -> None:
-    from twin.errors import ConfigError
+    from twin.core.errors import ConfigError
     with pytest.raises(ConfigError, match="sensing.estimator"):
         scenario.load("simple-sine", ["sensing.estimator=\"kalman\""])
     with pytest.raises(ConfigError, match="sensing.delay_samples"):

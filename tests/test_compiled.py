@@ -1,5 +1,5 @@
-"""The compiled hot loop (twin/jit.py): one implementation, so the same code runs compiled and as
-plain Python (NUMBA_DISABLE_JIT=1) with the same numbers; the compiled closed loop and the Python
+"""The compiled hot loop (twin/core/jit.py): one implementation, so the same code runs compiled and
+as plain Python (NUMBA_DISABLE_JIT=1) with the same numbers; the compiled closed loop and the Python
 path around the compiled plant agree; a user's controller runs on either path."""
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from twin import assembly, scenario
+from twin import scenario
 from twin.control.base import (
     Channel,
     Controller,
@@ -22,10 +22,11 @@ from twin.control.base import (
     kernel_function,
     velocity_feedforward_rev_per_m,
 )
-from twin.params import PlantParams
-from twin.plant import Plant
-from twin.runner import simulate
-from twin.signals import load_f1, simple_sine
+from twin.physics.params import PlantParams
+from twin.physics.plant import Plant
+from twin.physics.signals import load_f1, simple_sine
+from twin.scenario import assembly
+from twin.simulation.runner import simulate
 
 #: Short runs covering every compiled part: each controller kernel, both fidelities, the
 #: entrained-air fluid, seal friction, the open circuit with case drains, and a controller
@@ -49,7 +50,9 @@ CASES = {
 SCRIPT = r"""
 import json, sys
 import numpy as np
-from twin import assembly, paper, scenario
+from twin import scenario
+from twin.scenario import assembly
+from twin.experiments import paper
 cases = json.loads(sys.argv[1])
 out = {}
 for name, args in cases.items():
@@ -181,7 +184,7 @@ def test_step_by_step_advance_equals_the_runner() -> None:
     """An environment loop from Python: every 1 ms (10 physics steps) read the plant, compute a
     command and hold it with Plant.advance; the same law in the runner (Python path, same
     period) gives the same rows. Bad arguments are one-line errors."""
-    from twin.errors import ConfigError
+    from twin.core.errors import ConfigError
     ref, load = simple_sine(), load_f1()
     kp, kff = 127.84, velocity_feedforward_rev_per_m(PlantParams())
     plant = Plant()
@@ -205,11 +208,11 @@ def test_step_by_step_advance_equals_the_runner() -> None:
 
 
 def test_mujocos_timer_callback_is_cleared_and_changes_nothing() -> None:
-    """The plant clears the bindings' clock callback once (twin.jit.mujoco_timer): MuJoCo's
+    """The plant clears the bindings' clock callback once (twin.core.jit.mujoco_timer): MuJoCo's
     step timer then stays at zero, and a run is bit for bit the run with the timers on."""
     import mujoco
 
-    from twin import jit
+    from twin.core import jit
     scn = scenario.load("simple-sine-f1", ["fidelity=full", "duration_s=0.2"])
     runs = {}
     try:
@@ -240,10 +243,10 @@ SENTINEL = -7.25e301
 ])
 def test_the_loop_writes_every_cell_of_its_result(compiled: bool, changes: dict[str, Any],
                                                   monkeypatch: pytest.MonkeyPatch) -> None:
-    """The result arrays are allocated uninitialised (twin.runner.allocate): filled with a
-    sentinel instead, no cell of a finished run still holds it, in either loop and every
+    """The result arrays are allocated uninitialised (twin.simulation.runner.allocate): filled with
+    a sentinel instead, no cell of a finished run still holds it, in either loop and every
     recording layout."""
-    from twin import runner
+    from twin.simulation import runner
     monkeypatch.setattr(runner, "allocate", lambda shape: np.full(shape, SENTINEL))
     scn = scenario.with_changes(scenario.load("simple-sine-f1"), {"duration_s": 0.2, **changes})
     if not compiled:                                           # the Python loop

@@ -1,6 +1,6 @@
 """The circuit conserves oil (issue 20): the chambers and the accumulator advance in one
-consistent step (twin.hydraulics.step), so the oil in the chambers, in the accumulator and what
-leaked out add up to a constant to round-off over runs with valves acting, in both fidelities
+consistent step (twin.physics.hydraulics.step), so the oil in the chambers, in the accumulator and
+what leaked out add up to a constant to round-off over runs with valves acting, in both fidelities
 and every circuit option; a run starts at rest with every valve shut; every result row is the
 state at one instant."""
 
@@ -11,13 +11,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from twin import hydraulics
 from twin.control.open_loop import OpenLoop
-from twin.coupling import ROW, S_GAS
-from twin.params import PlantParams
-from twin.plant import Plant
-from twin.runner import simulate
-from twin.signals import Constant, Step
+from twin.physics import hydraulics
+from twin.physics.coupling import ROW, S_GAS
+from twin.physics.params import PlantParams
+from twin.physics.plant import Plant
+from twin.physics.signals import Constant, Step
+from twin.simulation.runner import simulate
 
 P = PlantParams()
 

@@ -1,11 +1,12 @@
 """Plant issue, test 10: the MuJoCo-coupled twin against an independent stiff integration.
 
-The same pure-function circuit (twin.hydraulics.evaluate), the same drive (twin.motor.rates) and
+The same pure-function circuit (twin.physics.hydraulics.evaluate), the same drive
+(twin.physics.motor.rates) and
 Newton's law M x'' = p_A A_A - p_B A_B - B x' - k x - F, integrated by scipy's Radau (rtol 1e-9)
 with no MuJoCo, must agree with the twin on a 2 s open-loop run with a speed step and a load step:
 x within 0.005 % of the stroke and each pressure within 0.6 % of its range (RMS); measured x
 0.00047 %, p_A / p_B 0.013 / 0.009 % (paper) and 0.027 / 0.060 % (full). This checks the coupling
-scheme of twin/plant.py.
+scheme of twin/physics/plant.py.
 """
 
 from __future__ import annotations
@@ -14,12 +15,12 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from twin import hydraulics, motor
 from twin.control.open_loop import OpenLoop
-from twin.params import PlantParams
-from twin.plant import Plant
-from twin.runner import simulate
-from twin.signals import Step
+from twin.physics import hydraulics, motor
+from twin.physics.params import PlantParams
+from twin.physics.plant import Plant
+from twin.physics.signals import Step
+from twin.simulation.runner import simulate
 
 SPEED = Step(0.0, 10.0, 0.1, 0.02)        # 0 -> 10 rev/s at 0.1 s, 20 ms rise
 LOAD = Step(0.0, 5000.0, 1.0, 0.02)       # 0 -> 5 kN at 1.0 s

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from twin import scenario, sweep
+from twin import scenario
+from twin.experiments import sweep
 
 ROOT = Path(__file__).resolve().parent.parent
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]

@@ -1,5 +1,5 @@
-"""Energy per component (issue 23, twin/energy.py): every physics step integrates each part's
-power; the balance input - losses - stored - work - scheme closes to round-off in both
+"""Energy per component (issue 23, twin/physics/energy.py): every physics step integrates each
+part's power; the balance input - losses - stored - work - scheme closes to round-off in both
 fidelities and every circuit option, per run and per cycle; each part is checked against an
 analytic answer; the coupling's numerical work (scheme) shrinks as dt."""
 
@@ -14,14 +14,16 @@ import pytest
 from conftest import run_cli
 from scipy import integrate
 
-from twin import assembly, energy, scenario
-from twin.coupling import S_E0
-from twin.energy import E_PUMP_A
-from twin.linearize import trim
-from twin.metrics import METRIC_KEYS
-from twin.params import PlantParams
-from twin.plant import Plant
+from twin import scenario
+from twin.analysis.linearize import trim
+from twin.physics import energy
+from twin.physics.coupling import S_E0
+from twin.physics.energy import E_PUMP_A
+from twin.physics.params import PlantParams
+from twin.physics.plant import Plant
 from twin.record import series_for, values
+from twin.scenario import assembly
+from twin.simulation.metrics import METRIC_KEYS
 
 #: Closure |input - sum of lines| over the scale of the lines: measured 1e-15 to 4.3e-12
 #: (the largest with the paper's ideal drive under the PI speed loop).
@@ -213,7 +215,9 @@ def test_cli_warns_when_the_numerical_work_is_large() -> None:
 @pytest.mark.parametrize("args,key", [
     (["analyze", "energy", "simple-sine-f1", "--at", "0.2"], "--at"),
     (["analyze", "energy", "open-loop-step", "--cycles"], "--cycles"),
-    (["analyze", "frequency", "simple-sine-f1", "--json", "x.json"], "--json"),
+    (["analyze", "frequency", "simple-sine-f1", "--cycles"], "--cycles"),
+    (["analyze", "energy", "simple-sine-f1", "--connect", "rerun+http://127.0.0.1:1/proxy"],
+     "--connect"),
     (["analyze", "frequency", "simple-sine-f1", "--controller", "absmc"], "--controller"),
     (["analyze", "energy", "simple-sine-f1", "--controller", "lqr"], "controller"),
 ])

@@ -1,6 +1,6 @@
-"""FMU export (issue 25, twin/fmu.py): the scenario's plant built into an FMI 2.0 co-simulation
-FMU with pythonfmu, simulated by fmpy against the same run in the twin (identical at matching
-communication steps), fmpy's model-description validation clean, bad requests refused."""
+"""FMU export (issue 25, twin/interfaces/fmu.py): the scenario's plant built into an FMI 2.0
+co-simulation FMU with pythonfmu, simulated by fmpy against the same run in the twin (identical at
+matching communication steps), fmpy's model-description validation clean, bad requests refused."""
 
 from __future__ import annotations
 
@@ -12,7 +12,8 @@ import pytest
 from conftest import run_cli
 from fmpy.validation import validate_fmu
 
-from twin import fmu, scenario
+from twin import scenario
+from twin.interfaces import fmu
 
 
 @pytest.fixture(scope="module")

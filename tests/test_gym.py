@@ -1,5 +1,5 @@
-"""The Gymnasium environments (issue 25, twin/gym.py): registered ids pass Gymnasium's own
-checker, a policy equal to a shipped controller's law gives that controller's tracking error,
+"""The Gymnasium environments (issue 25, twin/interfaces/gym.py): registered ids pass Gymnasium's
+own checker, a policy equal to a shipped controller's law gives that controller's tracking error,
 seeded episodes repeat, the Monte-Carlo plants differ per seed, bad actions are refused."""
 
 from __future__ import annotations
@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import twin.gym as tg
-from twin import assembly, scenario
-from twin.errors import ConfigError
+import twin.interfaces.gym as tg
+from twin import scenario
+from twin.core.errors import ConfigError
+from twin.scenario import assembly
 
 
 @pytest.mark.parametrize("env_id", sorted(tg.IDS))
@@ -110,7 +111,7 @@ def test_the_vector_env_is_its_lone_envs(sensing: str) -> None:
     """VectorDDHEnv (three plants, numba's threads) against three lone DDHEnv with the same
     seeded resets and random actions over 1200 steps, through two autoresets (NEXT_STEP):
     observations, rewards, terminations and truncations bit for bit."""
-    from twin.gym_vector import VectorDDHEnv
+    from twin.interfaces.gym_vector import VectorDDHEnv
     sets = ("duration_s=0.5", f"sensing.preset={sensing}") + (
         ("controller.period_s=5e-4",) if sensing == "realistic" else ())
     n = 3
@@ -136,7 +137,7 @@ def test_the_vector_env_is_its_lone_envs(sensing: str) -> None:
 
 
 def test_the_vector_env_refuses_scheduled_events() -> None:
-    from twin.gym_vector import VectorDDHEnv
+    from twin.interfaces.gym_vector import VectorDDHEnv
     vec = VectorDDHEnv(2, scenario_name="boom-pick")
     with pytest.raises(ConfigError, match="events"):
         vec.reset()

@@ -1,6 +1,6 @@
-"""The twin linearised as it runs (twin/linearize.py): the hydraulic natural frequency against
-the analytic sqrt(beta A^2 / (V M)) form, and the linear model's frequency response against a
-simulated frequency-response analysis of the nonlinear twin (ramped sine excitation, as a lab
+"""The twin linearised as it runs (twin/analysis/linearize.py): the hydraulic natural frequency
+against the analytic sqrt(beta A^2 / (V M)) form, and the linear model's frequency response against
+a simulated frequency-response analysis of the nonlinear twin (ramped sine excitation, as a lab
 does it) at 20 frequencies up to 0.95 of the resonance at three positions."""
 
 from __future__ import annotations
@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 from conftest import run_cli
 
-from twin import fra, linearize
-from twin.errors import ConfigError
-from twin.params import PlantParams
-from twin.plant import Plant
+from twin.analysis import fra, linearize
+from twin.core.errors import ConfigError
+from twin.physics.params import PlantParams
+from twin.physics.plant import Plant
 
 P = PlantParams()
 #: The full circuit with pumps that do not leak and seals without dry friction: a rest point
@@ -120,7 +120,9 @@ def test_the_design_pi_ad_keeps_its_6_dB_and_loses_it_on_the_full_circuit() -> N
     plant (twin/control/linear.py, mid-stroke): the loop of the twin's own linearisation gives
     2.005 there (within 1 %); on the full circuit the same gains leave the loop unstable at
     mid-stroke, as the runs that ride the drive's limits say (docs/results.md)."""
-    from twin import assembly, loop, scenario
+    from twin import scenario
+    from twin.analysis import loop
+    from twin.scenario import assembly
     scn = scenario.with_changes(scenario.load("simple-sine"), {"controller.kind": "pi-ad"})
     lp = loop.loop(Plant(P, "paper"), assembly.build_controller(scn), 0.2)
     assert lp.stable and lp.gain_margin == pytest.approx(2.0, rel=0.01)     # measured 2.005
@@ -136,7 +138,7 @@ def test_the_design_pi_ad_keeps_its_6_dB_and_loses_it_on_the_full_circuit() -> N
 
 def _oscillation_growth(scn) -> float:
     """A run's oscillation above ~50 Hz in 3.0-3.5 s over that in 0.1-0.6 s (its growth)."""
-    from twin import assembly
+    from twin.scenario import assembly
     result, _ = assembly.execute(scn)
     e, t = result["e"], result.t
     band = e - np.convolve(e, np.ones(200) / 200, mode="same")
@@ -149,7 +151,9 @@ def test_the_gain_margin_is_where_the_nonlinear_twin_starts_to_oscillate() -> No
     twin held at 200 mm and nudged by a 200 N load step: with Kp at 0.9 x the margin the
     oscillation at the hydraulic frequency decays over 3 s, at 1.1 x it grows (measured
     6.8 -> 5.9 um and 7.0 -> 8.2 um)."""
-    from twin import assembly, loop, scenario
+    from twin import scenario
+    from twin.analysis import loop
+    from twin.scenario import assembly
     base = scenario.with_changes(scenario.load("simple-sine"), {"controller.kind": "p-ff"})
     ctl = assembly.build_controller(base)
     gm = loop.loop(Plant(P, "paper"), ctl, 0.2).gain_margin
@@ -164,18 +168,18 @@ def test_the_gain_margin_is_where_the_nonlinear_twin_starts_to_oscillate() -> No
     assert growth[0.9] < 0.95 and growth[1.1] > 1.05, growth
 
 
-# -- the baselines' design procedures on this linearisation (twin.loop_design.TwinMargins) --
+# -- the baselines' design procedures on this linearisation (twin.analysis.loop_design.TwinMargins)
 
 def test_design_on_the_twin_is_the_analytic_design_on_the_paper_plant() -> None:
     """On the paper plant the twin's own linearisation (discrete, at dt) and the hand-derived
     continuous model give the same designs: p-ff Kp 128.03 vs 127.84 (0.15 %), pi-ad Kp
     0.08 %, K_L 1.8 % (measured; its optimum is flat)."""
-    from twin.control import tuning
-    from twin.loop_design import TwinMargins
+    from twin.analysis.loop_design import TwinMargins
+    from twin.control import design
     margins = TwinMargins(P, "paper")
-    assert tuning.design_pff(P, margins)["kp"] == pytest.approx(
-        tuning.design_pff(P)["kp"], rel=2e-3)
-    twin_piad, analytic = tuning.design_piad(P, margins), tuning.design_piad(P)
+    assert design.design_pff(P, margins)["kp"] == pytest.approx(
+        design.design_pff(P)["kp"], rel=2e-3)
+    twin_piad, analytic = design.design_piad(P, margins), design.design_piad(P)
     assert twin_piad["kp"] == pytest.approx(analytic["kp"], rel=2e-3)
     assert twin_piad["kpl"] == pytest.approx(analytic["kpl"], rel=5e-2)
 
@@ -185,15 +189,16 @@ def test_a_design_for_the_full_circuit_is_one_option_away() -> None:
     (worst 2.033 measured) where the paper design's is unstable, and which tracks the loaded
     simple sine there 14x better, off the drive's limits (0.028 mm, 0.0065 % of the time at a
     limit, against 0.41 mm at its limit 57 % of the time, measured)."""
-    from twin import assembly, scenario
-    from twin.control import tuning
-    from twin.loop_design import TwinMargins, assembly_controller
+    from twin import scenario
+    from twin.analysis.loop_design import TwinMargins, assembly_controller
+    from twin.control import design
+    from twin.scenario import assembly
     scn = scenario.load("simple-sine-f1", ("fidelity=full",), controller="pi-ad")
     margins = TwinMargins(scn.nominal, "full")
-    gains = {k: v for k, v in tuning.design_piad(scn.nominal, margins).items()
+    gains = {k: v for k, v in design.design_piad(scn.nominal, margins).items()
              if k != "tau_hp_s"}
     worst, _ = margins.worst_margin(assembly_controller(scn, "pi-ad", gains))
-    assert tuning.GAIN_MARGIN <= worst < 2.2
+    assert design.GAIN_MARGIN <= worst < 2.2
     rms = {}
     for label, sets in (("paper design", {}), ("full design", gains)):
         changed = scenario.with_changes(scn, {f"controller.{k}": v for k, v in sets.items()})
@@ -227,7 +232,9 @@ def test_the_realistic_loop_margin_is_where_the_twin_with_its_sensors_starts_to_
     2.00 against 2.005 ideal; at 100 mm 1.74 against 2.45), checked on the nonlinear twin with
     the same sensors nudged by a 200 N load step: at 0.9 x the margin the oscillation decays,
     at 1.1 x it grows."""
-    from twin import assembly, loop, scenario
+    from twin import scenario
+    from twin.analysis import loop
+    from twin.scenario import assembly
     quiet = {"sensing.preset": "realistic", "sensing.pressure_noise_Pa": 0.0,
              "sensing.position_noise_m": 0.0, "sensing.position_resolution_m": 0.0}
     base = scenario.with_changes(scenario.load("simple-sine"),

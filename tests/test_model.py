@@ -6,8 +6,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from twin.params import Cylinder, PlantParams
-from twin.plant import Plant, model_path
+from twin.physics.params import Cylinder, PlantParams
+from twin.physics.plant import Plant, model_path
 
 OBJECTS = [
     (mujoco.mjtObj.mjOBJ_BODY, "nbody"), (mujoco.mjtObj.mjOBJ_JOINT, "njnt"),

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from twin import paper
+from twin.experiments import paper
 
 pytestmark = pytest.mark.slow          # 96 runs of 20 s: about 100 s on 2 cores
 

@@ -1,4 +1,4 @@
-"""The physics-only model (twin/physics_model.py): derived from the shipped MJCF, it keeps
+"""The physics-only model (twin/physics/physics_model.py): derived from the shipped MJCF, it keeps
 every joint, limit, equality and mass the physics uses, and the runs on it are bit-identical to
 the runs on the file as written, on both mechanisms and in both fidelities."""
 
@@ -11,8 +11,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from twin import assembly, physics_model, plant, scenario
-from twin.errors import ConfigError
+from twin import scenario
+from twin.core.errors import ConfigError
+from twin.physics import physics_model, plant
+from twin.scenario import assembly
 
 
 def _run(name: str, fidelity: str, physics_only: bool, monkeypatch: pytest.MonkeyPatch

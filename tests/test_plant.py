@@ -10,12 +10,12 @@ import pytest
 from conftest import LoadStep, upward_crossing_period
 
 from twin.control.open_loop import OpenLoop
-from twin.errors import DivergenceError
-from twin.hydraulics import FLOW_NAMES, net_port_flows
-from twin.params import Motor, PlantParams
-from twin.plant import Plant
-from twin.runner import simulate
-from twin.signals import Constant, Step, Table
+from twin.core.errors import DivergenceError
+from twin.physics.hydraulics import FLOW_NAMES, net_port_flows
+from twin.physics.params import Motor, PlantParams
+from twin.physics.plant import Plant
+from twin.physics.signals import Constant, Step, Table
+from twin.simulation.runner import simulate
 
 P = PlantParams()
 CYL = P.cylinder

@@ -14,9 +14,11 @@ import pytest
 import rerun as rr
 from rerun.chunk import RrdReader
 
-from twin import assembly, hydraulics, record, scenario
+from twin import record, scenario
 from twin.control.base import Channel, Controller
-from twin.plant import model_path
+from twin.physics import hydraulics
+from twin.physics.plant import model_path
+from twin.scenario import assembly
 
 RERUN_CLI = Path(sys.executable).parent / "rerun"
 
@@ -176,7 +178,7 @@ def test_unwritable_rrd_path_fails_before_the_run(tmp_path: Path, target: str) -
 
 
 def test_paper_figure_recording_has_both_controllers(tmp_path: Path) -> None:
-    from twin import paper
+    from twin.experiments import paper
     traces = paper.Traces(rate_hz=1000.0)
     for case in ("simple-sine-f1", "simple-sine-f2"):
         for ctl in ("absmc", "pid"):
@@ -209,9 +211,9 @@ class _OwnController(Controller):
 
 
 def test_a_new_controllers_declared_channels_are_recorded(tmp_path: Path) -> None:
-    from twin.plant import Plant
-    from twin.runner import simulate
-    from twin.signals import Constant
+    from twin.physics.plant import Plant
+    from twin.physics.signals import Constant
+    from twin.simulation.runner import simulate
     r = simulate(Plant(), _OwnController(), Constant(0.0), 0.2, x0=0.1)
     series = record.series_for(r)
     assert series["controller/mine"] == [("my state", "my_gain_state", 1e-5)]
@@ -307,7 +309,7 @@ def test_readable_series_events_and_scale(tmp_path: Path) -> None:
 
 
 def test_a_sweeps_diverged_run_gets_a_marked_recording(tmp_path: Path) -> None:
-    from twin import sweep
+    from twin.experiments import sweep
     f = tmp_path / "s.toml"
     f.write_text('base = "open-loop-step"\n[set]\ndt_s = 4e-3\nduration_s = 20.0\nx0_m = 0.01\n'
                  'fidelity = "paper"\n[grid]\n"seed" = [0]\n')
@@ -547,7 +549,7 @@ def test_series_colours_tell_the_lines_apart() -> None:
 
 
 def test_a_run_diverged_before_its_first_row_opens_on_its_event(tmp_path: Path) -> None:
-    from twin.runner import Result
+    from twin.simulation.runner import Result
     scn = scenario.load("simple-sine-f1", ("duration_s=0.01",))
     r, _ = assembly.execute(scn)
     empty = Result(r.names, r.data[:0], r.meta, r.steps[:0])

@@ -9,12 +9,14 @@ from dataclasses import dataclass
 
 import pytest
 
-from twin import assembly, paper, record, scenario
-from twin.config import num
+from twin import record, scenario
 from twin.control import CONTROLLERS
 from twin.control.base import Channel, Controller, ControllerConfig, command_channel
-from twin.errors import ConfigError
-from twin.params import PlantParams
+from twin.core.config import num
+from twin.core.errors import ConfigError
+from twin.experiments import paper
+from twin.physics.params import PlantParams
+from twin.scenario import assembly
 
 
 @dataclass(frozen=True, kw_only=True)

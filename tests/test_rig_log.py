@@ -1,4 +1,4 @@
-"""Replaying a measured log (twin/rig_log.py, ``ddh-twin replay``): logs the twin itself wrote
+"""Replaying a measured log (twin/rig/log.py, ``ddh-twin replay``): logs the twin itself wrote
 with known noise replay to residuals at the noise level, through the speed command (open loop)
 and through the reference (closed loop); bad logs are refused with one line naming the column
 or row."""
@@ -12,8 +12,10 @@ import numpy as np
 import pytest
 from conftest import run_cli
 
-from twin import assembly, rig_log, scenario
-from twin.errors import ConfigError
+from twin import scenario
+from twin.core.errors import ConfigError
+from twin.rig import log as rig_log
+from twin.scenario import assembly
 
 NOISE_X_MM, NOISE_P_BAR = 1e-3, 0.25
 

@@ -60,7 +60,8 @@ def test_good_scenario_runs_and_writes_json(tmp_path: Path) -> None:
 
 
 def test_csv_load_and_sensing(tmp_path: Path) -> None:
-    from twin import assembly, scenario
+    from twin import scenario
+    from twin.scenario import assembly
     (tmp_path / "load.csv").write_text("t_s,force_N\n0,0\n0.05,2000\n")
     f = tmp_path / "s.toml"
     f.write_text(GOOD.replace('kind = "F1"', 'kind = "table"\nfile = "load.csv"')

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from twin import signals
+from twin.physics import signals
 
 H = 1e-5           # central-difference step [s]; error O(H^2 y''') is far below 1e-6 relative
 

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import pytest
 
-from twin import sweep
-from twin.errors import ConfigError
-from twin.metrics import METRIC_KEYS
+from twin.core.errors import ConfigError
+from twin.experiments import sweep
+from twin.simulation.metrics import METRIC_KEYS
 
 SMALL = """\
 description = "test grid"

@@ -1,6 +1,6 @@
-"""One tuning procedure for every controller (twin/tune.py): disjoint training and held-out
-sets, a reproducible and resumable search, tuned parameters that satisfy their own constraints
-when re-run, and ``--tuned`` picking the values of the run's setting."""
+"""One tuning procedure for every controller (twin/experiments/tune.py): disjoint training and
+held-out sets, a reproducible and resumable search, tuned parameters that satisfy their own
+constraints when re-run, and ``--tuned`` picking the values of the run's setting."""
 
 from __future__ import annotations
 
@@ -11,8 +11,11 @@ from pathlib import Path
 import pytest
 from conftest import run_cli
 
-from twin import assembly, cases, scenario, tune, tuned
-from twin.errors import ConfigError
+from twin import scenario
+from twin.control import tuned
+from twin.core.errors import ConfigError
+from twin.experiments import cases, tune
+from twin.scenario import assembly
 
 #: Two short cases: what a test can afford (the shipped training set runs 6 x 10 s).
 SHORT = (cases.Case("sine F1 0.3 s, mass x 2", "simple-sine-f1",
@@ -50,7 +53,7 @@ def test_the_training_set_brackets_every_perturbed_parameter() -> None:
 def test_the_monte_carlo_cases_are_the_sweeps_own_samples() -> None:
     """One way to draw a plant: the evaluation's Monte-Carlo cases are the first samples of the
     shipped sweep monte-carlo-tuned, as its runs carry them."""
-    from twin.sweep import spec
+    from twin.experiments.sweep import spec
     sweep = spec.load("monte-carlo-tuned")
     mc = cases.monte_carlo(3)
     want = [{k: r.inputs[k] for k in sweep.mc_keys} for r in sweep.runs[:3]]

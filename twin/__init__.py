@@ -4,7 +4,7 @@ Layers, data flowing one way: ``params`` (frozen SI dataclasses) -> ``hydraulics
 (pure functions) -> ``plant`` (MuJoCo coupling) -> ``runner`` (owns time) -> ``Result``.
 """
 
-from twin.errors import ConfigError, DivergenceError, TwinError
+from twin.core.errors import ConfigError, DivergenceError, TwinError
 
 __version__ = "0.1.0"
 

@@ -37,7 +37,6 @@ from typing import Any
 
 import numpy as np
 
-from twin.config import Tunable, choice, flag, num, numbers
 from twin.control.base import (
     Channel,
     CompiledController,
@@ -45,8 +44,9 @@ from twin.control.base import (
     Layout,
     command_channel,
 )
-from twin.jit import njit
-from twin.params import PlantParams
+from twin.core.config import Tunable, choice, flag, num, numbers
+from twin.core.jit import njit
+from twin.physics.params import PlantParams
 
 ESTIMATES = ("tau1_hat", "tau2_hat", "tau3_hat", "tau4_hat", "a4_hat")
 

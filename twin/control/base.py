@@ -19,8 +19,8 @@ Compiled controllers (all shipped ones) are :class:`CompiledController`: the law
 function of :data:`KERNEL_SIGNATURE` over a parameter, a state and a signal array, whose layout
 is declared once by a :class:`Layout` (names -> indices -> sizes; the law reads ``p[P.kp]``).
 The same source is compiled twice: for arrays (``update``) and, as a numba ``cfunc``, for
-pointers (``kernel``, which the compiled closed loop of twin/runner.py calls; a pointer is
-indexed as an array is), so both paths give the same numbers.
+pointers (``kernel``, which the compiled closed loop of twin/simulation/runner.py calls; a pointer
+is indexed as an array is), so both paths give the same numbers.
 """
 
 from __future__ import annotations
@@ -37,10 +37,10 @@ import numba
 import numpy as np
 from numba import types
 
-from twin import jit
-from twin.config import Config, Tunable, flag, num, tunable_fields
-from twin.jit import njit
-from twin.params import PlantParams
+from twin.core import jit
+from twin.core.config import Config, Tunable, flag, num, tunable_fields
+from twin.core.jit import njit
+from twin.physics.params import PlantParams
 
 _F8 = types.float64
 _PTR = types.CPointer(types.float64)  # type: ignore[no-untyped-call]
@@ -65,7 +65,7 @@ class Kernel(NamedTuple):
 def kernel_function(law: Any) -> Any:
     """The cfunc of KERNEL_SIGNATURE (cached on disk) compiled from the source of ``law``, a
     function of that signature that indexes its three arrays; under NUMBA_DISABLE_JIT the law
-    itself, which the closed loop then calls with the arrays (twin.jit.pointer)."""
+    itself, which the closed loop then calls with the arrays (twin.core.jit.pointer)."""
     if jit.DISABLED:
         return law
     return numba.cfunc(KERNEL_SIGNATURE, cache=True)(getattr(law, "py_func", law))

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from twin.params import PlantParams
+from twin.physics.params import PlantParams
 
 #: Positions at which margins are checked over the stroke (fractions of the stroke).
 STROKE_FRACTIONS = tuple(i / 20.0 for i in range(21))

@@ -8,15 +8,15 @@ from typing import Any
 
 import numpy as np
 
-from twin.config import nested
 from twin.control.base import Controller, ControllerConfig, Kernel, kernel_function
-from twin.jit import njit
-from twin.params import PlantParams
-from twin.signals import sample
+from twin.core.config import nested
+from twin.core.jit import njit
+from twin.physics.params import PlantParams
+from twin.physics.signals import sample
 
 
 def _speeds() -> Any:
-    from twin.signal_configs import SPEEDS
+    from twin.physics.signal_configs import SPEEDS
     return SPEEDS
 
 

@@ -31,8 +31,8 @@ from twin.control.base import (
     velocity_feedforward_rev_per_m,
 )
 from twin.control.linear import LinearController
-from twin.jit import njit
-from twin.params import PlantParams
+from twin.core.jit import njit
+from twin.physics.params import PlantParams
 
 CHANNELS = (
     Channel("pff_error", "m", "p-ff", "error"),

@@ -27,7 +27,6 @@ from typing import Any
 
 import numpy as np
 
-from twin.config import Tunable, flag, num
 from twin.control.base import (
     BaselineConfig,
     Channel,
@@ -39,8 +38,9 @@ from twin.control.base import (
     velocity_feedforward_rev_per_m,
 )
 from twin.control.linear import LinearController
-from twin.jit import njit
-from twin.params import PlantParams
+from twin.core.config import Tunable, flag, num
+from twin.core.jit import njit
+from twin.physics.params import PlantParams
 
 CHANNELS = (
     Channel("piad_error", "m", "pi-ad", "error"),

@@ -19,7 +19,6 @@ from typing import Any
 
 import numpy as np
 
-from twin.config import Tunable, num
 from twin.control.base import (
     BaselineConfig,
     Channel,
@@ -30,8 +29,9 @@ from twin.control.base import (
     limit_and_integrate,
 )
 from twin.control.linear import LinearController
-from twin.jit import njit
-from twin.params import PlantParams
+from twin.core.config import Tunable, num
+from twin.core.jit import njit
+from twin.physics.params import PlantParams
 
 CHANNELS = (
     Channel("pid_error", "m", "pid", "error"),

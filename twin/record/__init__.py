@@ -1,9 +1,9 @@
 """rerun recordings of a result: 3D scene, time series, events, metadata and a blueprint.
 
-The recorder observes a finished :class:`twin.runner.Result` (or the partial result of a diverged
-run) and never steers a simulation: every sample is decimated from the result's arrays and sent
-with ``send_columns`` on a ``sim_time`` timeline in seconds. Data is SI inside the twin; the series
-are converted to display units here, at the edge, and the unit is in each series name.
+The recorder observes a finished :class:`twin.simulation.runner.Result` (or the partial result of a
+diverged run) and never steers a simulation: every sample is decimated from the result's arrays and
+sent with ``send_columns`` on a ``sim_time`` timeline in seconds. Data is SI inside the twin; the
+series are converted to display units here, at the edge, and the unit is in each series name.
 
 Entity layout (see :data:`SERIES`):
   /world/...               MJCF geometry, body poses, oil columns coloured by pressure, load arrow,

@@ -1,6 +1,6 @@
 """Bode plots as a recording (``ddh-twin analyze frequency --rrd``): magnitude [dB] and phase
-[deg] of every curve of twin.linearize.bode_curves, on the timeline ``frequency_mHz`` (rerun's
-plot axis is a timeline: integer millihertz, linear; zoom into the band of interest)."""
+[deg] of every curve of twin.analysis.frequency.bode_curves, on the timeline ``frequency_mHz``
+(rerun's plot axis is a timeline: integer millihertz, linear; zoom into the band of interest)."""
 
 from __future__ import annotations
 
@@ -15,9 +15,10 @@ import twin
 
 
 def write_bode(path: str | Path, curves: list[tuple[str, str, Any, Any]], title: str,
-               output: str = "x") -> Path:
+               output: str = "x", sink: Any = None) -> Path:
     """One recording: per group (``plant``, ``loop``) a magnitude and a phase panel, one series
-    per curve (its label the series name)."""
+    per curve (its label the series name); into ``path``, or to ``sink(rec, layout)`` (a live
+    viewer, twin.record.live_sink)."""
     path = Path(path)
     rec = rr.RecordingStream("ddh_twin_bode", recording_id=f"bode-{title}")
     rec.send_recording_name(f"Bode: {title}")
@@ -43,9 +44,13 @@ def write_bode(path: str | Path, curves: list[tuple[str, str, Any, Any]], title:
     rec.log("description", rr.TextDocument(
         f"ddh-twin {twin.__version__}: {title}. x axis: frequency in mHz (linear)."),
         static=True)
-    rec.save(str(path), default_blueprint=rrb.Blueprint(
-        rrb.Grid(*views), rrb.TimePanel(timeline="frequency_mHz", state="collapsed"),
-        collapse_panels=True))
+    layout = rrb.Blueprint(rrb.Grid(*views),
+                           rrb.TimePanel(timeline="frequency_mHz", state="collapsed"),
+                           collapse_panels=True)
+    if sink is not None:
+        sink(rec, layout)
+    else:
+        rec.save(str(path), default_blueprint=layout)
     rec.flush()
     rec.disconnect()
     return path

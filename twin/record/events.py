@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from twin.record.series import drive_limits
-from twin.runner import Result
+from twin.simulation.runner import Result
 
 # -- events ----------------------------------------------------------------------------------------
 

@@ -20,7 +20,7 @@ from twin.record.series import (
     error_unit,
     values,
 )
-from twin.runner import Result
+from twin.simulation.runner import Result
 
 
 def whole_time(t0: float, t1: float) -> Any:

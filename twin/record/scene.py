@@ -1,6 +1,6 @@
 """The 3D scene of a run: the MJCF's geoms, every body's pose from the recorded slide position
-(the boom's joints closed around it by twin.boom, its payload placed by the events the result
-says happened), the oil columns coloured by pressure, the load arrow, the turning rotor."""
+(the boom's joints closed around it by twin.physics.boom, its payload placed by the events the
+result says happened), the oil columns coloured by pressure, the load arrow, the turning rotor."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import numpy as np
 import rerun as rr
 
 from twin.record.series import BAR, PRESSURE_SCALE_BAR, pressure_colors
-from twin.runner import Result
+from twin.simulation.runner import Result
 
 # -- the scene ------------------------------------------------------------------------------------
 
@@ -74,11 +74,12 @@ def _body_poses(model: mujoco.MjModel, xs: np.ndarray
 def _mechanism_poses(model: mujoco.MjModel, xs: np.ndarray, ts: np.ndarray,
                      result: Result) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """World pose of every body at every frame for a linkage (model/boom.xml): the joints
-    closed around the slide position x (twin.boom.set_pose), the payload where the result says
-    it was (``meta["mechanism"]`` and the events the runner carried out): on its stand
-    (twin.boom.park_payload) until it was picked up, on the hook (twin.boom.hang_payload) until
+    closed around the slide position x (twin.physics.boom.set_pose), the payload where the result
+    says it was (``meta["mechanism"]`` and the events the runner carried out): on its stand
+    (twin.physics.boom.park_payload) until it was picked up, on the hook
+    (twin.physics.boom.hang_payload) until
     it was set down, then where it was set down."""
-    from twin.boom import BoomGeometry, hang_payload, park_payload, set_pose
+    from twin.physics.boom import BoomGeometry, hang_payload, park_payload, set_pose
     geometry = BoomGeometry.of(model)
     data = mujoco.MjData(model)
     info = result.meta.get("mechanism") or {}

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from twin.runner import Result
+from twin.simulation.runner import Result
 
 BAR = 1e-5             # Pa -> bar
 MM = 1e3               # m -> mm
@@ -31,7 +31,7 @@ FLOW_LABELS = {
 }
 
 #: The power-flow panel: each component's mean power between recorded rows [W] (the rate of its
-#: cumulative energy, twin/energy.py), the input first.
+#: cumulative energy, twin/physics/energy.py), the input first.
 POWER_LABELS = {
     "energy_input_J": "shaft input", "energy_motor_friction_J": "motor friction",
     "energy_pump_a_J": "pump A loss", "energy_pump_b_J": "pump B loss",
@@ -139,7 +139,7 @@ def error_unit(result: Result) -> tuple[str, float]:
 
 def drive_limits(result: Result) -> tuple[float | None, float | None]:
     """(torque limit [N*m], speed command limit [rev/s]) of the drive the result says ran
-    (``meta["drive"]``, twin.plant.Plant.drive_info); None where it has none."""
+    (``meta["drive"]``, twin.physics.plant.Plant.drive_info); None where it has none."""
     drive = result.meta.get("drive") or {}
     return drive.get("torque_limit_Nm"), drive.get("speed_limit_rev_per_s")
 

@@ -24,7 +24,7 @@ from twin.record.series import (
     stride_for,
     values,
 )
-from twin.runner import Result
+from twin.simulation.runner import Result
 
 
 def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
@@ -187,7 +187,7 @@ def write_scenario_run(path: str | Path, result: Result, scn: Any, *, series_hz:
 
 def scenario_model(scn: Any) -> mujoco.MjModel:
     """The shipped MJCF a scenario's plant uses (for its scene)."""
-    from twin.plant import shipped_model
+    from twin.physics.plant import shipped_model
     return mujoco.MjModel.from_xml_path(str(shipped_model(scn.plant)))
 
 

@@ -1,0 +1,141 @@
+"""The command line's analysis and export commands: ``analyze`` (frequency, energy),
+``replay``, ``calibrate`` and ``export-fmu`` (twin/cli/main.py registers them; each body lives
+beside what it works on)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+from typing import Any
+
+from twin import scenario
+from twin.cli import recording
+from twin.core import files
+from twin.core.errors import ConfigError
+
+
+def _scenario_of(args: argparse.Namespace) -> None:
+    """replay and calibrate take the scenario positionally, as every command does, or as
+    ``--scenario`` (kept as an alias): exactly one of the two."""
+    flag = args.scenario_flag
+    if args.scenario is None and flag is None:
+        raise ConfigError(f"{args.command}: no scenario; allowed: {args.command} LOG SCENARIO "
+                          "(a TOML file or a shipped name)")
+    if args.scenario is not None and flag is not None and flag != args.scenario:
+        raise ConfigError(f"--scenario {flag}: the scenario is also given as {args.scenario}; "
+                          "allowed: one of the two")
+    args.scenario = args.scenario if args.scenario is not None else flag
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """The twin replayed against a measured log (twin/rig/log.py)."""
+    from twin.rig import log as rig_log
+    _scenario_of(args)
+    mapping = dict(files.parse_assignment(m, "--map") for m in args.map)
+    log = rig_log.read(args.log, {k: str(v) for k, v in mapping.items()})
+    scn = scenario.load(args.scenario, args.set)
+    if args.json:
+        files.check_writable(Path(args.json), "--json")
+    recording.check(args, args.json)
+    result, residuals = rig_log.replay(log, scn, args.drive)
+    print(rig_log.report(residuals))
+    from twin import record
+    for path, sink in recording.targets(args):
+        record.write_scenario_run(path, result, scn, sink=sink)
+        if sink is None:
+            print(f"recording (rig's log beside the twin) written to {path}")
+    if args.json:
+        files.dump_json(Path(args.json), {r.channel: {"rms": r.rms, "max_abs": r.max_abs,
+                                                      "unit": r.unit} for r in residuals})
+    return 0
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    """frequency: the twin linearised at rest (twin/analysis/loop.py); energy: a run's energy per
+    component (twin/analysis/energy_report.py)."""
+    from twin.analysis import energy_report, loop_design
+    if args.what == "frequency":
+        recording.check(args, args.json)
+        args.recordings = recording.targets(args)
+    print((energy_report if args.what == "energy" else loop_design).command(args))
+    return 0
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """The twin's plant keys fitted to a measured log (twin/rig/calibrate.py)."""
+    from twin.rig import calibrate_report
+    _scenario_of(args)
+    print(calibrate_report.command(args))
+    return 0
+
+
+def cmd_export_fmu(args: argparse.Namespace) -> int:
+    """The scenario's plant as an FMI 2.0 co-simulation FMU (twin/interfaces/fmu.py)."""
+    from twin.interfaces import fmu
+    print(fmu.command(args))
+    return 0
+
+
+def add_analysis_commands(sub: Any) -> None:
+    """The parsers of analyze, replay, calibrate and export-fmu."""
+    an = sub.add_parser("analyze", help="frequency: the plant linearised at rest (natural "
+                        "frequency, damping, Bode table); energy: a run's energy per component")
+    an.add_argument("what", choices=["frequency", "energy"])
+    an.add_argument("scenario", help="a scenario TOML file or the name of a shipped one")
+    an.add_argument("--at", action="append", help="frequency: a position in m (x=0.2 or 0.2; "
+                    "repeatable; default: a quarter, half and three quarters of the stroke)")
+    an.add_argument("--load", type=float, help="frequency: load at rest [N] (default 0)")
+    an.add_argument("--output", choices=["x", "v", "p_a", "p_b", "p_l"], help="frequency: "
+                    "the Bode output (default x)")
+    an.add_argument("--controller", help="frequency: also the loop of pid, p-ff or pi-ad; "
+                    "energy: run this controller kind")
+    an.add_argument("--tuned", action="store_true", help="the controller's tuned values")
+    an.add_argument("--design", action="store_true", help="frequency: --controller p-ff|pi-ad "
+                    "designed by its procedure on this plant")
+    recording.add_flags(an, "the Bode plots (frequency)")
+    an.add_argument("--cycles", action="store_true", help="energy: every cycle's balance too")
+    an.add_argument("--json", help="the numbers as JSON into this file (frequency: per position "
+                    "the rest point, f_n, zeta, analytic f_n, Bode rows; energy: the balance)")
+    an.add_argument("--png", help="a picture (extra plots): Bode plots or energy bars")
+    an.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    an.set_defaults(func=cmd_analyze)
+    rp = sub.add_parser("replay", help="drive the twin as a measured log says and show where it "
+                        "disagrees (residual per channel)")
+    _log_arguments(rp)
+    rp.add_argument("--json", help="also write the residuals to this JSON file")
+    recording.add_flags(rp, "the log beside the twin")
+    rp.set_defaults(func=cmd_replay)
+    ca = sub.add_parser("calibrate", help="fit plant keys to a measured log: estimates with 95 %% "
+                        "intervals, what the log cannot identify, the calibrated scenario")
+    _log_arguments(ca)
+    ca.add_argument("--fit", action="append", required=True, metavar="KEY[,KEY...]",
+                    help="plant keys to fit, e.g. plant.fluid.bulk_modulus_Pa")
+    ca.add_argument("--bounds", action="append", default=[], metavar="KEY=LO:HI",
+                    help="a fitted key's bounds (default: 1/10 to 10 x its start)")
+    ca.add_argument("--train", metavar="T0:T1", help="training window [s from the log's "
+                    "start] (default: the first 70 %%)")
+    ca.add_argument("--validate", metavar="T0:T1", help="held-out window (default: the rest)")
+    ca.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                    help="threads for each Jacobian's runs (default: the cores)")
+    ca.add_argument("--keep-start", action="store_true", help="take the start pressures from "
+                    "the log (default: fit them too, as nuisance keys)")
+    ca.add_argument("--out", help="write the calibrated scenario to this TOML file")
+    ca.set_defaults(func=cmd_calibrate)
+    ex = sub.add_parser("export-fmu", help="the scenario's plant as an FMI 2.0 co-simulation "
+                        "FMU (inputs: speed command, load; extra fmu)")
+    ex.add_argument("scenario", help="a scenario TOML file or the name of a shipped one")
+    ex.add_argument("out", help="the FMU file to write (NAME.fmu)")
+    ex.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ex.set_defaults(func=cmd_export_fmu)
+
+
+def _log_arguments(p: Any) -> None:
+    p.add_argument("log", help="a CSV or Parquet log (docs/usage.md: the log format)")
+    p.add_argument("scenario", nargs="?", help="the scenario whose plant is replayed (a TOML "
+                   "file or the name of a shipped one)")
+    p.add_argument("--scenario", dest="scenario_flag", metavar="SCENARIO",
+                   help="the same, as a flag (the form before 0.2)")
+    p.add_argument("--drive", default="speed", choices=["speed", "reference"])
+    p.add_argument("--map", action="append", default=[], metavar="THEIRS=OURS")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")

@@ -1,0 +1,59 @@
+"""The committed tuned parameters (twin/control/tuned.json, written by twin/experiments/tune.py):
+read once per version of the file; what a scenario's ``controller.tuned = true`` takes."""
+
+from __future__ import annotations
+
+import functools
+import json
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from twin.core.errors import ConfigError
+
+#: The committed tuned parameters, per "kind/fidelity/sensing".
+TUNED_FILE = "tuned.json"
+
+__all__ = ["TUNED_FILE", "read_tuned", "setting_key", "tuned_params"]
+
+
+def setting_key(kind: str, fidelity: str, sensing: str) -> str:
+    return f"{kind}/{fidelity}/{sensing}"
+
+
+def read_tuned(path: Path | None = None) -> dict[str, Any]:
+    """The tuned parameters with their provenance, by :func:`setting_key` (the package's
+    twin/control/tuned.json, or ``path``); read once per version of the file and shared:
+    treat as read-only (twin.experiments.tune.record copies before it changes it)."""
+    where = Path(str(resources.files("twin.control") / TUNED_FILE)) if path is None else path
+    try:
+        stamp = where.stat().st_mtime_ns
+    except OSError as err:
+        raise ConfigError(f"tuned file: cannot read {where}: {err.strerror}") from None
+    return _read_tuned(str(where), stamp)
+
+
+@functools.lru_cache(maxsize=8)
+def _read_tuned(path: str, stamp: int) -> dict[str, Any]:
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as err:
+        raise ConfigError(f"tuned file: cannot read {path}: {err.strerror}") from None
+    try:
+        data = json.loads(text)
+    except ValueError as err:
+        raise ConfigError(f"tuned file: not JSON: {err}") from None
+    return data if isinstance(data, dict) else {}
+
+
+def tuned_params(kind: str, fidelity: str, sensing: str) -> dict[str, Any]:
+    """The committed tuned parameters of a controller for a setting, or a ConfigError naming
+    the settings that have some."""
+    table = read_tuned()
+    key = setting_key(kind, fidelity, sensing)
+    if key not in table:
+        have = sorted(table) or ["none"]
+        raise ConfigError(f"controller.tuned: no tuned parameters for {key}; tuned: "
+                          f"{', '.join(have)} (ddh-twin tune {kind} --fidelity {fidelity} "
+                          f"--sensing {sensing})")
+    return dict(table[key]["params"])

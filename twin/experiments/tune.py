@@ -1,0 +1,406 @@
+"""One tuning procedure for every controller: the same optimiser, budget and objective, a stated
+training set, and the tuned parameters kept as data with their provenance.
+
+**Setting.** A controller is tuned for the setting it is judged in: a fidelity (``paper`` |
+``full``) and a sensor preset (``ideal`` | ``realistic``, twin.physics.sensing.PRESETS).
+
+**Search space.** The fields the controller's config declares tunable
+(``ControllerConfig.tunables()``: range and scale; a list field such as ABSMC's lambda is one
+dimension per element), log-scaled fields searched in log10. Structural options (projection,
+initial estimates, feed-forward) stay as the config gives them.
+
+**Objective** (the same for all; smaller is better), over the training cases:
+
+    J = max over cases of c_i,     c_i = RMS error [m]                  when the run survives
+                                         and is at a drive limit at most LIMIT_SHARE of the time
+                                   c_i = 1 + (1 - t_div / T)            when it diverges at t_div
+                                   c_i = 0.5 + share at the limit / 2   when it sits at a limit
+                                   c_i = 2                              when the values are refused
+
+so survival of every training case and the limit share are constraints (any infeasible
+candidate costs more than any feasible one) and the worst case's RMS is minimised.
+
+**Optimiser.** scipy's differential evolution (``best1bin``, mutation 0.5-1, recombination
+0.7, Latin-hypercube start, no gradient polish, ``updating = "deferred"`` so a generation's
+candidates run in parallel on threads; the compiled loop releases the GIL). Why it: global,
+derivative-free and bounded, indifferent to the discontinuities a divergence makes, in scipy
+already, and reproducible from its seed. CMA-ES would need a new dependency for a similar
+search.
+
+**Budget** = the number of simulated runs (candidates x training cases); the generations follow
+from it and the population (:func:`plan`). Every evaluation goes to a journal (one JSON line per
+candidate); a run started again with the same journal replays it (same seed, same candidates)
+and so resumes where it stopped.
+
+**Training and held-out sets** are disjoint and stated in twin/experiments/cases.py
+(:data:`TRAINING`,
+:data:`HELD_OUT`, :data:`EVALUATION`): training on perturbed plants of the loaded simple sine
+(10 s, from the retracted end stop, each parameter on both sides of nominal), evaluation on the
+paper's six cases with the nominal plant (20 s) and on other loads, starts, long runs, a
+Monte-Carlo sample and the boom.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from twin import scenario
+from twin.control import CONTROLLERS
+from twin.control.tuned import read_tuned, setting_key
+from twin.core.config import Tunable
+from twin.core.errors import ConfigError, DivergenceError
+from twin.experiments.cases import EVALUATION, HELD_OUT, TRAINING, Case
+from twin.physics.params import FIDELITIES
+from twin.physics.sensing import PRESETS
+from twin.scenario import assembly
+from twin.simulation.metrics import METRICS_RECORD_EVERY
+
+#: A run at a drive limit longer than this share of its steps is not tracking (infeasible).
+LIMIT_SHARE = 0.05
+#: DE's population per dimension, its mutation and recombination.
+POPSIZE, MUTATION, RECOMBINATION = 8, (0.5, 1.0), 0.7
+
+
+def check_setting(kind: str, fidelity: str, sensing: str) -> None:
+    if kind not in CONTROLLERS or not CONTROLLERS[kind].tunables():
+        allowed = [k for k, c in CONTROLLERS.items() if c.tunables()]
+        raise ConfigError(f"tune: got controller {kind!r}; allowed: {', '.join(allowed)}")
+    if fidelity not in FIDELITIES:
+        raise ConfigError(f"--fidelity: got {fidelity!r}; allowed: {', '.join(FIDELITIES)}")
+    if sensing not in PRESETS:
+        raise ConfigError(f"--sensing: got {sensing!r}; allowed: {', '.join(PRESETS)}")
+
+
+@dataclass(frozen=True)
+class Dimension:
+    """One searched number: the config key, its element (lists) and its Tunable."""
+
+    key: str
+    index: int | None
+    tunable: Tunable
+
+    @property
+    def bounds(self) -> tuple[float, float]:
+        t = self.tunable
+        return (math.log10(t.lo), math.log10(t.hi)) if t.scale == "log" else (t.lo, t.hi)
+
+    def value(self, u: float) -> float:
+        return float(10.0 ** u) if self.tunable.scale == "log" else float(u)
+
+    @property
+    def label(self) -> str:
+        return self.key if self.index is None else f"{self.key}[{self.index}]"
+
+
+def dimensions(kind: str) -> list[Dimension]:
+    """The search space of a controller kind (module doc)."""
+    cfg = CONTROLLERS[kind]
+    defaults = cfg().resolve(_nominal())
+    out = []
+    for key, t in cfg.tunables().items():
+        current = getattr(defaults, "lam" if key == "lambda" else key)
+        if isinstance(current, tuple):
+            out += [Dimension(key, i, t) for i in range(len(current))]
+        else:
+            out.append(Dimension(key, None, t))
+    return out
+
+
+def _nominal() -> Any:
+    from twin.physics.params import PlantParams
+    return PlantParams()
+
+
+def decode(dims: Sequence[Dimension], x: Sequence[float]) -> dict[str, Any]:
+    """The typed controller changes of a point of the search space."""
+    out: dict[str, Any] = {}
+    lists: dict[str, dict[int, float]] = {}
+    for d, u in zip(dims, x, strict=True):
+        if d.index is None:
+            out[f"controller.{d.key}"] = d.value(u)
+        else:
+            lists.setdefault(d.key, {})[d.index] = d.value(u)
+    for key, elems in lists.items():
+        out[f"controller.{key}"] = [elems[i] for i in range(len(elems))]
+    return out
+
+
+def case_scenario(case: Case, kind: str, fidelity: str, sensing: str,
+                  params: Mapping[str, Any]) -> scenario.Scenario:
+    """The scenario of one case for a controller and setting with the given parameters."""
+    return scenario.with_changes(scenario.load(case.scenario), {
+        "controller.kind": kind, **params, "fidelity": fidelity, "sensing.preset": sensing,
+        **case.changes, "record_every": METRICS_RECORD_EVERY})
+
+
+def run_case(case: Case, kind: str, fidelity: str, sensing: str,
+             params: Mapping[str, Any]) -> dict[str, Any]:
+    """One case: its cost (module doc) and what it measured."""
+    try:
+        scn = case_scenario(case, kind, fidelity, sensing, params)
+    except ConfigError as err:
+        return {"cost": 2.0, "status": "refused", "message": str(err)}
+    try:
+        _, m = assembly.execute(scn)
+    except DivergenceError as err:
+        return {"cost": 1.0 + (1.0 - err.time_s / scn.duration_s), "status": "diverged",
+                "diverged_at_s": err.time_s}
+    share = m["share_at_limit"]
+    rms = m["rms_error_m"]
+    if not math.isfinite(rms):
+        return {"cost": 1.0, "status": "diverged", "diverged_at_s": scn.duration_s}
+    cost = rms if share <= LIMIT_SHARE else 0.5 + 0.5 * share
+    return {"cost": cost, "status": "ok" if share <= LIMIT_SHARE else "at limit",
+            "rms_error_m": rms, "max_abs_error_after_settle_m":
+            m.get("max_abs_error_after_settle_m", math.nan), "share_at_limit": share}
+
+
+def plan(n_dims: int, n_cases: int, budget: int) -> tuple[int, int]:
+    """(population, generations after the first) that spend at most ``budget`` runs."""
+    pop = POPSIZE * n_dims
+    per_generation = pop * n_cases
+    if budget < per_generation:
+        raise ConfigError(f"--budget: got {budget} runs; allowed: at least {per_generation} "
+                          f"(one generation of {pop} candidates x {n_cases} training cases)")
+    return pop, budget // per_generation - 1
+
+
+@dataclass
+class Tuning:
+    """The outcome of :func:`tune`: the best parameters, their cost and the provenance."""
+
+    kind: str
+    fidelity: str
+    sensing: str
+    params: dict[str, Any]
+    objective: float
+    training: list[dict[str, Any]]
+    runs: int
+    provenance: dict[str, Any]
+
+
+def tune(kind: str, fidelity: str, sensing: str, *, budget: int = 2000, seed: int = 0,
+         workers: int = 2, journal: Path | None = None, training: Sequence[Case] = TRAINING,
+         say: Callable[[str], None] | None = None) -> Tuning:
+    """Tune ``kind`` for (fidelity, sensing) by the procedure of the module doc."""
+    from scipy.optimize import differential_evolution
+    check_setting(kind, fidelity, sensing)
+    dims = dimensions(kind)
+    pop, generations = plan(len(dims), len(training), budget)
+    stamp = journal_stamp(kind, fidelity, sensing, training)
+    done = _read_journal(journal, stamp)
+    counter = {"runs": 0, "replayed": 0}
+    out = open(journal, "a", encoding="utf-8") if journal is not None else None  # noqa: SIM115
+    say = say or (lambda s: None)
+
+    def cost(x: np.ndarray) -> float:
+        key = json.dumps([float(v) for v in x])
+        if key in done:
+            counter["replayed"] += 1
+            return float(done[key]["cost"])
+        params = decode(dims, list(x))
+        cases = [run_case(c, kind, fidelity, sensing, params) for c in training]
+        counter["runs"] += len(cases)
+        worst = float(max(c["cost"] for c in cases))
+        done[key] = {"cost": worst, "cases": cases}
+        if out is not None:
+            out.write(json.dumps({"x": key, "cost": worst, "cases": cases, **stamp}) + "\n")
+            out.flush()
+        return worst
+
+    start = time.perf_counter()
+    generation = [0]
+
+    def progress(intermediate_result: Any) -> None:
+        generation[0] += 1
+        say(f"generation {generation[0]}/{generations + 1}: best J = "
+            f"{float(intermediate_result.fun) * 1e3:.4g} mm, {counter['runs']} runs "
+            f"({counter['replayed']} candidates replayed), {time.perf_counter() - start:.0f} s")
+
+    try:
+        with ThreadPoolExecutor(max(1, workers)) as pool:
+            res = differential_evolution(
+                cost, [d.bounds for d in dims], strategy="best1bin", maxiter=generations,
+                popsize=POPSIZE, mutation=MUTATION, recombination=RECOMBINATION, seed=seed,
+                polish=False, init="latinhypercube", updating="deferred", workers=pool.map,
+                tol=0.0, atol=0.0, callback=progress)
+    finally:
+        if out is not None:
+            out.close()
+    best = decode(dims, list(res.x))
+    cases = done[json.dumps([float(v) for v in res.x])]["cases"]
+    provenance = {
+        "procedure": (f"scipy differential_evolution best1bin, population {pop} "
+                      f"({POPSIZE} x {len(dims)} dimensions), mutation {MUTATION}, recombination "
+                      f"{RECOMBINATION}, Latin-hypercube start, no polish, {generations + 1} "
+                      "generations"),
+        "search_space": {d.label: [d.tunable.lo, d.tunable.hi, d.tunable.scale] for d in dims},
+        "budget_runs": budget, "runs": int(res.nfev) * len(training), "seed": seed,
+        "objective": ("worst RMS error over the training cases [m]; a diverged run costs "
+                      "1 + (1 - t/T), a run at a drive limit more than "
+                      f"{LIMIT_SHARE:.0%} of the time 0.5 + half its share"),
+        "training": [{"name": c.name, "scenario": c.scenario, "changes": dict(c.changes)}
+                     for c in training],
+        "wall_s": round(time.perf_counter() - start, 1),   # of this invocation
+        "replayed_from_journal": counter["replayed"],
+        "date": datetime.now(UTC).strftime("%Y-%m-%d"),
+    }
+    return Tuning(kind, fidelity, sensing, {k.removeprefix("controller."): v
+                                            for k, v in best.items()},
+                  float(res.fun), cases, int(res.nfev) * len(training), provenance)
+
+
+def journal_stamp(kind: str, fidelity: str, sensing: str, training: Sequence[Case]
+                  ) -> dict[str, Any]:
+    """What a journal row's cost depends on besides the candidate: the setting and the training
+    set (a row written for another setting or training set must not be replayed)."""
+    return {"setting": setting_key(kind, fidelity, sensing),
+            "training": [c.key for c in training]}
+
+
+def _read_journal(path: Path | None, stamp: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    if path is None or not path.exists():
+        return {}
+    out = {}
+    lines = path.read_text(encoding="utf-8").splitlines()
+    for i, line in enumerate(lines, 1):
+        try:
+            row = json.loads(line)
+            entry = {"cost": float(row["cost"]), "cases": row["cases"]}
+            written_for = {k: row.get(k) for k in stamp}
+        except (ValueError, KeyError, TypeError):
+            if i == len(lines):
+                break                      # a torn last line: the interrupted candidate
+            raise ConfigError(f"--journal: {path.name} line {i} is not a tuning journal "
+                              "row") from None
+        if written_for != dict(stamp):
+            raise ConfigError(
+                f"--journal: {path.name} line {i} was written for "
+                f"{written_for.get('setting') or 'another version'} with "
+                f"{len(written_for.get('training') or [])} other training cases; allowed: a "
+                f"journal of {stamp['setting']} with this training set (or a new file)")
+        out[row["x"]] = entry
+    return out
+
+
+def evaluate(kind: str, fidelity: str, sensing: str, params: Mapping[str, Any],
+             cases: Sequence[Case] = EVALUATION, workers: int = 2) -> list[dict[str, Any]]:
+    """The evaluation cases (default: every held-out case, :data:`EVALUATION`) with the given
+    controller parameters (keys as in the config)."""
+    changes = {f"controller.{k}": v for k, v in params.items()}
+    with ThreadPoolExecutor(max(1, workers)) as pool:
+        rows = list(pool.map(lambda c: run_case(c, kind, fidelity, sensing, changes), cases))
+    return [{"name": c.name, **r} for c, r in zip(cases, rows, strict=True)]
+
+
+# -- the committed tuned parameters (read in twin/control/tuned.py) --------------------------------
+
+def record(tuning: Tuning, held_out: list[dict[str, Any]], path: Path) -> None:
+    """Write (merge) a tuning into a tuned file: parameters, objective, provenance, the
+    training and held-out results."""
+    table = copy.deepcopy(read_tuned(path)) if path.exists() else {}
+    table[setting_key(tuning.kind, tuning.fidelity, tuning.sensing)] = {
+        "params": tuning.params, "objective_m": tuning.objective,
+        **tuning.provenance, "training_results": tuning.training, "held_out": held_out}
+    _write(table, path)
+
+
+def record_evaluation(key: str, held_out: list[dict[str, Any]], path: Path) -> None:
+    """Replace the held-out results of one committed setting (the evaluation set grew)."""
+    table = copy.deepcopy(read_tuned(path))
+    table[key]["held_out"] = held_out
+    _write(table, path)
+
+
+def _write(table: dict[str, Any], path: Path) -> None:
+    path.write_text(json.dumps(dict(sorted(table.items())), indent=1) + "\n", encoding="utf-8")
+
+
+def judged(held_out: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """One setting's held-out results in brief: the RMS range [m] over the paper's six cases
+    and over the rest, the cases that diverged or sat at a limit, the largest share at a
+    limit."""
+    paper = {c.name for c in HELD_OUT}
+    out: dict[str, Any] = {"failed": [r["name"] for r in held_out if r["status"] != "ok"]}
+    for part, rows in (("paper", [r for r in held_out if r["name"] in paper]),
+                       ("beyond", [r for r in held_out if r["name"] not in paper])):
+        rms = [r["rms_error_m"] for r in rows if r["status"] == "ok"]
+        out[part] = (min(rms), max(rms)) if rms else (math.nan, math.nan)
+    out["max_share_at_limit"] = max((r.get("share_at_limit", 0.0) for r in held_out
+                                     if r["status"] != "diverged"), default=math.nan)
+    return out
+
+
+def summary(table: Mapping[str, Any]) -> str:
+    """Every committed setting judged on its held-out cases, one line each (:func:`judged`)."""
+    lines = [f"{'setting':24s} {'paper six RMS [mm]':>22s} {'beyond RMS [mm]':>22s} "
+             f"{'max at limit':>12s}  diverged or at a limit"]
+    for key, entry in sorted(table.items()):
+        j = judged(entry["held_out"])
+        rng = [f"{lo * 1e3:.3g}-{hi * 1e3:.3g}" for lo, hi in (j["paper"], j["beyond"])]
+        lines.append(f"{key:24s} {rng[0]:>22s} {rng[1]:>22s} {j['max_share_at_limit']:>12.1%}"
+                     f"  {', '.join(j['failed']) or '-'} ({len(entry['held_out'])} cases)")
+    return "\n".join(lines)
+
+
+def report(tuning: Tuning, held_out: list[dict[str, Any]]) -> str:
+    """The tuning's outcome as lines: objective, parameters, every held-out case's RMS and its
+    share of time at a drive limit."""
+    lines = [f"objective (worst training RMS): {tuning.objective * 1e3:.4g} mm after "
+             f"{tuning.runs} runs; parameters: {json.dumps(tuning.params)}"]
+    for row in held_out:
+        rms = row.get("rms_error_m")
+        shown = f"{rms * 1e3:.4g} mm RMS" if rms is not None else row["status"]
+        lines.append(f"  held out {row['name']:16s} {shown:>16s}  at a limit "
+                     f"{row.get('share_at_limit', math.nan):.1%}")
+    return "\n".join(lines)
+
+
+def stderr(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
+
+
+def command(args: Any) -> int:
+    """``ddh-twin tune``: tune a controller for a setting, resumable (Ctrl-C: exit 130)."""
+    from twin.core.errors import EXIT_INTERRUPTED
+    from twin.core.files import check_writable
+    check_setting(args.kind, args.fidelity, args.sensing)
+    if args.workers < 1:
+        raise ConfigError(f"--workers: got {args.workers}; allowed: an integer >= 1")
+    key = f"{args.kind}-{args.fidelity}-{args.sensing}"
+    journal = Path(args.journal) if args.journal else Path(f"tune-{key}.jsonl")
+    out = Path(args.out)
+    for path, what in ((journal, "--journal"), (out, "--out")):
+        if not path.exists():
+            check_writable(path, what)
+    dims = dimensions(args.kind)
+    pop, gens = plan(len(dims), len(TRAINING), args.budget)
+    print(f"tuning {args.kind} for {args.fidelity} fidelity, {args.sensing} sensing: "
+          f"{len(dims)} parameters, population {pop}, {gens + 1} generations, at most "
+          f"{args.budget} runs of {len(TRAINING)} training cases; journal {journal}")
+    try:
+        result = tune(args.kind, args.fidelity, args.sensing, budget=args.budget,
+                           seed=args.seed, workers=args.workers, journal=journal,
+                           say=stderr)
+    except KeyboardInterrupt:
+        print(f"ddh-twin: tuning interrupted; the same command resumes from {journal}",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+    held = evaluate(args.kind, args.fidelity, args.sensing, result.params,
+                         workers=args.workers)
+    record(result, held, out)
+    print(report(result, held))
+    print(f"written to {out}")
+    return 0

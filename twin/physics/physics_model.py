@@ -1,0 +1,109 @@
+"""The model the physics runs on: the shipped MJCF with what the run never reads taken out.
+
+The MJCF stays the one source (the recorder and the pictures show it whole); the plant compiles
+from it, through ``mujoco.MjSpec``, a physics-only copy:
+
+* the purely visual geoms go (``MjSpec.discard_visual``: geoms that cannot collide and are not
+  referenced, with the materials and textures; body inertia never comes from them here, as
+  every moving body states its inertial or its geoms' density is 0);
+* bodies without a joint are fused into their parents (``compiler.fusestatic``: on model/ddh.xml
+  the load block and the piston become one body of the same mass on the slide, the barrel
+  part of the world; bodies an equality or a site refers to by name are kept);
+* every sensor except the slide's ``jointlimitfrc`` (the end-stop force the step reads) goes, and
+  so do cameras and lights.
+
+Every joint, limit, equality, actuator, friction and mass property stays: :func:`check_same`
+compares the compiled physics-only model with the full one on each of them (joint, dof and
+equality arrays, the total mass of the bodies below each joint), and the tests run both models
+side by side on both mechanisms (identical trajectories). Measured gain: docs/performance.md.
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from twin.core.errors import ConfigError
+
+#: The model arrays that must be equal between the full and the physics-only model.
+SAME = ("jnt_type", "jnt_range", "jnt_stiffness", "jnt_limited", "dof_damping",
+        "dof_frictionloss", "dof_armature", "eq_type", "eq_data", "eq_solref", "eq_solimp",
+        "actuator_gear", "opt.timestep", "opt.gravity")
+
+
+_CACHE: dict[tuple[str, bool, int], mujoco.MjModel] = {}
+
+
+def load(path: str | Path, physics_only: bool = True) -> mujoco.MjModel:
+    """A fresh copy of the compiled model of an MJCF file (the physics-only one by default,
+    checked against the full one the first time): compiled once per file and version, copied
+    for each plant, which writes its parameters into its copy."""
+    p = Path(path)
+    try:
+        key = (str(p.resolve()), physics_only, p.stat().st_mtime_ns)
+    except OSError as err:
+        raise ConfigError(f"mjcf: cannot load {path}: {err.strerror}") from None
+    if key not in _CACHE:
+        try:
+            full = mujoco.MjModel.from_xml_path(str(p))
+            if physics_only:
+                phys = _physics_only(p)
+                check_same(full, phys)
+                full = phys
+        except ValueError as err:
+            raise ConfigError(f"mjcf: cannot load {path}: {str(err).splitlines()[0]}") from None
+        _CACHE[key] = full
+    return copy.copy(_CACHE[key])
+
+
+def _physics_only(path: str | Path) -> mujoco.MjModel:
+    """The physics-only model of an MJCF file (module doc), uncached."""
+    spec = mujoco.MjSpec.from_file(str(path))
+    spec.discard_visual()
+    spec.compiler.fusestatic = True
+    for sensor in list(spec.sensors):
+        if not (sensor.type == mujoco.mjtSensor.mjSENS_JOINTLIMITFRC
+                and sensor.objname == "slide"):
+            spec.delete(sensor)
+    for element in [*spec.cameras, *spec.lights]:
+        spec.delete(element)
+    return spec.compile()
+
+
+def _get(m: mujoco.MjModel, name: str) -> np.ndarray:
+    obj: object = m
+    for part in name.split("."):
+        obj = getattr(obj, part)
+    return np.asarray(obj)
+
+
+def moved_bodies(m: mujoco.MjModel, joint: int) -> list[int]:
+    """The bodies a joint moves: its body and every body below it."""
+    top = int(m.jnt_bodyid[joint])
+    out = []
+    for i in range(m.nbody):
+        b = i
+        while b > 0 and b != top:
+            b = int(m.body_parentid[b])
+        if b == top:
+            out.append(i)
+    return out
+
+
+def moving_mass_kg(m: mujoco.MjModel, joint: int) -> float:
+    """The mass of the bodies the joint moves."""
+    return float(sum(float(m.body_mass[i]) for i in moved_bodies(m, joint)))
+
+
+def check_same(full: mujoco.MjModel, phys: mujoco.MjModel) -> None:
+    """Refuse a physics-only model that differs from the full one in what the physics uses."""
+    for name in SAME:
+        if not np.array_equal(_get(full, name), _get(phys, name)):
+            raise ConfigError(f"mjcf: the physics-only model changed {name}; allowed: a model "
+                              "whose visual elements carry no physics")
+    for j in range(full.njnt):
+        if moving_mass_kg(full, j) != moving_mass_kg(phys, j):
+            raise ConfigError(f"mjcf: the physics-only model changed the mass on joint {j}")

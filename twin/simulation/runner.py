@@ -1,0 +1,424 @@
+"""The runner: owns time and the step count, drives plant, sensor and controller, fills the result.
+
+Time is t_k = k dt (never accumulated). Per physics step k:
+
+1. the load F(t_k) is evaluated;
+2. at a control instant (every ``control_every`` steps; the controller period must be a whole
+   number of physics steps) the plant's outputs at t_k, y = (x, v, x'', p_A, p_B) with x'' under
+   F(t_k), go through the sensor model (ideal: unchanged) to the controller, whose command is held
+   until the next instant;
+3. the plant advances one step;
+4. the row of t_k: y_d(t_k) from the reference itself (not the value of the last control instant)
+   and e = x(t_k) - y_d(t_k).
+
+Every step's e, x, v, commands, speeds, torques, pressures, power and force go into a compact
+per-step array (``Result.steps``), from which the metrics are computed, so they do not depend on
+``record_every``; every ``record_every``-th full row (the state at t_k, the command and load over
+[t_k, t_k+1], the flows of that step, the controller's internal signals and, with a non-ideal
+sensor, what the controller saw) goes into ``Result.data``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from twin.control.base import Controller
+from twin.core import jit
+from twin.core.config import check_value
+from twin.core.errors import ConfigError, DivergenceError
+from twin.core.jit import njit
+from twin.physics.coupling import (
+    PLANT_CHANNELS,
+    S_PA,
+    S_PB,
+    S_V,
+    S_X,
+    STEP_CHANNELS,
+    acceleration,
+    advance,
+)
+from twin.physics.plant import Plant
+from twin.physics.sensing import MEASURED_CHANNELS, N_SENSOR_PARAMS, N_SENSOR_STATE, sense
+from twin.physics.signals import sample, sample_derivatives
+
+#: How often MuJoCo's instability counters are polled [physics steps].
+WARNING_POLL_STEPS = 1000
+
+#: How the result arrays are allocated: uninitialised, as the loop writes every cell of the
+#: rows it reaches and a result holds only those (a test fills them with a sentinel instead and
+#: finds none left).
+allocate = np.empty
+
+
+@dataclass
+class Result:
+    """Recorded channels of one run. ``result["p_a"]`` is a column; ``result.t`` the times [s].
+
+    ``steps`` holds :data:`STEP_CHANNELS` at every physics step (``result.step("e")``), whatever
+    ``record_every`` was; ``meta["dt"]`` is the physics step.
+    """
+
+    names: tuple[str, ...]
+    data: np.ndarray
+    meta: dict[str, Any] = field(default_factory=dict)
+    steps: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        self._index = {n: i for i, n in enumerate(self.names)}
+
+    def step(self, name: str) -> np.ndarray:
+        """A channel of :data:`STEP_CHANNELS` at every physics step."""
+        if self.steps is None:
+            raise KeyError("this result has no per-step channels")
+        try:
+            return self.steps[:, STEP_CHANNELS.index(name)]
+        except ValueError:
+            raise KeyError(f"no per-step channel {name!r}; per-step channels: "
+                           f"{', '.join(STEP_CHANNELS)}") from None
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.data[:, self._index[name]]
+        except KeyError:
+            raise KeyError(f"no channel {name!r}; channels: {', '.join(self.names)}") from None
+
+    def __contains__(self, name: str) -> bool:
+        return name in self._index
+
+    @property
+    def t(self) -> np.ndarray:
+        return self["t"]
+
+    def __len__(self) -> int:
+        return int(self.data.shape[0])
+
+
+@njit
+def closed_loop(law: Any, cp: Any, cs: Any, csig: Any, m: Any, c: Any, dr: Any, dt: float,
+                qpos: Any, qvel: Any, ctrl: Any, qfrc: Any, qacc: Any, site_xpos: Any,
+                sensordata: Any, frictionloss: Any, state: Any,
+                loads: Any, refs: Any, yd: Any, k0: int, k1: int, n_steps: int, ctrl_every: int,
+                row: Any, steps: Any, out: Any, record_every: int, col_plant: int,
+                col_sig: int, sensed: bool, sp: Any, ss: Any, noise: Any, col_meas: int,
+                status: Any) -> int:
+    """Steps k0 to k1 of the run, compiled: at every control instant k (a multiple of
+    ctrl_every) the plant's y = (x, v, x'' under F(t_k), p_A, p_B) goes, when ``sensed``,
+    through the sensor law (twin.physics.sensing.sense, with the draws noise[i]) and then with
+    refs[i] (i = k // ctrl_every) to the controller's ``law`` (a cfunc of KERNEL_SIGNATURE,
+    twin/control/base.py), whose command is held for ctrl_every physics steps
+    (:func:`twin.physics.coupling.advance`, which records); the rows recorded in that period get
+    what the controller saw from column col_meas and its signals from col_sig. Returns the step
+    reached;
+    status[0] = 1 when the command left +-1e9 rev/s (status[1]: the command), 2 when the plant
+    diverged."""
+    k = k0
+    while k < k1:
+        i = k // ctrl_every
+        x, v, a = state[S_X], state[S_V], acceleration(m, ctrl, qacc, state, loads[k])
+        p_a, p_b = state[S_PA], state[S_PB]
+        if sensed:
+            x, v, a, p_a, p_b = sense(sp, ss, noise[i, 0], noise[i, 1], noise[i, 2], x, v, a,
+                                      p_a, p_b)
+        u = law(jit.pointer(cp), jit.pointer(cs), jit.pointer(csig), i, k * dt, x, v, a, p_a, p_b,
+                refs[i, 0], refs[i, 1], refs[i, 2], refs[i, 3])
+        if not -1e9 < u < 1e9:
+            status[0] = 1.0
+            status[1] = u
+            return k
+        n = min(ctrl_every, n_steps - k)
+        done = advance(m, c, dr, dt, qpos, qvel, ctrl, qfrc, qacc, site_xpos, sensordata,
+                       frictionloss, state, u, loads, yd, k, n, row, steps, out, record_every,
+                       col_plant)
+        for j in range((k + record_every - 1) // record_every,
+                       (k + done + record_every - 1) // record_every):
+            if sensed:
+                out[j, col_meas] = x
+                out[j, col_meas + 1] = v
+                out[j, col_meas + 2] = a
+                out[j, col_meas + 3] = p_a
+                out[j, col_meas + 4] = p_b
+            for q in range(len(csig)):
+                out[j, col_sig + q] = csig[q]
+        if done < n:
+            status[0] = 2.0
+            return int(k + done)
+        k += n
+    return int(k)
+
+
+#: The largest result a run may allocate [bytes]; a longer run needs a larger record_every
+#: (the per-step metric channels are kept whatever it is) or a shorter duration.
+MAX_RESULT_BYTES = 4 * 2**30
+_ROW_VALUES = 80            # about the values of one recorded row (plant, controller, sensor)
+
+
+def check_size(n_steps: int, record_every: int) -> None:
+    """ConfigError when a run's result arrays would exceed MAX_RESULT_BYTES or record_every is
+    longer than the run; before anything is allocated."""
+    if record_every > n_steps:
+        raise ConfigError(f"record_every: got {record_every} for a run of {n_steps} physics "
+                          f"steps; allowed: at most {n_steps}")
+    need = 8 * (n_steps * len(STEP_CHANNELS) + -(-n_steps // record_every) * _ROW_VALUES)
+    if need > MAX_RESULT_BYTES:
+        raise ConfigError(f"duration_s: the run of {n_steps} physics steps would need "
+                          f"{need / 2**30:.1f} GiB of results; allowed: at most "
+                          f"{MAX_RESULT_BYTES / 2**30:.0f} GiB (shorten it, or a larger dt_s)")
+
+
+def event_steps(plant: Plant, dt: float, ctrl_every: int, n_steps: int
+                ) -> list[tuple[int, str]]:
+    """The plant's scheduled events (a payload picked up or set down) as physics steps, each
+    at the first control instant at or after its time, in order; those after the run dropped."""
+    out = []
+    for t, kind in plant.events():
+        k = -(-round(t / dt) // ctrl_every) * ctrl_every
+        if k < n_steps:
+            out.append((k, kind))
+    return sorted(out)
+
+
+def whole_steps(duration_s: float, dt: float) -> int:
+    """A run's length as a whole number of physics steps, or a ConfigError naming duration_s."""
+    n_steps = round(duration_s / dt)
+    if n_steps < 1 or abs(n_steps * dt - duration_s) > 1e-6 * dt:
+        raise ConfigError(f"duration_s: got {duration_s:g} s; allowed: a whole number of physics "
+                          f"steps of {dt:g} s")
+    return n_steps
+
+
+def steps_per(period_s: float, dt: float, name: str) -> int:
+    """``period_s`` as a whole number of physics steps, or a ConfigError saying it is not one."""
+    k = round(period_s / dt)
+    if k < 1 or abs(k * dt - period_s) > 1e-9 * max(period_s, dt):
+        raise ConfigError(f"{name}: got {period_s:g} s with physics step {dt:g} s; allowed: a "
+                          "whole multiple of the physics step")
+    return k
+
+
+def simulate(plant: Plant, controller: Controller, load: Callable[[float], float],
+             duration_s: float, *,
+             reference: Any = None,
+             control_period_s: float | None = None,
+             record_every: int = 1,
+             x0: float | None = None,
+             sensor: Any = None,
+             p_a0: float | None = None,
+             p_b0: float | None = None,
+             progress: Callable[[int, int], None] | None = None,
+             observer: Callable[[Result], None] | None = None,
+             ) -> Result:
+    """Run ``controller`` on ``plant`` for ``duration_s`` under the load force ``load(t)`` [N].
+
+    ``reference`` (callable, with ``derivatives(t)``) is passed to the controller and recorded as
+    y_d and e = x - y_d at every row. The run starts at rest at ``x0`` (default: y_d(0), else 0)
+    with the pressures balancing load(0), unless ``p_a0`` / ``p_b0`` [Pa] are given (p_B's
+    default: the accumulator's initial pressure). ``progress(steps_done, n_steps)``, when given,
+    is called about every WARNING_POLL_STEPS steps, and ``observer(partial)`` with the rows
+    recorded so far (a live recording; both only observe). ``sensor`` (a
+    :class:`twin.physics.sensing.Sensor`;
+    default: ideal) turns the plant's outputs into what the controller sees; the controller is
+    reset with the control period, which the runner owns. Raises DivergenceError (with
+    ``.partial`` holding the rows so far).
+    """
+    dt = plant.dt
+    duration_s = check_value("duration_s", duration_s, 0.0, 1e5, True, False, "s")
+    n_steps = whole_steps(duration_s, dt)
+    ctrl_every = 1 if control_period_s is None else steps_per(control_period_s, dt,
+                                                              "control_period_s")
+    period = ctrl_every * dt
+    if not isinstance(record_every, int) or record_every < 1:
+        raise ConfigError(f"record_every: got {record_every!r}; allowed: an integer >= 1")
+    check_size(n_steps, record_every)
+
+    derivs = getattr(reference, "derivatives", None) if reference is not None else None
+    if reference is not None and (derivs is None or not callable(reference)):
+        raise ConfigError("reference: needs to be callable, with a derivatives(t) method")
+    if x0 is None:
+        x0 = min(max(derivs(0.0)[0], 0.0), plant.params.cylinder.stroke_m) if derivs else 0.0
+    plant.reset(x0=x0, load0=load(0.0), p_a0=p_a0, p_b0=p_b0)
+    controller.reset(plant, period)              # the runner owns the control period
+    if sensor is not None:
+        sensor.reset(plant.outputs(load(0.0)), period)
+
+    ctl_names = tuple(c.name for c in controller.channels)
+    ref_names = ("y_d", "e") if derivs else ()
+    meas_names = MEASURED_CHANNELS if sensor is not None else ()
+    names = ("t", "n_cmd", "load") + ref_names + PLANT_CHANNELS + meas_names + ctl_names
+    n_rec = (n_steps + record_every - 1) // record_every
+    out = allocate((n_rec, len(names)))            # every cell is written before it is read
+    steps = allocate((n_steps, len(STEP_CHANNELS)))
+    col_plant = 3 + len(ref_names)
+    col_meas = col_plant + len(PLANT_CHANNELS)
+    col_sig = col_meas + len(meas_names)
+
+    times = np.arange(n_steps) * dt                     # t_k = k dt, never accumulated
+    loads = sample(load, times)
+    control_times = times[::ctrl_every]
+    refs = (sample_derivatives(reference, control_times) if derivs is not None
+            else np.zeros((len(control_times), 4)))
+    if derivs is None:
+        yd = np.full(n_steps, math.nan)
+    elif ctrl_every == 1:                 # every step is a control instant: y_d is refs' first
+        yd = np.ascontiguousarray(refs[:, 0])
+    else:
+        yd = sample(reference, times)
+    refs[:, 1 + controller.reference_derivatives:] = 0.0   # only what the controller reads
+    hot = plant.hot_args()
+    status = np.zeros(2)
+    kernel = controller.kernel(control_times)
+    if kernel is not None and (sensor is None or hasattr(sensor, "noise")):
+        block = _compiled_block(controller, kernel, hot, loads, refs, yd, n_steps, ctrl_every,
+                                record_every, out, steps, col_plant, col_sig, col_meas,
+                                sensor, len(control_times), status)
+    else:
+        block = _python_block(plant, controller, hot, loads, refs, yd, n_steps, ctrl_every,
+                              record_every, out, steps, col_plant, col_sig, col_meas,
+                              sensor, derivs is not None, status)
+    return _run(plant, controller, block, status, n_steps, ctrl_every, record_every, names,
+                out, steps, progress, observer)
+
+
+Block = Callable[[int, int], int]
+
+
+
+def _run(plant: Plant, controller: Controller, block: Block, status: np.ndarray, n_steps: int,
+         ctrl_every: int, record_every: int, names: tuple[str, ...], out: np.ndarray,
+         steps: np.ndarray, progress: Callable[[int, int], None] | None,
+         observer: Callable[[Result], None] | None) -> Result:
+    """The one orchestration loop, for compiled and Python controllers alike: blocks of about
+    WARNING_POLL_STEPS physics steps (``block(k0, k1)`` runs the closed loop from k0 to k1 and
+    returns the step reached, ``status`` saying why it stopped early), a mechanism's event
+    carried out at the control instant it falls on, and between blocks the divergence checks,
+    MuJoCo's warning counters, ``progress`` and ``observer``."""
+    dt = plant.dt
+    per_block = ctrl_every * max(1, -(-WARNING_POLL_STEPS // ctrl_every))
+    events = event_steps(plant, dt, ctrl_every, n_steps)
+    done: list[dict[str, Any]] = []
+    meta = _meta(plant, controller, n_steps, ctrl_every, record_every, done)
+    k = 0
+    try:
+        while k < n_steps:
+            while events and events[0][0] <= k:        # a mechanism event at this instant
+                kind = events.pop(0)[1]
+                plant.event(kind)
+                done.append({"t_s": k * dt, "kind": kind})
+            k = block(k, min(k + per_block, n_steps, events[0][0] if events else n_steps))
+            if status[0] == 1.0:
+                raise DivergenceError(k * dt, f"controller command n = {float(status[1])!r} "
+                                      "rev/s")
+            if status[0] == 2.0:
+                raise plant.divergence()
+            warn = plant.mujoco_warnings()
+            if warn:
+                raise DivergenceError(k * dt, f"MuJoCo warnings {warn}")
+            if progress is not None:
+                progress(k, n_steps)
+            if observer is not None:
+                observer(_partial(names, out, steps, k, record_every, meta))
+    except DivergenceError as err:
+        meta["mujoco_warnings"] = plant.mujoco_warnings()
+        err.partial = _partial(names, out, steps, k, record_every, meta, copy=True)
+        err.partial.meta["diverged_at_s"] = err.time_s
+        raise
+    meta["mujoco_warnings"] = plant.mujoco_warnings()
+    meta["energy"] = plant.energy_balance().as_dict()      # twin/physics/energy.py
+    return Result(names, out, meta, steps)
+
+
+def _compiled_block(controller: Controller, kernel: Any, hot: tuple[Any, ...],
+                    loads: np.ndarray, refs: np.ndarray, yd: np.ndarray, n_steps: int,
+                    ctrl_every: int, record_every: int, out: np.ndarray, steps: np.ndarray,
+                    col_plant: int, col_sig: int, col_meas: int, sensor: Any, n_control: int,
+                    status: np.ndarray) -> Block:
+    """Blocks of the run in the compiled :func:`closed_loop` (law and sensor compiled too)."""
+    for name, a in (("params", kernel.params), ("state", kernel.state),
+                    ("signals", kernel.signals)):
+        if not (isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous):
+            raise ConfigError(f"controller {controller.name}: kernel {name} must be a "
+                              "C-contiguous float64 numpy array (the cfunc reads it by pointer)")
+    if len(kernel.signals) != len(controller.channels):
+        raise ConfigError(f"controller {controller.name}: kernel signals has "
+                          f"{len(kernel.signals)} values for {len(controller.channels)} channels")
+    if sensor is None:
+        sensing = (False, np.zeros(N_SENSOR_PARAMS), np.zeros(N_SENSOR_STATE), np.zeros((1, 3)))
+    else:
+        sensing = (True, sensor.sp, sensor.ss, sensor.noise(n_control))
+    row = np.zeros(len(PLANT_CHANNELS))
+    args = (kernel.function, kernel.params, kernel.state, kernel.signals, *hot, loads, refs, yd)
+    tail = (n_steps, ctrl_every, row, steps, out, record_every, col_plant, col_sig, *sensing,
+            col_meas, status)
+    run = jit.entry(closed_loop, *args, 0, 0, *tail)
+
+    def block(k0: int, k1: int) -> int:
+        return int(run(*args, k0, k1, *tail))
+    return block
+
+
+def _python_block(plant: Plant, controller: Controller, hot: tuple[Any, ...],
+                  loads: np.ndarray, refs: np.ndarray, yd: np.ndarray, n_steps: int,
+                  ctrl_every: int, record_every: int, out: np.ndarray, steps: np.ndarray,
+                  col_plant: int, col_sig: int, col_meas: int, sensor: Any, has_ref: bool,
+                  status: np.ndarray) -> Block:
+    """Blocks of the run with the controller (and the sensor) called from Python at every
+    control instant, the compiled plant (:func:`twin.physics.coupling.advance`) in between: what
+    :func:`closed_loop` does, step for step."""
+    advance, outputs, update = plant._advance, plant.outputs, controller.update
+    dt = plant.dt
+    row = np.zeros(len(PLANT_CHANNELS))
+    sig_cols = len(controller.channels)
+
+    def block(k: int, k1: int) -> int:
+        while k < k1:
+            t = k * dt
+            y = outputs(float(loads[k]))         # x'' under F(t_k)
+            if sensor is not None:
+                y = sensor(t, y)
+            ref = tuple(refs[k // ctrl_every].tolist()) if has_ref else None
+            u = update(t, y, ref)
+            if not -1e9 < u < 1e9:
+                status[0], status[1] = 1.0, u
+                return k
+            m = min(ctrl_every, n_steps - k)
+            done = advance(*hot, u, loads, yd, k, m, row, steps, out, record_every, col_plant)
+            j0, j1 = -(-k // record_every), -(-(k + done) // record_every)
+            if j1 > j0:                                   # the rows recorded in this period
+                if sensor is not None:
+                    out[j0:j1, col_meas:col_sig] = y
+                if sig_cols:
+                    out[j0:j1, col_sig:] = controller.signals
+            if done < m:
+                status[0] = 2.0
+                return int(k + done)
+            k += m
+        return k
+    return block
+
+
+def _partial(names: tuple[str, ...], out: np.ndarray, steps: np.ndarray, k: int,
+             record_every: int, meta: dict[str, Any], copy: bool = False) -> Result:
+    """The rows of the first k steps: views for an observer, copies for a diverged run's
+    partial result."""
+    rows, per_step = out[:-(-k // record_every)], steps[:k]
+    if copy:
+        rows, per_step = rows.copy(), per_step.copy()
+    return Result(names, rows, dict(meta), per_step)
+
+
+def _meta(plant: Plant, controller: Controller, n_steps: int, ctrl_every: int,
+          record_every: int, events: list[dict[str, Any]]) -> dict[str, Any]:
+    """What a result says about its run, for the metrics and the recorder (which read nothing
+    else): the steps, the controller and its channels, the drive that ran with its limits
+    (twin.physics.plant.Plant.drive_info), the mechanism and the events carried out."""
+    return {"dt": plant.dt, "n_steps": n_steps, "control_every": ctrl_every,
+            "record_every": record_every, "fidelity": plant.fidelity,
+            "controller": controller.name, "mujoco_warnings": plant.mujoco_warnings(),
+            "controller_channels": tuple(controller.channels),
+            "drive": plant.drive_info(), "mechanism": plant.mechanism_info(),
+            "energy_coefficients": plant.energy_coefficients(),
+            "events": events, **controller.meta}
