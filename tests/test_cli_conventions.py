@@ -120,3 +120,59 @@ def test_replay_takes_the_scenario_positionally_or_as_the_old_flag(tmp_path: Pat
     assert c.returncode == 2 and "allowed: one of the two" in c.stderr
     d = run_cli("replay", str(log))
     assert d.returncode == 2 and "replay LOG SCENARIO" in d.stderr
+
+
+@pytest.mark.parametrize(("assignment", "says"), [
+    ("controller.kidn=pid", "controller.kidn: unknown key for kind 'absmc' (did you mean kind?)"),
+    ("sensing.dleay_samples=2", "sensing.dleay_samples: unknown key (did you mean "
+                                "delay_samples?); allowed:"),
+    ("plant.cylinder.mass_gk=3", "plant.cylinder.mass_gk: unknown key (did you mean mass_kg?)"),
+    ("plant.cylindre.mass_kg=3", "plant.cylindre: unknown section (did you mean cylinder?)"),
+    ("duratoin_s=3", "duratoin_s: unknown key (did you mean duration_s?)"),
+    ("controller.kind=pdi", "controller.kind: got 'pdi' (did you mean pid?)"),
+    ("sensing.zzz=1", "sensing.zzz: unknown key; allowed:"),       # nothing near: no guess
+])
+def test_a_misspelt_key_gets_the_nearest_one(assignment: str, says: str) -> None:
+    r = run_cli("run", "simple-sine", "--set", assignment)
+    assert r.returncode == 2 and r.stderr.startswith(f"ddh-twin: error: {says}"), r.stderr
+    assert "kind ''" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_the_run_header_says_the_gains_are_tuned() -> None:
+    r = run_cli("run", "simple-sine-f1", "--controller", "pi-ad", "--tuned", "--set",
+                "duration_s=0.05")
+    head = r.stdout.splitlines()[0]
+    assert head.startswith("simple-sine-f1  (paper fidelity, ideal sensing, pi-ad*, 0.05 s")
+    plain = run_cli("run", "simple-sine-f1", "--controller", "pi-ad", "--set", "duration_s=0.05")
+    assert ", pi-ad, 0.05 s" in plain.stdout.splitlines()[0] and "*" not in plain.stdout
+
+
+def test_the_tune_report_aligns_and_shows_no_nan() -> None:
+    from twin.experiments.tune import Tuning, report
+    tuning = Tuning(kind="pi-ad", fidelity="paper", sensing="ideal", params={"kp": 1.0},
+                    objective=1e-5, training=[], runs=8, provenance={})
+    text = report(tuning, [
+        {"name": "simple-sine", "status": "ok", "rms_error_m": 2e-5, "share_at_limit": 0.0},
+        {"name": "mid-stroke-start-long", "status": "diverged"},
+        {"name": "f2", "status": "ok", "rms_error_m": 3e-5, "share_at_limit": float("nan")}])
+    rows = text.splitlines()[1:]
+    assert "nan" not in text and len({row.index("at a limit") for row in rows}) == 1
+    assert rows[1].endswith("diverged  at a limit      -")
+
+
+def test_the_usage_page_lists_every_shipped_scenario() -> None:
+    from twin.core.files import shipped
+    text = (Path(__file__).parent.parent / "docs" / "usage.md").read_text(encoding="utf-8")
+    part = text[text.index("Shipped scenarios (`ddh-twin list`)"):][:800]
+    assert all(f"`{name}`" in part for name in shipped()), sorted(shipped())
+
+
+def test_what_the_docs_examples_write_is_ignored_by_git() -> None:
+    import subprocess
+    root = Path(__file__).parent.parent
+    if not (root / ".git").exists():
+        pytest.skip("not a git checkout (an installed copy)")
+    names = ["b.json", "bode.png", "energy.json", "energy.png", "calibrated.toml", "run.rrd"]
+    r = subprocess.run(["git", "check-ignore", *names], cwd=root, capture_output=True,
+                       text=True)
+    assert sorted(r.stdout.split()) == sorted(names)

@@ -131,8 +131,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise
     if recorded:
         _record(rrd, result, scn, args)
-    print(f"{scn.name}  ({scn.fidelity} fidelity, {scn.controller.kind}, "
-          f"{scn.duration_s:g} s at dt = {scn.dt_s:g} s)")
+    ctl = scn.controller.kind + (paper.TUNED_MARK if scn.controller.tuned else "")
+    print(f"{scn.name}  ({scn.fidelity} fidelity, {scn.sensing.preset} sensing, {ctl}, "
+          f"{scn.duration_s:g} s at dt = {scn.dt_s:g} s)"
+          + (f"  [{ctl}: the committed tuned values of this setting]" if scn.controller.tuned
+             else ""))
     if "stability" in result.meta:
         print("  " + result.meta["stability"])
     for k, v in metrics.items():

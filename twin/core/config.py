@@ -12,7 +12,7 @@ Variants are made with :func:`dataclasses.replace`, which validates again.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import MISSING, Field, dataclass, field, fields
 from typing import Any, ClassVar, TypeVar
 
@@ -26,6 +26,13 @@ def range_text(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
     right = ")" if hi_open or math.isinf(hi) else "]"
     hi_s = "inf" if math.isinf(hi) else f"{hi:g}"
     return f"{left}{lo:g}, {hi_s}{right}"
+
+
+def nearest(name: str, options: Iterable[str]) -> str:
+    """`` (did you mean X?)`` for the option closest to a misspelt ``name``, else ``""``."""
+    import difflib
+    best = difflib.get_close_matches(name, list(options), n=1, cutoff=0.6)
+    return f" (did you mean {best[0]}?)" if best else ""
 
 
 def check_value(name: str, value: object, lo: float, hi: float, lo_open: bool, hi_open: bool,
@@ -201,7 +208,9 @@ def from_table(registry: Mapping[str, type[C]], table: object, where: str,
         raise ConfigError(f"{where}: got {table!r}; allowed: a table with a {kind_key} key")
     kind = table.get(kind_key, default_kind)
     if not isinstance(kind, str) or kind not in registry:
-        raise ConfigError(f"{where}.{kind_key}: got {kind!r}; allowed: {', '.join(registry)}")
+        hint = nearest(kind, registry) if isinstance(kind, str) else ""
+        raise ConfigError(f"{where}.{kind_key}: got {kind!r}{hint}; allowed: "
+                          f"{', '.join(registry)}")
     rest = {k: v for k, v in table.items() if k != kind_key}
     return from_fields(registry[kind], rest, where, f" for {kind_key} {kind!r}")
 
@@ -215,7 +224,8 @@ def from_fields(cls: type[C], table: object, where: str, what: str = "") -> C:
     for key in table:
         if key not in known:
             allowed = ", ".join(sorted(known)) or "none"
-            raise ConfigError(f"{where}.{key}: unknown key{what}; allowed: {allowed}")
+            raise ConfigError(f"{where}.{key}: unknown key{what}{nearest(str(key), known)}; "
+                              f"allowed: {allowed}")
     for name, f in known.items():
         if name not in table and f.default is MISSING and f.default_factory is MISSING:
             raise ConfigError(f"{where}.{name}: missing; it is required{what}")

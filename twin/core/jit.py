@@ -14,7 +14,8 @@ objects must stay alive while they are used.
 The on-disk cache is keyed by the package's own sources: numba checks only the file a compiled
 function is defined in, so a changed plant step (twin/physics/coupling.py) would otherwise be read
 back inlined in a cached closed loop (twin/simulation/runner.py) that did not change. The cache
-therefore lives in a folder named by a hash of every twin/*.py file (``$NUMBA_CACHE_DIR``, else
+therefore lives in a folder named by a hash of every twin/**/*.py file and the MuJoCo and numba
+versions (``$NUMBA_CACHE_DIR``, else
 ``$XDG_CACHE_HOME/ddh-twin``, else ``~/.cache/ddh-twin``, then ``numba-<hash>``); any edit of the
 package compiles afresh once.
 """
@@ -41,6 +42,8 @@ def _cache_dir() -> Path:
     import hashlib
     digest = hashlib.sha256()
     here = Path(__file__).resolve().parent.parent        # the package twin/
+    # the libraries the compiled code binds to: another MuJoCo or numba compiles afresh
+    digest.update(f"mujoco {mujoco.__version__} numba {numba.__version__}".encode())
     for f in sorted(here.rglob("*.py")):
         digest.update(f.relative_to(here).as_posix().encode())
         digest.update(f.read_bytes())

@@ -350,7 +350,9 @@ def summary(table: Mapping[str, Any]) -> str:
     for key, entry in sorted(table.items()):
         j = judged(entry["held_out"])
         rng = [f"{lo * 1e3:.3g}-{hi * 1e3:.3g}" for lo, hi in (j["paper"], j["beyond"])]
-        lines.append(f"{key:24s} {rng[0]:>22s} {rng[1]:>22s} {j['max_share_at_limit']:>12.1%}"
+        share = j["max_share_at_limit"]
+        shown = "-" if share != share else f"{share:.1%}"
+        lines.append(f"{key:24s} {rng[0]:>22s} {rng[1]:>22s} {shown:>12s}"
                      f"  {', '.join(j['failed']) or '-'} ({len(entry['held_out'])} cases)")
     return "\n".join(lines)
 
@@ -360,11 +362,13 @@ def report(tuning: Tuning, held_out: list[dict[str, Any]]) -> str:
     share of time at a drive limit."""
     lines = [f"objective (worst training RMS): {tuning.objective * 1e3:.4g} mm after "
              f"{tuning.runs} runs; parameters: {json.dumps(tuning.params)}"]
+    width = max((len(row["name"]) for row in held_out), default=0)
     for row in held_out:
         rms = row.get("rms_error_m")
         shown = f"{rms * 1e3:.4g} mm RMS" if rms is not None else row["status"]
-        lines.append(f"  held out {row['name']:16s} {shown:>16s}  at a limit "
-                     f"{row.get('share_at_limit', math.nan):.1%}")
+        share = row.get("share_at_limit")
+        limit = "-" if share is None or share != share else f"{share:.1%}"
+        lines.append(f"  held out {row['name']:{width}s} {shown:>16s}  at a limit {limit:>6s}")
     return "\n".join(lines)
 
 

@@ -20,7 +20,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
-from twin.core.config import Config, check_value, choice, num
+from twin.core.config import Config, check_value, choice, nearest, num
 from twin.core.errors import ConfigError
 
 #: The fidelities of the hydraulic circuit (see twin/physics/hydraulics.py).
@@ -364,7 +364,8 @@ def plant_table(table: object, where: str = "plant", base: PlantParams | None = 
     sections = {f.name: f for f in fields(PlantParams)}
     for sec, values in table.items():
         if sec not in sections:
-            raise ConfigError(f"{where}.{sec}: unknown section; allowed: {', '.join(sections)}")
+            raise ConfigError(f"{where}.{sec}: unknown section{nearest(sec, sections)}; "
+                              f"allowed: {', '.join(sections)}")
         if not isinstance(values, dict):
             raise ConfigError(f"{where}.{sec}: got {values!r}; allowed: a table")
         current = getattr(base, sec)
@@ -374,7 +375,8 @@ def plant_table(table: object, where: str = "plant", base: PlantParams | None = 
         for key, value in values.items():
             target = plant_field(names, key)
             if target is None:
-                raise ConfigError(f"{where}.{sec}.{key}: unknown key; allowed: "
+                raise ConfigError(f"{where}.{sec}.{key}: unknown key"
+                                  f"{nearest(key, _edge_keys(names))}; allowed: "
                                   f"{', '.join(_edge_keys(names))}")
             name, factor, unit = target
             if name in given:

@@ -176,9 +176,9 @@ def read(path: str | Path, mapping: dict[str, str] | None = None) -> RigLog:
     dt = np.diff(t)
     if np.any(dt <= 0.0):
         i = int(np.nonzero(dt <= 0.0)[0][0])
-        what = "repeated" if dt[i] == 0.0 else "earlier"
-        raise ConfigError(f"log: row {i + 3} ({TIME_COLUMN} = {t[i + 1]:g}) is a {what} time "
-                          f"after {t[i]:g}; allowed: strictly increasing times")
+        what = "the same time as" if dt[i] == 0.0 else "an earlier time than"
+        raise ConfigError(f"log: row {i + 3} ({TIME_COLUMN} = {t[i + 1]:g}) is {what} the row "
+                          f"before ({t[i]:g}); allowed: strictly increasing times")
     median = float(np.median(dt))
     if np.any(dt > MAX_GAP_FACTOR * median):
         i = int(np.nonzero(dt > MAX_GAP_FACTOR * median)[0][0])

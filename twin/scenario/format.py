@@ -43,7 +43,7 @@ from typing import Any
 
 from twin.control import CONTROLLERS
 from twin.control.base import ControllerConfig
-from twin.core.config import Config, choice, from_table, integer, num, text
+from twin.core.config import Config, choice, from_table, integer, nearest, num, text
 from twin.core.errors import ConfigError
 from twin.core.files import parse_assignment, read_toml
 from twin.physics.params import FIDELITIES, PlantParams, perturb_table, perturbed, plant_table
@@ -201,8 +201,9 @@ def parse(data: dict[str, Any], *, name: str = "scenario", base_dir: Path = Path
     top = {k: v for k, v in data.items() if k not in SECTIONS}
     for key in top:
         if key not in TOP_KEYS:
-            raise ConfigError(f"{key}: unknown key; allowed: {', '.join(sorted(TOP_KEYS))}, "
-                              f"and the sections {', '.join(SECTIONS)}")
+            raise ConfigError(f"{key}: unknown key{nearest(key, (*TOP_KEYS, *SECTIONS))}; "
+                              f"allowed: {', '.join(sorted(TOP_KEYS))}, and the sections "
+                              f"{', '.join(SECTIONS)}")
     if "duration_s" not in top:
         raise ConfigError("duration_s: missing; it is required")
     nominal = plant_table(data.get("plant", {}))
@@ -319,8 +320,8 @@ def _change(scn: Scenario, key: str, value: Any) -> Scenario:
         return replace(scn, sensing=sensing_table({"preset": value}))
     if head == "sensing" and len(rest) == 1:
         return replace(scn, sensing=_set_field(scn.sensing, rest, value, "sensing"))
-    raise ConfigError(f"{key}: unknown key; allowed: {', '.join(TOP_KEYS)}, or a dotted key in "
-                      f"{', '.join(SECTIONS)}")
+    raise ConfigError(f"{key}: unknown key{nearest(head, (*TOP_KEYS, *SECTIONS))}; allowed: "
+                      f"{', '.join(TOP_KEYS)}, or a dotted key in {', '.join(SECTIONS)}")
 
 
 def _set_field(cfg: Config, path: list[str], value: Any, where: str) -> Any:
@@ -328,7 +329,9 @@ def _set_field(cfg: Config, path: list[str], value: Any, where: str) -> Any:
     known = keys_of(type(cfg))
     name = path[0]
     if name not in known:
-        raise ConfigError(f"{where}.{name}: unknown key for kind {cfg.kind!r}; allowed: "
+        kind = f" for kind {cfg.kind!r}" if cfg.kind else ""
+        hint = nearest(name, [*known, "kind"] if cfg.kind else known)
+        raise ConfigError(f"{where}.{name}: unknown key{kind}{hint}; allowed: "
                           f"{', '.join(sorted(known))}")
     f = known[name]
     if len(path) > 1:
