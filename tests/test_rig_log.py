@@ -76,8 +76,10 @@ def test_a_wrong_plant_shows_in_the_residuals(logged: Path) -> None:
 
 
 @pytest.mark.parametrize(("rows", "message"), [
-    ("t_s,x_mm\n0,1\n0.1,1\n0.1,1\n", r"^log: row 4 \(t_s = 0\.1\) is the same time as the row before \(0\.1\)"),
-    ("t_s,x_mm\n0,1\n0.2,1\n0.1,1\n", r"^log: row 4 \(t_s = 0\.1\) is an earlier time than the row before \(0\.2\)"),
+    ("t_s,x_mm\n0,1\n0.1,1\n0.1,1\n",
+     r"^log: row 4 \(t_s = 0\.1\) is the same time as the row before \(0\.1\)"),
+    ("t_s,x_mm\n0,1\n0.2,1\n0.1,1\n",
+     r"^log: row 4 \(t_s = 0\.1\) is an earlier time than the row before \(0\.2\)"),
     ("t_s,x_in\n0,1\n0.1,1\n", r"^log column 'x_in': unknown unit 'in' for x; allowed: x_m, x_mm"),
     ("t_s,speed\n0,1\n0.1,1\n", r"^log column 'speed': not a channel of the log format"),
     ("time,x_mm\n0,1\n0.1,1\n", r"^log: no time column 't_s'"),
