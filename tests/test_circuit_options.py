@@ -326,8 +326,9 @@ def test_datasheet_units_at_the_edge(tmp_path) -> None:
     with pytest.raises(ConfigError, match=r"tank_pressure_Pa is already set by "
                        r"tank_pressure_bar; allowed: one of the two"):
         scenario.load(g)
-    with pytest.raises(ConfigError, match=r"^plant\.circuit\.tank_pres_bar: unknown key; "
-                       r"allowed: tank_pressure_Pa, tank_pressure_bar, topology$"):
+    with pytest.raises(ConfigError, match=r"^plant\.circuit\.tank_pres_bar: unknown key \(did "
+                       r"you mean tank_pressure_bar\?\); allowed: tank_pressure_Pa, "
+                       r"tank_pressure_bar, topology$"):
         scenario.load(f, ["plant.circuit.tank_pres_bar=1"])
     changed = scenario.with_changes(scenario.load(f), {"plant.cylinder.rod_mm": 40.0})
     assert changed.nominal.cylinder.rod_m == pytest.approx(0.04, rel=1e-15)

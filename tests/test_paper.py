@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import statistics
 from pathlib import Path
 
 import pytest
@@ -13,10 +14,16 @@ from twin.experiments import paper
 pytestmark = pytest.mark.slow          # 96 runs of 20 s: about 100 s on 2 cores
 
 GOLDEN = json.loads((Path(__file__).parent / "golden" / "paper_metrics.json").read_text())
-# Same code and machine reproduce the golden values exactly; other numpy/MuJoCo builds may round
-# differently, and the chattering sgn(s) makes micrometre errors sensitive to that:
-REL_TOL = {"rms_error_m": 0.05, "max_abs_error_m": 0.10, "max_abs_error_after_settle_m": 0.10,
-           "peak_speed_rpm": 0.01, "peak_torque_Nm": 0.01, "max_p_a_Pa": 0.01, "min_p_b_Pa": 0.01}
+#: An exact golden (a run that does not move with the noise seed, scripts/make_golden.py):
+#: measured to agree to 1.5e-14 relative between two machines and to 1.1e-12 between MuJoCo
+#: 4.0.1 and 4.1.0 (the end stop's constraint force differs in its last bits there).
+EXACT_REL = 1e-10
+#: A statistical golden (a run that moves with the seed: pi-ad reads the noisy pressures, ABSMC
+#: diverges at a seed-dependent instant): the mean over the golden's seeds must lie within
+#: SIGMAS standard errors of the difference of two such means, sd * sqrt(2 / n), of the
+#: golden's mean. Measured between MuJoCo 4.0.1 and 4.1.0 over 6 seeds: the means moved by
+#: at most 1.9 % (pi-ad's RMS on simple-sine, sd 2.6 %), i.e. 1.3 such standard errors.
+SIGMAS = 4.0
 
 
 @pytest.fixture(scope="module")
@@ -72,19 +79,41 @@ def test_realistic_sensing(realistic) -> None:
         assert row["pi-ad"]["rms_error_m"] < 1e-4
 
 
+def _values(m: dict) -> dict:
+    return ({k: m["diverged_at_s"] for k in ("diverged_at_s",)} if m["status"] != "ok" else m)
+
+
 @pytest.mark.parametrize("sensing", ["ideal", "realistic"])
 def test_golden_metrics(sensing, ideal, realistic) -> None:
+    """Exact goldens tight, statistical ones as means over the golden's seeds (SIGMAS)."""
     results = ideal if sensing == "ideal" else realistic
-    for case, row in GOLDEN[sensing].items():
+    seeds = GOLDEN["seeds"]
+    rows = GOLDEN[sensing]
+    spread = sorted({c for row in rows.values() for c, w in row.items()
+                     if w["kind"] == "statistical"})
+    more = [paper.run_all("paper", {**paper.SENSINGS[sensing], **paper.METRICS_ONLY,
+                                    "seed": s}, workers=2, controllers=tuple(spread))
+            for s in seeds[1:]] if spread else []
+    assert seeds[0] == 0                       # the fixtures' runs are seed 0
+    n_exact = n_stat = 0
+    for case, row in rows.items():
         for ctl, want in row.items():
-            got = results[case][ctl]
-            if "status" in want:
-                assert got["status"] == want["status"], (case, ctl)
-                assert got["diverged_at_s"] == pytest.approx(want["diverged_at_s"], abs=0.05)
+            runs = [results[case][ctl]] + [r[case][ctl] for r in more if ctl in spread]
+            assert all(m["status"] == want["status"] for m in runs), (case, ctl)
+            if want["kind"] == "exact":
+                n_exact += 1
+                got = _values(runs[0])
+                for key in want.keys() - {"kind", "status"}:
+                    assert got[key] == pytest.approx(want[key], rel=EXACT_REL), (case, ctl, key)
                 continue
-            assert got["status"] == "ok", (case, ctl)
-            for key, v in want.items():
-                assert got[key] == pytest.approx(v, rel=REL_TOL[key]), (case, ctl, key)
+            n_stat += 1
+            assert len(runs) == len(seeds)
+            for key, mean in want["mean"].items():
+                got = statistics.fmean(_values(m)[key] for m in runs)
+                tol = max(SIGMAS * want["sd"][key] * math.sqrt(2.0 / len(seeds)),
+                          EXACT_REL * abs(mean))          # a key that did not move: exact
+                assert abs(got - mean) <= tol, (case, ctl, key, got, mean, tol)
+    assert n_exact + n_stat == 24 and n_exact >= 12     # pid and p-ff read no pressures
 
 
 @pytest.fixture(scope="module")
