@@ -64,6 +64,20 @@ def test_the_true_plant_replays_to_the_noise(logged: Path, drive: str) -> None:
     assert r.returncode == 0 and r.stdout.splitlines()[1].startswith("x ")
 
 
+def test_a_closed_loop_replay_senses_as_the_scenario_says(logged: Path) -> None:
+    """``--drive reference`` runs the scenario's controller through the scenario's [sensing]
+    (one build path): realistic sensing gives the run a run of the same scenario gives, not
+    the ideal one's."""
+    log = rig_log.read(logged)
+    base = scenario.with_changes(scenario.load("simple-sine-f1"), {"controller.kind": "pi-ad"})
+    real = scenario.with_changes(base, {"sensing.preset": "realistic"})
+    ideal_run, _ = rig_log.replay(log, base, "reference")
+    real_run, _ = rig_log.replay(log, real, "reference")
+    # the noisy, delayed measurements move the command (before: the two runs were identical)
+    assert float(np.max(np.abs(ideal_run["n_cmd"] - real_run["n_cmd"]))) > 1e-3
+    assert float(np.max(np.abs(ideal_run["x"] - real_run["x"]))) > 1e-7
+
+
 def test_a_wrong_plant_shows_in_the_residuals(logged: Path) -> None:
     """The same log against a plant with 30 % softer oil: x errs 28.8 um RMS (26x the noise)
     and the pressures 50 / 67 bar (the closed circuit's pressure level follows the oil's

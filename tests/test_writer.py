@@ -130,7 +130,7 @@ def test_a_scenario_calibrated_from_a_datasheet_base_runs(tmp_path: Path) -> Non
     res = tmp_path / "run.json"
     r = _cli("run", str(out), "--json", str(res))
     assert r.returncode == 0, r.stderr
-    assert json.loads(res.read_text())["status"] == "done"
+    assert json.loads(res.read_text())["status"] == "ok"
     text = "\n".join(ln for ln in out.read_text().splitlines() if not ln.startswith("#"))
     assert "leakage_coefficient_a_m3_per_s_Pa" in text and "_L_per_min_bar" not in text
     assert f"# {key}" in out.read_text()       # its estimate (or why none) in the header

@@ -331,7 +331,7 @@ def analyze(scn: Any, positions_m: list[float], load_N: float, output: str,
     for path, flag in ((png, "--png"), (json_path, "--json")):
         if path:
             files.check_writable(Path(path), flag)
-    plant = Plant(scn.plant, scn.fidelity, scn.dt_s)
+    plant = assembly.build(scn, controller=False).plant
     data, lins = frequency.plant_data(plant, positions_m, load_N, output)
     data = {"scenario": scn.name, "fidelity": scn.fidelity, **data, "loop": None,
             "design": design_note}

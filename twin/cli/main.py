@@ -141,7 +141,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     for k, v in metrics.items():
         print("  " + _fmt(k, v))
     if args.json:
-        files.dump_json(Path(args.json), {"scenario": scn.name, "status": "done",
+        files.dump_json(Path(args.json), {"scenario": scn.name, "status": "ok",
                                           "diverged_at_s": None, "metrics": metrics})
     if args.rrd:
         print(f"recording written to {args.rrd} (open it with: rerun {args.rrd})")

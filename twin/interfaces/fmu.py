@@ -108,14 +108,12 @@ class DDHTwin(Fmi2Slave):
 def start(scn: Any, mass_kg: float, bulk_modulus_bar: float, damping_N_s_per_m: float,
           x0_m: float, load_N: float) -> Any:
     """The FMU's plant: the scenario with its parameters, at rest at x0 under the load."""
-    from twin.physics.plant import Plant
+    from twin.scenario import assembly
     changed = scenario.with_changes(scn, {
         "plant.cylinder.mass_kg": mass_kg, "plant.fluid.bulk_modulus_Pa": bulk_modulus_bar * 1e5,
         "plant.cylinder.damping_N_s_per_m": damping_N_s_per_m})
-    plant = Plant(changed.plant, changed.fidelity, changed.dt_s)
-    plant.reset(x0=x0_m, load0=load_N,
-                p_a0=None if scn.p_a0_bar is None else scn.p_a0_bar * 1e5,
-                p_b0=None if scn.p_b0_bar is None else scn.p_b0_bar * 1e5)
+    plant = assembly.build(changed, controller=False).plant
+    plant.reset(x0=x0_m, load0=load_N, p_a0=scn.p_a0_Pa, p_b0=scn.p_b0_Pa)
     return plant
 
 

@@ -38,6 +38,7 @@ from twin.core.jit import njit
 from twin.physics.coupling import N_PLANT, REC_PLANT, S_FSTOP, STEP, STEP_CHANNELS
 from twin.physics.plant import Plant
 from twin.physics.signals import sample, sample_derivatives
+from twin.scenario import assembly
 from twin.simulation.runner import WARNING_POLL_STEPS, event_steps, steps_per, whole_steps
 
 #: The observation vector, in order (SI).
@@ -89,25 +90,21 @@ class DDHEnv(gymnasium.Env):
             from twin.scenario.montecarlo import monte_carlo_draw
             draw = monte_carlo_draw(self.monte_carlo, int(self.np_random.integers(2**31)))
             scn = scenario.with_changes(scn, draw)
-        if self.plant is None or scn is not self.scn:
-            self.plant = Plant(scn.plant, scn.fidelity, scn.dt_s)
+        same = self.plant is not None and scn is self.scn
+        b = assembly.build(scn, controller=False, plant=self.plant if same else None)
+        self.plant = b.plant
         self.scn = scn
         plant, dt = self.plant, scn.dt_s
         n = self.n_steps = whole_steps(scn.duration_s, dt)
-        reference, load = scn.reference.build(), scn.load.build()
+        reference, load = b.reference, b.load
         times = np.arange(n) * dt
         self.loads = np.ascontiguousarray(sample(load, times))
         self.refs = sample_derivatives(reference, times[::self.ctrl_every])
         self.yd = np.ascontiguousarray(sample(reference, times))
         x0 = scn.x0_m if scn.x0_m is not None else min(max(float(self.refs[0, 0]), 0.0),
                                                         scn.plant.cylinder.stroke_m)
-        plant.reset(x0=x0, load0=float(self.loads[0]),
-                    p_a0=None if scn.p_a0_bar is None else scn.p_a0_bar * 1e5,
-                    p_b0=None if scn.p_b0_bar is None else scn.p_b0_bar * 1e5)
-        from twin.physics.sensing import Sensor
-        sensor = Sensor(                       # seeded by reset's seed, else the scenario's
-            scn.sensing, scn.nominal, scn.seed if seed is None else seed)
-        self.sensor = None if sensor.ideal else sensor
+        plant.reset(x0=x0, load0=float(self.loads[0]), p_a0=scn.p_a0_Pa, p_b0=scn.p_b0_Pa)
+        self.sensor = assembly.build_sensor(scn, seed)   # reset's seed, else the scenario's
         if self.sensor is not None:
             self.sensor.reset(plant.outputs(float(self.loads[0])), self.period_s)
         self.steps = np.empty((n, len(STEP_CHANNELS)))

@@ -26,10 +26,12 @@ two rows, more than MAX_ROWS rows.
 **Replay.** Open loop (``drive = "speed"``): the twin's motor gets the logged speed command
 (``n_cmd``, or the logged speed ``n`` when there is no command) interpolated linearly at every
 physics step, the drive as the scenario says; closed loop (``drive = "reference"``): the
-scenario's controller tracks the logged reference ``y_d``. The run starts at the logged x, p_A
-and p_B (when logged: the median over the first START_WINDOW_S, the log starting at rest),
-under the logged load when there is one (else the scenario's); a scenario's ``p_a0_bar`` and
-``p_b0_bar`` replace the logged start pressures (what ``ddh-twin calibrate`` fits them as).
+scenario's controller tracks the logged reference ``y_d`` through the scenario's sensor model
+(its ``[sensing]``, as in a run; both built by twin.scenario.assembly.build). The run starts
+at the logged x, p_A and p_B (when logged: the median over the first START_WINDOW_S, the log
+starting at rest), under the logged load when there is one (else the scenario's); a scenario's
+``p_a0_bar`` and ``p_b0_bar`` replace the logged start pressures (what ``ddh-twin calibrate``
+fits them as).
 Every logged channel the twin also has is compared at the log's own times: the residual
 (twin - measured) RMS and max per channel.
 """
@@ -224,7 +226,6 @@ UNITS = {"x": ("mm", 1e3), "v": ("mm/s", 1e3), "p_a": ("bar", 1e-5), "p_b": ("ba
 def replay(log: RigLog, scn: Any, drive: str = "speed") -> tuple[Any, list[Residual]]:
     """The twin driven as the log says (module doc): (its Result, the residual per channel)."""
     from twin.control.open_loop import OpenLoop
-    from twin.physics.plant import Plant
     from twin.scenario import assembly
     from twin.simulation.runner import simulate
 
@@ -237,8 +238,10 @@ def replay(log: RigLog, scn: Any, drive: str = "speed") -> tuple[Any, list[Resid
     if duration < scn.dt_s:
         raise ConfigError(f"log: it spans {log.t[-1] - t0:g} s; allowed: at least one physics "
                           f"step ({scn.dt_s:g} s)")
-    load = shifted.signal("load") if "load" in ch else scn.load.build()
+    b = assembly.build(scn, controller=drive == "reference")
+    load = shifted.signal("load") if "load" in ch else b.load
     reference = None
+    sensor = None                                # an open loop reads no sensor
     if drive == "speed":
         key = "n_cmd" if "n_cmd" in ch else ("n" if "n" in ch else None)
         if key is None:
@@ -251,21 +254,20 @@ def replay(log: RigLog, scn: Any, drive: str = "speed") -> tuple[Any, list[Resid
                               "y_d_mm (or --drive speed)")
         from twin.physics.signals import SplineReference
         reference = SplineReference(shifted.t.tolist(), ch["y_d"].tolist(), smoothing=0.0)
-        controller = assembly.build_controller(scn)
-    plant = Plant(scn.plant, scn.fidelity, scn.dt_s)
+        controller = b.controller
+        sensor = b.sensor                        # the scenario's [sensing], as in a run
+    plant = b.plant
     start = shifted.t <= START_WINDOW_S         # the start state: the median of its samples
     stroke = scn.plant.cylinder.stroke_m        # (a noisy x(0) at an end stop stays inside)
 
     def initial(name: str) -> float | None:
         return float(np.median(ch[name][start])) if name in ch else None
     x0 = min(max(initial("x") or 0.0, 0.0), stroke) if "x" in ch else scn.x0_m
-    p_a0, p_b0 = initial("p_a"), initial("p_b")      # the scenario's, when it gives them
-    if scn.p_a0_bar is not None:
-        p_a0 = scn.p_a0_bar * 1e5
-    if scn.p_b0_bar is not None:
-        p_b0 = scn.p_b0_bar * 1e5
+    p_a0 = scn.p_a0_Pa if scn.p_a0_Pa is not None else initial("p_a")   # the scenario's first
+    p_b0 = scn.p_b0_Pa if scn.p_b0_Pa is not None else initial("p_b")
     result = simulate(plant, controller, load, duration, reference=reference,
-                      control_period_s=scn.controller_period_s, x0=x0, p_a0=p_a0, p_b0=p_b0)
+                      control_period_s=scn.controller_period_s, x0=x0, p_a0=p_a0, p_b0=p_b0,
+                      sensor=sensor)
     result = with_measured(result, shifted)
     return result, residuals(result, log)
 

@@ -1,15 +1,50 @@
-"""Assembly: a validated :class:`twin.scenario.Scenario` becomes a plant, a controller, signals
-and a sensor, and runs. The scenario file format is twin/scenario/format.py; this is the one place
-that builds and executes a run (the CLI, ``ddh-twin paper`` and sweeps all come through here)."""
+"""Assembly: a validated :class:`twin.scenario.Scenario` becomes what a run needs -- a plant, a
+controller, a sensor, the reference and the load, the start state in SI (:func:`build`) -- and
+runs (:func:`execute`). The scenario file format is twin/scenario/format.py. This is the one
+build path: ``run``, ``paper``, sweeps and tuning (through :func:`execute`), the Gymnasium
+environments, the FMU, a replay and a calibration of a rig's log, and the loop analysis all
+build their parts here, so a scenario's sensing, start pressures and plant mean the same
+everywhere."""
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 from twin.control.base import Controller
 from twin.core.errors import DivergenceError
 from twin.scenario import Scenario
+
+
+@dataclass
+class Build:
+    """What a run of a scenario needs, built once (:func:`build`)."""
+
+    scenario: Scenario
+    plant: Any                       # twin.physics.plant.Plant, of the perturbed plant
+    controller: Controller | None    # set up with the nominal plant; None when not asked for
+    sensor: Any                      # twin.physics.sensing.Sensor, or None for ideal sensing
+    reference: Any                   # the time signal y_d(t) (None when the scenario has none)
+    load: Any                        # the load force F(t) [N]
+
+    def start(self) -> dict[str, float | None]:
+        """The start state the runner takes (``simulate(**b.start())``): x0 [m] (None: y_d(0),
+        else 0) and the chamber pressures [Pa] (None: those that hold the load)."""
+        scn = self.scenario
+        return {"x0": scn.x0_m, "p_a0": scn.p_a0_Pa, "p_b0": scn.p_b0_Pa}
+
+
+def build(scn: Scenario, *, controller: bool = True, plant: Any = None) -> Build:
+    """The scenario's parts (:class:`Build`); ``plant``: reuse this plant (an environment that
+    resets the same machine), else a new one of the scenario's perturbed plant."""
+    from twin.physics.plant import Plant
+    return Build(scenario=scn,
+                 plant=plant if plant is not None else Plant(scn.plant, scn.fidelity, scn.dt_s),
+                 controller=build_controller(scn) if controller else None,
+                 sensor=build_sensor(scn),
+                 reference=scn.reference.build(),
+                 load=scn.load.build())
 
 
 def build_controller(scn: Scenario) -> Controller:
@@ -18,10 +53,11 @@ def build_controller(scn: Scenario) -> Controller:
     return scn.controller_config().build(scn.nominal)
 
 
-def build_sensor(scn: Scenario) -> Any:
-    """The scenario's sensor model (twin.physics.sensing), or None when the sensing is ideal."""
+def build_sensor(scn: Scenario, seed: int | None = None) -> Any:
+    """The scenario's sensor model (twin.physics.sensing), or None when the sensing is ideal;
+    its noise seeded by ``seed`` (default: the scenario's)."""
     from twin.physics.sensing import Sensor
-    sensor = Sensor(scn.sensing, scn.nominal, scn.seed)
+    sensor = Sensor(scn.sensing, scn.nominal, scn.seed if seed is None else seed)
     return None if sensor.ideal else sensor
 
 
@@ -30,20 +66,16 @@ def execute(scn: Scenario, progress: Any = None, observer: Any = None
     """Build and run a scenario: (Result, metrics). DivergenceError propagates, with the eq. 31
     report in its partial result's meta as in a finished one. ``progress(steps_done,
     n_steps)`` is passed to the runner."""
-    from twin.physics.plant import Plant
     from twin.simulation.metrics import summarize
     from twin.simulation.runner import simulate
 
-    plant = Plant(scn.plant, scn.fidelity, scn.dt_s)
-    reference = scn.reference.build()
-    controller = build_controller(scn)
-    report = controller.report
+    b = build(scn)
+    assert b.controller is not None
+    report = b.controller.report
     try:
-        result = simulate(plant, controller, scn.load.build(), scn.duration_s,
-                          reference=reference, control_period_s=scn.controller_period_s,
-                          record_every=scn.record_every, x0=scn.x0_m, sensor=build_sensor(scn),
-                          p_a0=None if scn.p_a0_bar is None else scn.p_a0_bar * 1e5,
-                          p_b0=None if scn.p_b0_bar is None else scn.p_b0_bar * 1e5,
+        result = simulate(b.plant, b.controller, b.load, scn.duration_s,
+                          reference=b.reference, control_period_s=scn.controller_period_s,
+                          record_every=scn.record_every, sensor=b.sensor, **b.start(),
                           progress=progress, observer=observer)
     except DivergenceError as err:
         if report is not None and err.partial is not None:
@@ -51,7 +83,7 @@ def execute(scn: Scenario, progress: Any = None, observer: Any = None
         raise
     if report is not None:
         result.meta["stability"] = report.message()
-    period = getattr(reference, "period_s", math.inf)
+    period = getattr(b.reference, "period_s", math.inf)
     metrics = summarize(result, rated_torque_Nm=scn.plant.motor.rated_torque_Nm,
                         reference_period_s=period)
     return result, metrics

@@ -148,6 +148,16 @@ class Scenario(Config):
         return perturbed(self.nominal, self.perturb)
 
     @property
+    def p_a0_Pa(self) -> float | None:
+        """The start pressure of chamber A in SI (``p_a0_bar`` at the file's edge), or None."""
+        return None if self.p_a0_bar is None else self.p_a0_bar * 1e5
+
+    @property
+    def p_b0_Pa(self) -> float | None:
+        """The start pressure of chamber B in SI (``p_b0_bar`` at the file's edge), or None."""
+        return None if self.p_b0_bar is None else self.p_b0_bar * 1e5
+
+    @property
     def controller_period_s(self) -> float | None:
         """The control period: the sensors' sample period or the controller's (None: dt)."""
         smp = self.sensing.sample_period_s
