@@ -44,15 +44,17 @@ def test_a_shipped_controllers_law_as_the_policy_gives_its_tracking_error(
         kind: str, sensing: str) -> None:
     """The env driven by p-ff's (ideal sensing) or pi-ad's law (realistic sensing: the
     observation is the sensor model's) tracks as the runner runs that controller: the same
-    RMS error (measured 9e-14 relative with ideal sensing; 1.6e-6 with realistic, where the
-    action's division by n_max and back, one ulp, is amplified by this run's excursion of
-    chamber A to 0.4 bar: the two runs are bit-identical up to 0.71 s)."""
-    sets = (f"controller.period_s={1e-3 if sensing == 'ideal' else 5e-4}", "duration_s=5.0")
+    RMS error (measured 9e-14 relative with ideal sensing over 5 s). With realistic sensing
+    the action's division by n_max and back, one ulp, is amplified by the run's excursion of
+    chamber A to 0.4 bar after 0.71 s (1.6e-6 over 5 s on MuJoCo 4.0.1, 5e-5 on 4.1.0: a
+    chaotic run), so it is compared over the first 0.7 s, where the two are bit-identical."""
+    sets = (f"controller.period_s={1e-3 if sensing == 'ideal' else 5e-4}",
+            f"duration_s={5.0 if sensing == 'ideal' else 0.7}")
     scn = scenario.load("simple-sine-f1", sets, controller=kind, sensing=sensing)
     _, metrics = assembly.execute(scn)
     env = tg.DDHEnv("simple-sine-f1", (*sets, f"sensing.preset={sensing}"))
     total = _run_policy(env, assembly.build_controller(scn))
-    tol = 1e-9 if sensing == "ideal" else 2e-5
+    tol = 1e-9
     assert env.rms_error_m() == pytest.approx(metrics["rms_error_m"], rel=tol)
     # the reward's tracking term is -mean(e^2)/scale^2 per step
     n_periods = env.n_steps // env.ctrl_every

@@ -216,10 +216,17 @@ def test_cli_design_and_bode_recording(tmp_path: Path) -> None:
                 "--rrd", str(out))
     assert r.returncode == 0, r.stderr
     assert "--set controller.kp=" in r.stdout and "worst gain margin" in r.stdout
-    paths = {str(ch.entity_path) for ch in RrdReader(str(out)).stream()}
+    chunks = list(RrdReader(str(out)).stream())
+    paths = {str(ch.entity_path) for ch in chunks}
     for group in ("plant", "loop"):
         for q in ("magnitude", "phase"):
             assert f"/bode/{group}/{q}/0" in paths, (group, q, paths)
+    # on a logarithmic frequency axis: the timeline is 1000 log10(f / Hz)
+    data = [ch for ch in chunks if str(ch.entity_path) == "/bode/plant/magnitude/0"
+            and not ch.is_static]
+    assert data and all(ch.timeline_names == ["log_frequency"] for ch in data)
+    from twin.record.bode import log_frequency
+    assert list(log_frequency([0.5, 1.0, 10.0, 100.0])) == [-301, 0, 1000, 2000]
     bad = run_cli("analyze", "frequency", "simple-sine", "--controller", "pid", "--design")
     assert bad.returncode == 2 and "--design" in bad.stderr
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import statistics
 from pathlib import Path
 
 import pytest
@@ -129,7 +130,12 @@ def test_an_infeasible_candidate_costs_more_than_any_feasible_one() -> None:
 
 def test_the_committed_tuned_values_meet_their_constraints_when_re_run() -> None:
     """Every committed setting: its training cases re-run with its values survive, are at a limit
-    at most 5 % of the time, and reach the objective it records, bit for bit."""
+    at most 5 % of the time, and reach the costs it records: to 1e-6 (bit for bit on the machine
+    that tuned), or, for a run that moved, within the spread of that case over four more noise
+    seeds (4 sqrt(2) sd: a chaotic run, where one ulp moves it as a new seed does; measured on
+    MuJoCo 4.1.0: only ABSMC's realistic settings move, six cases by 1.7e-6 to 8.3e-5 of their
+    cost, against seed spreads of 0.08-1.2 %; its paper-fidelity mass x 2 case diverges on three
+    of the four other seeds, issue 31's overfitting to one noise draw)."""
     table = tuned.read_tuned()
     assert table, "no committed tuned parameters"
     for key, entry in table.items():
@@ -139,11 +145,18 @@ def test_the_committed_tuned_values_meet_their_constraints_when_re_run() -> None
         assert [c.key for c in training] == [c.key for c in cases.TRAINING], key
         runs = tune.evaluate(kind, fidelity, sensing, entry["params"], training, workers=2)
         assert all(c["status"] == "ok" for c in runs), (key, runs)
-        # bit for bit on the machine that tuned; 1e-6 leaves room for another build's last bits
-        assert max(c["cost"] for c in runs) == pytest.approx(entry["objective_m"], rel=1e-6)
-        for got, want in zip(runs, entry["training_results"], strict=True):
+        assert max(c["cost"] for c in entry["training_results"]) == entry["objective_m"], key
+        for got, want, case in zip(runs, entry["training_results"], training, strict=True):
             assert got["status"] == want["status"], key
-            assert got["cost"] == pytest.approx(want["cost"], rel=1e-6), key
+            if got["cost"] == pytest.approx(want["cost"], rel=1e-6):
+                continue
+            more = [cases.Case(case.name, case.scenario, {**case.changes, "seed": s})
+                    for s in (11, 12, 13, 14)]
+            costs = [r["cost"] for r in tune.evaluate(kind, fidelity, sensing, entry["params"],
+                                                      more, workers=2)]
+            spread = statistics.stdev(costs)
+            assert abs(got["cost"] - want["cost"]) <= 4.0 * math.sqrt(2.0) * spread, \
+                (key, case.name, got["cost"], want["cost"], spread)
 
 
 def test_tuned_picks_the_values_of_the_runs_setting(monkeypatch: pytest.MonkeyPatch) -> None:
