@@ -50,6 +50,8 @@ CASES = {
                                "p_a0_bar=31.5", "p_b0_bar=10.25", "seed=7", "record_every=10"],
     "open loop, nested speed": ["controller.kind=open-loop", "controller.speed.kind=step",
                                 "controller.speed.after_rpm=450.5", "reference.kind=none"],
+    "the motor's electrical data": ["plant.electrical.winding_resistance_ohm=1.5",
+                                    "plant.electrical.regeneration_efficiency=0.0"],
     "a float that is no short decimal": ["plant.cylinder.mass_kg=100.00000000000001",
                                          "dt_s=3.3333333333333335e-05"],
 }

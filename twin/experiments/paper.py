@@ -193,3 +193,28 @@ def table(results: dict[str, dict[str, Any]]) -> str:
                      + (f" {ratio(v, row.get('absmc' + TUNED_MARK)):11.3g}" if star else "")
                      + f" {lim:>8s}")
     return "\n".join(lines)
+
+
+def drive_table(results: dict[str, dict[str, Any]]) -> str:
+    """Per case and controller what the motor pays (twin/physics/electrical.py): RMS torque over
+    the rated torque, the mean copper loss [W] and ``!`` where the motor is overloaded (RMS
+    torque above rated, or the duty's steady winding temperature above its limit)."""
+    ctls = list(dict.fromkeys(c for row in results.values() for c in row))
+    head = f"{'case':15s}" + "".join(f" {c + ' T/Tr, Pcu':>17s}" for c in ctls)
+    lines = [head + "   [-, W]", "-" * len(head)]
+    over = total = 0
+    for case, row in results.items():
+        cells = []
+        for c in ctls:
+            m = row[c]
+            if m["status"] != "ok" or "rms_torque_over_rated" not in m:
+                cells.append(f" {'-':>17s}")
+                continue
+            flag = "!" if m["motor_overloaded"] else " "
+            over += int(bool(m["motor_overloaded"]))
+            total += 1
+            cells.append(f" {m['rms_torque_over_rated']:7.2f} {m['copper_loss_mean_W']:8.1f}{flag}")
+        lines.append(f"{case:15s}" + "".join(cells))
+    lines.append(f"! the motor overloaded (RMS torque above rated or its winding over the limit "
+                 f"for this duty): {over} of {total} runs")
+    return "\n".join(lines)

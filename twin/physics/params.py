@@ -22,6 +22,7 @@ from typing import Any
 
 from twin.core.config import Config, check_value, choice, nearest, num
 from twin.core.errors import ConfigError
+from twin.physics.electrical import Electrical
 
 #: The fidelities of the hydraulic circuit (see twin/physics/hydraulics.py).
 FIDELITIES = ("paper", "full")
@@ -292,6 +293,7 @@ class PlantParams:
     motor: Motor = field(default_factory=Motor)
     circuit: CircuitTopology = field(default_factory=CircuitTopology)
     mechanism: Mechanism = field(default_factory=Mechanism)
+    electrical: Electrical = field(default_factory=Electrical)
 
     def __post_init__(self) -> None:
         for f in fields(self):

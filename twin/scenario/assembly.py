@@ -85,5 +85,5 @@ def execute(scn: Scenario, progress: Any = None, observer: Any = None
         result.meta["stability"] = report.message()
     period = getattr(b.reference, "period_s", math.inf)
     metrics = summarize(result, rated_torque_Nm=scn.plant.motor.rated_torque_Nm,
-                        reference_period_s=period)
+                        reference_period_s=period, electrical=scn.plant.electrical)
     return result, metrics

@@ -9,6 +9,7 @@ import numpy as np
 
 from twin.core.jit import njit
 from twin.physics.coupling import STEP_CHANNELS
+from twin.physics.electrical import DRIVE_KEYS, Electrical, drive_metrics
 from twin.physics.energy import LINE_KEYS as ENERGY_LINE_KEYS
 from twin.simulation.runner import Result
 
@@ -25,7 +26,7 @@ METRIC_KEYS = (
     "max_p_b_Pa", "min_p_acc_Pa", "max_p_acc_Pa", "shaft_energy_positive_J",
     "chattering_rev_per_s2", "share_at_limit",
 ) + tuple(f"energy_{key}_J" for key in ENERGY_LINE_KEYS) + (
-    "energy_losses_J", "energy_stored_J", "loss_share", "energy_closure_relative")
+    "energy_losses_J", "energy_stored_J", "loss_share", "energy_closure_relative") + DRIVE_KEYS
 
 
 def _first_step_at(t_s: float, dt: float, n: int) -> int:
@@ -90,8 +91,10 @@ def _one_pass(steps: Any, cols: Any, dt: float, k_settle: int, k_last: int, rate
 
 
 def summarize(result: Result, *, rated_torque_Nm: float, reference_period_s: float = math.inf,
-              settle_s: float = 1.0) -> dict[str, float]:
-    """Metrics of ``result``: tracking (when a reference was run), effort, pressures, energy.
+              settle_s: float = 1.0, electrical: Electrical | None = None) -> dict[str, float]:
+    """Metrics of ``result``: tracking (when a reference was run), effort, pressures, energy,
+    and the drive's electrical side and winding temperature (``electrical``, default the
+    datasheet-like motor of twin/physics/electrical.py).
 
     Computed from the per-step channels (``result.steps``: every physics step), so they are the
     same whatever ``record_every`` the run was recorded with.
@@ -132,6 +135,9 @@ def summarize(result: Result, *, rated_torque_Nm: float, reference_period_s: flo
     out["chattering_rev_per_s2"] = o["chatter"] / duration
     out["share_at_limit"] = o["at_limit"] / n_steps
     out.update(energy_metrics(result.meta.get("energy")))
+    out.update(drive_metrics(steps, STEP_CHANNELS.index("torque_motor"), STEP_CHANNELS.index("n"),
+                             dt, electrical if electrical is not None else Electrical(),
+                             rated_torque_Nm, out.get("energy_input_J")))
     return out
 
 
