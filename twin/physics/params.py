@@ -342,6 +342,24 @@ def plant_field(names: set[str] | frozenset[str], key: str) -> tuple[str, float,
     return None
 
 
+def plant_key(params: PlantParams, section: str, key: str) -> str | None:
+    """The SI field a plant key (``bore_mm`` or ``bore_m``) of ``section`` sets, or None."""
+    part = getattr(params, section, None) if section in {f.name for f in fields(params)} \
+        else None
+    target = None if part is None else plant_field({f.name for f in fields(part)}, key)
+    return None if target is None else target[0]
+
+
+def plant_value(params: PlantParams, section: str, key: str) -> Any:
+    """A plant key's value in that key's own unit (``bore_mm`` in mm), or None for no key."""
+    name = plant_key(params, section, key)
+    if name is None:
+        return None
+    value = getattr(getattr(params, section), name)
+    factor = plant_field({name}, key)[1]                       # type: ignore[index]
+    return value / factor if isinstance(value, float) else value
+
+
 def _field(section: Any, name: str) -> Any:
     return next(f for f in fields(section) if f.name == name)
 

@@ -41,14 +41,14 @@ from __future__ import annotations
 
 import math
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field, fields, is_dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from twin import scenario
 from twin.core.errors import ConfigError, DivergenceError
-from twin.physics.params import plant_field
+from twin.physics.params import plant_key, plant_value
 from twin.rig import log as rig_log
 
 #: chi^2 with one degree of freedom at 95 %: the profile's rise that bounds an interval.
@@ -73,25 +73,6 @@ class FitKey:
 START_KEYS = ("p_a0_bar", "p_b0_bar")
 #: The sensors' delay [s]: the logged channels lag the twin's by it (the speed command not).
 DELAY_KEY = "delay_s"
-
-
-def _start_value(scn: Any, parts: list[str]) -> Any:
-    """The start value of a plant key in the key's own unit (``bore_mm`` in mm: the fit moves
-    it as spelled, through the scenario's one change), or of a perturbation factor (1 when the
-    scenario has none); None when the key names no field."""
-    section = getattr(scn.nominal, parts[1], None)
-    if section is None or not is_dataclass(section):
-        return None
-    target = plant_field({f.name for f in fields(section)}, parts[2])
-    if target is None:
-        return None
-    name, factor, _ = target
-    if parts[0] == "perturb":
-        return scn.perturb.get(f"{parts[1]}.{name}", 1.0)
-    value = getattr(section, name)
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return value
-    return value / factor
 
 
 def fit_keys(scn: Any, keys: list[str], bounds: dict[str, tuple[float, float]],
@@ -123,7 +104,11 @@ def fit_keys(scn: Any, keys: list[str], bounds: dict[str, tuple[float, float]],
                               "plant.cylinder.bore_mm), a factor perturb.SECTION.FIELD, or "
                               + ", ".join((*START_KEYS, DELAY_KEY)))
         else:
-            value = _start_value(scn, parts)
+            # a plant key in its own spelling's unit (bore_mm in mm: fitted as spelled); a
+            # perturbation factor from the scenario's (1 when it has none)
+            value = plant_value(scn.nominal, parts[1], parts[2]) if parts[0] == "plant" else (
+                None if plant_value(scn.nominal, parts[1], parts[2]) is None else
+                scn.perturb.get(f"{parts[1]}.{plant_key(scn.nominal, parts[1], parts[2])}", 1.0))
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"--fit {key}: not a numeric key of plant.{parts[1]}; allowed: "
                               "plant keys with a number as their value (docs/model.md), in SI "
