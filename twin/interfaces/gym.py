@@ -39,7 +39,13 @@ from twin.physics.coupling import N_PLANT, REC_PLANT, S_FSTOP, STEP, STEP_CHANNE
 from twin.physics.plant import Plant
 from twin.physics.signals import sample, sample_derivatives
 from twin.scenario import assembly
-from twin.simulation.runner import WARNING_POLL_STEPS, event_steps, steps_per, whole_steps
+from twin.simulation.runner import (
+    WARNING_POLL_STEPS,
+    align_setpoint,
+    event_steps,
+    steps_per,
+    whole_steps,
+)
 
 #: The observation vector, in order (SI).
 OBSERVATION = ("x_m", "v_m_per_s", "a_m_per_s2", "p_a_Pa", "p_b_Pa", "y_d_m",
@@ -107,6 +113,7 @@ class DDHEnv(gymnasium.Env):
         self.sensor = assembly.build_sensor(scn, seed)   # reset's seed, else the scenario's
         if self.sensor is not None:
             self.sensor.reset(plant.outputs(float(self.loads[0])), self.period_s)
+        align_setpoint(self.refs, reference, times[::self.ctrl_every], self.sensor)
         self.steps = np.empty((n, len(STEP_CHANNELS)))
         self.out = np.empty((-(-n // self.ctrl_every), REC_PLANT + N_PLANT))
         self.row = np.zeros(N_PLANT)

@@ -52,7 +52,7 @@ from typing import Any
 import numpy as np
 
 from twin.core import jit
-from twin.core.config import Config, choice, from_fields, integer, num, text
+from twin.core.config import Config, choice, flag, from_fields, integer, num, text
 from twin.core.errors import ConfigError
 from twin.core.jit import njit
 from twin.physics.params import PlantParams
@@ -100,6 +100,10 @@ class SensingParams(Config):
                                         "controller (default: controller.period_s, else the "
                                         "physics step)", 0.0, 1.0, True, False, optional=True)
     preset: str = text("ideal", "the preset the other fields start from (sensing.PRESETS)")
+    align_setpoint: bool = flag(False, "every controller's feedback compares the measurement "
+                                "with the setpoint delayed by the sensors' known latency "
+                                "(delay_samples sample periods), the feed-forward on the current "
+                                "reference (issue 31's protocol; off: the committed tables)")
 
     def check_relations(self) -> None:
         if self.preset not in PRESETS:
@@ -186,9 +190,18 @@ class Sensor:
     def ideal(self) -> bool:
         return self.params.ideal
 
+    @property
+    def setpoint_delay_s(self) -> float:
+        """How much older the position setpoint a controller compares its measurement with is
+        than the reference (``align_setpoint``: the latency delay_samples x the sample period,
+        known after :meth:`reset`; else 0)."""
+        p = self.params
+        return p.delay_samples * self.period_s if p.align_setpoint else 0.0
+
     def reset(self, y0: tuple[float, float, float, float, float], period_s: float) -> None:
         """Start from the true outputs y0 at rest (the axis is homed and at rest at power-up)."""
         p = self.params
+        self.period_s = period_s
         self._rng = random.Random(self._seed)
         alpha = (1.0 if math.isinf(p.pressure_bandwidth_Hz)
                  else 1.0 - math.exp(-2.0 * math.pi * p.pressure_bandwidth_Hz * period_s))

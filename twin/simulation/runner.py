@@ -200,6 +200,18 @@ def steps_per(period_s: float, dt: float, name: str) -> int:
     return k
 
 
+def align_setpoint(refs: np.ndarray, reference: Any, control_times: np.ndarray,
+                   sensor: Any) -> None:
+    """With a sensor that aligns the setpoint (``sensing.align_setpoint``), the position column
+    of ``refs`` becomes y_d(t - tau) at each control instant t (y_d(0) before tau): the
+    feedback compares a measurement tau old with the setpoint of its own instant, while the
+    derivatives (the feed-forward) stay at t. The same for every controller, outside its law;
+    the recorded error stays x(t) - y_d(t)."""
+    shift = sensor.setpoint_delay_s if sensor is not None else 0.0
+    if shift > 0.0 and reference is not None:
+        refs[:, 0] = sample(reference, np.maximum(control_times - shift, 0.0))
+
+
 def simulate(plant: Plant, controller: Controller, load: Callable[[float], float],
              duration_s: float, *,
              reference: Any = None,
@@ -268,6 +280,7 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
     else:
         yd = sample(reference, times)
     refs[:, 1 + controller.reference_derivatives:] = 0.0   # only what the controller reads
+    align_setpoint(refs, reference, control_times, sensor)
     hot = plant.hot_args()
     status = np.zeros(2)
     kernel = controller.kernel(control_times)
