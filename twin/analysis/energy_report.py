@@ -48,14 +48,6 @@ def cycle_table(result: Any, period_s: float) -> str:
 def command(args: Any) -> str:
     """``ddh-twin analyze energy SCENARIO``: the CLI's arguments checked, the report."""
     from twin import scenario
-    from twin.core.errors import ConfigError
-    given = [f for f, v in (("--at", args.at), ("--load", args.load), ("--output", args.output),
-                            ("--rrd", args.rrd), ("--spawn", args.spawn or None),
-                            ("--connect", args.connect), ("--design", args.design or None))
-             if v is not None]
-    if given:
-        raise ConfigError(f"{given[0]}: only with analyze frequency; analyze energy takes "
-                          "--controller, --tuned, --cycles, --json, --png, --set")
     scn = scenario.load(args.scenario, args.set, controller=args.controller)
     if args.tuned:
         scn = scenario.with_changes(scn, {"controller.tuned": True})

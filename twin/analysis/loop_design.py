@@ -85,8 +85,6 @@ def command(args: Any) -> str:
     """``ddh-twin analyze frequency SCENARIO``: the CLI's arguments checked, the report."""
     from twin import scenario
     from twin.analysis import frequency
-    if args.cycles:
-        raise ConfigError("--cycles: only with analyze energy")
     if args.controller not in (None, *loop.LINEAR_FORMS):
         raise ConfigError(f"--controller: got {args.controller!r}; allowed with analyze "
                           f"frequency: {', '.join(loop.LINEAR_FORMS)} (the kinds with a "

@@ -81,25 +81,35 @@ def add_analysis_commands(sub: Any) -> None:
     """The parsers of analyze, replay, calibrate and export-fmu."""
     an = sub.add_parser("analyze", help="frequency: the plant linearised at rest (natural "
                         "frequency, damping, Bode table); energy: a run's energy per component")
-    an.add_argument("what", choices=["frequency", "energy"])
-    an.add_argument("scenario", help="a scenario TOML file or the name of a shipped one")
-    an.add_argument("--at", action="append", help="frequency: a position in m (x=0.2 or 0.2; "
-                    "repeatable; default: a quarter, half and three quarters of the stroke)")
-    an.add_argument("--load", type=float, help="frequency: load at rest [N] (default 0)")
-    an.add_argument("--output", choices=["x", "v", "p_a", "p_b", "p_l"], help="frequency: "
-                    "the Bode output (default x)")
-    an.add_argument("--controller", help="frequency: also the loop of pid, p-ff or pi-ad; "
-                    "energy: run this controller kind")
-    an.add_argument("--tuned", action="store_true", help="the controller's tuned values")
-    an.add_argument("--design", action="store_true", help="frequency: --controller p-ff|pi-ad "
-                    "designed by its procedure on this plant")
-    recording.add_flags(an, "the Bode plots (frequency)")
-    an.add_argument("--cycles", action="store_true", help="energy: every cycle's balance too")
-    an.add_argument("--json", help="the numbers as JSON into this file (frequency: per position "
-                    "the rest point, f_n, zeta, analytic f_n, Bode rows; energy: the balance)")
-    an.add_argument("--png", help="a picture (extra plots): Bode plots or energy bars")
-    an.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    an.set_defaults(func=cmd_analyze)
+    what = an.add_subparsers(dest="what", required=True, metavar="frequency|energy",
+                             parser_class=type(an))
+    fr = what.add_parser("frequency", help="the plant linearised at rest: natural frequency, "
+                         "damping, Bode table, a controller's loop")
+    fr.add_argument("scenario", help="a scenario TOML file or the name of a shipped one")
+    fr.add_argument("--at", action="append", help="a position in m (x=0.2 or 0.2; repeatable; "
+                    "default: a quarter, half and three quarters of the stroke)")
+    fr.add_argument("--load", type=float, help="load at rest [N] (default 0)")
+    fr.add_argument("--output", choices=["x", "v", "p_a", "p_b", "p_l"],
+                    help="the Bode output (default x)")
+    fr.add_argument("--controller", help="also the loop of pid, p-ff or pi-ad")
+    fr.add_argument("--tuned", action="store_true", help="the controller's tuned values")
+    fr.add_argument("--design", action="store_true", help="--controller p-ff|pi-ad designed by "
+                    "its procedure on this plant")
+    fr.add_argument("--json", help="the numbers as JSON into this file: per position the rest "
+                    "point, f_n, zeta, analytic f_n, Bode rows; the loop's margins")
+    fr.add_argument("--png", help="the Bode plots as a picture (extra plots)")
+    recording.add_flags(fr, "the Bode plots")
+    fr.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    fr.set_defaults(func=cmd_analyze)
+    en = what.add_parser("energy", help="a run's energy per component, closing to round-off")
+    en.add_argument("scenario", help="a scenario TOML file or the name of a shipped one")
+    en.add_argument("--controller", help="run this controller kind")
+    en.add_argument("--tuned", action="store_true", help="the controller's tuned values")
+    en.add_argument("--cycles", action="store_true", help="every cycle's balance too")
+    en.add_argument("--json", help="the balance as JSON into this file")
+    en.add_argument("--png", help="the energy bars as a picture (extra plots)")
+    en.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    en.set_defaults(func=cmd_analyze)
     rp = sub.add_parser("replay", help="drive the twin as a measured log says and show where it "
                         "disagrees (residual per channel)")
     _log_arguments(rp)

@@ -11,7 +11,7 @@ import argparse
 import os
 import sys
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any, ClassVar, NoReturn
 
 from twin import scenario
 from twin.cli import recording
@@ -30,7 +30,13 @@ from twin.scenario import assembly
 
 
 class _Parser(argparse.ArgumentParser):
+    #: the command's words (``analyze energy``), set by main: where to look for what is allowed
+    words: ClassVar[list[str]] = []
+
     def error(self, message: str) -> NoReturn:   # one line, exit 2 (argparse's own code)
+        if message.startswith("unrecognized arguments") and self.words:
+            message += (f"; allowed: the flags ddh-twin {' '.join(self.words)} --help lists "
+                        "(each command takes only its own)")
         self.exit(EXIT_BAD_INPUT, f"ddh-twin: error: {message}\n")
 
 
@@ -341,6 +347,8 @@ def main(argv: list[str] | None = None) -> int:
     if not argv:                          # a bare ddh-twin: the usage, as a bad input
         parser.print_help(sys.stderr)
         return EXIT_BAD_INPUT
+    _Parser.words = [w for w in argv[:2] if not w.startswith("-")][:2] if argv and \
+        argv[0] == "analyze" else [w for w in argv[:1] if not w.startswith("-")]
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
