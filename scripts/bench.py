@@ -53,7 +53,7 @@ from twin.control.absmc import ABSMCConfig, NominalModel
 from twin.core import jit
 from twin.experiments import sweep
 from twin.physics import hydraulics, motor, signals
-from twin.physics.params import PlantParams
+from twin.physics.params import PlantParams, with_fidelity
 from twin.physics.plant import Plant, model_path
 from twin.scenario import assembly
 
@@ -185,7 +185,8 @@ def scipy_rhs(fidelity: str):
     """The twin's equations (hydraulics.evaluate, motor.rates, Newton's law, ABSMC eqs. 10-29
     in continuous time) as one RHS and its initial state: what a user without MuJoCo writes."""
     p = PlantParams()
-    c, dr, cyl = hydraulics.circuit(p, fidelity), motor.drive(p, fidelity), p.cylinder
+    p = with_fidelity(p, fidelity)
+    c, dr, cyl = hydraulics.circuit(p), motor.drive(p), p.cylinder
     ref, load = signals.simple_sine(), signals.load_f1()
     g = ABSMCConfig()                       # the paper's gains, from their one home
     k1, k2, c1, c2, h1, h2, lam = g.k1, g.k2, g.c1, g.c2, g.h1, g.h2, g.lam

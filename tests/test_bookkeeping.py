@@ -10,7 +10,7 @@ from test_plant import EXTEND_THEN_RETRACT, LEAKY, run
 from twin.control.absmc import ABSMC, ABSMCConfig
 from twin.physics import hydraulics, signals
 from twin.physics.hydraulics import net_port_flows
-from twin.physics.params import PlantParams
+from twin.physics.params import PlantParams, with_fidelity
 from twin.physics.signals import Constant
 
 P = PlantParams()
@@ -20,7 +20,7 @@ def test_chamber_jacobian_against_finite_differences() -> None:
     """j_a = d(dp_A/dt)/dp_A and j_b = d(dp_B/dt)/dp_B from evaluate() against central
     differences over states that open and blend every valve (full fidelity): within 1e-6
     relative of the largest term (measured 9.8e-8)."""
-    c = hydraulics.circuit(LEAKY, "full")
+    c = hydraulics.circuit(with_fidelity(LEAKY, "full"))
     rng = np.random.default_rng(7)
     p_acc = 1e6
     worst = 0.0

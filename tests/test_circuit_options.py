@@ -15,7 +15,7 @@ from twin import scenario
 from twin.control.open_loop import OpenLoop
 from twin.core.errors import ConfigError
 from twin.physics import hydraulics
-from twin.physics.params import Cylinder, Fluid, Motor, PlantParams, Pumps
+from twin.physics.params import Cylinder, Fluid, Motor, PlantParams, Pumps, with_fidelity
 from twin.physics.plant import Plant
 from twin.physics.signals import Constant, Step
 from twin.scenario import assembly
@@ -149,7 +149,7 @@ def test_bulk_modulus_against_its_closed_form(alpha: float, n: float) -> None:
     pressure() inverts v(p) (1e-12, or 1 uPa: v is known to 1e-16 and dp = beta dv); the
     linear model's is the constant."""
     fl = Fluid(model="entrained-air", air_fraction=alpha, air_polytropic_index=n)
-    c = hydraulics.circuit(replace(P, fluid=fl), "paper")
+    c = hydraulics.circuit(with_fidelity(replace(P, fluid=fl), "paper"))
     for p in (5e3, 2e4, 1e5, 5e5, 2e6, 1e7, 4e7):
         want = _simscape_bulk_modulus(p, alpha, n, fl.bulk_modulus_Pa,
                                       fl.air_reference_pressure_Pa)
@@ -160,7 +160,7 @@ def test_bulk_modulus_against_its_closed_form(alpha: float, n: float) -> None:
     assert all(b0 <= b1 for b0, b1 in zip(betas, betas[1:], strict=False))  # stiffens with p
     assert betas[-1] > 0.5 * fl.bulk_modulus_Pa                 # at 400 bar nearly the liquid
     assert hydraulics.pressure(c, 1.01 * c.v_vapour, 1e5) == fl.vapour_pressure_Pa
-    linear = hydraulics.circuit(P, "paper")
+    linear = hydraulics.circuit(with_fidelity(P, "paper"))
     assert hydraulics.bulk_modulus(linear, 2e3) == P.fluid.bulk_modulus_Pa
 
 
@@ -327,8 +327,8 @@ def test_datasheet_units_at_the_edge(tmp_path) -> None:
                        r"tank_pressure_bar; allowed: one of the two"):
         scenario.load(g)
     with pytest.raises(ConfigError, match=r"^plant\.circuit\.tank_pres_bar: unknown key \(did "
-                       r"you mean tank_pressure_bar\?\); allowed: tank_pressure_Pa, "
-                       r"tank_pressure_bar, topology$"):
+                       r"you mean tank_pressure_bar\?\); allowed: accumulator, pump_flow, "
+                       r"tank_pressure_Pa, tank_pressure_bar, topology, valves$"):
         scenario.load(f, ["plant.circuit.tank_pres_bar=1"])
     changed = scenario.with_changes(scenario.load(f), {"plant.cylinder.rod_mm": 40.0})
     assert changed.nominal.cylinder.rod_m == pytest.approx(0.04, rel=1e-15)

@@ -17,7 +17,7 @@ from scipy.integrate import solve_ivp
 
 from twin.control.open_loop import OpenLoop
 from twin.physics import hydraulics, motor
-from twin.physics.params import PlantParams
+from twin.physics.params import PlantParams, with_fidelity
 from twin.physics.plant import Plant
 from twin.physics.signals import Step
 from twin.simulation.runner import simulate
@@ -27,8 +27,8 @@ LOAD = Step(0.0, 5000.0, 1.0, 0.02)       # 0 -> 5 kN at 1.0 s
 
 
 def reference_solution(params: PlantParams, fidelity: str, x0: float, state0, t_eval):
-    c = hydraulics.circuit(params, fidelity)
-    dr = motor.drive(params, fidelity)
+    c = hydraulics.circuit(with_fidelity(params, fidelity))
+    dr = motor.drive(with_fidelity(params, fidelity))
     cyl = params.cylinder
 
     def rhs(t, y):

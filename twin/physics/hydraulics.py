@@ -58,8 +58,9 @@ from __future__ import annotations
 import math
 from typing import Any, NamedTuple
 
+from twin.core.errors import ConfigError
 from twin.core.jit import njit
-from twin.physics.params import PlantParams, check_fidelity
+from twin.physics.params import PlantParams, resolved
 
 #: Port flows reported by :func:`evaluate`, in this order [m^3/s].
 FLOW_NAMES = (
@@ -126,33 +127,30 @@ class Circuit(NamedTuple):
     v_vapour: float
 
 
-def circuit(params: PlantParams, fidelity: str) -> Circuit:
-    """The coefficients of ``params`` at ``fidelity`` ('paper' or 'full')."""
-    fidelity = check_fidelity(fidelity)
+def circuit(params: PlantParams) -> Circuit:
+    """The coefficients of ``params``, its fidelity resolved into its fields
+    (twin.physics.params.with_fidelity: ``circuit.pump_flow``, ``valves``, ``accumulator``)."""
+    if not resolved(params):
+        raise ConfigError("plant: a field says 'auto'; allowed: the plant resolved by a "
+                          "fidelity preset (twin.physics.params.with_fidelity)")
     cyl, pumps, acc, val = params.cylinder, params.pumps, params.accumulator, params.valves
     coefficient = pumps.leakage_from == "coefficient"
     acc_p_fixed = acc.initial_pressure_Pa
-    if fidelity == "paper":
+    e_a = e_b = 1.0
+    c_pump_a = c_pump_b = 0.0
+    if coefficient:                          # leakage given: geometric flow less leakage
+        c_pump_a = pumps.leakage_coefficient_a_m3_per_s_Pa
+        c_pump_b = pumps.leakage_coefficient_b_m3_per_s_Pa
+    elif params.circuit.pump_flow == "scaled":       # q = n D eta (eqs. 5-6)
         e_a, e_b = pumps.efficiency_a, pumps.efficiency_b
-        c_pump_a = c_pump_b = 0.0
-        if coefficient:                      # leakage given: geometric flow less leakage
-            e_a = e_b = 1.0
-            c_pump_a = pumps.leakage_coefficient_a_m3_per_s_Pa
-            c_pump_b = pumps.leakage_coefficient_b_m3_per_s_Pa
-        k_check = k_relief = 0.0
-        acc_dynamic = False
-    else:
+    else:                                    # the laminar leakage of eta at the rated point
         n_rated = params.motor.rated_speed_rev_per_s
-        e_a = e_b = 1.0
-        if coefficient:
-            c_pump_a = pumps.leakage_coefficient_a_m3_per_s_Pa
-            c_pump_b = pumps.leakage_coefficient_b_m3_per_s_Pa
-        else:
-            c_pump_a = pumps.leakage_a_m3_per_s_Pa(n_rated)
-            c_pump_b = pumps.leakage_b_m3_per_s_Pa(n_rated)
-        k_check = val.check_conductance_m3_per_s_Pa
-        k_relief = val.relief_conductance_m3_per_s_Pa
-        acc_dynamic = True
+        c_pump_a = pumps.leakage_a_m3_per_s_Pa(n_rated)
+        c_pump_b = pumps.leakage_b_m3_per_s_Pa(n_rated)
+    valves = params.circuit.valves == "on"
+    k_check = val.check_conductance_m3_per_s_Pa if valves else 0.0
+    k_relief = val.relief_conductance_m3_per_s_Pa if valves else 0.0
+    acc_dynamic = params.circuit.accumulator == "gas"
     if params.circuit.topology == "open":       # a tank: the low side at a fixed pressure
         acc_dynamic = False
         acc_p_fixed = params.circuit.tank_pressure_Pa

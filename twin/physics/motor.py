@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from twin.core.errors import ConfigError
 from twin.core.jit import njit
 from twin.physics.params import PlantParams
 
@@ -44,14 +45,16 @@ class Drive(NamedTuple):
     rated_torque: float
 
 
-def drive(params: PlantParams, fidelity: str) -> Drive:
-    """The drive of ``params`` at ``fidelity`` (module doc)."""
+def drive(params: PlantParams) -> Drive:
+    """The drive of ``params`` (module doc), its fidelity resolved into ``motor.drive``."""
     m = params.motor
+    if m.drive == "auto":
+        raise ConfigError("motor.drive: 'auto'; allowed: the plant resolved by a fidelity "
+                          "preset (twin.physics.params.with_fidelity)")
     w_bw = TWO_PI * m.speed_loop_bandwidth_Hz
     return Drive(
-        # motor.drive: auto (ideal in paper fidelity, as the paper; PI in full) | ideal | pi
-        ideal=m.drive == "ideal" or (m.drive == "auto" and fidelity == "paper"),
-        # an explicitly ideal drive keeps the speed and slew limits; auto's is the paper's n = u
+        # motor.drive: unlimited (the paper's n = u) | ideal (with the limits) | pi
+        ideal=m.drive in ("unlimited", "ideal"),
         limited=m.drive == "ideal",
         inertia=m.inertia_kg_m2, kp=m.inertia_kg_m2 * w_bw,
         ki=m.inertia_kg_m2 * w_bw * w_bw / 4.0, torque_limit=m.torque_limit_Nm,

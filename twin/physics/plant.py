@@ -42,7 +42,7 @@ from twin.physics.coupling import (
     acceleration,
     advance,
 )
-from twin.physics.params import PlantParams, check_fidelity
+from twin.physics.params import PlantParams, preset_of, with_fidelity
 
 DEFAULT_DT_S = 1e-4
 
@@ -73,19 +73,22 @@ class Plant:
     compiled :func:`advance` for many steps at once (:meth:`hot_args`).
     """
 
-    def __init__(self, params: PlantParams | None = None, fidelity: str = "paper",
+    def __init__(self, params: PlantParams | None = None, fidelity: str | None = "paper",
                  dt: float = DEFAULT_DT_S, mjcf: str | Path | None = None,
                  physics_only: bool = True) -> None:
         """``mjcf``: any MJCF in which the cylinder is the slide joint "slide" driven by the
         force actuators "hydraulic_force" (and "load_force"); default: the mechanism's shipped
         model (``params.mechanism.model``: model/ddh.xml or model/boom.xml). ``physics_only``:
         run on the physics-only model derived from it (twin/physics/physics_model.py; False: the
-        file as written, e.g. to render ``plant.model``)."""
-        self.params = params if params is not None else PlantParams()
-        self.fidelity = check_fidelity(fidelity)
+        file as written, e.g. to render ``plant.model``). ``fidelity``: the preset that sets
+        the fields saying "auto" (twin.physics.params.with_fidelity; a scenario's plant comes
+        resolved, None); the plant is then built from its parameters and dt alone."""
+        params = params if params is not None else PlantParams()
+        self.params = with_fidelity(params, fidelity) if fidelity is not None else params
+        self.fidelity = preset_of(self.params)      # a label: paper | full | custom
         self.dt = check_value("dt", dt, 0.0, 1e-2, True, False, "s")
-        self.circuit = hydraulics.circuit(self.params, self.fidelity)
-        self.drive = motor.drive(self.params, self.fidelity)
+        self.circuit = hydraulics.circuit(self.params)
+        self.drive = motor.drive(self.params)
         if mjcf is None:
             mjcf = shipped_model(self.params)
         jit.settle_mujoco_timer()          # MuJoCo's clock callback off (twin.core.jit)

@@ -48,8 +48,8 @@ import numpy as np
 
 from twin import scenario
 from twin.core.errors import ConfigError, DivergenceError
-from twin.physics.params import plant_key, plant_value
 from twin.rig import log as rig_log
+from twin.scenario.plant_keys import plant_key, plant_value
 
 #: chi^2 with one degree of freedom at 95 %: the profile's rise that bounds an interval.
 CHI2_95 = 3.841458820694124

@@ -40,7 +40,7 @@ def build(scn: Scenario, *, controller: bool = True, plant: Any = None) -> Build
     resets the same machine), else a new one of the scenario's perturbed plant."""
     from twin.physics.plant import Plant
     return Build(scenario=scn,
-                 plant=plant if plant is not None else Plant(scn.plant, scn.fidelity, scn.dt_s),
+                 plant=plant if plant is not None else Plant(scn.plant, None, scn.dt_s),
                  controller=build_controller(scn) if controller else None,
                  sensor=build_sensor(scn),
                  reference=scn.reference.build(),

@@ -46,7 +46,7 @@ from twin.control.base import ControllerConfig
 from twin.core.config import Config, choice, from_table, integer, nearest, num, text
 from twin.core.errors import ConfigError
 from twin.core.files import parse_assignment, read_toml
-from twin.physics.params import FIDELITIES, PlantParams, perturb_table, perturbed, plant_table
+from twin.physics.params import FIDELITIES, PlantParams, with_fidelity
 from twin.physics.sensing import SensingParams, sensing_table
 from twin.physics.signal_configs import (
     LOADS,
@@ -57,6 +57,7 @@ from twin.physics.signal_configs import (
     ReferenceConfig,
     with_base_dir,
 )
+from twin.scenario.plant_keys import perturb_table, perturbed, plant_table
 
 #: The sections of a scenario file (everything else is a top-level key).
 SECTIONS = ("plant", "perturb", "controller", "reference", "load", "sensing")
@@ -144,8 +145,10 @@ class Scenario(Config):
 
     @property
     def plant(self) -> PlantParams:
-        """The machine that runs: the nominal plant with the perturbations applied."""
-        return perturbed(self.nominal, self.perturb)
+        """The machine that runs: the nominal plant with its fidelity preset resolved (every
+        field saying "auto" set as ``fidelity`` says, twin.physics.params.with_fidelity) and the
+        perturbations applied."""
+        return perturbed(with_fidelity(self.nominal, self.fidelity), self.perturb)
 
     @property
     def p_a0_Pa(self) -> float | None:
