@@ -136,8 +136,17 @@ def test_the_replay_recording_shows_the_log_beside_the_twin(logged: Path, tmp_pa
                 "controller.kind=pi-ad", "--rrd", str(out))
     assert r.returncode == 0, r.stderr
     t, v = read_component(out, "signals/measured/position")
-    assert v.shape[1] == 2                                    # x (twin) and x measured (rig)
+    assert v.shape[1] == 2                  # x measured (rig, drawn first: under) and x (twin)
     log = rig_log.read(logged)
+    span = float(log.t[-1] - log.t[0])
+    assert t[-1] <= span + 1e-9                               # the log's own time span
     want = np.interp(t, log.t - log.t[0], log.channels["x"]) * 1e3
-    assert np.nanmax(np.abs(v[:, 1] - want)) < 0.01           # mm
+    assert np.nanmax(np.abs(v[:, 0] - want)) < 0.01           # mm
     assert np.nanmax(np.abs(v[:, 0] - v[:, 1])) < 0.02        # the twin tracks the rig
+    _, d = read_component(out, "signals/measured/difference/position")
+    assert np.allclose(d, v[:, 1] - v[:, 0], atol=1e-9, equal_nan=True)   # a residual panel
+    _, p = read_component(out, "signals/measured/pressure")
+    assert p.shape[1] == 4                  # measured and twin, p_A and p_B, in one panel
+    from rerun.chunk import RrdReader
+    paths = {str(ch.entity_path) for ch in RrdReader(str(out)).stream()}
+    assert not any("measured/velocity" in s or "measured/acceleration" in s for s in paths)

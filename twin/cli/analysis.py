@@ -41,8 +41,10 @@ def cmd_replay(args: argparse.Namespace) -> int:
     result, residuals = rig_log.replay(log, scn, args.drive)
     print(rig_log.report(residuals))
     from twin import record
+    span = round(float(result.t[-1]) / scn.dt_s) * scn.dt_s          # the log's own time span
+    shown = scenario.with_changes(scn, {"duration_s": max(span, scn.dt_s)})
     for path, sink in recording.targets(args):
-        record.write_scenario_run(path, result, scn, sink=sink)
+        record.write_scenario_run(path, result, shown, sink=sink)
         if sink is None:
             print(f"recording (rig's log beside the twin) written to {path}")
     if args.json:

@@ -57,11 +57,15 @@ SERIES: dict[str, list[tuple[str, str, float]]] = {
     "signals/load": [("F", "load", KN), ("F_hydraulic", "force_hydraulic", KN),
                      ("F_end_stop", "force_end_stop", KN), ("F_friction", "force_friction", KN)],
     # what the controller saw (only with a non-ideal sensor model)
-    "signals/measured/position": [("x", "x", MM), ("x measured", "x_meas", MM)],
-    "signals/measured/velocity": [("v", "v", MM), ("v estimated", "v_meas", MM)],
-    "signals/measured/acceleration": [("a", "a", 1.0), ("a estimated", "a_meas", 1.0)],
-    "signals/measured/pressure": [("p_A measured", "p_a_meas", BAR),
-                                  ("p_B measured", "p_b_meas", BAR)],
+    # (and in a replay what the rig logged): the measured value first, drawn under the twin's
+    "signals/measured/position": [("x measured", "x_meas", MM), ("x", "x", MM)],
+    "signals/measured/velocity": [("v estimated", "v_meas", MM), ("v", "v", MM)],
+    "signals/measured/acceleration": [("a estimated", "a_meas", 1.0), ("a", "a", 1.0)],
+    "signals/measured/pressure": [("p_A measured", "p_a_meas", BAR), ("p_A", "p_a", BAR),
+                                  ("p_B measured", "p_b_meas", BAR), ("p_B", "p_b", BAR)],
+    "signals/measured/difference/position": [("x - x measured", "diff:x", MM)],
+    "signals/measured/difference/pressure": [("p_A - p_A measured", "diff:p_a", BAR),
+                                             ("p_B - p_B measured", "diff:p_b", BAR)],
 }
 
 #: Each plant panel's title, with the unit its series share ({unit}: the error's, see
@@ -76,7 +80,9 @@ PANEL_TITLES = {
     "signals/load": "Load and forces [kN]", "signals/measured/position": "x measured [mm]",
     "signals/measured/velocity": "v estimated [mm/s]",
     "signals/measured/acceleration": "a estimated [m/s^2]",
-    "signals/measured/pressure": "p measured [bar]",
+    "signals/measured/pressure": "p and p measured [bar]",
+    "signals/measured/difference/position": "x minus measured [mm]",
+    "signals/measured/difference/pressure": "p minus measured [bar]",
 }
 
 
@@ -93,7 +99,19 @@ def channel_values(result: Result, channel: str) -> np.ndarray | None:
     if channel.startswith("limited:"):          # limited:<limit>:<channel>, clipped to +-limit
         _, lim, name = channel.split(":", 2)
         return np.clip(result[name], -float(lim), float(lim)) if name in result else None
+    if channel.startswith("diff:"):             # diff:<channel>: it minus its measured value
+        name = channel[len("diff:"):]
+        meas = f"{name}_meas"
+        return (result[name] - result[meas] if name in result and _measured(result, meas)
+                else None)
+    if channel.endswith("_meas"):               # a measured channel nothing filled: none
+        return result[channel] if _measured(result, channel) else None
     return result[channel] if channel in result else None
+
+
+def _measured(result: Result, channel: str) -> bool:
+    """A measured channel with at least one value (a replay's log may lack it: all NaN)."""
+    return channel in result and bool(np.any(np.isfinite(result[channel])))
 
 
 def rate(result: Result, name: str, rows: Any = slice(None)) -> np.ndarray:
@@ -254,20 +272,31 @@ ESTIMATE_COLOR, NOMINAL_COLOR, TRUE_COLOR = (230, 140, 30), (150, 150, 150), (60
 SPARE_COLORS = [(80, 180, 80), (200, 120, 220), (230, 200, 60), (60, 200, 200)]
 
 
+def _lighter(c: tuple[int, int, int]) -> tuple[int, int, int]:
+    """Halfway to white: a measured value beside its true one in the same hue."""
+    r, g, b = c
+    return (r + (255 - r) // 2, g + (255 - g) // 2, b + (255 - b) // 2)
+
+
 def series_colors(items: list[tuple[str, str, float]]) -> list[tuple[int, int, int]] | None:
     """The fixed colours of a panel's series, or None to leave them to the viewer: the plant's
     own (:data:`SERIES_COLORS`); a measured or estimated value orange beside its true value
     (in the true value's colour alone); an adaptive estimate orange beside its nominal value in
     grey; the limited speed command red."""
     names = {ch for _, ch, _ in items}
+    pairs = sum(1 for ch in names if ch.endswith("_meas") and ch[:-len("_meas")] in names)
     cols = []
     for _, ch, _ in items:
         if ch.startswith("nominal:"):
             cols.append(NOMINAL_COLOR)
+        elif ch.endswith("_meas") and pairs > 1:       # several pairs: each its own hue, light
+            cols.append(_lighter(SERIES_COLORS.get(ch[:-len("_meas")], ESTIMATE_COLOR)))
         elif ch.endswith("_meas"):
             true = ch[:-len("_meas")]
             cols.append(ESTIMATE_COLOR if true in names
                         else SERIES_COLORS.get(true, ESTIMATE_COLOR))
+        elif f"{ch}_meas" in names and pairs > 1:
+            cols.append(SERIES_COLORS.get(ch, TRUE_COLOR))
         elif f"{ch}_meas" in names:
             cols.append(TRUE_COLOR)
         elif ch in SERIES_COLORS:
