@@ -121,9 +121,10 @@ def test_an_infeasible_candidate_costs_more_than_any_feasible_one() -> None:
     assert div["status"] == "diverged" and 1.9 < div["cost"] <= 2.0
     sat = tune.run_case(cases.Case("sine F1 5 s", "simple-sine-f1", {"duration_s": 5.0}),
                         "pi-ad", "full", "ideal", {})
-    assert sat["status"] == "at limit" and 0.5 < sat["cost"] < 1.0
+    # the run is ok (one status vocabulary); the tuning's limit constraint is its own verdict
+    assert sat["status"] == "ok" and sat["at_limit"] and 0.5 < sat["cost"] < 1.0
     ok = tune.run_case(case, "pi-ad", "paper", "ideal", {})
-    assert ok["status"] == "ok" and ok["cost"] == ok["rms_error_m"] < 1e-3
+    assert ok["status"] == "ok" and not ok["at_limit"] and ok["cost"] == ok["rms_error_m"] < 1e-3
     bad = tune.run_case(case, "pi-ad", "paper", "ideal", {"controller.kp": -1.0})
     assert bad["status"] == "refused" and bad["cost"] == 2.0
 
@@ -188,7 +189,7 @@ def test_a_settings_verdict_names_what_failed() -> None:
             {"name": "multi-sine-f2", "status": "ok", "rms_error_m": 5e-6,
              "share_at_limit": 0.01},
             {"name": "boom-pick", "status": "diverged", "diverged_at_s": 4.8},
-            {"name": "sine F1 120 s", "status": "at limit", "rms_error_m": 1e-3,
+            {"name": "sine F1 120 s", "status": "ok", "at_limit": True, "rms_error_m": 1e-3,
              "share_at_limit": 0.3},
             {"name": "Monte-Carlo sample 1", "status": "ok", "rms_error_m": 7e-6,
              "share_at_limit": 0.0}]
@@ -197,3 +198,22 @@ def test_a_settings_verdict_names_what_failed() -> None:
     assert j["failed"] == ["boom-pick", "sine F1 120 s"] and j["max_share_at_limit"] == 0.3
     line = tune.summary({"pi-ad/paper/ideal": {"held_out": rows}}).splitlines()[1]
     assert line.startswith("pi-ad/paper/ideal") and "boom-pick, sine F1 120 s (5 cases)" in line
+
+
+def test_paper_tune_and_sweep_share_one_case_runner_and_status_vocabulary() -> None:
+    """One case runner (twin.scenario.assembly.run_case) and one vocabulary, STATUSES: every
+    status the committed tunings record is one of them; a refused case is 'refused' in the
+    tuner and in a sweep alike."""
+    from twin.experiments.sweep.execute import run_one
+    from twin.experiments.sweep.spec import Run
+    statuses = {r["status"] for e in tuned.read_tuned().values()
+                for part in ("training_results", "held_out") for r in e[part]}
+    assert statuses <= set(assembly.STATUSES)
+    bad = tune.run_case(SHORT[0], "pi-ad", "paper", "ideal", {"controller.kp": -1.0})
+    assert bad["status"] == "refused"
+
+    class _Refusing:
+        def scenario_of(self, run: Run) -> scenario.Scenario:
+            return scenario.load("simple-sine", ["controller.kp=-1"], controller="pi-ad")
+    row = run_one(_Refusing(), Run(run_id=0, inputs={}))   # type: ignore[arg-type]
+    assert row["status"] == "refused" and row["message"].startswith("controller.kp: ")

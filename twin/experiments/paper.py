@@ -22,7 +22,7 @@ from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 from twin import scenario
-from twin.core.errors import DivergenceError
+from twin.core.errors import ConfigError
 from twin.physics.sensing import PRESETS
 from twin.scenario import assembly
 from twin.simulation.metrics import METRICS_RECORD_EVERY
@@ -61,7 +61,9 @@ def tuned_for(controllers: tuple[str, ...], fidelity: str, sensing: str) -> tupl
 def run_case(case: str, controller: str, fidelity: str = "paper",
              changes: Mapping[str, Any] | None = None, on_result: OnResult | None = None
              ) -> dict[str, Any]:
-    """Metrics of one shipped case, or {"status": "diverged", "diverged_at_s": t}.
+    """One shipped case's row (twin.scenario.assembly.run_case, the one case runner and status
+    vocabulary): {"status": "ok", "diverged_at_s": None, ..., metrics} or
+    {"status": "diverged", "diverged_at_s": t, "message": ...}.
 
     ``changes`` are typed values by dotted key (twin.scenario.with_changes), applied after the
     controller kind and the fidelity. ``on_result(case, controller, result)`` sees the full
@@ -69,19 +71,17 @@ def run_case(case: str, controller: str, fidelity: str = "paper",
     without keeping every run.
     """
     tuned = controller.endswith(TUNED_MARK)       # "pi-ad*": its tuned values for the setting
-    scn = scenario.with_changes(scenario.load(case), {
-        "controller.kind": controller.removesuffix(TUNED_MARK), "fidelity": fidelity,
-        **(changes or {}), **({"controller.tuned": True} if tuned else {})})
-    try:
-        result, metrics = assembly.execute(scn)
-    except DivergenceError as err:
-        if on_result is not None and err.partial is not None:
-            err.partial.meta["diverged_at_s"] = err.time_s
-            on_result(case, controller, err.partial)
-        return {"status": "diverged", "diverged_at_s": err.time_s, "message": str(err)}
-    if on_result is not None:
-        on_result(case, controller, result)
-    return {"status": "ok", **metrics}
+
+    def make() -> scenario.Scenario:
+        return scenario.with_changes(scenario.load(case), {
+            "controller.kind": controller.removesuffix(TUNED_MARK), "fidelity": fidelity,
+            **(changes or {}), **({"controller.tuned": True} if tuned else {})})
+    seen = None if on_result is None else (lambda _scn, result: on_result(case, controller,
+                                                                          result))
+    out = assembly.run_case(make, seen)
+    if out["status"] == "refused":             # the paper's own cases: a bad change is the user's
+        raise ConfigError(out["message"])
+    return out
 
 
 def _run_job(job: tuple[str, str, str, dict[str, Any], float | None]

@@ -60,7 +60,7 @@ from twin import scenario
 from twin.control import CONTROLLERS
 from twin.control.tuned import read_tuned, setting_key
 from twin.core.config import Tunable
-from twin.core.errors import ConfigError, DivergenceError
+from twin.core.errors import ConfigError
 from twin.experiments.cases import EVALUATION, HELD_OUT, TRAINING, Case
 from twin.physics.params import FIDELITIES
 from twin.physics.sensing import PRESETS
@@ -147,24 +147,28 @@ def case_scenario(case: Case, kind: str, fidelity: str, sensing: str,
 
 def run_case(case: Case, kind: str, fidelity: str, sensing: str,
              params: Mapping[str, Any]) -> dict[str, Any]:
-    """One case: its cost (module doc) and what it measured."""
+    """One case (twin.scenario.assembly.run_case, the one case runner and status vocabulary):
+    its cost (module doc), its status and what it measured; ``at_limit``: the tuning's
+    constraint on the share of time at a drive limit broken (the run itself is ok)."""
     try:
         scn = case_scenario(case, kind, fidelity, sensing, params)
     except ConfigError as err:
         return {"cost": 2.0, "status": "refused", "message": str(err)}
-    try:
-        _, m = assembly.execute(scn)
-    except DivergenceError as err:
-        return {"cost": 1.0 + (1.0 - err.time_s / scn.duration_s), "status": "diverged",
-                "diverged_at_s": err.time_s}
-    share = m["share_at_limit"]
-    rms = m["rms_error_m"]
+    out = assembly.run_case(lambda: scn)
+    if out["status"] == "refused":
+        return {"cost": 2.0, "status": "refused", "message": out["message"]}
+    if out["status"] == "diverged":
+        t = float(out["diverged_at_s"])
+        return {"cost": 1.0 + (1.0 - t / scn.duration_s), "status": "diverged",
+                "diverged_at_s": t}
+    share = out["share_at_limit"]
+    rms = out["rms_error_m"]
     if not math.isfinite(rms):
         return {"cost": 1.0, "status": "diverged", "diverged_at_s": scn.duration_s}
-    cost = rms if share <= LIMIT_SHARE else 0.5 + 0.5 * share
-    return {"cost": cost, "status": "ok" if share <= LIMIT_SHARE else "at limit",
-            "rms_error_m": rms, "max_abs_error_after_settle_m":
-            m.get("max_abs_error_after_settle_m", math.nan), "share_at_limit": share}
+    at_limit = share > LIMIT_SHARE
+    return {"cost": 0.5 + 0.5 * share if at_limit else rms, "status": "ok",
+            "at_limit": at_limit, "rms_error_m": rms, "max_abs_error_after_settle_m":
+            out.get("max_abs_error_after_settle_m", math.nan), "share_at_limit": share}
 
 
 def plan(n_dims: int, n_cases: int, budget: int) -> tuple[int, int]:
@@ -333,10 +337,11 @@ def judged(held_out: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     and over the rest, the cases that diverged or sat at a limit, the largest share at a
     limit."""
     paper = {c.name for c in HELD_OUT}
-    out: dict[str, Any] = {"failed": [r["name"] for r in held_out if r["status"] != "ok"]}
+    out: dict[str, Any] = {"failed": [r["name"] for r in held_out
+                                      if r["status"] != "ok" or r.get("at_limit")]}
     for part, rows in (("paper", [r for r in held_out if r["name"] in paper]),
                        ("beyond", [r for r in held_out if r["name"] not in paper])):
-        rms = [r["rms_error_m"] for r in rows if r["status"] == "ok"]
+        rms = [r["rms_error_m"] for r in rows if r["status"] == "ok" and not r.get("at_limit")]
         out[part] = (min(rms), max(rms)) if rms else (math.nan, math.nan)
     out["max_share_at_limit"] = max((r.get("share_at_limit", 0.0) for r in held_out
                                      if r["status"] != "diverged"), default=math.nan)

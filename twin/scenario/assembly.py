@@ -9,11 +9,12 @@ everywhere."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 from twin.control.base import Controller
-from twin.core.errors import DivergenceError
+from twin.core.errors import ConfigError, DivergenceError
 from twin.scenario import Scenario
 
 
@@ -87,3 +88,42 @@ def execute(scn: Scenario, progress: Any = None, observer: Any = None
     metrics = summarize(result, rated_torque_Nm=scn.plant.motor.rated_torque_Nm,
                         reference_period_s=period, electrical=scn.plant.electrical)
     return result, metrics
+
+
+#: The one status vocabulary of a run in a batch (``paper``, ``tune``, sweeps): it finished
+#: (ok), left the model's bounds (diverged, at ``diverged_at_s``), was not a valid scenario as
+#: asked (refused: a ConfigError, its one line in ``message``), or hit a bug (error: kept so a
+#: sweep goes on, only with ``catch_bugs``). A tuning's constraint on the share of time at a
+#: drive limit is its own verdict (``at_limit``), not a status.
+STATUSES = ("ok", "diverged", "refused", "error")
+
+
+def run_case(make: Callable[[], Scenario], on_result: Callable[[Scenario, Any], None]
+             | None = None, *, catch_bugs: bool = False) -> dict[str, Any]:
+    """The one case runner: the scenario ``make()`` builds, executed, as a row of
+    :data:`STATUSES` -- ``{"status", "diverged_at_s", "message", **metrics}`` (metrics only
+    when ok). ``on_result(scn, result)`` sees the full result (a diverged run's partial one,
+    ``meta["diverged_at_s"]`` and ``meta["diverged"]``, the error's line, set) before it is
+    dropped; it never steers the outcome."""
+    try:
+        scn = make()
+    except ConfigError as err:
+        return {"status": "refused", "diverged_at_s": None, "message": str(err)}
+    try:
+        result, metrics = execute(scn)
+    except DivergenceError as err:
+        if on_result is not None and err.partial is not None:
+            err.partial.meta["diverged_at_s"] = err.time_s
+            err.partial.meta["diverged"] = str(err)
+            on_result(scn, err.partial)
+        return {"status": "diverged", "diverged_at_s": err.time_s, "message": str(err)}
+    except ConfigError as err:
+        return {"status": "refused", "diverged_at_s": None, "message": str(err)}
+    except Exception as err:                # a bug must not stop a sweep: kept in its row
+        if not catch_bugs:
+            raise
+        return {"status": "error", "diverged_at_s": None,
+                "message": f"{type(err).__name__}: {err}"}
+    if on_result is not None:
+        on_result(scn, result)
+    return {"status": "ok", "diverged_at_s": None, "message": "", **metrics}

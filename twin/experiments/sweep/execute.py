@@ -17,39 +17,40 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any, TextIO
 
-from twin.core.errors import ConfigError, DivergenceError, SweepInterruptedError, TwinError
+from twin.core.errors import ConfigError, SweepInterruptedError
 from twin.experiments.sweep.spec import STATUS_COLUMNS, Run, Sweep
 from twin.scenario import assembly
 from twin.simulation.metrics import METRIC_KEYS, METRICS_RECORD_EVERY
 
 
 def run_one(sweep: Sweep, run: Run, rrd_dir: str | None = None) -> dict[str, Any]:
-    """Run one point; never raises for a run's own failure (it becomes the row's status)."""
+    """Run one point through the one case runner (twin.scenario.assembly.run_case, its status
+    vocabulary: ok, diverged, refused, error); never raises for a run's own failure (it becomes
+    the row's status), a bug included."""
     t0 = time.perf_counter()
-    row: dict[str, Any] = {"run_id": run.run_id, "key": run.key, "message": ""}
-    try:
+    notes: list[str] = []
+
+    def make() -> Any:
         scn = sweep.scenario_of(run)
         if not rrd_dir:         # only the metrics are kept: they come from every step anyway
             scn = replace(scn, record_every=max(scn.record_every, METRICS_RECORD_EVERY))
-        result, metrics = assembly.execute(scn)
-        row.update(status="ok", **metrics)
-        if rrd_dir:
-            from twin import record
-            record.write_scenario_run(Path(rrd_dir) / f"run{run.run_id:05d}.rrd", result, scn)
-    except DivergenceError as err:
-        row.update(status="diverged", message=str(err))
-        if rrd_dir and err.partial is not None:     # the run a user wants to see, marked
-            from twin import record
-            try:
-                record.write_scenario_run(
-                    Path(rrd_dir) / f"run{run.run_id:05d}-diverged.rrd", err.partial, scn,
-                    diverged=str(err), diverged_at_s=err.time_s)
-            except Exception as rec_err:  # the row is kept whatever the recording does
-                row["message"] += f" (no recording: {rec_err})"
-    except TwinError as err:
-        row.update(status="error", message=str(err))
-    except Exception as err:  # a bug must not stop the sweep: record it and go on
-        row.update(status="error", message=f"{type(err).__name__}: {err}")
+        return scn
+
+    def keep(scn: Any, result: Any) -> None:       # observes: a recording of the run
+        if not rrd_dir:
+            return
+        from twin import record
+        t_div = result.meta.get("diverged_at_s")
+        name = f"run{run.run_id:05d}" + ("-diverged" if t_div is not None else "") + ".rrd"
+        try:
+            record.write_scenario_run(Path(rrd_dir) / name, result, scn,
+                                      diverged=result.meta.get("diverged"), diverged_at_s=t_div)
+        except Exception as rec_err:      # the row is kept whatever the recording does
+            notes.append(f" (no recording: {rec_err})")
+    out = assembly.run_case(make, keep, catch_bugs=True)
+    out.pop("diverged_at_s", None)
+    row: dict[str, Any] = {"run_id": run.run_id, "key": run.key, **out}
+    row["message"] = row.get("message", "") + "".join(notes)
     row["wall_s"] = time.perf_counter() - t0
     return row
 
