@@ -122,6 +122,10 @@ VIEWER_SHOTS: tuple[tuple[str, tuple[str, ...]], ...] = (
                          "rerun figures/fig6_paper.rrd")),
     ("viewer_boom.png", ("ddh-twin run boom-pick --controller p-ff --rrd boom.rrd",
                          "rerun boom.rrd")),
+    ("viewer_bode.png", ("ddh-twin analyze frequency simple-sine --controller pi-ad "
+                         "--rrd bode.rrd", "rerun bode.rrd")),
+    ("viewer_replay.png", ("ddh-twin replay docs/examples/rig_log.csv open-loop-step "
+                           "--set fidelity=paper --rrd replay.rrd", "rerun replay.rrd")),
 )
 
 
@@ -193,7 +197,10 @@ def viewer_screenshots(out: Path, display: str = ":97") -> None:
             with tempfile.TemporaryDirectory() as tmp:
                 xdg = Path(tmp) / "xdg"
                 xdg.mkdir(mode=0o700)
-                env = {**os.environ, "DISPLAY": display, "XDG_RUNTIME_DIR": str(xdg)}
+                shutil.copytree(OUT.parent.parent / "docs" / "examples",   # the docs' inputs
+                                Path(tmp) / "docs" / "examples")
+                env = {**os.environ, "DISPLAY": display, "XDG_RUNTIME_DIR": str(xdg),
+                       "WGPU_BACKEND": os.environ.get("WGPU_BACKEND", "vulkan")}
                 if shutil.which("xdotool"):           # the pointer off the plots (no tooltip)
                     subprocess.run(["xdotool", "mousemove", "300", "12"], env=env, check=False)
                 shot = Path(tmp) / "shot.png"

@@ -55,14 +55,18 @@ def test_the_fmu_is_the_twin_at_every_communication_step(built: Path) -> None:
 
 
 def test_parameters_change_the_fmu(built: Path) -> None:
-    """A heavier mass set as the FMU's start value moves the piston differently."""
-    t = np.array([0.0, 0.2])
+    """A heavier mass set as the FMU's start value moves the piston differently: the same
+    speed step accelerates 4x the mass more slowly, so it lags at first (and the two differ by
+    more than 50 micrometres)."""
     inp = np.array([(0.0, 600.0, 0.0), (0.2, 600.0, 0.0)],
                    dtype=[("time", float), ("n_cmd_rpm", float), ("load_N", float)])
     runs = [fmpy.simulate_fmu(str(built), stop_time=0.2, step_size=1e-3, output_interval=1e-3,
                               input=inp, output=["x_m"], start_values={"mass_kg": m})
             for m in (100.0, 400.0)]
-    assert len(t) == 2 and not np.array_equal(runs[0]["x_m"], runs[1]["x_m"])
+    light, heavy = runs[0]["x_m"], runs[1]["x_m"]
+    # measured: 67 um and 22 um in the first 5 ms, 148 um apart at most
+    assert np.max(np.abs(light - heavy)) > 50e-6
+    assert 0.0 < heavy[5] - heavy[0] < 0.5 * (light[5] - light[0])
 
 
 @pytest.mark.parametrize("args,key", [

@@ -77,9 +77,10 @@ PANEL_TITLES = {
     "Raw command [rpm]", "signals/motor/torque": "Motor torque [N*m]",
     "signals/power": "Shaft power [W]", "signals/flows": "Flows [L/min]",
     "signals/power_flows": "Power per component [W]",
-    "signals/load": "Load and forces [kN]", "signals/measured/position": "x measured [mm]",
-    "signals/measured/velocity": "v estimated [mm/s]",
-    "signals/measured/acceleration": "a estimated [m/s^2]",
+    "signals/load": "Load and forces [kN]",
+    "signals/measured/position": "x and x measured [mm]",
+    "signals/measured/velocity": "v and v estimated [mm/s]",
+    "signals/measured/acceleration": "a and a estimated [m/s^2]",
     "signals/measured/pressure": "p and p measured [bar]",
     "signals/measured/difference/position": "x minus measured [mm]",
     "signals/measured/difference/pressure": "p minus measured [bar]",
@@ -267,7 +268,9 @@ def stride_for(result: Result, rate_hz: float) -> int:
 #: Fixed colours of the series that share a panel (RGB); the rest take the viewer's.
 SERIES_COLORS = {"p_a": (220, 60, 50), "p_b": (60, 110, 220), "p_acc": (150, 150, 150),
                  "x": (60, 110, 220), "y_d": (150, 150, 150), "n": (60, 110, 220),
-                 "torque_motor": (220, 60, 50), "torque_pumps": (60, 110, 220)}
+                 "torque_motor": (220, 60, 50), "torque_pumps": (60, 110, 220),
+                 "diff:x": (60, 110, 220), "diff:p_a": (220, 60, 50),
+                 "diff:p_b": (60, 110, 220)}
 ESTIMATE_COLOR, NOMINAL_COLOR, TRUE_COLOR = (230, 140, 30), (150, 150, 150), (60, 110, 220)
 SPARE_COLORS = [(80, 180, 80), (200, 120, 220), (230, 200, 60), (60, 200, 200)]
 
