@@ -580,3 +580,19 @@ def test_the_recorder_takes_the_drive_from_the_result() -> None:
     paper, _ = assembly.execute(scenario.load("simple-sine-f1", ("duration_s=0.2",)))
     assert paper.meta["drive"]["speed_limit_rev_per_s"] is None     # the paper's n = u
     assert "signals/motor/command" not in record.series_for(paper)
+
+
+def test_no_series_vanishes_under_another() -> None:
+    """Each series drawn later is thinner: two that coincide (an ideal drive's T_motor and
+    T_pumps) show as a border and a line; the pairs of several hues (p_A, p_B with their
+    measured values) keep their hues, the measured one lighter."""
+    from twin.record.writing import series_widths
+    assert series_widths(1) == [1.5]
+    assert series_widths(2) == [3.0, 1.0]
+    w = series_widths(5)
+    assert all(a > b for a, b in zip(w, w[1:], strict=False)) and w[-1] == 1.0
+    four = record.series_colors([("p_A measured", "p_a_meas", 1.0), ("p_A", "p_a", 1.0),
+                                 ("p_B measured", "p_b_meas", 1.0), ("p_B", "p_b", 1.0)])
+    assert four is not None and len(set(four)) == 4
+    assert four[1] == record.SERIES_COLORS["p_a"] and four[3] == record.SERIES_COLORS["p_b"]
+    assert four[0][0] > four[1][0] - 1 and sum(four[0]) > sum(four[1])   # lighter, same hue

@@ -110,7 +110,17 @@ def _series_styles(rec: rr.RecordingStream, series: dict[str, list[tuple[str, st
                    ) -> None:
     for ent, items in series.items():           # MinMax: a switching signal stays visible
         rec.log(ent, rr.SeriesLines(names=[it[0] for it in items], colors=series_colors(items),
+                                    widths=series_widths(len(items)),
                                     aggregation_policy="MinMax"), static=True)
+
+
+def series_widths(n: int) -> list[float]:
+    """Line widths of a panel's n series [pt], in drawing order: each drawn later is thinner,
+    so where two coincide (T_motor and T_pumps of an ideal drive, n_cmd and n) the one below
+    shows as a border around the one on top instead of vanishing under it."""
+    if n < 2:
+        return [1.5] * n
+    return [round(1.0 + 2.0 * (n - 1 - i) / (n - 1), 3) for i in range(n)]
 
 
 def _send_series(rec: rr.RecordingStream, result: Result,
