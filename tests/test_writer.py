@@ -115,15 +115,16 @@ def test_a_scenario_calibrated_from_a_datasheet_base_runs(tmp_path: Path) -> Non
             'fidelity = "full"', 'fidelity = "paper"')
         + '\n[plant.pumps]\nleakage_coefficient_a_L_per_min_bar = 0.02\n'
         + '\n[perturb]\n"cylinder.mass_kg" = 1.0\n', encoding="utf-8")
-    truth = scenario.load(str(base), ["plant.fluid.bulk_modulus_Pa=1.1e9", "duration_s=0.6"])
-    t = np.arange(0.0, 0.6 + 1e-9, 1e-3)
-    n = np.interp(t, [0.0, 0.1, 0.12, 0.6], [0.0, 0.0, 5.0, 5.0])
+    truth = scenario.load(str(base), ["plant.fluid.bulk_modulus_Pa=1.1e9", "duration_s=0.3"])
+    t = np.arange(0.0, 0.3 + 1e-9, 1e-3)
+    n = np.interp(t, [0.0, 0.1, 0.12, 0.3], [0.0, 0.0, 5.0, 5.0])
     log = tmp_path / "rig.csv"
     rig_log.write_csv(rig_log.synthesize(truth, t, n, seed=3), log)
     out = tmp_path / "calibrated.toml"
     key = "plant.pumps.leakage_coefficient_a_L_per_min_bar"
     r = _cli("calibrate", str(log), str(base), "--fit", f"plant.fluid.bulk_modulus_Pa,{key}",
-             "--bounds", f"{key}=0.005:0.08", "--workers", "2", "--out", str(out))
+             "--bounds", f"{key}=0.005:0.08", "--keep-start", "--workers", "2", "--out",
+             str(out))
     assert r.returncode == 0, r.stderr
     cal = scenario.load(str(out))
     assert cal.nominal.fluid.bulk_modulus_Pa == pytest.approx(1.1e9, rel=0.05)
