@@ -162,7 +162,8 @@ def test_diverged_run_leaves_a_valid_recording(tmp_path: Path) -> None:
     assert len(errors) == 1 and abs(errors[0][0] - t_div) < 1e-6 and "diverged" in errors[0][1]
     views = [v for v in _stored_layout(out)[1].values()
              if v.get("class_identifier") == "TimeSeries"]
-    assert views and all(v["view_range"]["end"] == 20_000_000_000 for v in views)  # not t_div
+    end = round(20e9 * (1.0 + record.layout.TICK_PAD))       # the whole run (+ the tick pad)
+    assert views and all(v["view_range"]["end"] == end for v in views)  # not t_div
 
 
 @pytest.mark.parametrize("target", ["/nonexistent-dir/run.rrd", "{tmp}"])
@@ -480,8 +481,9 @@ def test_stored_layout_opens_collapsed_with_legends_off_the_data(tmp_path: Path)
                       "time_panel": collapsed}
     have = entity_paths(path)
     series_views = [v for v in views.values() if v.get("class_identifier") == "TimeSeries"]
-    assert series_views and all(v.get("view_range") == {"start": 0, "end": 2_000_000_000}
-                                for v in series_views)          # the whole 2 s, in ns
+    end = round(2e9 * (1.0 + record.layout.TICK_PAD))   # the whole 2 s (+ the tick pad), ns
+    assert series_views and all(v.get("view_range") == {"start": 0, "end": end}
+                                for v in series_views)
     corners = {c.value: c.name for c in rr.blueprint.components.Corner2D}
     series = record.series_for(result)
     plot_pt = record.run_grid(series)[1]

@@ -26,9 +26,17 @@ from twin.simulation.runner import Result
 def whole_time(t0: float, t1: float) -> Any:
     """A plot's time axis opening on ``t0..t1`` [s], the whole run: the viewer's own default
     shows about a minute around the time cursor, so a 200 s run would open on its first 30 s
-    (seen), and a diverged run's rows would fill the axis as if they were the whole run."""
+    (seen), and a diverged run's rows would fill the axis as if they were the whole run. The
+    axis reaches TICK_PAD of the span past ``t1``, so the label of a tick at the run's end (the
+    viewer centres it on its tick) is not cut by the plot's edge."""
+    end = t1 + TICK_PAD * (t1 - t0)
     return rrb.TimeAxis(view_range=rr.TimeRange(start=rr.TimeRangeBoundary.absolute(seconds=t0),
-                                                end=rr.TimeRangeBoundary.absolute(seconds=t1)))
+                                                end=rr.TimeRangeBoundary.absolute(seconds=end)))
+
+
+#: How far a time axis reaches past the run's end, as a share of its span: half a tick label
+#: ("+20s", about 12 pt) of a run panel's 232 pt.
+TICK_PAD = 0.05
 
 #: The event log's columns: its time, level and text (the entity path is always /events).
 EVENT_COLUMNS = rrb.archetypes.TextLogColumns(
