@@ -1,8 +1,9 @@
 """Reproduce the committed tuned parameters (twin/control/tuned.json): every (controller,
 fidelity, sensing) of SETTINGS tuned by the one procedure of twin/experiments/tune.py with its
-budget and seed, evaluated on the held-out cases, merged into the file.
+generations (the same for every controller, tune.GENERATIONS) and seed, evaluated on the
+held-out cases, merged into the file.
 
-    python scripts/tune_all.py                 # every setting below (about 110 minutes on 2 cores)
+    python scripts/tune_all.py                 # every setting below (hours on 2 cores)
     python scripts/tune_all.py pi-ad/full/ideal --journal-dir /tmp/tune
     python scripts/tune_all.py --evaluate-only      # judge the committed values again
 
@@ -19,13 +20,10 @@ from pathlib import Path
 from twin.control import tuned
 from twin.experiments import tune
 
-#: The budget of each kind in simulated runs (8 candidates per parameter x 6 training cases x
-#: 30 generations for pi-ad and p-ff, 15 for ABSMC's 11 parameters and for pid) and the seed;
-#: every kind is tuned for every setting.
-BUDGETS = {"absmc": 7920, "pi-ad": 5760, "p-ff": 2880, "pid": 2880}
+#: The kinds tuned, every one for every setting with the same generations, and the seed.
+KINDS = ("adrc", "pi-ad", "p-ff", "pid", "absmc")
 SEED = 1
-SETTINGS = tuple((kind, fidelity, sensing, budget, SEED)
-                 for kind, budget in BUDGETS.items()
+SETTINGS = tuple((kind, fidelity, sensing, SEED) for kind in KINDS
                  for fidelity in ("paper", "full") for sensing in ("ideal", "realistic"))
 OUT = Path(__file__).resolve().parent.parent / "twin" / "control" / tuned.TUNED_FILE
 
@@ -48,13 +46,13 @@ def main() -> int:
                 print(f"== {key}: judged on {len(held)} cases", flush=True)
         print(tune.summary(tuned.read_tuned(OUT)))
         return 0
-    for kind, fidelity, sensing, budget, seed in SETTINGS:
+    for kind, fidelity, sensing, seed in SETTINGS:
         key = tuned.setting_key(kind, fidelity, sensing)
         if args.only and key not in args.only:
             continue
         journal = Path(args.journal_dir) / f"tune-{kind}-{fidelity}-{sensing}.jsonl"
-        print(f"== {key}: budget {budget} runs, seed {seed}", flush=True)
-        result = tune.tune(kind, fidelity, sensing, budget=budget, seed=seed,
+        print(f"== {key}: {tune.GENERATIONS} generations, seed {seed}", flush=True)
+        result = tune.tune(kind, fidelity, sensing, seed=seed,
                            workers=args.workers, journal=journal, say=tune.stderr)
         held = tune.evaluate(kind, fidelity, sensing, result.params, workers=args.workers)
         tune.record(result, held, OUT)

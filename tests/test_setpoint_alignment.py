@@ -4,6 +4,8 @@ current reference, the judged error stays x(t) - y_d(t)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -38,20 +40,42 @@ def test_a_tuned_baseline_is_no_longer_held_at_the_delay_floor() -> None:
     base = scenario.load("simple-sine-f1", ["duration_s=5.0"], controller="pi-ad",
                          sensing="realistic")
     base = scenario.with_changes(base, {"controller.tuned": True})
-    off, m_off = assembly.execute(base)
-    on, m_on = assembly.execute(scenario.with_changes(base, {"sensing.align_setpoint": True}))
+    off, m_off = assembly.execute(scenario.with_changes(base, {"sensing.align_setpoint": False}))
+    on, m_on = assembly.execute(base)                           # the default under latency
     assert np.array_equal(off["y_d"], on["y_d"])                # judged on the same y_d(t)
     assert np.allclose(on["e"], on["x"] - on["y_d"], rtol=0.0, atol=1e-15)
     assert 0.030e-3 < m_off["rms_error_m"] < 0.036e-3
     assert m_on["rms_error_m"] < m_off["rms_error_m"] / 20.0
 
 
-def test_the_flag_round_trips_and_is_off_by_default() -> None:
+def test_the_flag_round_trips_and_is_on_whenever_there_is_latency(tmp_path: Path) -> None:
     from twin.scenario import write
     scn = scenario.load("simple-sine", ["sensing.preset=realistic",
-                                        "sensing.align_setpoint=true"])
-    assert "align_setpoint = true" in write(scn)
-    assert scenario.load("simple-sine", ["sensing.preset=realistic"]).sensing.align_setpoint \
-        is False
+                                        "sensing.align_setpoint=false"])
+    assert "align_setpoint = false" in write(scn)
+    (tmp_path / "off.toml").write_text(write(scn), encoding="utf-8")
+    assert scenario.load(str(tmp_path / "off.toml")).sensing.aligns is False
+    realistic = scenario.load("simple-sine", ["sensing.preset=realistic"]).sensing
+    assert realistic.align_setpoint is None and realistic.aligns
+    assert realistic.setpoint_delay_samples == realistic.delay_samples == 1
+    assert "align_setpoint" not in write(scenario.load("simple-sine",
+                                                       ["sensing.preset=realistic"]))
+    assert not scenario.load("simple-sine").sensing.aligns          # no latency: nothing
+    mismatch = scenario.load("simple-sine", ["sensing.preset=realistic",
+                                             "sensing.delay_samples=2",
+                                             "sensing.assumed_delay_samples=1"]).sensing
+    assert mismatch.setpoint_delay_samples == 1
     with pytest.raises(Exception, match=r"^sensing\.align_setpoint: "):
         scenario.load("simple-sine", ["sensing.align_setpoint=2"])
+    with pytest.raises(Exception, match=r"^sensing\.assumed_delay_samples: "):
+        scenario.load("simple-sine", ["sensing.assumed_delay_samples=-1"])
+
+
+def test_a_latency_mismatch_moves_only_the_setpoint_by_the_assumed_latency() -> None:
+    """delay 2 samples, alignment assuming 1: the setpoint column is y_d(t - 1 sample)."""
+    from twin.physics.sensing import Sensor
+    scn = scenario.load("simple-sine", ["sensing.preset=realistic", "sensing.delay_samples=2",
+                                        "sensing.assumed_delay_samples=1"])
+    sensor = Sensor(scn.sensing, scn.nominal)
+    sensor.reset((0.0,) * 5, 5e-4)
+    assert sensor.setpoint_delay_s == pytest.approx(5e-4, rel=1e-15)

@@ -67,15 +67,15 @@ def test_a_tiny_tuning_is_reproducible_and_resumes(tmp_path: Path) -> None:
     """Two generations of pi-ad on two short cases: the same seed gives the same parameters
     and objective; started again on its journal it replays every candidate and ends the same."""
     journal = tmp_path / "j.jsonl"
-    a = tune.tune("pi-ad", "paper", "ideal", budget=128, seed=3, workers=2, training=SHORT,
+    a = tune.tune("pi-ad", "paper", "ideal", generations=2, seed=3, workers=2, training=SHORT,
                   journal=journal)
-    b = tune.tune("pi-ad", "paper", "ideal", budget=128, seed=3, workers=2, training=SHORT)
+    b = tune.tune("pi-ad", "paper", "ideal", generations=2, seed=3, workers=2, training=SHORT)
     assert a.params == b.params and a.objective == b.objective
     assert a.runs == 128 and a.objective < 1.0            # feasible: both cases survive
     lines = journal.read_text().splitlines()
     assert len(lines) == 64
     said: list[str] = []
-    c = tune.tune("pi-ad", "paper", "ideal", budget=128, seed=3, workers=2, training=SHORT,
+    c = tune.tune("pi-ad", "paper", "ideal", generations=2, seed=3, workers=2, training=SHORT,
                   journal=journal, say=said.append)
     assert c.params == a.params and "(64 candidates replayed)" in said[-1]
     assert len(journal.read_text().splitlines()) == 64     # nothing was simulated again
@@ -88,22 +88,25 @@ def test_a_journal_of_another_training_set_is_refused(tmp_path: Path) -> None:
     """A journal row's cost holds only for its setting and training set: resuming with another
     one must not replay it."""
     journal = tmp_path / "j.jsonl"
-    tune.tune("pi-ad", "paper", "ideal", budget=128, seed=3, workers=2, training=SHORT,
+    tune.tune("pi-ad", "paper", "ideal", generations=2, seed=3, workers=2, training=SHORT,
               journal=journal)
     with pytest.raises(ConfigError, match=r"^--journal: j\.jsonl line 1 was written for "
                                           r"pi-ad/paper/ideal with 2 other training cases"):
-        tune.tune("pi-ad", "paper", "ideal", budget=64, seed=3, training=SHORT[:1],
+        tune.tune("pi-ad", "paper", "ideal", generations=1, seed=3, training=SHORT[:1],
                   journal=journal)
     with pytest.raises(ConfigError, match=r"^--journal: j\.jsonl line 1 was written for "
                                           r"pi-ad/paper/ideal .*allowed: a journal of "
                                           r"pi-ad/full/ideal"):
-        tune.tune("pi-ad", "full", "ideal", budget=128, seed=3, training=SHORT,
+        tune.tune("pi-ad", "full", "ideal", generations=2, seed=3, training=SHORT,
                   journal=journal)
 
 
-def test_the_budget_and_the_setting_are_checked() -> None:
-    with pytest.raises(ConfigError, match=r"^--budget: got 10 runs; allowed: at least 128 "):
-        tune.plan(len(tune.dimensions("pi-ad")), 4, 10)
+def test_the_search_effort_and_the_setting_are_checked() -> None:
+    with pytest.raises(ConfigError, match=r"^--generations: got 0; allowed: an integer >= 1"):
+        tune.plan(len(tune.dimensions("pi-ad")), 4, 0)
+    # equal effort: the same generations and candidates per dimension for every controller
+    assert tune.plan(len(tune.dimensions("pi-ad")), 8, 12) == (32, 32 * 8 * 12)
+    assert tune.plan(len(tune.dimensions("adrc")), 8, 12) == (16, 16 * 8 * 12)
     with pytest.raises(ConfigError, match=r"^tune: got controller 'open-loop'"):
         tune.check_setting("open-loop", "paper", "ideal")
     with pytest.raises(ConfigError, match=r"^--sensing: got 'lab'"):
@@ -141,9 +144,13 @@ def test_the_committed_tuned_values_meet_their_constraints_when_re_run() -> None
     assert table, "no committed tuned parameters"
     for key, entry in table.items():
         kind, fidelity, sensing = key.split("/")
-        training = [cases.Case(c["name"], c["scenario"], c["changes"])
-                    for c in entry["training"]]
-        assert [c.key for c in training] == [c.key for c in cases.TRAINING], key
+        # a tuning is re-run by the protocol it was made by (protocol 1: setpoint not aligned)
+        old = entry.get("protocol", 1) == 1
+        training = [cases.Case(c["name"], c["scenario"], {
+            **c["changes"], **({"sensing.align_setpoint": False} if old else {})},
+            survival_only=c.get("survival_only", False)) for c in entry["training"]]
+        want = cases.PROTOCOL_1_TRAINING if old else tune.training_set(sensing)
+        assert [c["name"] for c in entry["training"]] == [c.name for c in want], key
         runs = tune.evaluate(kind, fidelity, sensing, entry["params"], training, workers=2)
         assert all(c["status"] == "ok" for c in runs), (key, runs)
         assert max(c["cost"] for c in entry["training_results"]) == entry["objective_m"], key

@@ -26,6 +26,7 @@ from twin.core.errors import (
     SweepInterruptedError,
 )
 from twin.experiments import paper
+from twin.experiments.tune import GENERATIONS
 from twin.scenario import assembly
 
 
@@ -108,6 +109,14 @@ def cmd_run(args: argparse.Namespace) -> int:
                                            for s in sets):
         raise ConfigError("--controller: given with --set controller.kind; allowed: one of the "
                           "two")
+    if args.controller is not None:
+        from twin.control import CONTROLLERS
+        from twin.control.plugins import kind_of
+        args.controller = kind_of(args.controller, "--controller")
+        if args.controller not in CONTROLLERS:
+            raise ConfigError(f"--controller: got {args.controller!r}; allowed: "
+                              f"{', '.join(CONTROLLERS)}, or a user's FILE.py:CLASS, "
+                              "module:CLASS or ddh_twin.controllers entry point")
     if args.json:
         files.check_writable(Path(args.json), "--json")
     recording.check(args, args.json)
@@ -171,7 +180,9 @@ def cmd_paper(args: argparse.Namespace) -> int:
         files.check_dir(rrd_dir, "--rrd-dir")
         files.check_writable(rrd_dir / "fig5_paper.rrd", "--rrd-dir")
     from twin.control import CONTROLLERS
-    controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+    from twin.control.plugins import kind_of
+    controllers = tuple(kind_of(c.strip(), "--controllers") for c in args.controllers.split(",")
+                        if c.strip())
     allowed = [k for k, cfg in CONTROLLERS.items() if cfg.needs_reference]
     bad = [c for c in controllers if c not in allowed]
     if bad or not controllers:
@@ -243,6 +254,11 @@ def cmd_tune(args: argparse.Namespace) -> int:
     return tune.command(args)
 
 
+def cmd_benchmark(args: argparse.Namespace) -> int:
+    from twin.experiments import benchmark
+    return benchmark.command(args)
+
+
 def cmd_list(args: argparse.Namespace) -> int:
     from twin.experiments import sweep
     print("scenarios:")
@@ -283,8 +299,9 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="run one scenario and print its metrics")
     r.add_argument("scenario", help="a scenario TOML file or the name of a shipped one")
     from twin.control import CONTROLLERS
-    r.add_argument("--controller", choices=sorted(CONTROLLERS),
-                   help="replace the scenario's controller by this kind with its defaults")
+    r.add_argument("--controller", help="replace the scenario's controller by this kind with its "
+                   f"defaults ({', '.join(CONTROLLERS)}, or a user's FILE.py:CLASS, "
+                   "module:CLASS or ddh_twin.controllers entry point)")
     from twin.physics.sensing import PRESETS
     r.add_argument("--sensing", choices=tuple(PRESETS),
                    help="start the scenario's [sensing] from this preset "
@@ -323,11 +340,13 @@ def build_parser() -> argparse.ArgumentParser:
     sw.set_defaults(func=cmd_sweep)
     tu = sub.add_parser("tune", help="tune a controller for a fidelity and sensing by the one "
                         "procedure (twin/experiments/tune.py)")
-    tu.add_argument("kind", help="the controller kind (absmc, pid, p-ff, pi-ad)")
+    tu.add_argument("kind", help="the controller kind (absmc, pid, p-ff, pi-ad, adrc, or a "
+                    "user's FILE.py:CLASS)")
     tu.add_argument("--fidelity", default="paper", help="paper | full (default paper)")
     tu.add_argument("--sensing", default="ideal", help="a sensor preset (default ideal)")
-    tu.add_argument("--budget", type=int, default=2000,
-                    help="simulated runs at most (default 2000)")
+    tu.add_argument("--generations", type=int, default=GENERATIONS,
+                    help=f"generations of the search, the same for every controller (default "
+                    f"{GENERATIONS})")
     tu.add_argument("--seed", type=int, default=0, help="the optimiser's seed (default 0)")
     tu.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                     help="threads (default: the cores)")
@@ -335,6 +354,24 @@ def build_parser() -> argparse.ArgumentParser:
     tu.add_argument("--out", default="tuned.json",
                     help="the tuned file to write or merge into (default tuned.json)")
     tu.set_defaults(func=cmd_tune)
+    bm = sub.add_parser("benchmark", help="judge controllers by the protocol "
+                        "(docs/protocol.md): judged, end-stop and held-out cases, a scorecard "
+                        "each")
+    bm.add_argument("controllers", nargs="*", help="kinds (default: absmc pid p-ff pi-ad adrc) "
+                    "or a user's FILE.py:CLASS, module:CLASS, entry point")
+    bm.add_argument("--setting", action="append", help="FIDELITY/SENSING, repeatable "
+                    "(default: paper/ideal paper/realistic full/ideal full/realistic)")
+    bm.add_argument("--families", help="comma-separated case families (default: all: judged, "
+                    "end-stop, loads, mid-stroke, long, monte-carlo, latency, sample-rate, noise)")
+    bm.add_argument("--seeds", type=int, default=3,
+                    help="noise seeds per case where the sensing is noisy (default 3)")
+    bm.add_argument("--tuned", help="a tuned file (ddh-twin tune --out) instead of the "
+                    "committed twin/control/tuned.json")
+    bm.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                    help="threads (default: the cores)")
+    bm.add_argument("--json", help="write every run and the scorecards here")
+    bm.add_argument("--png", help="write the picture here (needs matplotlib)")
+    bm.set_defaults(func=cmd_benchmark)
     add_analysis_commands(sub)          # analyze, replay, calibrate (twin/cli/analysis.py)
     ls = sub.add_parser("list", help="list the shipped scenarios")
     ls.set_defaults(func=cmd_list)

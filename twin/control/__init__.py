@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 from twin.control.absmc import ABSMCConfig
+from twin.control.adrc import ADRCConfig
 from twin.control.base import ControllerConfig
 from twin.control.open_loop import OpenLoopConfig
 from twin.control.pff import PFFConfig
@@ -16,5 +17,6 @@ CONTROLLERS: dict[str, type[ControllerConfig]] = {
     "pid": PIDConfig,
     "p-ff": PFFConfig,
     "pi-ad": PIADConfig,
+    "adrc": ADRCConfig,
     "open-loop": OpenLoopConfig,
 }

@@ -21,9 +21,16 @@ derivatives of the virtual controls are exact, from the reference's analytic der
     y2'  = -k2 (x3 - y1') + y1'' - (x2 - y_d')
 
 Corrections (DESIGN.md): eq. 23's c2/b x2 + c2/b x3 are a2/b x2 + a3/b x3; eq. 28's -h2 s^2 is
--h1 s^2; section 4.3's "k3, k4 = 0.01" are h1, h2. Options beyond the paper: a boundary layer
-sat(s/phi) in place of sgn(s), and projection of every estimate onto a stated range. The estimates
-are integrated by explicit Euler at the controller period.
+-h1 s^2; section 4.3's "k3, k4 = 0.01" are h1, h2. Options beyond the paper, as the adaptive
+control literature robustifies such laws: a boundary layer sat(s/phi) in place of sgn(s),
+projection of every estimate onto a stated range, and sigma-modification (Ioannou and Kokotovic
+1984), a leak of every estimate towards its nominal value at the rate ``sigma_per_s``,
+
+    t_i^' = (eq. 29) - sigma (t_i^ - t_i,nominal)
+
+(0, the default, is the paper's law exactly; the tuner searches sigma over 1e-4-100 1/s, whose
+low end, a time constant of about three hours, is off in effect). The estimates are integrated by explicit Euler at the
+controller period.
 
 Stability (eqs. 30-31): V' = -E^T Q E - h2 |s|; :func:`stability_check` tests Q positive definite
 for the gains in use and reports it (a warning in the report, never a refusal).
@@ -182,6 +189,9 @@ class ABSMCConfig(ControllerConfig):
                             "sgn(s) (the paper) or sat(s / boundary_layer)")
     boundary_layer: float = num(1e-3, "m/s^2", "phi of the boundary layer", 0.0, math.inf)
     projection: bool = flag(False, "clamp every estimate to projection_ranges()")
+    sigma_per_s: float = num(0.0, "1/s", "sigma-modification: every estimate leaks towards "
+                             "its nominal value at this rate (0: the paper's law)", 0.0,
+                             math.inf, False, tune=Tunable(1e-4, 100.0, "log"))
 
     def build(self, nominal: PlantParams) -> ABSMC:
         return ABSMC(self, nominal)
@@ -197,9 +207,9 @@ CHANNELS = (
 #: The law's arrays: the gains, the switching (sign 1: sgn, 0: sat(s/phi)), projection (1/0),
 #: the rates dt/lambda_1..5 and the projection's bounds; the state is the estimates.
 LAYOUT = Layout(
-    params=("k1", "k2", "c1", "c2", "h1", "h2", "sign", "phi", "projection",
+    params=("k1", "k2", "c1", "c2", "h1", "h2", "sign", "phi", "projection", "leak",
             *(f"rate{i}" for i in range(1, 6)), *(f"lo{i}" for i in range(1, 6)),
-            *(f"hi{i}" for i in range(1, 6))),
+            *(f"hi{i}" for i in range(1, 6)), *(f"nom{i}" for i in range(1, 6))),
     state=ESTIMATES, channels=CHANNELS)
 P, S, G = LAYOUT.p, LAYOUT.s, LAYOUT.g
 
@@ -231,12 +241,14 @@ def absmc_law(p: Any, est: Any, sig: Any, i: int, t: float, x1: float, x2: float
     g = c1 * (x2 - yd1) + c2 * (x3 - dy1)
     u = (-a4 * g - t1 * x1 - t2 * x2 - t3 * x3 - t4 + a4 * dy2
          - h1 * s - h2 * sw)                            # eq. 27
-    # adaptive laws, eq. 29, explicit Euler over the controller period (rate_i = dt / lambda_i)
-    est[S.tau1_hat] = t1 + p[P.rate1] * s * x1
-    est[S.tau2_hat] = t2 + p[P.rate2] * s * x2
-    est[S.tau3_hat] = t3 + p[P.rate3] * s * x3
-    est[S.tau4_hat] = t4 + p[P.rate4] * s
-    est[S.a4_hat] = a4 + p[P.rate5] * s * (g - dy2)
+    # adaptive laws, eq. 29, explicit Euler over the controller period (rate_i = dt / lambda_i),
+    # with the sigma-modification's leak towards the nominal estimates (leak = dt sigma)
+    lk = p[P.leak]
+    est[S.tau1_hat] = t1 + p[P.rate1] * s * x1 - lk * (t1 - p[P.nom1])
+    est[S.tau2_hat] = t2 + p[P.rate2] * s * x2 - lk * (t2 - p[P.nom2])
+    est[S.tau3_hat] = t3 + p[P.rate3] * s * x3 - lk * (t3 - p[P.nom3])
+    est[S.tau4_hat] = t4 + p[P.rate4] * s - lk * (t4 - p[P.nom4])
+    est[S.a4_hat] = a4 + p[P.rate5] * s * (g - dy2) - lk * (a4 - p[P.nom5])
     if p[P.projection] > 0.5:                           # projection onto [lo_i, hi_i]
         for j in range(5):
             lo, hi = p[P.lo1 + j], p[P.hi1 + j]
@@ -282,8 +294,9 @@ class ABSMC(CompiledController):
         self._report = stability_check(k1, k2, c1, c2, h1, h2)
         self._setup(k1=k1, k2=k2, c1=c1, c2=c2, h1=h1, h2=h2,
                     sign=1.0 if cfg.switching == "sign" else 0.0, phi=cfg.boundary_layer,
-                    projection=1.0 if cfg.projection else 0.0,
+                    projection=1.0 if cfg.projection else 0.0, leak=0.0,
                     **{f"rate{i + 1}": 0.0 for i in range(5)},
+                    **{f"nom{i + 1}": v for i, v in enumerate(self.nominal_values)},
                     **{f"lo{i + 1}": lo for i, (lo, _) in enumerate(self.ranges)},
                     **{f"hi{i + 1}": hi for i, (_, hi) in enumerate(self.ranges)})
         self._st[:] = self.initial
@@ -293,6 +306,7 @@ class ABSMC(CompiledController):
         self.period_s = period_s
         for i, il in enumerate(self.inv_lam):
             self._p[P.rate1 + i] = period_s * il              # dt * (1/lambda_i)
+        self._p[P.leak] = period_s * self.config.sigma_per_s  # dt * sigma
         self._st[:] = self.initial
         self._sig[:] = 0.0
 

@@ -15,11 +15,13 @@ circuit is ``design_piad(params, TwinMargins(params, "full"))`` (``ddh-twin anal
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from typing import Any, Protocol
 
 from twin.control import linear
+from twin.control.adrc import ADRC, OBSERVER_RATIO, ADRCConfig
 from twin.control.pff import PFF, PFFConfig
 from twin.control.piad import PIAD, PIADConfig
 from twin.control.pid import PID, PIDConfig
@@ -124,3 +126,26 @@ def pid_margin_ok(params: PlantParams, kp: float, ki: float, kd: float, tf_s: fl
     m = margins or AnalyticMargins(params)
     ctl = PID(PIDConfig(kp=kp, ki=ki, kd=kd, tf_s=tf_s))
     return m.worst_margin(ctl)[0] >= GAIN_MARGIN
+
+
+def design_adrc(params: PlantParams, margins: Margins | None = None) -> dict[str, float]:
+    """adrc's design (twin/control/adrc.py): w_o = OBSERVER_RATIO w_c and the largest
+    bandwidth_Hz with the 6 dB gain margin at the position of the lowest hydraulic
+    eigenfrequency."""
+    return dict(_design_adrc(params)) if margins is None else _adrc_for(params, margins)
+
+
+@functools.lru_cache(maxsize=16)
+def _design_adrc(params: PlantParams) -> tuple[tuple[str, float], ...]:
+    return tuple(_adrc_for(params, AnalyticMargins(params)).items())
+
+
+def _adrc_for(params: PlantParams, m: Margins) -> dict[str, float]:
+    x0 = m.lowest_frequency_position()
+
+    def ok(f_c: float) -> bool:
+        ctl = ADRC(ADRCConfig(bandwidth_Hz=f_c, observer_ratio=OBSERVER_RATIO,
+                              limit_rpm=params.motor.speed_limit_rpm), params)
+        return m.gain_margin(ctl, x0) >= GAIN_MARGIN
+
+    return {"bandwidth_Hz": _largest(ok, 1e-3, 1e3), "observer_ratio": OBSERVER_RATIO}

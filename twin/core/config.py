@@ -94,8 +94,12 @@ def num(default: Any = MISSING, unit: str = "", doc: str = "", lo: float = -math
                                                   range=(lo, hi, lo_open, hi_open)))
 
 
-def integer(default: Any = MISSING, doc: str = "", lo: int = 0, hi: int | None = None) -> Any:
-    def check(key: str, v: Any) -> int:
+def integer(default: Any = MISSING, doc: str = "", lo: int = 0, hi: int | None = None,
+            optional: bool = False) -> Any:
+    """An integer in [lo, hi]; ``optional``: None allowed (decided elsewhere)."""
+    def check(key: str, v: Any) -> int | None:
+        if v is None and optional:
+            return None
         if isinstance(v, bool) or not isinstance(v, int) or v < lo or (hi is not None and v > hi):
             rng = f">= {lo}" if hi is None else f"{lo}-{hi}"
             raise ConfigError(f"{key}: got {v!r}; allowed: an integer {rng}")
@@ -111,8 +115,11 @@ def choice(default: Any, options: tuple[str, ...], doc: str = "") -> Any:
     return field(default=default, metadata=_meta(check, "", doc))
 
 
-def flag(default: bool, doc: str = "") -> Any:
-    def check(key: str, v: Any) -> bool:
+def flag(default: bool | None, doc: str = "", optional: bool = False) -> Any:
+    """true or false; ``optional``: None allowed (decided elsewhere)."""
+    def check(key: str, v: Any) -> bool | None:
+        if v is None and optional:
+            return None
         if not isinstance(v, bool):
             raise ConfigError(f"{key}: got {v!r}; allowed: true or false")
         return v

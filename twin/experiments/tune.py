@@ -9,16 +9,22 @@ training set, and the tuned parameters kept as data with their provenance.
 dimension per element), log-scaled fields searched in log10. Structural options (projection,
 initial estimates, feed-forward) stay as the config gives them.
 
-**Objective** (the same for all; smaller is better), over the training cases:
+**Objective** (the same for all; smaller is better; docs/protocol.md), over the training cases:
 
     J = max over cases of c_i,     c_i = RMS error [m]                  when the run survives
-                                         and is at a drive limit at most LIMIT_SHARE of the time
+                                         and meets every constraint
                                    c_i = 1 + (1 - t_div / T)            when it diverges at t_div
-                                   c_i = 0.5 + share at the limit / 2   when it sits at a limit
+                                   c_i = 0.5 + (the worst broken constraint's excess) / 2
                                    c_i = 2                              when the values are refused
 
-so survival of every training case and the limit share are constraints (any infeasible
-candidate costs more than any feasible one) and the worst case's RMS is minimised.
+The constraints every controller meets alike: at a drive limit at most LIMIT_SHARE of the time;
+command activity (the command's total variation) at most ACTIVITY_LIMIT times the reference's
+own (the feed-forward's, twin.simulation.metrics.reference_activity); the winding below its
+temperature limit; and, under sensing with latency, the training's latency-mismatch cases
+survived (the setpoint aligned to the nominal latency while the sensors lag one sample more or
+less; these cases count only by surviving and meeting the constraints, their RMS being the
+mismatch's own one-sample error, the same for every controller). Any infeasible candidate
+costs more than any feasible one, and the worst case's RMS is minimised.
 
 **Optimiser.** scipy's differential evolution (``best1bin``, mutation 0.5-1, recombination
 0.7, Latin-hypercube start, no gradient polish, ``updating = "deferred"`` so a generation's
@@ -27,15 +33,18 @@ derivative-free and bounded, indifferent to the discontinuities a divergence mak
 already, and reproducible from its seed. CMA-ES would need a new dependency for a similar
 search.
 
-**Budget** = the number of simulated runs (candidates x training cases); the generations follow
-from it and the population (:func:`plan`). Every evaluation goes to a journal (one JSON line per
+**Equal search effort**: every controller gets the same number of generations
+(:data:`GENERATIONS`) and the same POPSIZE candidates per searched dimension, so the runs
+(candidates x training cases x generations) grow with the dimensions alike (:func:`plan`).
+Every evaluation goes to a journal (one JSON line per
 candidate); a run started again with the same journal replays it (same seed, same candidates)
 and so resumes where it stopped.
 
 **Training and held-out sets** are disjoint and stated in twin/experiments/cases.py
-(:data:`TRAINING`,
-:data:`HELD_OUT`, :data:`EVALUATION`): training on perturbed plants of the loaded simple sine
-(10 s, from the retracted end stop, each parameter on both sides of nominal), evaluation on the
+(:data:`TRAINING`, :data:`JUDGED`, :data:`HELD_OUT`, :data:`EVALUATION`): training on perturbed
+plants of the loaded simple sine clear of the end stops (10 s, each parameter on both sides of
+nominal, a noise seed per plant) and the setting's latency-mismatch cases
+(:func:`training_set`), evaluation on the judged cases, on the
 paper's six cases with the nominal plant (20 s) and on other loads, starts, long runs, a
 Monte-Carlo sample and the boom.
 """
@@ -69,6 +78,15 @@ from twin.simulation.metrics import METRICS_RECORD_EVERY
 
 #: A run at a drive limit longer than this share of its steps is not tracking (infeasible).
 LIMIT_SHARE = 0.05
+#: A command varying more than this many times the reference's own is infeasible (measured on
+#: the judged F1 cases, paper fidelity: the tuned baselines 1.02-1.21, tuned ABSMC 2.4-3.2 with
+#: ideal and 23-28 with realistic sensing).
+ACTIVITY_LIMIT = 3.0
+#: The generations of every tuning (equal search effort).
+GENERATIONS = 12
+#: The version of the protocol a tuning in tuned.json was made by (1: before docs/protocol.md:
+#: setpoint not aligned, training from the end stop, no effort constraint, budgets unequal).
+PROTOCOL = 2
 #: DE's population per dimension, its mutation and recombination.
 POPSIZE, MUTATION, RECOMBINATION = 8, (0.5, 1.0), 0.7
 
@@ -166,19 +184,45 @@ def run_case(case: Case, kind: str, fidelity: str, sensing: str,
     if not math.isfinite(rms):
         return {"cost": 1.0, "status": "diverged", "diverged_at_s": scn.duration_s}
     at_limit = share > LIMIT_SHARE
-    return {"cost": 0.5 + 0.5 * share if at_limit else rms, "status": "ok",
+    activity = float(out.get("command_activity_ratio", math.nan))
+    hot = float(out.get("winding_temperature_max_C", -math.inf))
+    limit_C = scn.plant.electrical.winding_limit_C
+    excess = [share] if at_limit else []
+    if activity > ACTIVITY_LIMIT:
+        excess.append(1.0 - ACTIVITY_LIMIT / activity)
+    if hot > limit_C:
+        excess.append(min(1.0, (hot - limit_C) / limit_C))
+    tracked = 0.0 if case.survival_only else rms
+    return {"cost": 0.5 + 0.5 * max(excess) if excess else tracked, "status": "ok",
             "at_limit": at_limit, "rms_error_m": rms, "max_abs_error_after_settle_m":
-            out.get("max_abs_error_after_settle_m", math.nan), "share_at_limit": share}
+            out.get("max_abs_error_after_settle_m", math.nan), "share_at_limit": share,
+            "command_activity_ratio": activity, "too_active": activity > ACTIVITY_LIMIT,
+            "winding_temperature_max_C": hot}
 
 
-def plan(n_dims: int, n_cases: int, budget: int) -> tuple[int, int]:
-    """(population, generations after the first) that spend at most ``budget`` runs."""
+def plan(n_dims: int, n_cases: int, generations: int) -> tuple[int, int]:
+    """(population, runs): POPSIZE candidates per dimension over ``generations`` generations of
+    ``n_cases`` training runs each (equal search effort, module doc)."""
+    if generations < 1:
+        raise ConfigError(f"--generations: got {generations}; allowed: an integer >= 1")
     pop = POPSIZE * n_dims
-    per_generation = pop * n_cases
-    if budget < per_generation:
-        raise ConfigError(f"--budget: got {budget} runs; allowed: at least {per_generation} "
-                          f"(one generation of {pop} candidates x {n_cases} training cases)")
-    return pop, budget // per_generation - 1
+    return pop, pop * n_cases * generations
+
+
+def training_set(sensing: str, base: Sequence[Case] = TRAINING) -> tuple[Case, ...]:
+    """The training cases of a setting: ``base`` and, when the sensing preset has a latency of d
+    samples, the latency-mismatch cases: the nominal plant on the first case's run with the
+    sensors lagging d + 1 and d - 1 (when d >= 1) samples, the setpoint aligned to d."""
+    d = int(PRESETS[sensing].get("delay_samples", 0))
+    if d == 0 or not base:
+        return tuple(base)
+    first = base[0]
+    keep = {k: v for k, v in first.changes.items() if not k.startswith("perturb.")}
+    extra = [Case(f"latency {lag} samples, aligned to {d}", first.scenario,
+                  {**keep, "sensing.delay_samples": lag, "sensing.assumed_delay_samples": d,
+                   "seed": 100 + lag}, survival_only=True)
+             for lag in (d + 1, d - 1) if lag >= 0]
+    return (*base, *extra)
 
 
 @dataclass
@@ -195,14 +239,17 @@ class Tuning:
     provenance: dict[str, Any]
 
 
-def tune(kind: str, fidelity: str, sensing: str, *, budget: int = 2000, seed: int = 0,
-         workers: int = 2, journal: Path | None = None, training: Sequence[Case] = TRAINING,
+def tune(kind: str, fidelity: str, sensing: str, *, generations: int = GENERATIONS,
+         seed: int = 0, workers: int = 2, journal: Path | None = None,
+         training: Sequence[Case] | None = None,
          say: Callable[[str], None] | None = None) -> Tuning:
     """Tune ``kind`` for (fidelity, sensing) by the procedure of the module doc."""
     from scipy.optimize import differential_evolution
     check_setting(kind, fidelity, sensing)
+    training = training_set(sensing) if training is None else tuple(training)
     dims = dimensions(kind)
-    pop, generations = plan(len(dims), len(training), budget)
+    pop, budget = plan(len(dims), len(training), generations)
+    generations -= 1                       # scipy's maxiter: the generations after the first
     stamp = journal_stamp(kind, fidelity, sensing, training)
     done = _read_journal(journal, stamp)
     counter = {"runs": 0, "replayed": 0}
@@ -252,10 +299,14 @@ def tune(kind: str, fidelity: str, sensing: str, *, budget: int = 2000, seed: in
                       "generations"),
         "search_space": {d.label: [d.tunable.lo, d.tunable.hi, d.tunable.scale] for d in dims},
         "budget_runs": budget, "runs": int(res.nfev) * len(training), "seed": seed,
+        "protocol": PROTOCOL,
         "objective": ("worst RMS error over the training cases [m]; a diverged run costs "
-                      "1 + (1 - t/T), a run at a drive limit more than "
-                      f"{LIMIT_SHARE:.0%} of the time 0.5 + half its share"),
-        "training": [{"name": c.name, "scenario": c.scenario, "changes": dict(c.changes)}
+                      "1 + (1 - t/T); a run at a drive limit more than "
+                      f"{LIMIT_SHARE:.0%} of the time, with a command activity above "
+                      f"{ACTIVITY_LIMIT:g} x the reference's or the winding over its limit "
+                      "0.5 + half the worst excess"),
+        "training": [{"name": c.name, "scenario": c.scenario, "changes": dict(c.changes),
+                      **({"survival_only": True} if c.survival_only else {})}
                      for c in training],
         "wall_s": round(time.perf_counter() - start, 1),   # of this invocation
         "replayed_from_journal": counter["replayed"],
@@ -383,8 +434,10 @@ def stderr(text: str) -> None:
 
 def command(args: Any) -> int:
     """``ddh-twin tune``: tune a controller for a setting, resumable (Ctrl-C: exit 130)."""
+    from twin.control.plugins import kind_of
     from twin.core.errors import EXIT_INTERRUPTED
     from twin.core.files import check_writable
+    args.kind = kind_of(args.kind, "tune")
     check_setting(args.kind, args.fidelity, args.sensing)
     if args.workers < 1:
         raise ConfigError(f"--workers: got {args.workers}; allowed: an integer >= 1")
@@ -395,12 +448,13 @@ def command(args: Any) -> int:
         if not path.exists():
             check_writable(path, what)
     dims = dimensions(args.kind)
-    pop, gens = plan(len(dims), len(TRAINING), args.budget)
+    training = training_set(args.sensing)
+    pop, runs = plan(len(dims), len(training), args.generations)
     print(f"tuning {args.kind} for {args.fidelity} fidelity, {args.sensing} sensing: "
-          f"{len(dims)} parameters, population {pop}, {gens + 1} generations, at most "
-          f"{args.budget} runs of {len(TRAINING)} training cases; journal {journal}")
+          f"{len(dims)} parameters, population {pop}, {args.generations} generations, "
+          f"{runs} runs of {len(training)} training cases; journal {journal}")
     try:
-        result = tune(args.kind, args.fidelity, args.sensing, budget=args.budget,
+        result = tune(args.kind, args.fidelity, args.sensing, generations=args.generations,
                            seed=args.seed, workers=args.workers, journal=journal,
                            say=stderr)
     except KeyboardInterrupt:

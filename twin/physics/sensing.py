@@ -100,10 +100,28 @@ class SensingParams(Config):
                                         "controller (default: controller.period_s, else the "
                                         "physics step)", 0.0, 1.0, True, False, optional=True)
     preset: str = text("ideal", "the preset the other fields start from (sensing.PRESETS)")
-    align_setpoint: bool = flag(False, "every controller's feedback compares the measurement "
-                                "with the setpoint delayed by the sensors' known latency "
-                                "(delay_samples sample periods), the feed-forward on the current "
-                                "reference (issue 31's protocol; off: the committed tables)")
+    align_setpoint: bool | None = flag(
+        None, "every controller's feedback compares the measurement with the setpoint delayed "
+        "by the sensors' known latency, the feed-forward on the current reference (the "
+        "benchmark protocol, docs/protocol.md; default: true whenever delay_samples > 0; false: "
+        "the tables before it)", optional=True)
+    assumed_delay_samples: int | None = integer(
+        None, "the latency the setpoint alignment assumes, in samples (default: delay_samples; "
+        "another value is a latency mismatch, as the tuning's robustness cases use)", 0, 100,
+        optional=True)
+
+    @property
+    def aligns(self) -> bool:
+        """Whether the setpoint is aligned: ``align_setpoint``, or (None) any latency."""
+        return self.delay_samples > 0 if self.align_setpoint is None else self.align_setpoint
+
+    @property
+    def setpoint_delay_samples(self) -> int:
+        """The samples the aligned setpoint lags the reference by (0 when not aligned)."""
+        if not self.aligns:
+            return 0
+        return self.delay_samples if self.assumed_delay_samples is None else \
+            self.assumed_delay_samples
 
     def check_relations(self) -> None:
         if self.preset not in PRESETS:
@@ -193,10 +211,9 @@ class Sensor:
     @property
     def setpoint_delay_s(self) -> float:
         """How much older the position setpoint a controller compares its measurement with is
-        than the reference (``align_setpoint``: the latency delay_samples x the sample period,
-        known after :meth:`reset`; else 0)."""
-        p = self.params
-        return p.delay_samples * self.period_s if p.align_setpoint else 0.0
+        than the reference (``align_setpoint``: the assumed latency in samples x the sample
+        period, known after :meth:`reset`; else 0)."""
+        return self.params.setpoint_delay_samples * self.period_s
 
     def reset(self, y0: tuple[float, float, float, float, float], period_s: float) -> None:
         """Start from the true outputs y0 at rest (the axis is homed and at rest at power-up)."""

@@ -85,24 +85,39 @@ class NoReference(ReferenceConfig):
         return None
 
 
+def _scaled(base: signals.SineSum, scale: float, shift_m: float) -> signals.SineSum:
+    """``base`` with its sine amplitudes times ``scale`` about its offset, moved by shift_m."""
+    return signals.SineSum(base.offset + shift_m, [(a * scale, w, p) for a, w, p in base.terms])
+
+
 @dataclass(frozen=True, kw_only=True)
-class SimpleSine(ReferenceConfig):
-    """0.15 sin(pi/5 t - pi/2) + 0.15 m (the paper's)."""
+class PaperSine(ReferenceConfig):
+    """A paper reference, optionally scaled about its mean position and moved (the benchmark's
+    judged cases keep the paper's shapes clear of both end stops, docs/protocol.md)."""
+
+    scale: float = num(1.0, "", "factor on the sine amplitudes, about the mean position", 0.0,
+                       10.0, True, False)
+    shift_m: float = num(0.0, "m", "added to every position", -1.0, 1.0, False, False)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimpleSine(PaperSine):
+    """0.15 sin(pi/5 t - pi/2) + 0.15 m (the paper's), then scale and shift_m."""
 
     kind = "simple-sine"
 
     def build(self) -> signals.SineSum:
-        return signals.simple_sine()
+        return _scaled(signals.simple_sine(), self.scale, self.shift_m)
 
 
 @dataclass(frozen=True, kw_only=True)
-class MultiSine(ReferenceConfig):
-    """The paper's multi-frequency sine."""
+class MultiSine(PaperSine):
+    """The paper's multi-frequency sine, then scale and shift_m."""
 
     kind = "multi-sine"
 
     def build(self) -> signals.SineSum:
-        return signals.multi_sine()
+        return _scaled(signals.multi_sine(), self.scale, self.shift_m)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -67,7 +67,8 @@ def execute(scn: Scenario, progress: Any = None, observer: Any = None
     """Build and run a scenario: (Result, metrics). DivergenceError propagates, with the eq. 31
     report in its partial result's meta as in a finished one. ``progress(steps_done,
     n_steps)`` is passed to the runner."""
-    from twin.simulation.metrics import summarize
+    from twin.control.base import velocity_feedforward_rev_per_m
+    from twin.simulation.metrics import reference_activity, summarize
     from twin.simulation.runner import simulate
 
     b = build(scn)
@@ -85,8 +86,11 @@ def execute(scn: Scenario, progress: Any = None, observer: Any = None
     if report is not None:
         result.meta["stability"] = report.message()
     period = getattr(b.reference, "period_s", math.inf)
+    activity = reference_activity(b.reference, velocity_feedforward_rev_per_m(scn.nominal),
+                                  scn.duration_s, scn.controller_period_s or scn.dt_s)
     metrics = summarize(result, rated_torque_Nm=scn.plant.motor.rated_torque_Nm,
-                        reference_period_s=period, electrical=scn.plant.electrical)
+                        reference_period_s=period, electrical=scn.plant.electrical,
+                        reference_activity_rev_per_s2=activity)
     return result, metrics
 
 

@@ -222,7 +222,7 @@ def parse(data: dict[str, Any], *, name: str = "scenario", base_dir: Path = Path
     nominal = plant_table(data.get("plant", {}))
     perturb = perturb_table(data.get("perturb", {}), nominal)
     if "controller" in data:
-        controller = from_table(CONTROLLERS, data["controller"], "controller")
+        controller = from_table(CONTROLLERS, _with_kind(data["controller"]), "controller")
     else:
         controller = _default_controller()
     reference = from_table(REFERENCES, data.get("reference", {}), "reference",
@@ -302,6 +302,15 @@ def flatten(table: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
+def _with_kind(table: Any) -> Any:
+    """A controller table with a user's controller (FILE.py:CLASS, module:CLASS, an entry
+    point: twin/control/plugins.py) loaded and named by its registered kind."""
+    if isinstance(table, Mapping) and "kind" in table:
+        from twin.control.plugins import kind_of
+        return {**table, "kind": kind_of(table["kind"])}
+    return table
+
+
 def _change(scn: Scenario, key: str, value: Any) -> Scenario:
     parts = key.split(".")
     if not key or any(not p for p in parts):
@@ -320,6 +329,8 @@ def _change(scn: Scenario, key: str, value: Any) -> Scenario:
         current: Config = getattr(scn, head)
         if rest == ["kind"]:
             rest, value = [], {"kind": value}
+        if head == "controller" and not rest:
+            value = _with_kind(value)
         if not rest:
             period = getattr(current, "period_s", None)
             if head == "controller" and isinstance(value, Mapping) and "period_s" not in value \

@@ -45,7 +45,8 @@ def _default(f: Field[Any]) -> Any:
 def config_table(cfg: Config, against: Config | None = None) -> dict[str, Any]:
     """``cfg`` as a file table: its kind (if it has one), then every field that differs from
     ``against`` (default: the field's own default); nested configs as subtables."""
-    out: dict[str, Any] = {"kind": cfg.kind} if cfg.kind else {}
+    kind = getattr(type(cfg), "source", None) or cfg.kind   # a user's controller: its spelling
+    out: dict[str, Any] = {"kind": kind} if kind else {}
     for f in fields(cfg):
         value = getattr(cfg, f.name)
         ref = getattr(against, f.name) if against is not None else _default(f)

@@ -24,7 +24,8 @@ METRIC_KEYS = (
     "rms_error_after_settle_m", "max_abs_error_last_period_m", "final_x_m", "peak_speed_rpm",
     "peak_torque_Nm", "share_above_rated_torque", "min_p_a_Pa", "max_p_a_Pa", "min_p_b_Pa",
     "max_p_b_Pa", "min_p_acc_Pa", "max_p_acc_Pa", "shaft_energy_positive_J",
-    "chattering_rev_per_s2", "share_at_limit",
+    "chattering_rev_per_s2", "rms_command_rate_rev_per_s2", "share_at_limit",
+    "reference_activity_rev_per_s2", "command_activity_ratio",
 ) + tuple(f"energy_{key}_J" for key in ENERGY_LINE_KEYS) + (
     "energy_losses_J", "energy_stored_J", "loss_share", "energy_closure_relative") + DRIVE_KEYS
 
@@ -43,7 +44,7 @@ def _first_step_at(t_s: float, dt: float, n: int) -> int:
 #: The sums and extremes :func:`_one_pass` returns, in order.
 _PASS = ("sum_e2", "max_e", "sum_e2_after", "max_e_after", "max_e_last", "max_n", "max_torque",
          "above_rated", "min_p_a", "max_p_a", "min_p_b", "max_p_b", "min_p_acc", "max_p_acc",
-         "energy_positive", "chatter", "at_limit")
+         "energy_positive", "chatter", "at_limit", "chatter2")
 
 
 @njit
@@ -56,7 +57,7 @@ def _one_pass(steps: Any, cols: Any, dt: float, k_settle: int, k_last: int, rate
     (1 - 1e-9) or |torque| >= t_max (1 - 1e-9) (inf: none)."""
     ce, cn, ct, ca, cb, cc, cp, cu = (cols[0], cols[1], cols[2], cols[3], cols[4], cols[5],
                                       cols[6], cols[7])
-    o = np.zeros(17)
+    o = np.zeros(18)
     o[8] = o[10] = o[12] = math.inf
     o[9] = o[11] = o[13] = -math.inf
     n_lim, t_lim = n_max * (1.0 - 1e-9), t_max * (1.0 - 1e-9)
@@ -86,15 +87,25 @@ def _one_pass(steps: Any, cols: Any, dt: float, k_settle: int, k_last: int, rate
         if k > 0:
             p0, p1 = steps[k - 1, cp], steps[k, cp]
             o[14] += 0.5 * (max(p0, 0.0) + max(p1, 0.0)) * dt
-            o[15] += abs(u - steps[k - 1, cu])
+            du = u - steps[k - 1, cu]
+            o[15] += abs(du)
+            o[17] += du * du
     return o
 
 
 def summarize(result: Result, *, rated_torque_Nm: float, reference_period_s: float = math.inf,
-              settle_s: float = 1.0, electrical: Electrical | None = None) -> dict[str, float]:
+              settle_s: float = 1.0, electrical: Electrical | None = None,
+              reference_activity_rev_per_s2: float = math.nan) -> dict[str, float]:
     """Metrics of ``result``: tracking (when a reference was run), effort, pressures, energy,
     and the drive's electrical side and winding temperature (``electrical``, default the
     datasheet-like motor of twin/physics/electrical.py).
+
+    Effort: ``chattering_rev_per_s2`` is the command's total variation per second,
+    sum |n_cmd(k) - n_cmd(k-1)| / T; ``rms_command_rate_rev_per_s2`` the RMS of dn_cmd/dt with
+    the command held over its control period h, sqrt(sum (delta n_cmd)^2 / (h T));
+    ``command_activity_ratio`` the total variation over the reference's own
+    (``reference_activity_rev_per_s2``: that of the feed-forward command K_ff y_d', the least a
+    tracking controller must do, :func:`reference_activity`).
 
     Computed from the per-step channels (``result.steps``: every physics step), so they are the
     same whatever ``record_every`` the run was recorded with.
@@ -133,12 +144,30 @@ def summarize(result: Result, *, rated_torque_Nm: float, reference_period_s: flo
         out[f"max_{name}_Pa"] = o[f"max_{name}"]
     out["shaft_energy_positive_J"] = o["energy_positive"]
     out["chattering_rev_per_s2"] = o["chatter"] / duration
+    period = dt * float(result.meta.get("control_every", 1))
+    out["rms_command_rate_rev_per_s2"] = math.sqrt(o["chatter2"] / (period * duration))
+    out["reference_activity_rev_per_s2"] = reference_activity_rev_per_s2
+    out["command_activity_ratio"] = (out["chattering_rev_per_s2"] / reference_activity_rev_per_s2
+                                     if reference_activity_rev_per_s2 > 0.0 else math.nan)
     out["share_at_limit"] = o["at_limit"] / n_steps
     out.update(energy_metrics(result.meta.get("energy")))
     out.update(drive_metrics(steps, STEP_CHANNELS.index("torque_motor"), STEP_CHANNELS.index("n"),
                              dt, electrical if electrical is not None else Electrical(),
                              rated_torque_Nm, out.get("energy_input_J")))
     return out
+
+
+def reference_activity(reference: object, kff_rev_per_m: float, duration_s: float,
+                       period_s: float) -> float:
+    """The total variation per second [rev/s^2] of the feed-forward command K_ff y_d'(t) sampled
+    at the control instants over the run: what any controller's command must at least vary by
+    to follow the reference (nan without a reference)."""
+    if reference is None or duration_s <= 0.0:
+        return math.nan
+    from twin.physics.signals import sample_derivatives
+    t = np.arange(round(duration_s / period_s)) * period_s
+    rate = sample_derivatives(reference, t)[:, 1]
+    return float(kff_rev_per_m * np.sum(np.abs(np.diff(rate))) / duration_s)
 
 
 def energy_metrics(balance: dict[str, Any] | None) -> dict[str, float]:

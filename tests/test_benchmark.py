@@ -1,0 +1,244 @@
+"""The benchmark protocol (docs/protocol.md): judged cases clear of the stops, the effort
+metrics against closed forms, the ADRC baseline, a user's controller from outside the package,
+the tuning's constraints and ``ddh-twin benchmark``."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from twin import scenario
+from twin.control import CONTROLLERS, linear, plugins
+from twin.control.adrc import ADRC, OBSERVER_RATIO, ADRCConfig, adrc_law
+from twin.control.base import velocity_feedforward_rev_per_m
+from twin.control.design import design_adrc
+from twin.core.errors import ConfigError
+from twin.experiments import benchmark, cases, tune
+from twin.physics.params import PlantParams
+from twin.physics.sensing import PRESETS
+from twin.scenario import assembly
+from twin.simulation.metrics import reference_activity
+
+ROOT = Path(__file__).resolve().parent.parent
+USER = f"{ROOT / 'docs' / 'examples' / 'my_controller.py'}:MyPConfig"
+
+
+def test_the_judged_cases_stay_clear_of_both_stops_and_start_at_rest() -> None:
+    """Every judged reference keeps >= 10 mm from both stops over its 20 s (sampled at the
+    physics step) and starts with y_d'(0) = 0, where the run starts at rest at y_d(0)."""
+    stroke = PlantParams().cylinder.stroke_m
+    assert len(cases.JUDGED) == 6
+    for c in cases.JUDGED:
+        scn = scenario.with_changes(scenario.load(c.scenario), dict(c.changes))
+        ref = scn.reference.build()
+        y = ref.sample(np.arange(0.0, scn.duration_s + 1e-9, 1e-4))
+        assert y.min() >= cases.CLEARANCE_M - 1e-12, c.name
+        assert y.max() <= stroke - cases.CLEARANCE_M + 1e-12, c.name
+        assert abs(ref.derivatives(0.0)[1]) < 1e-15, c.name
+    for c in cases.HELD_OUT:                     # the paper's own touch the retracted stop
+        ref = scenario.load(c.scenario).reference.build()
+        assert ref(0.0) == pytest.approx(0.0, abs=1e-15)
+
+
+def test_reference_activity_is_the_closed_form_of_a_sine() -> None:
+    """K_ff y_d' of A sin(w t + phi) + c varies by 4 A w per period: the simple sine over its
+    two periods of 20 s has K_ff 8 A w / 20 per second, less the last control period's
+    A w sin(w h) (the samples stop one period short of t = 20 s, where y_d' = 0); to 1e-9."""
+    ref = scenario.load("simple-sine").reference.build()
+    kff = velocity_feedforward_rev_per_m(PlantParams())
+    got = reference_activity(ref, kff, 20.0, 1e-4)
+    w = math.pi / 5.0
+    want = kff * (8.0 * 0.15 * w - 0.15 * w * math.sin(w * 1e-4)) / 20.0
+    assert got == pytest.approx(want, rel=1e-9)
+
+
+def test_the_command_rate_metrics_of_a_speed_step() -> None:
+    """Open loop, a 0 -> 600 rpm speed step: the command's total variation is 10 rev/s over the
+    run, and its RMS rate sqrt(sum (delta n)^2 / (h T)) from the per-step commands; the
+    reference-less run has no activity ratio."""
+    res, m = assembly.execute(scenario.load("open-loop-step"))
+    u = res.step("n_cmd")
+    assert m["chattering_rev_per_s2"] == pytest.approx(10.0 / 2.0, rel=1e-12)
+    want = math.sqrt(float(np.sum(np.diff(u) ** 2)) / (1e-4 * 2.0))
+    assert m["rms_command_rate_rev_per_s2"] == pytest.approx(want, rel=1e-12)
+    assert math.isnan(m["command_activity_ratio"])
+
+
+def test_adrc_design_keeps_the_6_dB_margin_at_the_weakest_position() -> None:
+    """The design (the largest bandwidth with gain margin 2 at x*, w_o = 3 w_c): measured
+    1.90 Hz; its margin at x* is 2 to the bisection's 1e-4."""
+    p = PlantParams()
+    d = design_adrc(p)
+    assert d["observer_ratio"] == OBSERVER_RATIO
+    assert 1.5 < d["bandwidth_Hz"] < 2.5
+    ctl = ADRC(ADRCConfig(**d), p)
+    gm = linear.gain_margin(p, linear.lowest_frequency_position(p), ctl.linear())
+    assert gm == pytest.approx(2.0, rel=2e-3)
+    assert ADRCConfig().resolve(p).bandwidth_Hz == d["bandwidth_Hz"]
+
+
+def test_the_eso_finds_a_constant_disturbance_on_its_own_model() -> None:
+    """On the ESO's own plant x' = b0 n + f (f constant, discretised exactly), the estimate f_hat
+    reaches f and the error reaches y_d: both observer poles at exp(-w_o h), so after
+    60 / (w_o h) samples nothing of the start is left (to 1e-9 of f)."""
+    b0, f, h = 1e-3, 0.02, 1e-4
+    wc, wo = 2 * math.pi * 2.0, 2 * math.pi * 6.0
+    p = np.array([wc, wo, b0, h, 1e9])
+    st, sig = np.zeros(3), np.zeros(5)
+    x = 0.1
+    for k in range(round(60.0 / (wo * h))):
+        u = adrc_law(p, st, sig, k, k * h, x, 0.0, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0)
+        x += h * (b0 * u + f)
+    assert sig[2] == pytest.approx(f, rel=1e-9)            # adrc_disturbance
+    assert abs(0.1 - x) < 1e-9
+
+
+def test_adrc_runs_and_tracks_with_its_design() -> None:
+    """adrc with its design on the judged F1 sine, 5 s, paper fidelity: RMS measured 0.0083 mm,
+    bound 0.02 mm; its command no more active than the reference's own plus 5 %."""
+    c = cases.JUDGED[1]
+    scn = scenario.with_changes(scenario.load(c.scenario),
+                                {**c.changes, "controller.kind": "adrc", "duration_s": 5.0})
+    _, m = assembly.execute(scn)
+    assert m["rms_error_m"] < 0.02e-3
+    assert 1.0 < m["command_activity_ratio"] < 1.05
+
+
+def test_a_users_controller_file_takes_part_as_a_shipped_one(tmp_path: Path) -> None:
+    """``--controller FILE.py:CLASS``: loaded, registered under its kind, run, written back by
+    the spelling it came from."""
+    from twin.scenario import write
+    scn = scenario.load("simple-sine-f1", ["duration_s=0.5", "controller.gain=2000"],
+                        controller=USER)
+    (tmp_path / "mine.toml").write_text(write(scn), encoding="utf-8")
+    again = scenario.load(str(tmp_path / "mine.toml"))
+    assert again.controller == scn.controller
+    assert scn.controller.kind == "my-p" and CONTROLLERS["my-p"].source == USER  # type: ignore[attr-defined]
+    _, m = assembly.execute(scn)
+    assert m["rms_error_m"] < 1e-3 and m["share_at_limit"] == 0.0
+    assert plugins.kind_of(USER) == "my-p"                      # loaded once
+
+
+def test_a_users_controller_by_entry_point(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+                                           ) -> None:
+    (tmp_path / "ep_ctrl.py").write_text(
+        "from dataclasses import dataclass\n"
+        "import sys\n"
+        f"sys.path.insert(0, {str(ROOT / 'docs' / 'examples')!r})\n"
+        "from my_controller import MyPConfig\n"
+        "@dataclass(frozen=True, kw_only=True)\n"
+        "class EPConfig(MyPConfig):\n"
+        "    kind = 'ep-p'\n", encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    point = metadata.EntryPoint(name="ep-p", value="ep_ctrl:EPConfig",
+                                group=plugins.ENTRY_POINT_GROUP)
+    monkeypatch.setattr(plugins.metadata, "entry_points", lambda group: [point])
+    scn = scenario.load("simple-sine", ["duration_s=0.2"], controller="ep-p")
+    assert scn.controller.kind == "ep-p"
+
+
+@pytest.mark.parametrize(("spec", "message"), [
+    ("no/such/file.py:X", r"^controller\.kind: 'no/such/file\.py' not found \(looked at "),
+    (f"{ROOT / 'docs' / 'examples' / 'my_controller.py'}:Nope", r"has no 'Nope'$"),
+    (f"{ROOT / 'docs' / 'examples' / 'my_controller.py'}:MyP",
+     r"is <class .*MyP'>; allowed: a subclass of twin\.control\.base\.ControllerConfig$"),
+    ("twin.control.pid:PIDConfig", r"has kind 'pid', which is already twin\.control\.pid\."
+                                   r"PIDConfig|^$"),
+    ("json:loads", r"is <function loads"),
+    ("no_such_module_xyz:C", r"'no_such_module_xyz' does not import: ModuleNotFoundError"),
+])
+def test_a_bad_users_controller_is_one_line(spec: str, message: str) -> None:
+    if spec.startswith("twin.control.pid"):          # the shipped class itself: allowed as is
+        assert plugins.kind_of(spec) == "pid"
+        assert not hasattr(CONTROLLERS["pid"], "source")   # and still written as "pid"
+        return
+    with pytest.raises(ConfigError, match=message):
+        scenario.load("simple-sine", controller=spec)
+
+
+def test_the_training_set_of_a_setting_with_latency_adds_the_mismatch_cases() -> None:
+    realistic = tune.training_set("realistic")
+    assert len(realistic) == len(cases.TRAINING) + 2 == 8
+    extra = realistic[len(cases.TRAINING):]
+    assert [c.changes["sensing.delay_samples"] for c in extra] == [2, 0]
+    assert all(c.survival_only and c.changes["sensing.assumed_delay_samples"] == 1
+               for c in extra)
+    assert tune.training_set("ideal") == cases.TRAINING
+    assert PRESETS["realistic"]["delay_samples"] == 1
+    assert len({c.changes["seed"] for c in cases.TRAINING}) == len(cases.TRAINING)
+
+
+def test_the_tuning_refuses_a_command_more_active_than_the_limit() -> None:
+    """Tuned ABSMC (protocol 1) under realistic sensing on the clear F1 sine, 2 s: its command
+    varies ~25x the reference's own (measured 23-28 over 20 s), above ACTIVITY_LIMIT = 3, so the
+    run is infeasible (0.5 < cost < 1); pi-ad's (1.2) is feasible. A survival-only case costs 0
+    when it survives."""
+    case = cases.Case("clear F1 2 s", "simple-sine-f1",
+                      {**cases.CLEAR_OF_STOPS["simple-sine"], "duration_s": 2.0})
+    from twin.control.tuned import tuned_params
+    hot = tune.run_case(case, "absmc", "paper", "realistic",
+                        {f"controller.{k}": v for k, v in
+                         tuned_params("absmc", "paper", "realistic").items()})
+    assert hot["status"] == "ok" and hot["too_active"] and 0.5 < hot["cost"] < 1.0
+    assert hot["command_activity_ratio"] > tune.ACTIVITY_LIMIT
+    calm = tune.run_case(case, "pi-ad", "paper", "realistic",
+                         {f"controller.{k}": v for k, v in
+                          tuned_params("pi-ad", "paper", "realistic").items()})
+    assert not calm["too_active"] and calm["cost"] == calm["rms_error_m"]
+    survive = cases.Case(case.name, case.scenario, case.changes, survival_only=True)
+    assert tune.run_case(survive, "pi-ad", "paper", "ideal", {})["cost"] == 0.0
+
+
+def test_the_benchmark_judges_a_users_controller_beside_a_shipped_one() -> None:
+    """The user's P+FF (outside the package, untuned defaults) and p-ff (committed values) on the
+    mid-stroke family, paper/ideal: a scorecard each with real numbers."""
+    out = benchmark.run([plugins.kind_of(USER), "p-ff"], ["paper/ideal"], ["mid-stroke"],
+                        seeds=3, workers=2)
+    cards = {c["controller"]: c for c in out["scorecards"]}
+    assert cards["my-p"]["gains"] == "untuned"
+    assert cards["p-ff"]["gains"].startswith("tuned (protocol ")
+    assert [r["seed"] for r in out["runs"]] == [0, 0]       # ideal sensing: one seed
+    for c in cards.values():
+        fam = c["families"]["mid-stroke"]
+        assert fam["runs"] == 1 and fam["diverged"] == 0
+        assert 0.0 < fam["rms_max_m"] < 1e-3
+        assert c["held_out_runs"] == 1
+    text = benchmark.table(out)
+    assert "my-p" in text and "p-ff" in text
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "twin.cli", *args], capture_output=True, text=True,
+                          cwd=ROOT, timeout=600, check=False)
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["benchmark", "--setting", "paper/lab"], "--setting: got 'paper/lab'; allowed: "),
+    (["benchmark", "--families", "judged,fast"], "--families: got 'fast'; allowed: judged, "),
+    (["benchmark", "--seeds", "0", "--families", "judged"], "--seeds: got 0; allowed: "),
+    (["benchmark", "open-loop"], "benchmark: got controller 'open-loop'; allowed: "),
+    (["benchmark", "nope.py:X"], "benchmark: 'nope.py' not found"),
+    (["benchmark", "pid", "--tuned", "missing.json"], "--tuned: 'missing.json' not found"),
+])
+def test_the_benchmark_refuses_bad_input_in_one_line(args: list[str], message: str) -> None:
+    res = _cli(*args)
+    assert res.returncode == 2, res.stderr
+    assert message in res.stderr and "Traceback" not in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_the_benchmark_command_writes_its_json(tmp_path: Path) -> None:
+    out = tmp_path / "b.json"
+    res = _cli("benchmark", "p-ff", "--setting", "paper/ideal", "--families", "mid-stroke",
+               "--json", str(out))
+    assert res.returncode == 0, res.stderr
+    data = json.loads(out.read_text())
+    assert data["scorecards"][0]["controller"] == "p-ff"
+    assert data["runs"][0]["status"] == "ok" and "p-ff" in res.stdout
