@@ -29,8 +29,8 @@ projection of every estimate onto a stated range, and sigma-modification (Ioanno
     t_i^' = (eq. 29) - sigma (t_i^ - t_i,nominal)
 
 (0, the default, is the paper's law exactly; the tuner searches sigma over 1e-4-100 1/s, whose
-low end, a time constant of about three hours, is off in effect). The estimates are integrated by explicit Euler at the
-controller period.
+low end, a time constant of about three hours, is off in effect). The estimates are integrated
+by explicit Euler at the controller period.
 
 Stability (eqs. 30-31): V' = -E^T Q E - h2 |s|; :func:`stability_check` tests Q positive definite
 for the gains in use and reports it (a warning in the report, never a refusal).
