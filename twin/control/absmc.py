@@ -316,7 +316,8 @@ class ABSMC(CompiledController):
 
     @property
     def meta(self) -> dict[str, Any]:
-        return {"nominal_estimates": dict(zip(ESTIMATES, self.nominal_values, strict=True))}
+        return {"nominal_estimates": dict(zip(ESTIMATES, self.nominal_values, strict=True)),
+                "estimate_ranges": dict(zip(ESTIMATES, self.ranges, strict=True))}
 
     @property
     def est(self) -> tuple[float, ...]:

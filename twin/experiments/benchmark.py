@@ -59,7 +59,7 @@ MONTE_CARLO = 4
 KEPT = ("rms_error_m", "max_abs_error_after_settle_m", "command_activity_ratio",
         "rms_command_rate_rev_per_s2", "share_at_limit", "rms_torque_over_rated",
         "copper_loss_mean_W", "energy_electrical_J", "motor_overloaded",
-        "winding_temperature_steady_C")
+        "winding_temperature_steady_C", "estimate_outside_range_share")
 
 
 def family_cases(family: str, sensing: str) -> tuple[cases.Case, ...]:
@@ -268,6 +268,7 @@ def scorecard(kind: str, setting: str, rows: Sequence[dict[str, Any]], gains: st
         "rms_torque_over_rated_max": worst("rms_torque_over_rated"),
         "copper_loss_mean_W": median("copper_loss_mean_W"),
         "energy_electrical_median_J": median("energy_electrical_J"),
+        "estimate_outside_range_share_max": worst("estimate_outside_range_share"),
         "motor_overloaded_runs": sum(1 for r in rows if r["status"] == "ok"
                                      and r.get("motor_overloaded", 0.0) > 0.5),
         "families": fam,

@@ -25,7 +25,7 @@ METRIC_KEYS = (
     "peak_torque_Nm", "share_above_rated_torque", "min_p_a_Pa", "max_p_a_Pa", "min_p_b_Pa",
     "max_p_b_Pa", "min_p_acc_Pa", "max_p_acc_Pa", "shaft_energy_positive_J",
     "chattering_rev_per_s2", "rms_command_rate_rev_per_s2", "share_at_limit",
-    "reference_activity_rev_per_s2", "command_activity_ratio",
+    "reference_activity_rev_per_s2", "command_activity_ratio", "estimate_outside_range_share",
 ) + tuple(f"energy_{key}_J" for key in ENERGY_LINE_KEYS) + (
     "energy_losses_J", "energy_stored_J", "loss_share", "energy_closure_relative") + DRIVE_KEYS
 
@@ -108,7 +108,9 @@ def summarize(result: Result, *, rated_torque_Nm: float, reference_period_s: flo
     tracking controller must do, :func:`reference_activity`).
 
     Computed from the per-step channels (``result.steps``: every physics step), so they are the
-    same whatever ``record_every`` the run was recorded with.
+    same whatever ``record_every`` the run was recorded with; one exception, from the recorded
+    rows: ``estimate_outside_range_share``, the largest share of rows an adaptive estimate
+    spends outside its physical range (``meta["estimate_ranges"]``, ABSMC's).
     """
     dt = float(result.meta["dt"])
     steps = result.steps
@@ -150,6 +152,11 @@ def summarize(result: Result, *, rated_torque_Nm: float, reference_period_s: flo
     out["command_activity_ratio"] = (out["chattering_rev_per_s2"] / reference_activity_rev_per_s2
                                      if reference_activity_rev_per_s2 > 0.0 else math.nan)
     out["share_at_limit"] = o["at_limit"] / n_steps
+    ranges = result.meta.get("estimate_ranges") or {}
+    shares = [float(np.mean((result[n] < lo) | (result[n] > hi)))
+              for n, (lo, hi) in ranges.items() if n in result and len(result)]
+    if shares:      # an adaptive controller: the largest share of rows any estimate is outside
+        out["estimate_outside_range_share"] = max(shares)
     out.update(energy_metrics(result.meta.get("energy")))
     out.update(drive_metrics(steps, STEP_CHANNELS.index("torque_motor"), STEP_CHANNELS.index("n"),
                              dt, electrical if electrical is not None else Electrical(),
