@@ -4,6 +4,7 @@ matching communication steps), fmpy's model-description validation clean, bad re
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import fmpy
@@ -39,12 +40,10 @@ def test_the_fmu_is_the_twin_at_every_communication_step(built: Path) -> None:
     res = fmpy.simulate_fmu(str(built), start_time=0.0, stop_time=1.0, step_size=1e-3,
                             output_interval=1e-3, input=inp, output=names)
     scn = scenario.load("open-loop-step", ["fidelity=full"])
-    nom = scn.nominal
-    plant = fmu.start(scn, nom.cylinder.mass_kg, nom.fluid.bulk_modulus_Pa * 1e-5,
-                      nom.cylinder.damping_N_s_per_m, 0.1, float(inp["load_N"][0]))
+    plant = fmu.start(scn, {}, 0.1, float(inp["load_N"][0]))
     want = {n: [fmu.outputs(plant, None).get(n, 0.0)] for n in names[:4]}
     for k in range(len(t) - 1):
-        row, ok = fmu.advance(plant, float(inp["n_cmd_rpm"][k]), float(inp["load_N"][k]), 1e-3)
+        row, ok = fmu.advance(plant, float(inp["n_cmd_rpm"][k]), float(inp["load_N"][k]), 10)
         assert ok
         now = fmu.outputs(plant, row)
         for n in names[:4]:
@@ -61,12 +60,100 @@ def test_parameters_change_the_fmu(built: Path) -> None:
     inp = np.array([(0.0, 600.0, 0.0), (0.2, 600.0, 0.0)],
                    dtype=[("time", float), ("n_cmd_rpm", float), ("load_N", float)])
     runs = [fmpy.simulate_fmu(str(built), stop_time=0.2, step_size=1e-3, output_interval=1e-3,
-                              input=inp, output=["x_m"], start_values={"mass_kg": m})
+                              input=inp, output=["x_m"], start_values={"plant.cylinder.mass_kg": m})
             for m in (100.0, 400.0)]
     light, heavy = runs[0]["x_m"], runs[1]["x_m"]
     # measured: 67 um and 22 um in the first 5 ms, 148 um apart at most
     assert np.max(np.abs(light - heavy)) > 50e-6
     assert 0.0 < heavy[5] - heavy[0] < 0.5 * (light[5] - light[0])
+
+
+def test_any_communication_step_is_the_twin_on_its_grid(built: Path) -> None:
+    """Irregular steps that are not whole physics steps (0.37, 1.13, 0.05, ... of dt, a master
+    adding them up) give, at every grid time they land near, the state of regular steps: the FMU
+    advances the whole physics steps up to each step's end and carries the rest (a step inside
+    one physics step is OK and changes nothing). Constant inputs, so only the stepping differs;
+    measured: identical."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    md = read_model_description(str(built))
+    refs = {v.name: v.valueReference for v in md.modelVariables}
+    where = extract(str(built))
+
+    def run(steps: list[float]) -> list[tuple[float, float]]:
+        slave = FMU2Slave(guid=md.guid, unzipDirectory=where,
+                          modelIdentifier=md.coSimulation.modelIdentifier, instanceName="i")
+        slave.instantiate()
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.setReal([refs["n_cmd_rpm"], refs["load_N"]], [400.0, 3000.0])
+        slave.exitInitializationMode()
+        t, out = 0.0, []
+        for h in steps:
+            slave.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+            t += h
+            out.append((t, slave.getReal([refs["x_m"]])[0]))
+        slave.terminate()
+        slave.freeInstance()
+        return out
+
+    dt = 1e-4
+    odd = [f * dt for f in (0.37, 1.13, 0.05, 2.71, 0.9, 0.011, 3.3, 1.0, 0.45)] * 40
+    got = run(odd)
+    regular = {0: 0.1, **{round(t / dt): x for t, x in run([dt] * 600)}}   # x0 = 0.1 m
+    for t, x in got:
+        k = math.floor(t / dt + 1e-9)
+        assert x == regular[k], (t, k)
+    assert len({math.floor(t / dt + 1e-9) for t, _ in got}) > 200    # measured 233 grid times
+    small = run([0.3 * dt, 0.3 * dt, 0.5 * dt])       # inside the first physics step, then past
+    assert small[0][1] == small[1][1] == pytest.approx(0.1, abs=1e-15)
+    assert small[2][1] == regular[1]
+
+
+def test_an_error_reaches_the_masters_log_as_text_with_a_category(built: Path) -> None:
+    """A negative mass set before initialisation: the master's logger gets the one-line reason
+    with the category logStatusError, and the first doStep fails, saying so (exitInitialization
+    Mode itself returns OK: pythonfmu's wrapper reports a failure there only for a raised
+    exception, and then logs its own message with a null category, which aborts some masters)."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+    md = read_model_description(str(built))
+    refs = {v.name: v.valueReference for v in md.modelVariables}
+    seen: list[tuple[bytes | None, bytes | None]] = []
+
+    def logger(env, name, status, category, message):  # noqa: ANN001
+        seen.append((category, message))
+
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+    callbacks.allocateMemory = defaultCallbacks.allocateMemory
+    callbacks.freeMemory = defaultCallbacks.freeMemory
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(built)),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bad")
+    slave.instantiate(callbacks=callbacks, loggingOn=True)
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.setReal([refs["plant.cylinder.mass_kg"]], [-5.0])
+    slave.exitInitializationMode()
+    with pytest.raises(Exception, match="fmi2DoStep failed"):
+        slave.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-3)
+    errors = [(c, m) for c, m in seen if m and b"mass_kg" in m]
+    assert errors and all(c == b"logStatusError" for c, _ in errors), seen
+    assert all(c is not None for c, _ in seen)
+
+
+def test_the_model_description_has_units_a_default_experiment_and_every_plant_parameter(
+        built: Path) -> None:
+    from fmpy import read_model_description
+    md = read_model_description(str(built))
+    assert md.defaultExperiment.stopTime == "2.0" and md.defaultExperiment.stepSize == "0.0001"
+    units = {u.name for u in md.unitDefinitions}
+    by_name = {v.name: v for v in md.modelVariables}
+    assert by_name["x_m"].unit == "m" and by_name["p_a_Pa"].unit == "Pa" and "Pa" in units
+    assert by_name["plant.cylinder.mass_kg"].causality == "parameter"
+    assert by_name["plant.fluid.bulk_modulus_Pa"].unit == "Pa"
+    assert all(v.description for v in md.modelVariables)
+    assert len([v for v in md.modelVariables if v.name.startswith("plant.")]) >= 40
 
 
 @pytest.mark.parametrize("args,key", [
@@ -80,3 +167,24 @@ def test_bad_export_requests_are_one_line(args: list[str], key: str, tmp_path: P
     r = run_cli(*args)
     assert r.returncode == 2 and key in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_a_host_that_imports_only_fmpy_exits_cleanly(built: Path, tmp_path: Path) -> None:
+    """The docs' fmpy example in a fresh process that imports nothing of ddh-twin or scipy: it
+    gives its result and exits 0, four times (before the slave imported scipy.linalg first, it
+    aborted at exit in 1-6 of 10 runs, exit 134)."""
+    import subprocess
+    import sys
+    script = tmp_path / "host.py"
+    script.write_text(
+        "import numpy as np, fmpy\n"
+        "inp = np.array([(0.0, 300.0, 2e3), (0.05, 300.0, 2e3)],\n"
+        "               dtype=[('time', float), ('n_cmd_rpm', float), ('load_N', float)])\n"
+        f"res = fmpy.simulate_fmu({str(built)!r}, stop_time=0.05, step_size=1e-3,\n"
+        "                        output_interval=1e-3, input=inp, output=['x_m'])\n"
+        "print(res['x_m'][-1])\n", encoding="utf-8")
+    for _ in range(4):
+        r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                           timeout=300, check=False)
+        assert r.returncode == 0, r.stderr[-500:]
+        assert 0.1 < float(r.stdout.strip().splitlines()[-1]) < 0.2

@@ -228,11 +228,15 @@ def scorecard(kind: str, setting: str, rows: Sequence[dict[str, Any]], gains: st
     judged = [r for r in rows if r["family"] == "judged"]
     ok = [r for r in judged if r["status"] == "ok"]
     rms = _case_means(judged, "rms_error_m")
-    spreads = []
-    for name in {r["case"] for r in ok}:
-        v = [r["rms_error_m"] for r in ok if r["case"] == name]
-        if len(v) > 1:
-            spreads.append(statistics.stdev(v))
+    def spread(key: str) -> float:
+        """The largest seed-to-seed standard deviation of ``key`` over the judged cases."""
+        out = []
+        for name in {r["case"] for r in ok}:
+            v = [r[key] for r in ok if r["case"] == name]
+            if len(v) > 1:
+                out.append(statistics.stdev(v))
+        return max(out) if out else 0.0
+
     fam: dict[str, Any] = {}
     for f in FAMILIES:
         part = [r for r in rows if r["family"] == f]
@@ -258,7 +262,7 @@ def scorecard(kind: str, setting: str, rows: Sequence[dict[str, Any]], gains: st
         "judged_refused": sum(r["status"] == "refused" for r in judged),
         "judged_rms_median_m": statistics.median(rms) if rms else math.nan,
         "judged_rms_max_m": max(rms) if rms else math.nan,
-        "judged_rms_seed_sd_max_m": max(spreads) if spreads else 0.0,
+        "judged_rms_seed_sd_max_m": spread("rms_error_m"),
         "judged_worst_abs_error_m": worst("max_abs_error_after_settle_m"),
         "held_out_runs": len(held),
         "held_out_diverged": sum(r["status"] == "diverged" for r in held),
@@ -267,6 +271,7 @@ def scorecard(kind: str, setting: str, rows: Sequence[dict[str, Any]], gains: st
         "share_at_limit_max": worst("share_at_limit"),
         "rms_torque_over_rated_max": worst("rms_torque_over_rated"),
         "copper_loss_mean_W": median("copper_loss_mean_W"),
+        "copper_loss_seed_sd_max_W": spread("copper_loss_mean_W"),
         "energy_electrical_median_J": median("energy_electrical_J"),
         "estimate_outside_range_share_max": worst("estimate_outside_range_share"),
         "motor_overloaded_runs": sum(1 for r in rows if r["status"] == "ok"
