@@ -68,7 +68,7 @@ def test_the_command_rate_metrics_of_a_speed_step() -> None:
     assert m["chattering_rev_per_s2"] == pytest.approx(10.0 / 2.0, rel=1e-12)
     want = math.sqrt(float(np.sum(np.diff(u) ** 2)) / (1e-4 * 2.0))
     assert m["rms_command_rate_rev_per_s2"] == pytest.approx(want, rel=1e-12)
-    assert math.isnan(m["command_activity_ratio"])
+    assert "command_activity_ratio" not in m         # no reference: no activity to compare
 
 
 def test_adrc_design_keeps_the_6_dB_margin_at_the_weakest_position() -> None:

@@ -24,7 +24,7 @@ from twin.physics import signals
 from twin.physics.params import PlantParams
 from twin.physics.plant import Plant
 from twin.physics.sensing import SensingParams, Sensor
-from twin.simulation.metrics import summarize
+from twin.simulation.metrics import ROW_METRICS, summarize
 from twin.simulation.runner import simulate
 
 P = PlantParams()
@@ -59,6 +59,9 @@ def test_metrics_do_not_depend_on_record_every() -> None:
     mb = summarize(b, rated_torque_Nm=4.5, reference_period_s=0.5)
     assert ma.keys() == mb.keys()
     for k in ma:
+        if k in ROW_METRICS:        # from the recorded rows: the same to one row in ten
+            assert abs(mb[k] - ma[k]) <= 0.1, k
+            continue
         assert mb[k] == pytest.approx(ma[k], rel=1e-12, abs=0.0), k
 
 

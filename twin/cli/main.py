@@ -194,10 +194,14 @@ def cmd_paper(args: argparse.Namespace) -> int:
     for fid in fidelities:
         for sensing in sensings:
             rows_of = controllers + paper.tuned_for(controllers, fid, sensing)
+            from twin.physics.sensing import PRESETS
+            aligned = ("; the setpoint aligned to the sensors' latency, docs/protocol.md"
+                       if PRESETS[sensing].get("delay_samples", 0) else "")
             print(f"\nThe paper's experiments, {fid} fidelity, {sensing} sensing, 20 s each "
                   "(ABSMC: paper gains, nominal initial estimates, free adaptation; baselines: "
                   "their design procedures' gains; kind*: tuned for this setting by ddh-twin "
-                  "tune)")
+                  f"tune{aligned}; the paper's cases start on the retracted end stop: the "
+                  "benchmark's judged cases keep clear of it, ddh-twin benchmark)")
             traces: dict[tuple[str, str], dict[str, Any]] = {}
             want = rrd_dir is not None and sensing == "ideal"
             # rows at 1 kHz for the figures, else only every 100th (the metrics use every step)

@@ -94,12 +94,6 @@ def channel_values(result: Result, channel: str) -> np.ndarray | None:
         nominal = result.meta.get("nominal_estimates", {})
         name = channel[len("nominal:"):]
         return np.full(len(result), float(nominal[name])) if name in nominal else None
-    if channel.startswith(("range_lo:", "range_hi:")):  # an estimate's physical range
-        ranges = result.meta.get("estimate_ranges", {})
-        side, name = channel.split(":", 1)
-        if name not in ranges:
-            return None
-        return np.full(len(result), float(ranges[name][0 if side == "range_lo" else 1]))
     if channel.startswith("rate:"):             # rate:<cumulative channel>, per recorded row
         name = channel[len("rate:"):]
         return rate(result, name) if name in result else None
@@ -223,10 +217,13 @@ def controller_panels(result: Result) -> dict[str, tuple[str, list[tuple[str, st
             items = [(ch.label or ch.name, ch.name, factor)]
             if channel_values(result, f"nominal:{ch.name}") is not None:
                 items.append(("nominal", f"nominal:{ch.name}", factor))
-            if ch.name in result.meta.get("estimate_ranges", {}):
-                items += [("physical range", f"range_lo:{ch.name}", factor),
-                          ("physical range", f"range_hi:{ch.name}", factor)]
-            out[f"controller/estimates/{ch.name}"] = (ch.title, items)
+            title = ch.title
+            ranges = result.meta.get("estimate_ranges", {})
+            if ch.name in ranges:          # the physical range it should stay in, in the title
+                lo, hi = ranges[ch.name]
+                title = (f"{ch.label or ch.name} (physical range {lo * factor:.3g} to "
+                         f"{hi * factor:.3g}) [{unit}]")
+            out[f"controller/estimates/{ch.name}"] = (title, items)
             continue
         split = len(units[ch.panel]) > 1
         path = f"controller/{ch.panel}" + (f"_{_unit_slug(unit)}" if split else "")
@@ -301,8 +298,6 @@ def series_colors(items: list[tuple[str, str, float]]) -> list[tuple[int, int, i
     for _, ch, _ in items:
         if ch.startswith("nominal:"):
             cols.append(NOMINAL_COLOR)
-        elif ch.startswith(("range_lo:", "range_hi:")):
-            cols.append(_lighter(NOMINAL_COLOR))
         elif ch.endswith("_meas") and pairs > 1:       # several pairs: each its own hue, light
             cols.append(_lighter(SERIES_COLORS.get(ch[:-len("_meas")], ESTIMATE_COLOR)))
         elif ch.endswith("_meas"):

@@ -41,6 +41,9 @@ def _first_step_at(t_s: float, dt: float, n: int) -> int:
     return k
 
 
+#: The metrics computed from the recorded rows (the rest from every physics step).
+ROW_METRICS = ("estimate_outside_range_share",)
+
 #: The sums and extremes :func:`_one_pass` returns, in order.
 _PASS = ("sum_e2", "max_e", "sum_e2_after", "max_e_after", "max_e_last", "max_n", "max_torque",
          "above_rated", "min_p_a", "max_p_a", "min_p_b", "max_p_b", "min_p_acc", "max_p_acc",
@@ -148,9 +151,11 @@ def summarize(result: Result, *, rated_torque_Nm: float, reference_period_s: flo
     out["chattering_rev_per_s2"] = o["chatter"] / duration
     period = dt * float(result.meta.get("control_every", 1))
     out["rms_command_rate_rev_per_s2"] = math.sqrt(o["chatter2"] / (period * duration))
-    out["reference_activity_rev_per_s2"] = reference_activity_rev_per_s2
-    out["command_activity_ratio"] = (out["chattering_rev_per_s2"] / reference_activity_rev_per_s2
-                                     if reference_activity_rev_per_s2 > 0.0 else math.nan)
+    if math.isfinite(reference_activity_rev_per_s2):
+        out["reference_activity_rev_per_s2"] = reference_activity_rev_per_s2
+        out["command_activity_ratio"] = (
+            out["chattering_rev_per_s2"] / reference_activity_rev_per_s2
+            if reference_activity_rev_per_s2 > 0.0 else math.nan)
     out["share_at_limit"] = o["at_limit"] / n_steps
     ranges = result.meta.get("estimate_ranges") or {}
     shares = [float(np.mean((result[n] < lo) | (result[n] > hi)))
