@@ -50,13 +50,14 @@ def test_the_judged_cases_stay_clear_of_both_stops_and_start_at_rest() -> None:
 def test_reference_activity_is_the_closed_form_of_a_sine() -> None:
     """K_ff y_d' of A sin(w t + phi) + c varies by 4 A w per period: the simple sine over its
     two periods of 20 s has K_ff 8 A w / 20 per second, less the last control period's
-    A w sin(w h) (the samples stop one period short of t = 20 s, where y_d' = 0); to 1e-9."""
+    A w sin(w h) (the samples stop one period short of t = 20 s, where y_d' = 0); measured
+    exact, to 1e-12."""
     ref = scenario.load("simple-sine").reference.build()
     kff = velocity_feedforward_rev_per_m(PlantParams())
     got = reference_activity(ref, kff, 20.0, 1e-4)
     w = math.pi / 5.0
     want = kff * (8.0 * 0.15 * w - 0.15 * w * math.sin(w * 1e-4)) / 20.0
-    assert got == pytest.approx(want, rel=1e-9)
+    assert got == pytest.approx(want, rel=1e-12)
 
 
 def test_the_command_rate_metrics_of_a_speed_step() -> None:
@@ -73,21 +74,22 @@ def test_the_command_rate_metrics_of_a_speed_step() -> None:
 
 def test_adrc_design_keeps_the_6_dB_margin_at_the_weakest_position() -> None:
     """The design (the largest bandwidth with gain margin 2 at x*, w_o = 3 w_c): measured
-    1.90 Hz; its margin at x* is 2 to the bisection's 1e-4."""
+    1.90 Hz; its margin at x* is 2 to the bisection's 1e-4 (measured 2.000056)."""
     p = PlantParams()
     d = design_adrc(p)
     assert d["observer_ratio"] == OBSERVER_RATIO
     assert 1.5 < d["bandwidth_Hz"] < 2.5
     ctl = ADRC(ADRCConfig(**d), p)
     gm = linear.gain_margin(p, linear.lowest_frequency_position(p), ctl.linear())
-    assert gm == pytest.approx(2.0, rel=2e-3)
+    assert gm == pytest.approx(2.0, rel=3e-4)
     assert ADRCConfig().resolve(p).bandwidth_Hz == d["bandwidth_Hz"]
 
 
 def test_the_eso_finds_a_constant_disturbance_on_its_own_model() -> None:
     """On the ESO's own plant x' = b0 n + f (f constant, discretised exactly), the estimate f_hat
     reaches f and the error reaches y_d: both observer poles at exp(-w_o h), so after
-    60 / (w_o h) samples nothing of the start is left (to 1e-9 of f)."""
+    60 / (w_o h) samples nothing of the start is left (measured: f_hat to 2.5e-14 of f, the
+    error 4.9e-12 m; bounds 1e-12 and 1e-10 m)."""
     b0, f, h = 1e-3, 0.02, 1e-4
     wc, wo = 2 * math.pi * 2.0, 2 * math.pi * 6.0
     p = np.array([wc, wo, b0, h, 1e9])
@@ -96,8 +98,8 @@ def test_the_eso_finds_a_constant_disturbance_on_its_own_model() -> None:
     for k in range(round(60.0 / (wo * h))):
         u = adrc_law(p, st, sig, k, k * h, x, 0.0, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0)
         x += h * (b0 * u + f)
-    assert sig[2] == pytest.approx(f, rel=1e-9)            # adrc_disturbance
-    assert abs(0.1 - x) < 1e-9
+    assert sig[2] == pytest.approx(f, rel=1e-12)           # adrc_disturbance
+    assert abs(0.1 - x) < 1e-10
 
 
 def test_adrc_runs_and_tracks_with_its_design() -> None:
