@@ -224,3 +224,21 @@ def test_paper_tune_and_sweep_share_one_case_runner_and_status_vocabulary() -> N
             return scenario.load("simple-sine", ["controller.kp=-1"], controller="pi-ad")
     row = run_one(_Refusing(), Run(run_id=0, inputs={}))   # type: ignore[arg-type]
     assert row["status"] == "refused" and row["message"].startswith("controller.kp: ")
+
+
+def test_a_structural_option_is_fixed_for_the_search_and_kept(tmp_path: Path) -> None:
+    """``--option projection=true``: every candidate runs with it, the tuned values carry it,
+    a journal of the plain search is not replayed for it, and a key that is not structural is
+    refused."""
+    journal = tmp_path / "j.jsonl"
+    t = tune.tune("pi-ad", "paper", "ideal", generations=1, seed=3, workers=2,
+                  training=SHORT[:1], options={"feedforward": False}, journal=journal)
+    assert t.params["feedforward"] is False and t.provenance["options"] == {"feedforward": False}
+    row = json.loads(journal.read_text().splitlines()[0])
+    assert row["options"] == {"feedforward": False}
+    with pytest.raises(ConfigError, match=r"^--journal: j\.jsonl line 1 was written for"):
+        tune.tune("pi-ad", "paper", "ideal", generations=1, seed=3, training=SHORT[:1],
+                  journal=journal)
+    with pytest.raises(ConfigError, match=r"^--option: got 'kp' for pi-ad; allowed: "
+                                          r"feedforward$"):
+        tune.check_options("pi-ad", {"kp": 1.0})

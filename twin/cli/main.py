@@ -352,6 +352,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help=f"generations of the search, the same for every controller (default "
                     f"{GENERATIONS})")
     tu.add_argument("--seed", type=int, default=0, help="the optimiser's seed (default 0)")
+    tu.add_argument("--option", action="append", metavar="KEY=VALUE",
+                    help="fix a structural option for the search and keep it with the tuned "
+                    "values (e.g. switching=boundary-layer, projection=true); repeatable")
     tu.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                     help="threads (default: the cores)")
     tu.add_argument("--journal", help="the resumable journal (default tune-KIND-F-S.jsonl)")

@@ -301,6 +301,11 @@ def table(result: dict[str, Any]) -> str:
             f"{c['rms_command_rate_median_rev_per_s2']:>7.3g} "
             f"{c['share_at_limit_max']:>6.1%} {c['rms_torque_over_rated_max']:>7.2f} "
             f"{c['copper_loss_mean_W']:>7.1f} {c['energy_electrical_median_J'] / 1e3:>8.3g}")
+    for c in sorted(result["scorecards"], key=lambda c: (c["setting"], c["controller"])):
+        parts = [f"{f} {v['diverged']}/{v['runs']}" for f, v in c["families"].items()
+                 if v["diverged"]]
+        if parts:
+            lines.append(f"diverged: {c['controller']} {c['setting']}: {', '.join(parts)}")
     refused = sorted({f"{r['controller']} {r['setting']}: {r['message']}"
                       for r in result["runs"] if r["status"] == "refused"})
     lines += [f"refused: {m}" for m in refused[:5]]

@@ -7,7 +7,9 @@ training set, and the tuned parameters kept as data with their provenance.
 **Search space.** The fields the controller's config declares tunable
 (``ControllerConfig.tunables()``: range and scale; a list field such as ABSMC's lambda is one
 dimension per element), log-scaled fields searched in log10. Structural options (projection,
-initial estimates, feed-forward) stay as the config gives them.
+initial estimates, feed-forward, switching) stay as the config gives them, or as ``options``
+(``--option KEY=VALUE``) fixes them for the whole search; they are kept with the tuned values,
+so a tuning of ABSMC with a boundary layer and projection is that controller when it runs.
 
 **Objective** (the same for all; smaller is better; docs/protocol.md), over the training cases:
 
@@ -239,18 +241,31 @@ class Tuning:
     provenance: dict[str, Any]
 
 
+def check_options(kind: str, options: Mapping[str, Any]) -> dict[str, Any]:
+    """The structural options of a tuning as typed controller changes, or a ConfigError naming
+    the kind's structural fields."""
+    cfg = CONTROLLERS[kind]
+    for key in options:
+        if key not in cfg.structural:
+            raise ConfigError(f"--option: got {key!r} for {kind}; allowed: "
+                              f"{', '.join(cfg.structural) or 'none (no structural options)'}")
+    return {f"controller.{k}": v for k, v in options.items()}
+
+
 def tune(kind: str, fidelity: str, sensing: str, *, generations: int = GENERATIONS,
          seed: int = 0, workers: int = 2, journal: Path | None = None,
-         training: Sequence[Case] | None = None,
+         training: Sequence[Case] | None = None, options: Mapping[str, Any] | None = None,
          say: Callable[[str], None] | None = None) -> Tuning:
-    """Tune ``kind`` for (fidelity, sensing) by the procedure of the module doc."""
+    """Tune ``kind`` for (fidelity, sensing) by the procedure of the module doc, its structural
+    ``options`` fixed."""
     from scipy.optimize import differential_evolution
     check_setting(kind, fidelity, sensing)
+    fixed = check_options(kind, options or {})
     training = training_set(sensing) if training is None else tuple(training)
     dims = dimensions(kind)
     pop, budget = plan(len(dims), len(training), generations)
     generations -= 1                       # scipy's maxiter: the generations after the first
-    stamp = journal_stamp(kind, fidelity, sensing, training)
+    stamp = journal_stamp(kind, fidelity, sensing, training, options or {})
     done = _read_journal(journal, stamp)
     counter = {"runs": 0, "replayed": 0}
     out = open(journal, "a", encoding="utf-8") if journal is not None else None  # noqa: SIM115
@@ -261,7 +276,7 @@ def tune(kind: str, fidelity: str, sensing: str, *, generations: int = GENERATIO
         if key in done:
             counter["replayed"] += 1
             return float(done[key]["cost"])
-        params = decode(dims, list(x))
+        params = {**fixed, **decode(dims, list(x))}
         cases = [run_case(c, kind, fidelity, sensing, params) for c in training]
         counter["runs"] += len(cases)
         worst = float(max(c["cost"] for c in cases))
@@ -290,7 +305,7 @@ def tune(kind: str, fidelity: str, sensing: str, *, generations: int = GENERATIO
     finally:
         if out is not None:
             out.close()
-    best = decode(dims, list(res.x))
+    best = {**fixed, **decode(dims, list(res.x))}
     cases = done[json.dumps([float(v) for v in res.x])]["cases"]
     provenance = {
         "procedure": (f"scipy differential_evolution best1bin, population {pop} "
@@ -299,7 +314,7 @@ def tune(kind: str, fidelity: str, sensing: str, *, generations: int = GENERATIO
                       "generations"),
         "search_space": {d.label: [d.tunable.lo, d.tunable.hi, d.tunable.scale] for d in dims},
         "budget_runs": budget, "runs": int(res.nfev) * len(training), "seed": seed,
-        "protocol": PROTOCOL,
+        "protocol": PROTOCOL, "options": dict(options or {}),
         "objective": ("worst RMS error over the training cases [m]; a diverged run costs "
                       "1 + (1 - t/T); a run at a drive limit more than "
                       f"{LIMIT_SHARE:.0%} of the time, with a command activity above "
@@ -317,12 +332,19 @@ def tune(kind: str, fidelity: str, sensing: str, *, generations: int = GENERATIO
                   float(res.fun), cases, int(res.nfev) * len(training), provenance)
 
 
-def journal_stamp(kind: str, fidelity: str, sensing: str, training: Sequence[Case]
-                  ) -> dict[str, Any]:
-    """What a journal row's cost depends on besides the candidate: the setting and the training
-    set (a row written for another setting or training set must not be replayed)."""
-    return {"setting": setting_key(kind, fidelity, sensing),
-            "training": [c.key for c in training]}
+def journal_stamp(kind: str, fidelity: str, sensing: str, training: Sequence[Case],
+                  options: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """What a journal row's cost depends on besides the candidate: the setting, the training
+    set and the structural options (a row written for others must not be replayed)."""
+    out: dict[str, Any] = {"setting": setting_key(kind, fidelity, sensing),
+                           "training": [c.key for c in training]}
+    if options:
+        out["options"] = dict(sorted(options.items()))
+    return out
+
+
+#: The keys of a journal row's stamp (an absent one: None, as a plain search writes no options).
+STAMP_KEYS = ("setting", "training", "options")
 
 
 def _read_journal(path: Path | None, stamp: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
@@ -334,13 +356,13 @@ def _read_journal(path: Path | None, stamp: Mapping[str, Any]) -> dict[str, dict
         try:
             row = json.loads(line)
             entry = {"cost": float(row["cost"]), "cases": row["cases"]}
-            written_for = {k: row.get(k) for k in stamp}
+            written_for = {k: row.get(k) for k in STAMP_KEYS}
         except (ValueError, KeyError, TypeError):
             if i == len(lines):
                 break                      # a torn last line: the interrupted candidate
             raise ConfigError(f"--journal: {path.name} line {i} is not a tuning journal "
                               "row") from None
-        if written_for != dict(stamp):
+        if written_for != {k: stamp.get(k) for k in STAMP_KEYS}:
             raise ConfigError(
                 f"--journal: {path.name} line {i} was written for "
                 f"{written_for.get('setting') or 'another version'} with "
@@ -453,10 +475,13 @@ def command(args: Any) -> int:
     print(f"tuning {args.kind} for {args.fidelity} fidelity, {args.sensing} sensing: "
           f"{len(dims)} parameters, population {pop}, {args.generations} generations, "
           f"{runs} runs of {len(training)} training cases; journal {journal}")
+    from twin.core.files import parse_assignment
+    options = dict(parse_assignment(o, "--option") for o in (args.option or []))
+    check_options(args.kind, options)
     try:
         result = tune(args.kind, args.fidelity, args.sensing, generations=args.generations,
-                           seed=args.seed, workers=args.workers, journal=journal,
-                           say=stderr)
+                      options=options, seed=args.seed, workers=args.workers,
+                      journal=journal, say=stderr)
     except KeyboardInterrupt:
         print(f"ddh-twin: tuning interrupted; the same command resumes from {journal}",
               file=sys.stderr)
