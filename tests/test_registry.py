@@ -144,7 +144,7 @@ def test_every_tracking_controller_declares_what_may_be_tuned() -> None:
                 assert v == 0.0 or t.lo <= v <= t.hi, (kind, key, v, t)
     assert set(CONTROLLERS["pi-ad"].tunables()) == {"kp", "ki", "kpl", "tau_hp_s"}
     assert set(CONTROLLERS["absmc"].tunables()) == {"k1", "k2", "c1", "c2", "h1", "h2",
-                                                    "lambda", "sigma_per_s"}
+                                                    "lambda", "sigma_per_s", "boundary_layer"}
     assert set(CONTROLLERS["adrc"].tunables()) == {"bandwidth_Hz", "observer_ratio"}
     for kind, cfg in CONTROLLERS.items():     # structural options are fields, never searched
         names = {f.name for f in dataclasses.fields(cfg)}

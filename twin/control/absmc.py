@@ -166,7 +166,7 @@ class ABSMCConfig(ControllerConfig):
 
     kind = "absmc"
     colour = (230, 60, 50)
-    structural = ("initial_estimates", "switching", "boundary_layer", "projection")
+    structural = ("initial_estimates", "switching", "projection")
     k1: float = num(200.0, "1/s", "backstepping gain of e1 (eq. 14)", 0.0, math.inf,
                     tune=Tunable(1.0, 1e4, "log"))
     k2: float = num(200.0, "1/s", "backstepping gain of e2 (eq. 18)", 0.0, math.inf,
@@ -187,7 +187,9 @@ class ABSMCConfig(ControllerConfig):
                                     "or zero")
     switching: str = choice("sign", ("sign", "boundary-layer"),
                             "sgn(s) (the paper) or sat(s / boundary_layer)")
-    boundary_layer: float = num(1e-3, "m/s^2", "phi of the boundary layer", 0.0, math.inf)
+    boundary_layer: float = num(1e-3, "m/s^2", "phi of the boundary layer (switching = "
+                                "boundary-layer; searched by a tuning, inert with sgn)", 0.0,
+                                math.inf, tune=Tunable(1e-4, 1e4, "log"))
     projection: bool = flag(False, "clamp every estimate to projection_ranges()")
     sigma_per_s: float = num(0.0, "1/s", "sigma-modification: every estimate leaks towards "
                              "its nominal value at this rate (0: the paper's law)", 0.0,
