@@ -228,8 +228,10 @@ def controller_part(plant: Plant, controller: Controller, part: PlantPart
     return _controller_model(controller, part.y0, ref)
 
 
-def closed_loop(part: PlantPart, ctl: tuple[np.ndarray, ...], g: float = 1.0) -> np.ndarray:
-    """The closed loop's state matrix, the controller's output scaled by g."""
+def sampled_state_matrix(part: PlantPart, ctl: tuple[np.ndarray, ...], g: float = 1.0
+                         ) -> np.ndarray:
+    """The sampled closed loop's state matrix (the plant part discretised over a control period
+    + the controller), the controller's output scaled by g."""
     a_c, b_c, c_c, d_c = ctl
     a_n, b_n, c_y = part.a_n, part.b_n, part.c_y
     return np.block([[a_n + g * b_n @ d_c @ c_y, g * b_n @ c_c], [b_c @ c_y, a_c]])
@@ -244,7 +246,7 @@ AT_ONE = 1e-6
 def stable_at(part: PlantPart, ctl: tuple[np.ndarray, ...], g: float) -> bool:
     """Every closed-loop pole but those within AT_ONE of z = 1 inside the unit circle (or
     within NEUTRAL of it) at gain g."""
-    z = np.linalg.eigvals(closed_loop(part, ctl, g))
+    z = np.linalg.eigvals(sampled_state_matrix(part, ctl, g))
     rest = np.abs(z[np.abs(z - 1.0) > AT_ONE])
     return bool(rest.size == 0 or np.max(rest) <= 1.0 + NEUTRAL)
 
@@ -262,7 +264,7 @@ def loop(plant: Plant, controller: Controller, x0_m: float, load_N: float = 0.0,
     A = np.block([[a_n, np.zeros((n, m))], [b_c @ c_y, a_c]])
     B = np.vstack([b_n, np.zeros((m, 1))])
     C = -np.hstack([d_c @ c_y, c_c])
-    poles = np.linalg.eigvals(closed_loop(part, (a_c, b_c, c_c, d_c)))
+    poles = np.linalg.eigvals(sampled_state_matrix(part, (a_c, b_c, c_c, d_c)))
     t = steps * plant.dt
     proto = Loop(A, B, C, t, poles, math.inf, 0.0, math.inf, math.nan, math.nan)
     nyquist = 0.5 / t * 0.999

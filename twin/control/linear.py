@@ -58,9 +58,10 @@ def plant_matrices(params: PlantParams, x0: float) -> tuple[np.ndarray, np.ndarr
     return a, b
 
 
-def closed_loop(params: PlantParams, x0: float, ctl: LinearController, g: float = 1.0
-                ) -> np.ndarray:
-    """State matrix of plant + controller with the controller output scaled by g."""
+def state_matrix(params: PlantParams, x0: float, ctl: LinearController, g: float = 1.0
+                 ) -> np.ndarray:
+    """The closed loop's state matrix (continuous plant + controller), the controller's output
+    scaled by g."""
     ap, bp = plant_matrices(params, x0)
     nc = ctl.a.shape[0]
     a = np.zeros((4 + nc, 4 + nc))
@@ -74,7 +75,7 @@ def closed_loop(params: PlantParams, x0: float, ctl: LinearController, g: float 
 def eigenvalues(params: PlantParams, x0: float, ctl: LinearController, g: float = 1.0
                 ) -> np.ndarray:
     """Closed-loop eigenvalues without the structural zero of the leak-free plant."""
-    eig: np.ndarray = np.linalg.eigvals(closed_loop(params, x0, ctl, g))
+    eig: np.ndarray = np.linalg.eigvals(state_matrix(params, x0, ctl, g))
     kept: np.ndarray = eig[np.abs(eig) > 1e-6]
     return kept
 

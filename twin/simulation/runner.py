@@ -99,7 +99,7 @@ class Result:
 
 
 @njit
-def closed_loop(law: Any, cp: Any, cs: Any, csig: Any, m: Any, c: Any, dr: Any, dt: float,
+def compiled_loop(law: Any, cp: Any, cs: Any, csig: Any, m: Any, c: Any, dr: Any, dt: float,
                 qpos: Any, qvel: Any, ctrl: Any, qfrc: Any, qacc: Any, site_xpos: Any,
                 sensordata: Any, frictionloss: Any, state: Any,
                 loads: Any, refs: Any, yd: Any, k0: int, k1: int, n_steps: int, ctrl_every: int,
@@ -349,7 +349,7 @@ def _compiled_block(controller: Controller, kernel: Any, hot: tuple[Any, ...],
                     ctrl_every: int, record_every: int, out: np.ndarray, steps: np.ndarray,
                     col_plant: int, col_sig: int, col_meas: int, sensor: Any, n_control: int,
                     status: np.ndarray) -> Block:
-    """Blocks of the run in the compiled :func:`closed_loop` (law and sensor compiled too)."""
+    """Blocks of the run in the compiled :func:`compiled_loop` (law and sensor compiled too)."""
     for name, a in (("params", kernel.params), ("state", kernel.state),
                     ("signals", kernel.signals)):
         if not (isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous):
@@ -366,7 +366,7 @@ def _compiled_block(controller: Controller, kernel: Any, hot: tuple[Any, ...],
     args = (kernel.function, kernel.params, kernel.state, kernel.signals, *hot, loads, refs, yd)
     tail = (n_steps, ctrl_every, row, steps, out, record_every, col_plant, col_sig, *sensing,
             col_meas, status)
-    run = jit.entry(closed_loop, *args, 0, 0, *tail)
+    run = jit.entry(compiled_loop, *args, 0, 0, *tail)
 
     def block(k0: int, k1: int) -> int:
         return int(run(*args, k0, k1, *tail))
@@ -380,7 +380,7 @@ def _python_block(plant: Plant, controller: Controller, hot: tuple[Any, ...],
                   status: np.ndarray) -> Block:
     """Blocks of the run with the controller (and the sensor) called from Python at every
     control instant, the compiled plant (:func:`twin.physics.coupling.advance`) in between: what
-    :func:`closed_loop` does, step for step."""
+    :func:`compiled_loop` does, step for step."""
     advance, outputs, update = plant._advance, plant.outputs, controller.update
     dt = plant.dt
     row = np.zeros(len(PLANT_CHANNELS))
