@@ -213,6 +213,7 @@ def cmd_paper(args: argparse.Namespace) -> int:
             results[f"{fid}/{sensing}"] = res
             print(paper.table(res))
             print(paper.drive_table(res))
+            print(paper.effort_table(res))
             if want and rrd_dir is not None:
                 from twin import record
                 for fig, cases in paper.FIGURES.items():

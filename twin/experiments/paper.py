@@ -195,6 +195,26 @@ def table(results: dict[str, dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def effort_table(results: dict[str, dict[str, Any]]) -> str:
+    """Per case and controller the command's activity over the reference's own (its total
+    variation over that of the feed-forward K_ff y_d', docs/protocol.md) and the share of time
+    at a drive limit."""
+    ctls = list(dict.fromkeys(c for row in results.values() for c in row))
+    head = f"{'case':15s}" + "".join(f" {c + ' act, lim':>17s}" for c in ctls)
+    lines = [head + "   [x ref, %]", "-" * len(head)]
+    for case, row in results.items():
+        cells = []
+        for c in ctls:
+            m = row[c]
+            if m["status"] != "ok" or "command_activity_ratio" not in m:
+                cells.append(f" {'-':>17s}")
+                continue
+            cells.append(f" {m['command_activity_ratio']:8.3g} {100 * m['share_at_limit']:7.1f}"
+                         " ")
+        lines.append(f"{case:15s}" + "".join(cells))
+    return "\n".join(lines)
+
+
 def drive_table(results: dict[str, dict[str, Any]]) -> str:
     """Per case and controller what the motor pays (twin/physics/electrical.py): RMS torque over
     the rated torque, the mean copper loss [W] and ``!`` where the motor is overloaded (RMS
