@@ -151,7 +151,9 @@ def test_the_committed_tuned_values_meet_their_constraints_when_re_run() -> None
             survival_only=c.get("survival_only", False)) for c in entry["training"]]
         want = cases.PROTOCOL_1_TRAINING if old else tune.training_set(sensing)
         assert [c["name"] for c in entry["training"]] == [c.name for c in want], key
-        runs = tune.evaluate(kind, fidelity, sensing, entry["params"], training, workers=2)
+        protocol = entry.get("protocol", 1)
+        runs = tune.evaluate(kind, fidelity, sensing, entry["params"], training, workers=2,
+                             protocol=protocol)
         assert all(c["status"] == "ok" for c in runs), (key, runs)
         assert max(c["cost"] for c in entry["training_results"]) == entry["objective_m"], key
         for got, want, case in zip(runs, entry["training_results"], training, strict=True):
@@ -161,7 +163,7 @@ def test_the_committed_tuned_values_meet_their_constraints_when_re_run() -> None
             more = [cases.Case(case.name, case.scenario, {**case.changes, "seed": s})
                     for s in (11, 12, 13, 14)]
             costs = [r["cost"] for r in tune.evaluate(kind, fidelity, sensing, entry["params"],
-                                                      more, workers=2)]
+                                                      more, workers=2, protocol=protocol)]
             spread = statistics.stdev(costs)
             assert abs(got["cost"] - want["cost"]) <= 4.0 * math.sqrt(2.0) * spread, \
                 (key, case.name, got["cost"], want["cost"], spread)

@@ -166,9 +166,11 @@ def case_scenario(case: Case, kind: str, fidelity: str, sensing: str,
 
 
 def run_case(case: Case, kind: str, fidelity: str, sensing: str,
-             params: Mapping[str, Any]) -> dict[str, Any]:
+             params: Mapping[str, Any], protocol: int = PROTOCOL) -> dict[str, Any]:
     """One case (twin.scenario.assembly.run_case, the one case runner and status vocabulary):
-    its cost (module doc), its status and what it measured; ``at_limit``: the tuning's
+    its cost (module doc; ``protocol = 1``: the cost the tunings before the protocol were made
+    by, without the activity and winding constraints), its status and what it measured;
+    ``at_limit``: the tuning's
     constraint on the share of time at a drive limit broken (the run itself is ok)."""
     try:
         scn = case_scenario(case, kind, fidelity, sensing, params)
@@ -190,9 +192,9 @@ def run_case(case: Case, kind: str, fidelity: str, sensing: str,
     hot = float(out.get("winding_temperature_max_C", -math.inf))
     limit_C = scn.plant.electrical.winding_limit_C
     excess = [share] if at_limit else []
-    if activity > ACTIVITY_LIMIT:
+    if activity > ACTIVITY_LIMIT and protocol >= 2:
         excess.append(1.0 - ACTIVITY_LIMIT / activity)
-    if hot > limit_C:
+    if hot > limit_C and protocol >= 2:
         excess.append(min(1.0, (hot - limit_C) / limit_C))
     tracked = 0.0 if case.survival_only else rms
     return {"cost": 0.5 + 0.5 * max(excess) if excess else tracked, "status": "ok",
@@ -373,12 +375,14 @@ def _read_journal(path: Path | None, stamp: Mapping[str, Any]) -> dict[str, dict
 
 
 def evaluate(kind: str, fidelity: str, sensing: str, params: Mapping[str, Any],
-             cases: Sequence[Case] = EVALUATION, workers: int = 2) -> list[dict[str, Any]]:
+             cases: Sequence[Case] = EVALUATION, workers: int = 2, protocol: int = PROTOCOL
+             ) -> list[dict[str, Any]]:
     """The evaluation cases (default: every held-out case, :data:`EVALUATION`) with the given
-    controller parameters (keys as in the config)."""
+    controller parameters (keys as in the config), costed by ``protocol``."""
     changes = {f"controller.{k}": v for k, v in params.items()}
     with ThreadPoolExecutor(max(1, workers)) as pool:
-        rows = list(pool.map(lambda c: run_case(c, kind, fidelity, sensing, changes), cases))
+        rows = list(pool.map(lambda c: run_case(c, kind, fidelity, sensing, changes, protocol),
+                             cases))
     return [{"name": c.name, **r} for c, r in zip(cases, rows, strict=True)]
 
 
