@@ -363,6 +363,11 @@ def picture(result: dict[str, Any], path: Path) -> None:
         ax.set_ylabel("worst judged RMS error [mm]")
         ax.grid(True, which="both", alpha=0.3)
     ax1.set_xscale("log")
+    from twin.experiments.tune import ACTIVITY_LIMIT
+    ax1.axvline(ACTIVITY_LIMIT, color="0.4", ls="--", lw=1.0)
+    ax1.annotate(f"the tuning's limit, {ACTIVITY_LIMIT:g}x", (ACTIVITY_LIMIT, 1.0),
+                 xycoords=("data", "axes fraction"), xytext=(4, -14),
+                 textcoords="offset points", fontsize=8, color="0.3")
     ax2.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.0, 0.5))
     fig.suptitle("ddh-twin benchmark: tracking against effort and robustness")
     fig.savefig(path, dpi=120)
