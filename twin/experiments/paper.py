@@ -195,46 +195,40 @@ def table(results: dict[str, dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def _per_case(results: dict[str, dict[str, Any]], label: str, units: str, needs: str,
+              cell: Callable[[dict[str, Any]], str]) -> list[str]:
+    """A table of one cell per case and controller (``cell(metrics)``, 17 characters; "-"
+    where the run did not finish or has no ``needs`` metric)."""
+    ctls = list(dict.fromkeys(c for row in results.values() for c in row))
+    head = f"{'case':15s}" + "".join(f" {c + ' ' + label:>17s}" for c in ctls)
+    lines = [head + f"   [{units}]", "-" * len(head)]
+    for case, row in results.items():
+        lines.append(f"{case:15s}" + "".join(
+            cell(row[c]) if row[c]["status"] == "ok" and needs in row[c] else f" {'-':>17s}"
+            for c in ctls))
+    return lines
+
+
 def effort_table(results: dict[str, dict[str, Any]]) -> str:
     """Per case and controller the command's activity over the reference's own (its total
     variation over that of the feed-forward K_ff y_d', docs/protocol.md) and the share of time
     at a drive limit."""
-    ctls = list(dict.fromkeys(c for row in results.values() for c in row))
-    head = f"{'case':15s}" + "".join(f" {c + ' act, lim':>17s}" for c in ctls)
-    lines = [head + "   [x ref, %]", "-" * len(head)]
-    for case, row in results.items():
-        cells = []
-        for c in ctls:
-            m = row[c]
-            if m["status"] != "ok" or "command_activity_ratio" not in m:
-                cells.append(f" {'-':>17s}")
-                continue
-            cells.append(f" {m['command_activity_ratio']:8.3g} {100 * m['share_at_limit']:7.1f}"
-                         " ")
-        lines.append(f"{case:15s}" + "".join(cells))
-    return "\n".join(lines)
+    return "\n".join(_per_case(
+        results, "act, lim", "x ref, %", "command_activity_ratio",
+        lambda m: f" {m['command_activity_ratio']:8.3g} {100 * m['share_at_limit']:7.1f} "))
 
 
 def drive_table(results: dict[str, dict[str, Any]]) -> str:
     """Per case and controller what the motor pays (twin/physics/electrical.py): RMS torque over
     the rated torque, the mean copper loss [W] and ``!`` where the motor is overloaded (RMS
     torque above rated, or the duty's steady winding temperature above its limit)."""
-    ctls = list(dict.fromkeys(c for row in results.values() for c in row))
-    head = f"{'case':15s}" + "".join(f" {c + ' T/Tr, Pcu':>17s}" for c in ctls)
-    lines = [head + "   [-, W]", "-" * len(head)]
-    over = total = 0
-    for case, row in results.items():
-        cells = []
-        for c in ctls:
-            m = row[c]
-            if m["status"] != "ok" or "rms_torque_over_rated" not in m:
-                cells.append(f" {'-':>17s}")
-                continue
-            flag = "!" if m["motor_overloaded"] else " "
-            over += int(bool(m["motor_overloaded"]))
-            total += 1
-            cells.append(f" {m['rms_torque_over_rated']:7.2f} {m['copper_loss_mean_W']:8.1f}{flag}")
-        lines.append(f"{case:15s}" + "".join(cells))
+    lines = _per_case(results, "T/Tr, Pcu", "-, W", "rms_torque_over_rated",
+                      lambda m: f" {m['rms_torque_over_rated']:7.2f} "
+                                f"{m['copper_loss_mean_W']:8.1f}"
+                                f"{'!' if m['motor_overloaded'] else ' '}")
+    done = [m for row in results.values() for m in row.values()
+            if m["status"] == "ok" and "rms_torque_over_rated" in m]
+    over = sum(int(bool(m["motor_overloaded"])) for m in done)
     lines.append(f"! the motor overloaded (RMS torque above rated or its winding over the limit "
-                 f"for this duty): {over} of {total} runs")
+                 f"for this duty): {over} of {len(done)} runs")
     return "\n".join(lines)
