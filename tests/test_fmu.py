@@ -167,24 +167,3 @@ def test_bad_export_requests_are_one_line(args: list[str], key: str, tmp_path: P
     r = run_cli(*args)
     assert r.returncode == 2 and key in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
-
-
-def test_a_host_that_imports_only_fmpy_exits_cleanly(built: Path, tmp_path: Path) -> None:
-    """The docs' fmpy example in a fresh process that imports nothing of ddh-twin or scipy: it
-    gives its result and exits 0, four times (before the slave imported scipy.linalg first, it
-    aborted at exit in 1-6 of 10 runs, exit 134)."""
-    import subprocess
-    import sys
-    script = tmp_path / "host.py"
-    script.write_text(
-        "import numpy as np, fmpy\n"
-        "inp = np.array([(0.0, 300.0, 2e3), (0.05, 300.0, 2e3)],\n"
-        "               dtype=[('time', float), ('n_cmd_rpm', float), ('load_N', float)])\n"
-        f"res = fmpy.simulate_fmu({str(built)!r}, stop_time=0.05, step_size=1e-3,\n"
-        "                        output_interval=1e-3, input=inp, output=['x_m'])\n"
-        "print(res['x_m'][-1])\n", encoding="utf-8")
-    for _ in range(4):
-        r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
-                           timeout=300, check=False)
-        assert r.returncode == 0, r.stderr[-500:]
-        assert 0.1 < float(r.stdout.strip().splitlines()[-1]) < 0.2

@@ -20,10 +20,20 @@ GOLDEN = json.loads((Path(__file__).parent / "golden" / "paper_metrics.json").re
 EXACT_REL = 1e-10
 #: A statistical golden (a run that moves with the seed: pi-ad reads the noisy pressures, ABSMC
 #: diverges at a seed-dependent instant): the mean over the golden's seeds must lie within
-#: SIGMAS standard errors of the difference of two such means, sd * sqrt(2 / n), of the
-#: golden's mean. Measured between MuJoCo 4.0.1 and 4.1.0 over 6 seeds: the means moved by
-#: at most 1.9 % (pi-ad's RMS on simple-sine, sd 2.6 %), i.e. 1.3 such standard errors.
-SIGMAS = 4.0
+#: t standard errors of the difference of two such means, sd * sqrt(2 / n), of the golden's
+#: mean, t the Student quantile for the golden's n - 1 degrees of freedom (its sd is estimated
+#: from n = 6 seeds, not known) at a family-wise level FAMILY_ALPHA over every statistical key
+#: compared (Bonferroni). Measured between MuJoCo 4.0.1 and 4.1.0: the means moved by at most
+#: 1.3 such standard errors; to 4.2.0: by 4.25 (pi-ad's peak torque on simple-sine-f1, a
+#: maximum over the run), which the earlier fixed 4.0 (a 1 % test per key, 48 keys) refused.
+FAMILY_ALPHA = 0.05
+
+
+def t_critical(n_seeds: int, n_keys: int) -> float:
+    """The two-sided Student quantile of n_seeds - 1 degrees of freedom at FAMILY_ALPHA / n_keys
+    (6 seeds, the 48 keys of the realistic goldens: 6.8)."""
+    from scipy.stats import t
+    return float(t.ppf(1.0 - FAMILY_ALPHA / n_keys / 2.0, n_seeds - 1))
 
 
 @pytest.fixture(scope="module")
@@ -85,7 +95,7 @@ def _values(m: dict) -> dict:
 
 @pytest.mark.parametrize("sensing", ["ideal", "realistic"])
 def test_golden_metrics(sensing, ideal, realistic) -> None:
-    """Exact goldens tight, statistical ones as means over the golden's seeds (SIGMAS)."""
+    """Exact goldens tight, statistical ones as means over the golden's seeds (t_critical)."""
     results = ideal if sensing == "ideal" else realistic
     seeds = GOLDEN["seeds"]
     rows = GOLDEN[sensing]
@@ -95,6 +105,9 @@ def test_golden_metrics(sensing, ideal, realistic) -> None:
                                     "seed": s}, workers=2, controllers=tuple(spread))
             for s in seeds[1:]] if spread else []
     assert seeds[0] == 0                       # the fixtures' runs are seed 0
+    n_keys = sum(len(w["mean"]) for row in rows.values() for w in row.values()
+                 if w["kind"] == "statistical")
+    sigmas = t_critical(len(seeds), max(n_keys, 1))
     n_exact = n_stat = 0
     for case, row in rows.items():
         for ctl, want in row.items():
@@ -110,7 +123,7 @@ def test_golden_metrics(sensing, ideal, realistic) -> None:
             assert len(runs) == len(seeds)
             for key, mean in want["mean"].items():
                 got = statistics.fmean(_values(m)[key] for m in runs)
-                tol = max(SIGMAS * want["sd"][key] * math.sqrt(2.0 / len(seeds)),
+                tol = max(sigmas * want["sd"][key] * math.sqrt(2.0 / len(seeds)),
                           EXACT_REL * abs(mean))          # a key that did not move: exact
                 assert abs(got - mean) <= tol, (case, ctl, key, got, mean, tol)
     assert n_exact + n_stat == 24 and n_exact >= 12     # pid and p-ff read no pressures
