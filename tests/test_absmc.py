@@ -105,7 +105,7 @@ def test_large_leakage_fails_free_and_projection_fixes_it() -> None:
 def test_sigma_modification_leaks_every_estimate_to_its_nominal_value() -> None:
     """With s = 0 (at rest on the reference) eq. 29 moves nothing and the sigma-modification's
     leak alone acts: t_i^ - t_i,nominal shrinks by (1 - h sigma) per update, exactly as the
-    closed form (1 - h sigma)^k says (measured 5.6e-16, bound 1e-14); sigma = 0 keeps the
+    closed form (1 - h sigma)^k says (measured 5.6e-16, bound 2e-15); sigma = 0 keeps the
     estimates."""
     from twin.control.absmc import ABSMCConfig
     ctl = ABSMC(ABSMCConfig(initial_estimates="zero", sigma_per_s=50.0))
@@ -115,7 +115,7 @@ def test_sigma_modification_leaks_every_estimate_to_its_nominal_value() -> None:
     for _ in range(200):
         ctl.update(0.0, (0.0, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0))
     want = [n + (1.0 - h * 50.0) ** 200 * (0.0 - n) for n in nominal]
-    assert ctl.est == pytest.approx(want, rel=1e-14, abs=1e-300)
+    assert ctl.est == pytest.approx(want, rel=2e-15, abs=1e-300)
     still = ABSMC(ABSMCConfig(initial_estimates="zero"))
     still.reset(None, h)
     for _ in range(10):

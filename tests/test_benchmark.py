@@ -68,7 +68,7 @@ def test_the_command_rate_metrics_of_a_speed_step() -> None:
     u = res.step("n_cmd")
     assert m["chattering_rev_per_s2"] == pytest.approx(10.0 / 2.0, rel=1e-12)
     want = math.sqrt(float(np.sum(np.diff(u) ** 2)) / (1e-4 * 2.0))
-    assert m["rms_command_rate_rev_per_s2"] == pytest.approx(want, rel=1e-12)
+    assert m["rms_command_rate_rev_per_s2"] == pytest.approx(want, rel=1e-15)
     assert "command_activity_ratio" not in m         # no reference: no activity to compare
 
 
@@ -81,7 +81,7 @@ def test_adrc_design_keeps_the_6_dB_margin_at_the_weakest_position() -> None:
     assert 1.5 < d["bandwidth_Hz"] < 2.5
     ctl = ADRC(ADRCConfig(**d), p)
     gm = linear.gain_margin(p, linear.lowest_frequency_position(p), ctl.linear())
-    assert gm == pytest.approx(2.0, rel=3e-4)
+    assert gm == pytest.approx(2.0, rel=1e-4)
     assert ADRCConfig().resolve(p).bandwidth_Hz == d["bandwidth_Hz"]
 
 
@@ -89,7 +89,7 @@ def test_the_eso_finds_a_constant_disturbance_on_its_own_model() -> None:
     """On the ESO's own plant x' = b0 n + f (f constant, discretised exactly), the estimate f_hat
     reaches f and the error reaches y_d: both observer poles at exp(-w_o h), so after
     60 / (w_o h) samples nothing of the start is left (measured: f_hat to 2.5e-14 of f, the
-    error 4.9e-12 m; bounds 1e-12 and 1e-10 m)."""
+    error 4.9e-12 m; bounds 1e-13 and 2e-11 m)."""
     b0, f, h = 1e-3, 0.02, 1e-4
     wc, wo = 2 * math.pi * 2.0, 2 * math.pi * 6.0
     p = np.array([wc, wo, b0, h, 1e9])
@@ -98,8 +98,8 @@ def test_the_eso_finds_a_constant_disturbance_on_its_own_model() -> None:
     for k in range(round(60.0 / (wo * h))):
         u = adrc_law(p, st, sig, k, k * h, x, 0.0, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0)
         x += h * (b0 * u + f)
-    assert sig[2] == pytest.approx(f, rel=1e-12)           # adrc_disturbance
-    assert abs(0.1 - x) < 1e-10
+    assert sig[2] == pytest.approx(f, rel=1e-13)           # adrc_disturbance
+    assert abs(0.1 - x) < 2e-11
 
 
 def test_adrc_runs_and_tracks_with_its_design() -> None:
