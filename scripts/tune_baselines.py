@@ -42,7 +42,7 @@ OUT = Path(__file__).resolve().parent.parent / "twin" / "control" / "baseline_ga
 
 def rms_error(ctl, duration_s: float = 10.0) -> float:
     r = simulate(Plant(PlantParams(), "paper"), ctl, signals.Constant(0.0), duration_s,
-                 reference=signals.simple_sine())
+                 reference=signals.simple_sine(), keep_steps=True)
     return float(np.sqrt(np.mean(r.step("e") ** 2)))
 
 

@@ -65,7 +65,7 @@ def test_the_command_rate_metrics_of_a_speed_step() -> None:
     run, and its RMS rate sqrt(sum (delta n)^2 / (h T)) from the per-step commands; the
     reference-less run has no activity ratio."""
     res, m = assembly.execute(scenario.load("open-loop-step"))
-    u = res.step("n_cmd")
+    u = res["n_cmd"]
     assert m["chattering_rev_per_s2"] == pytest.approx(10.0 / 2.0, rel=1e-12)
     want = math.sqrt(float(np.sum(np.diff(u) ** 2)) / (1e-4 * 2.0))
     assert m["rms_command_rate_rev_per_s2"] == pytest.approx(want, rel=1e-15)

@@ -24,7 +24,7 @@ from twin.physics import signals
 from twin.physics.params import PlantParams
 from twin.physics.plant import Plant
 from twin.physics.sensing import SensingParams, Sensor
-from twin.simulation.metrics import ROW_METRICS, summarize
+from twin.simulation.metrics import summarize
 from twin.simulation.runner import simulate
 
 P = PlantParams()
@@ -55,13 +55,9 @@ def test_recorded_error_is_x_minus_reference_now_at_every_row() -> None:
 def test_metrics_do_not_depend_on_record_every() -> None:
     a, b = _run(1), _run(10)
     assert len(b) * 10 >= len(a) > len(b)
-    ma = summarize(a, rated_torque_Nm=4.5, reference_period_s=0.5)
-    mb = summarize(b, rated_torque_Nm=4.5, reference_period_s=0.5)
+    ma, mb = summarize(a), summarize(b)
     assert ma.keys() == mb.keys()
     for k in ma:
-        if k in ROW_METRICS:        # from the recorded rows: the same to one row in ten
-            assert abs(mb[k] - ma[k]) <= 0.1, k
-            continue
         assert mb[k] == pytest.approx(ma[k], rel=1e-12, abs=0.0), k
 
 
@@ -140,7 +136,7 @@ def test_absmc_under_f1_agrees_with_an_independent_integration() -> None:
     ref = signals.simple_sine()
     x_or = _absmc_oracle(dur, dt)
     e_or = x_or - np.array([ref(k * dt) for k in range(len(x_or))])
-    r = simulate(Plant(), ABSMC(), signals.load_f1(), dur, reference=ref)
+    r = simulate(Plant(), ABSMC(), signals.load_f1(), dur, reference=ref, keep_steps=True)
     rms_twin = float(np.sqrt(np.mean(r.step("e") ** 2)))
     rms_or = float(np.sqrt(np.mean(e_or ** 2)))
     assert rms_twin == pytest.approx(rms_or, rel=0.02), (rms_twin, rms_or)
@@ -172,7 +168,8 @@ def _regulate(ctl, x0: float, duration_s: float) -> np.ndarray:
     """|e| of the loop holding x0 after a 1 um smooth reference step (paper fidelity; small, so
     the command stays far from its limit and the loop linear)."""
     ref = signals.Step(x0, x0 + 1e-6, 0.01, 0.005)
-    r = simulate(Plant(), ctl, signals.Constant(0.0), duration_s, reference=ref, x0=x0)
+    r = simulate(Plant(), ctl, signals.Constant(0.0), duration_s, reference=ref, x0=x0,
+                 keep_steps=True)
     return np.abs(r.step("e"))
 
 

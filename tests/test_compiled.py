@@ -58,7 +58,7 @@ out = {}
 for name, args in cases.items():
     sets = [args[i + 1] for i in range(1, len(args) - 1, 2)]
     scn = scenario.load(args[0], sets + ["duration_s=0.3"])
-    r, _ = assembly.execute(scn)
+    r, _ = assembly.execute(scn, keep_steps=True)
     out[name] = {"names": list(r.names), "data": r.data.tolist(), "steps": r.steps.tolist()}
 json.dump(out, open(sys.argv[2], "w"))
 """
@@ -121,11 +121,12 @@ def test_compiled_closed_loop_equals_the_python_path(kind: str) -> None:
         changes.update({"sensing.preset": "realistic", "controller.period_s": 2e-4,
                         "sensing.sample_period_s": 2e-4, "sensing.position_noise_m": 2e-7})
     scn = scenario.with_changes(scenario.load("simple-sine-f1"), changes)
-    compiled, _ = assembly.execute(scn)
+    compiled, _ = assembly.execute(scn, keep_steps=True)
     ctl = assembly.build_controller(scn)
     plant = Plant(scn.plant, scn.fidelity, scn.dt_s)
     python = simulate(plant, _PythonOnly(ctl), load_f1(), 0.5, reference=simple_sine(),
-                      control_period_s=2e-4, record_every=3, sensor=assembly.build_sensor(scn))
+                      control_period_s=2e-4, record_every=3, sensor=assembly.build_sensor(scn),
+                      keep_steps=True)
     assert compiled.names == python.names
     assert np.array_equal(compiled.data, python.data, equal_nan=True)
     assert np.array_equal(compiled.steps, python.steps, equal_nan=True)
@@ -221,7 +222,7 @@ def test_mujocos_timer_callback_is_cleared_and_changes_nothing() -> None:
             plant = Plant(scn.plant, scn.fidelity, scn.dt_s)
             plant.advance(1.0, 0.0, 50)
             step = plant.data.timer[int(mujoco.mjtTimer.mjTIMER_STEP)]
-            runs[on] = (assembly.execute(scn)[0], step.duration)
+            runs[on] = (assembly.execute(scn, keep_steps=True)[0], step.duration)
     finally:
         jit.mujoco_timer(jit.keep_mujoco_timers())
     assert runs[True][1] > 0.0 and runs[False][1] == 0.0
@@ -252,6 +253,6 @@ def test_the_loop_writes_every_cell_of_its_result(compiled: bool, changes: dict[
     if not compiled:                                           # the Python loop
         ctl_type = type(assembly.build_controller(scn))
         monkeypatch.setattr(ctl_type, "kernel", lambda self, times: None)
-    result, _ = assembly.execute(scn)
+    result, _ = assembly.execute(scn, keep_steps=True)
     assert result.steps is not None and len(result.steps) == 2000
     assert not (result.data == SENTINEL).any() and not (result.steps == SENTINEL).any()

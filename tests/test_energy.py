@@ -134,8 +134,8 @@ def test_load_work_is_force_times_displacement() -> None:
     result, _ = _run("open-loop-step", ("load.kind=constant", "load.force_N=3000"),
                      "duration_s=1.0")
     e = result.meta["energy"]
-    x_end = result.step("x")[-1]
-    dx = x_end - result.step("x")[0]
+    x_end = result["x"][-1]
+    dx = x_end - result["x"][0]
     assert e["load_J"] == pytest.approx(3000.0 * dx, abs=3000.0 * 1e-4 * 0.5 + 1e-9)
     assert abs(dx) > 0.01
 

@@ -554,7 +554,7 @@ def test_a_run_diverged_before_its_first_row_opens_on_its_event(tmp_path: Path) 
     from twin.simulation.runner import Result
     scn = scenario.load("simple-sine-f1", ("duration_s=0.01",))
     r, _ = assembly.execute(scn)
-    empty = Result(r.names, r.data[:0], r.meta, r.steps[:0])
+    empty = Result(r.names, r.data[:0], r.meta)
     out = record.write(tmp_path / "zero.rrd", empty, model=mujoco.MjModel.from_xml_path(
         str(model_path())), metadata={}, diverged="diverged at t = 0 s", diverged_at_s=0.0)
     assert _blueprint_origins(out)[1] == {"/events"}

@@ -145,8 +145,9 @@ class DDHEnv(gymnasium.Env):
             raise ConfigError("step: call reset() first")
         a = self._action(action)
         k0, m = self.k, min(self.ctrl_every, self.n_steps - self.k)
-        done = self.plant._advance(*self.hot, a * self.n_max, self.loads, self.yd, k0, m,
-                                   self.row, self.steps, self.out, self.ctrl_every, REC_PLANT)
+        done = self.plant._advance(*self.hot, a * self.n_max, self.loads, self.yd, k0, m, 0,
+                                   self.row, self.steps, self.out, 0, self.ctrl_every,
+                                   REC_PLANT)
         self.k = k0 + done
         info: dict[str, Any] = {"t_s": self.k * self.scn.dt_s}
         terminated = done < m or (self.polled(k0) and self.warned())

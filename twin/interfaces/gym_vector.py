@@ -51,7 +51,8 @@ def _one(h: Any, load: Any, yd: Any, row: Any, st: Any, out: Any, ref: Any, sp: 
          effort: float) -> None:
     """Plant i of :func:`batch_step` (h: its Plant.hot_args)."""
     done = advance(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], h[8], h[9], h[10], h[11],
-                   h[12], a_i * n_max, load, yd, k0, m, row, st, out, ctrl_every, REC_PLANT)
+                   h[12], a_i * n_max, load, yd, k0, m, 0, row, st, out, 0, ctrl_every,
+                   REC_PLANT)
     dones[i] = done
     rewards[i] = (-mean_square(st, k0, k0 + done) / scale2 if done > 0 else 0.0) \
         - effort * a_i * a_i

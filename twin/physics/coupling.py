@@ -219,22 +219,25 @@ def advance(m: Mechanics, c: Circuit, dr: Drive, dt: float, qpos: Any, qvel: Any
             qfrc: Any, qacc: Any, site_xpos: Any, sensordata: Any, frictionloss: Any,
             state: Any, n_cmd: float,
             loads: Any, yd: Any,
-            k0: int, n_steps: int, row: Any, steps: Any, out: Any, record_every: int,
-            col_plant: int) -> int:
-    """``n_steps`` physics steps from step k0 under the command n_cmd and the loads[k] [N],
+            k0: int, n_steps: int, s0: int, row: Any, steps: Any, out: Any, r0: int,
+            record_every: int, col_plant: int) -> int:
+    """``n_steps`` physics steps from step k0 under the command n_cmd and the loads [N],
     recording as the runner does (twin/simulation/runner.py): every step's STEP_CHANNELS into
-    ``steps[k]`` (e = x - yd[k]); every ``record_every``-th step's (t, n_cmd, F[, y_d, e]) and plant
-    row into ``out[k // record_every]``, the plant row from column ``col_plant`` (REC_PLANT with a
-    reference, REC_PLANT_NO_REF without). ``row`` is scratch for one plant row. Returns the steps
-    done: fewer than n_steps when one diverged (its rejected values in state[S_BAD_*])."""
+    ``steps`` (e = x - y_d); every ``record_every``-th step's (t, n_cmd, F[, y_d, e]) and plant
+    row into a row of ``out``, the plant row from column ``col_plant`` (REC_PLANT with a
+    reference, REC_PLANT_NO_REF without). ``loads``, ``yd`` and ``steps`` are windows that start
+    at step s0 (step k at index k - s0; 0 for whole-run arrays), ``out`` one whose first row is
+    row r0 (step k's row at k // record_every - r0). ``row`` is scratch for one plant row.
+    Returns the steps done: fewer than n_steps when one diverged (its rejected values in
+    state[S_BAD_*])."""
     for i in range(n_steps):
         k = k0 + i
         if not plant_step(m, c, dr, dt, qpos, qvel, ctrl, qfrc, qacc, site_xpos, sensordata,
-                          frictionloss, state, n_cmd, loads[k], row):
+                          frictionloss, state, n_cmd, loads[k - s0], row):
             return i
         x = row[ROW.x]
-        e = x - yd[k]
-        st = steps[k]
+        e = x - yd[k - s0]
+        st = steps[k - s0]
         st[STEP.e] = e
         st[STEP.x] = x
         st[STEP.v] = row[ROW.v]
@@ -247,12 +250,12 @@ def advance(m: Mechanics, c: Circuit, dr: Drive, dt: float, qpos: Any, qvel: Any
         st[STEP.power_shaft] = row[ROW.power_shaft]
         st[STEP.force_hydraulic] = row[ROW.force_hydraulic]
         if k % record_every == 0:
-            rec = out[k // record_every]
+            rec = out[k // record_every - r0]
             rec[REC_T] = k * dt
             rec[REC_N_CMD] = n_cmd
-            rec[REC_LOAD] = loads[k]
+            rec[REC_LOAD] = loads[k - s0]
             if col_plant == REC_PLANT:
-                rec[REC_YD] = yd[k]
+                rec[REC_YD] = yd[k - s0]
                 rec[REC_E] = e
             for j in range(N_PLANT):
                 rec[col_plant + j] = row[j]

@@ -68,53 +68,77 @@ class Electrical(Config):
                                  -273.15)
 
 
-#: What :func:`drive_pass` returns, in order.
+#: The run totals :func:`drive_add` keeps from slot ``b`` of a totals array, in order.
 PASS = ("copper_J", "iron_J", "inverter_J", "sum_torque2", "temperature_max_C",
         "temperature_end_C")
 
 
+def drive_params(el: Electrical, dt: float) -> np.ndarray:
+    """The coefficients :func:`drive_add` reads: R, k_t, c_h, c_e, eta_inv, eta_regen, R_th,
+    1 - exp(-dt/tau) (the exact discretisation's gain) and theta_amb."""
+    return np.array([el.winding_resistance_ohm, el.torque_constant_Nm_per_A,
+                     el.iron_loss_W_per_rad_s, el.iron_loss_W_per_rad2_s2,
+                     el.inverter_efficiency, el.regeneration_efficiency,
+                     el.thermal_resistance_K_per_W,
+                     1.0 - math.exp(-dt / el.thermal_time_constant_s),
+                     el.ambient_temperature_C])
+
+
 @njit
-def drive_pass(steps: Any, c_torque: int, c_speed: int, dt: float, r_ohm: float, k_t: float,
-               c_h: float, c_e: float, eta_inv: float, eta_regen: float, r_th: float,
-               tau_s: float, theta_amb: float) -> Any:
-    """The module doc's losses summed over the steps (rectangles, each step's torque and speed
-    held over it, as the shaft power of the balance), the torque squared summed, and the
-    winding temperature's maximum and final value (from theta_amb)."""
+def drive_start(o: Any, b: int, ep: Any) -> None:
+    """Totals at the run's start: no losses yet, the winding at the ambient."""
+    for j in range(4):
+        o[b + j] = 0.0
+    o[b + 4] = o[b + 5] = ep[8]
+
+
+@njit
+def drive_add(o: Any, b: int, t_m: float, n: float, dt: float, ep: Any) -> None:
+    """One physics step of the module doc's losses into the totals o[b:b+6] (:data:`PASS`):
+    the step's torque T_m [N*m] and speed n [rev/s] held over it (rectangles, as the shaft
+    power of the balance), the torque squared summed, and the winding temperature advanced by
+    its exact discretisation (``ep``: :func:`drive_params`)."""
+    w = 2.0 * math.pi * n
+    i = t_m / ep[1]
+    p_cu = ep[0] * i * i
+    p_fe = ep[2] * abs(w) + ep[3] * w * w
+    p_m = t_m * w + p_cu + p_fe
+    p_dc = p_m / ep[4] if p_m >= 0.0 else p_m * ep[4] * ep[5]
+    o[b] += p_cu * dt
+    o[b + 1] += p_fe * dt
+    o[b + 2] += (p_dc - p_m) * dt
+    o[b + 3] += t_m * t_m
+    theta = o[b + 5] + ep[7] * (ep[8] + ep[6] * (p_cu + p_fe) - o[b + 5])
+    o[b + 4] = max(o[b + 4], theta)
+    o[b + 5] = theta
+
+
+@njit
+def drive_pass(steps: Any, c_torque: int, c_speed: int, dt: float, ep: Any) -> Any:
+    """:func:`drive_add` over every row of ``steps`` (columns c_torque, c_speed) from the
+    start: the totals of :data:`PASS` of a whole run held in one array."""
     o = np.zeros(6)
-    theta = theta_amb
-    o[4] = theta
-    g = 1.0 - math.exp(-dt / tau_s)
-    two_pi = 2.0 * math.pi
+    drive_start(o, 0, ep)
     for k in range(steps.shape[0]):
-        t_m = steps[k, c_torque]
-        w = two_pi * steps[k, c_speed]
-        i = t_m / k_t
-        p_cu = r_ohm * i * i
-        p_fe = c_h * abs(w) + c_e * w * w
-        p_m = t_m * w + p_cu + p_fe
-        p_dc = p_m / eta_inv if p_m >= 0.0 else p_m * eta_inv * eta_regen
-        o[0] += p_cu * dt
-        o[1] += p_fe * dt
-        o[2] += (p_dc - p_m) * dt
-        o[3] += t_m * t_m
-        theta += g * (theta_amb + r_th * (p_cu + p_fe) - theta)
-        o[4] = max(o[4], theta)
-    o[5] = theta
+        drive_add(o, 0, steps[k, c_torque], steps[k, c_speed], dt, ep)
     return o
 
 
 def drive_metrics(steps: Any, torque_col: int, speed_col: int, dt: float, el: Electrical,
                   rated_torque_Nm: float, shaft_input_J: float | None) -> dict[str, float]:
-    """The drive's metrics of a run (module doc): RMS torque against the rated, the losses, the
-    electrical input (the balance's shaft input plus the losses, when the run has a balance),
-    the winding temperatures and whether the motor is overloaded (1.0) or not (0.0)."""
-    n = int(steps.shape[0])
-    o = dict(zip(PASS, drive_pass(steps, torque_col, speed_col, dt,
-                                  el.winding_resistance_ohm, el.torque_constant_Nm_per_A,
-                                  el.iron_loss_W_per_rad_s, el.iron_loss_W_per_rad2_s2,
-                                  el.inverter_efficiency, el.regeneration_efficiency,
-                                  el.thermal_resistance_K_per_W, el.thermal_time_constant_s,
-                                  el.ambient_temperature_C).tolist(), strict=True))
+    """The drive's metrics of the per-step channels ``steps`` (module doc); the runner's
+    totals give the same through :func:`drive_summary`."""
+    o = drive_pass(steps, torque_col, speed_col, dt, drive_params(el, dt))
+    return drive_summary(dict(zip(PASS, o.tolist(), strict=True)), int(steps.shape[0]), dt, el,
+                         rated_torque_Nm, shaft_input_J)
+
+
+def drive_summary(o: dict[str, float], n: int, dt: float, el: Electrical,
+                  rated_torque_Nm: float, shaft_input_J: float | None) -> dict[str, float]:
+    """The drive's metrics of a run of ``n`` physics steps from its totals ``o``
+    (:data:`PASS`): RMS torque against the rated, the losses, the electrical input (the
+    balance's shaft input plus the losses, when the run has a balance), the winding
+    temperatures and whether the motor is overloaded (1.0) or not (0.0)."""
     duration = n * dt
     rms = math.sqrt(o["sum_torque2"] / n)
     steady = el.ambient_temperature_C + el.thermal_resistance_K_per_W * (

@@ -126,7 +126,7 @@ class Plant:
         self._one_out = np.zeros((1, REC_PLANT_NO_REF + N_PLANT))
         self.reset()
         self._advance = jit.entry(advance, *self.hot_args(), 0.0, self._one_load, self._no_ref,
-                                  0, 1, self._row, self._one_step, self._one_out, 1,
+                                  0, 1, 0, self._row, self._one_step, self._one_out, 0, 1,
                                   REC_PLANT_NO_REF)
         d = self.data
         self._acceleration = jit.entry(acceleration, self.mechanics, d.ctrl, d.qacc, self.state,
@@ -371,8 +371,8 @@ class Plant:
         """Advance one physics step under the command n_cmd [rev/s] and the load F(t_k) [N];
         the row of PLANT_CHANNELS for t_k."""
         self._one_load[0] = load
-        if self._advance(*self.hot_args(), n_cmd, self._one_load, self._no_ref, 0, 1,
-                         self._row, self._one_step, self._one_out, 1, REC_PLANT_NO_REF) < 1:
+        if self._advance(*self.hot_args(), n_cmd, self._one_load, self._no_ref, 0, 1, 0,
+                         self._row, self._one_step, self._one_out, 0, 1, REC_PLANT_NO_REF) < 1:
             raise self.divergence()
         return tuple(self._row.tolist())
 
@@ -393,8 +393,8 @@ class Plant:
         out = np.empty((n_steps, REC_PLANT_NO_REF + N_PLANT))
         steps = np.empty((n_steps, len(STEP_CHANNELS)))
         yd = np.full(n_steps, math.nan)
-        done = self._advance(*self.hot_args(), float(n_cmd), loads, yd, 0, n_steps, self._row,
-                             steps, out, 1, REC_PLANT_NO_REF)
+        done = self._advance(*self.hot_args(), float(n_cmd), loads, yd, 0, n_steps, 0,
+                             self._row, steps, out, 0, 1, REC_PLANT_NO_REF)
         if done < n_steps:
             raise self.divergence()
         return out[:, REC_PLANT_NO_REF:]

@@ -311,7 +311,7 @@ def with_measured(result: Any, log: RigLog) -> Any:
             cols[:, MEASURED_CHANNELS.index(column)] = np.interp(
                 t, log.t, log.channels[channel], left=math.nan, right=math.nan)
     return Result(result.names + MEASURED_CHANNELS, np.hstack([result.data, cols]),
-                  result.meta, result.steps)
+                  result.meta, result.steps, result.totals)
 
 
 def report(residuals: list[Residual]) -> str:

@@ -8,7 +8,6 @@ everywhere."""
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -28,12 +27,6 @@ class Build:
     sensor: Any                      # twin.physics.sensing.Sensor, or None for ideal sensing
     reference: Any                   # the time signal y_d(t) (None when the scenario has none)
     load: Any                        # the load force F(t) [N]
-
-    def start(self) -> dict[str, float | None]:
-        """The start state the runner takes (``simulate(**b.start())``): x0 [m] (None: y_d(0),
-        else 0) and the chamber pressures [Pa] (None: those that hold the load)."""
-        scn = self.scenario
-        return {"x0": scn.x0_m, "p_a0": scn.p_a0_Pa, "p_b0": scn.p_b0_Pa}
 
 
 def build(scn: Scenario, *, controller: bool = True, plant: Any = None) -> Build:
@@ -62,11 +55,12 @@ def build_sensor(scn: Scenario, seed: int | None = None) -> Any:
     return None if sensor.ideal else sensor
 
 
-def execute(scn: Scenario, progress: Any = None, observer: Any = None
-            ) -> tuple[Any, dict[str, float]]:
+def execute(scn: Scenario, progress: Any = None, observer: Any = None, *,
+            keep_steps: bool = False, rows_to: Any = None) -> tuple[Any, dict[str, float]]:
     """Build and run a scenario: (Result, metrics). DivergenceError propagates, with the eq. 31
     report in its partial result's meta as in a finished one. ``progress(steps_done,
-    n_steps)`` is passed to the runner."""
+    n_steps)``, ``observer``, ``keep_steps`` and ``rows_to`` are passed to the runner
+    (twin.simulation.runner.simulate)."""
     from twin.control.base import velocity_feedforward_rev_per_m
     from twin.simulation.metrics import reference_activity, summarize
     from twin.simulation.runner import simulate
@@ -77,20 +71,19 @@ def execute(scn: Scenario, progress: Any = None, observer: Any = None
     try:
         result = simulate(b.plant, b.controller, b.load, scn.duration_s,
                           reference=b.reference, control_period_s=scn.controller_period_s,
-                          record_every=scn.record_every, sensor=b.sensor, **b.start(),
-                          progress=progress, observer=observer)
+                          record_every=scn.record_every, sensor=b.sensor,
+                          x0=scn.x0_m, p_a0=scn.p_a0_Pa, p_b0=scn.p_b0_Pa,
+                          progress=progress, observer=observer, keep_steps=keep_steps,
+                          rows_to=rows_to)
     except DivergenceError as err:
         if report is not None and err.partial is not None:
             err.partial.meta["stability"] = report.message()
         raise
     if report is not None:
         result.meta["stability"] = report.message()
-    period = getattr(b.reference, "period_s", math.inf)
     activity = reference_activity(b.reference, velocity_feedforward_rev_per_m(scn.nominal),
                                   scn.duration_s, scn.controller_period_s or scn.dt_s)
-    metrics = summarize(result, rated_torque_Nm=scn.plant.motor.rated_torque_Nm,
-                        reference_period_s=period, electrical=scn.plant.electrical,
-                        reference_activity_rev_per_s2=activity)
+    metrics = summarize(result, reference_activity_rev_per_s2=activity)
     return result, metrics
 
 

@@ -45,6 +45,7 @@ from twin.physics.coupling import (
 from twin.physics.plant import Plant
 from twin.physics.sensing import MEASURED_CHANNELS, N_SENSOR_PARAMS, N_SENSOR_STATE, sense
 from twin.physics.signals import sample, sample_derivatives
+from twin.simulation.totals import Totals
 
 #: How often MuJoCo's instability counters are polled [physics steps].
 WARNING_POLL_STEPS = 1000
@@ -59,14 +60,17 @@ allocate = np.empty
 class Result:
     """Recorded channels of one run. ``result["p_a"]`` is a column; ``result.t`` the times [s].
 
-    ``steps`` holds :data:`STEP_CHANNELS` at every physics step (``result.step("e")``), whatever
-    ``record_every`` was; ``meta["dt"]`` is the physics step.
+    ``totals`` are the sums and extremes of every physics step the metrics are made of
+    (twin/simulation/totals.py), whatever ``record_every`` was; ``steps`` holds
+    :data:`STEP_CHANNELS` at every physics step (``result.step("e")``) only when the run was
+    asked to keep them (``simulate(keep_steps=True)``); ``meta["dt"]`` is the physics step.
     """
 
     names: tuple[str, ...]
     data: np.ndarray
     meta: dict[str, Any] = field(default_factory=dict)
     steps: np.ndarray | None = None
+    totals: Totals | None = None
 
     def __post_init__(self) -> None:
         self._index = {n: i for i, n in enumerate(self.names)}
@@ -74,7 +78,8 @@ class Result:
     def step(self, name: str) -> np.ndarray:
         """A channel of :data:`STEP_CHANNELS` at every physics step."""
         if self.steps is None:
-            raise KeyError("this result has no per-step channels")
+            raise KeyError("this result has no per-step channels (keep them with "
+                           "simulate(..., keep_steps=True))")
         try:
             return self.steps[:, STEP_CHANNELS.index(name)]
         except ValueError:
@@ -100,42 +105,48 @@ class Result:
 
 @njit
 def compiled_loop(law: Any, cp: Any, cs: Any, csig: Any, m: Any, c: Any, dr: Any, dt: float,
-                qpos: Any, qvel: Any, ctrl: Any, qfrc: Any, qacc: Any, site_xpos: Any,
-                sensordata: Any, frictionloss: Any, state: Any,
-                loads: Any, refs: Any, yd: Any, k0: int, k1: int, n_steps: int, ctrl_every: int,
-                row: Any, steps: Any, out: Any, record_every: int, col_plant: int,
-                col_sig: int, sensed: bool, sp: Any, ss: Any, noise: Any, col_meas: int,
-                status: Any) -> int:
+                  qpos: Any, qvel: Any, ctrl: Any, qfrc: Any, qacc: Any, site_xpos: Any,
+                  sensordata: Any, frictionloss: Any, state: Any,
+                  loads: Any, refs: Any, yd: Any, k0: int, k1: int, n_steps: int,
+                  ctrl_every: int, s0: int, row: Any, steps: Any, out: Any, r0: int,
+                  record_every: int, col_plant: int, col_sig: int, sensed: bool, sp: Any,
+                  ss: Any, noise: Any, col_meas: int, est: Any, est_steps: Any,
+                  status: Any) -> int:
     """Steps k0 to k1 of the run, compiled: at every control instant k (a multiple of
     ctrl_every) the plant's y = (x, v, x'' under F(t_k), p_A, p_B) goes, when ``sensed``,
-    through the sensor law (twin.physics.sensing.sense, with the draws noise[i]) and then with
-    refs[i] (i = k // ctrl_every) to the controller's ``law`` (a cfunc of KERNEL_SIGNATURE,
-    twin/control/base.py), whose command is held for ctrl_every physics steps
+    through the sensor law (twin.physics.sensing.sense, with the draws of its instant) and then
+    with the reference's values of its instant to the controller's ``law`` (a cfunc of
+    KERNEL_SIGNATURE, twin/control/base.py), whose command is held for ctrl_every physics steps
     (:func:`twin.physics.coupling.advance`, which records); the rows recorded in that period get
-    what the controller saw from column col_meas and its signals from col_sig. Returns the step
-    reached;
-    status[0] = 1 when the command left +-1e9 rev/s (status[1]: the command), 2 when the plant
-    diverged."""
+    what the controller saw from column col_meas and its signals from col_sig. The per-step
+    inputs (loads, yd) and the per-step channels (steps) are windows from step s0, the
+    per-instant ones (refs, noise) from instant s0 // ctrl_every, the rows from row r0. Each
+    estimate q (est[q] = signal column, low, high) counts in est_steps[q] the physics steps it
+    is held outside [low, high]. Returns the step reached; status[0] = 1 when the command left
+    +-1e9 rev/s (status[1]: the command), 2 when the plant diverged."""
     k = k0
+    i0 = s0 // ctrl_every
     while k < k1:
         i = k // ctrl_every
-        x, v, a = state[S_X], state[S_V], acceleration(m, ctrl, qacc, state, loads[k])
+        x, v = state[S_X], state[S_V]
+        a = acceleration(m, ctrl, qacc, state, loads[k - s0])
         p_a, p_b = state[S_PA], state[S_PB]
         if sensed:
-            x, v, a, p_a, p_b = sense(sp, ss, noise[i, 0], noise[i, 1], noise[i, 2], x, v, a,
-                                      p_a, p_b)
+            x, v, a, p_a, p_b = sense(sp, ss, noise[i - i0, 0], noise[i - i0, 1],
+                                      noise[i - i0, 2], x, v, a, p_a, p_b)
+        j = i - i0
         u = law(jit.pointer(cp), jit.pointer(cs), jit.pointer(csig), i, k * dt, x, v, a, p_a, p_b,
-                refs[i, 0], refs[i, 1], refs[i, 2], refs[i, 3])
+                refs[j, 0], refs[j, 1], refs[j, 2], refs[j, 3])
         if not -1e9 < u < 1e9:
             status[0] = 1.0
             status[1] = u
             return k
         n = min(ctrl_every, n_steps - k)
         done = advance(m, c, dr, dt, qpos, qvel, ctrl, qfrc, qacc, site_xpos, sensordata,
-                       frictionloss, state, u, loads, yd, k, n, row, steps, out, record_every,
-                       col_plant)
-        for j in range((k + record_every - 1) // record_every,
-                       (k + done + record_every - 1) // record_every):
+                       frictionloss, state, u, loads, yd, k, n, s0, row, steps, out, r0,
+                       record_every, col_plant)
+        for j in range((k + record_every - 1) // record_every - r0,
+                       (k + done + record_every - 1) // record_every - r0):
             if sensed:
                 out[j, col_meas] = x
                 out[j, col_meas + 1] = v
@@ -144,6 +155,10 @@ def compiled_loop(law: Any, cp: Any, cs: Any, csig: Any, m: Any, c: Any, dr: Any
                 out[j, col_meas + 4] = p_b
             for q in range(len(csig)):
                 out[j, col_sig + q] = csig[q]
+        for q in range(est.shape[0]):
+            value = csig[int(est[q, 0])]
+            if value < est[q, 1] or value > est[q, 2]:
+                est_steps[q] += done
         if done < n:
             status[0] = 2.0
             return int(k + done)
@@ -152,22 +167,26 @@ def compiled_loop(law: Any, cp: Any, cs: Any, csig: Any, m: Any, c: Any, dr: Any
 
 
 #: The largest result a run may allocate [bytes]; a longer run needs a larger record_every
-#: (the per-step metric channels are kept whatever it is) or a shorter duration.
+#: (or its rows written away, ``rows_to``) or a shorter duration.
 MAX_RESULT_BYTES = 4 * 2**30
 _ROW_VALUES = 80            # about the values of one recorded row (plant, controller, sensor)
 
 
-def check_size(n_steps: int, record_every: int) -> None:
-    """ConfigError when a run's result arrays would exceed MAX_RESULT_BYTES or record_every is
-    longer than the run; before anything is allocated."""
+def check_size(n_steps: int, record_every: int, keep_steps: bool = False,
+               rows_held: bool = True) -> None:
+    """ConfigError when a run's result arrays (its rows, and its per-step channels when it
+    keeps them) would exceed MAX_RESULT_BYTES or record_every is longer than the run; before
+    anything is allocated."""
     if record_every > n_steps:
         raise ConfigError(f"record_every: got {record_every} for a run of {n_steps} physics "
                           f"steps; allowed: at most {n_steps}")
-    need = 8 * (n_steps * len(STEP_CHANNELS) + -(-n_steps // record_every) * _ROW_VALUES)
+    need = 8 * (n_steps * len(STEP_CHANNELS) * keep_steps
+                + -(-n_steps // record_every) * _ROW_VALUES * rows_held)
     if need > MAX_RESULT_BYTES:
         raise ConfigError(f"duration_s: the run of {n_steps} physics steps would need "
                           f"{need / 2**30:.1f} GiB of results; allowed: at most "
-                          f"{MAX_RESULT_BYTES / 2**30:.0f} GiB (shorten it, or a larger dt_s)")
+                          f"{MAX_RESULT_BYTES / 2**30:.0f} GiB (a larger record_every, a "
+                          "shorter duration or a larger dt_s)")
 
 
 def event_steps(plant: Plant, dt: float, ctrl_every: int, n_steps: int
@@ -223,6 +242,8 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
              p_b0: float | None = None,
              progress: Callable[[int, int], None] | None = None,
              observer: Callable[[Result], None] | None = None,
+             keep_steps: bool = False,
+             rows_to: Any = None,
              ) -> Result:
     """Run ``controller`` on ``plant`` for ``duration_s`` under the load force ``load(t)`` [N].
 
@@ -232,10 +253,16 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
     default: the accumulator's initial pressure). ``progress(steps_done, n_steps)``, when given,
     is called about every WARNING_POLL_STEPS steps, and ``observer(partial)`` with the rows
     recorded so far (a live recording; both only observe). ``sensor`` (a
-    :class:`twin.physics.sensing.Sensor`;
-    default: ideal) turns the plant's outputs into what the controller sees; the controller is
-    reset with the control period, which the runner owns. Raises DivergenceError (with
-    ``.partial`` holding the rows so far).
+    :class:`twin.physics.sensing.Sensor`; default: ideal) turns the plant's outputs into what
+    the controller sees; the controller is reset with the control period, which the runner
+    owns. Raises DivergenceError (with ``.partial`` holding the rows so far).
+
+    Memory: the run's inputs (load, reference, noise) are made and its per-step channels
+    accumulated block by block (``Result.totals``), so a run holds only its rows, every
+    ``record_every``-th step; ``keep_steps`` keeps every step's channels too
+    (``Result.steps``), and ``rows_to`` (an object with ``write(rows)``, e.g.
+    :class:`twin.record.rowfile.RowFile`) takes the rows block by block instead of the result
+    holding them (its ``data`` then has none; no ``observer`` then).
     """
     dt = plant.dt
     duration_s = check_value("duration_s", duration_s, 0.0, 1e5, True, False, "s")
@@ -245,7 +272,10 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
     period = ctrl_every * dt
     if not isinstance(record_every, int) or record_every < 1:
         raise ConfigError(f"record_every: got {record_every!r}; allowed: an integer >= 1")
-    check_size(n_steps, record_every)
+    if rows_to is not None and observer is not None:
+        raise ConfigError("rows_to: a run that writes its rows away has none for an observer; "
+                          "allowed: one of rows_to and observer")
+    check_size(n_steps, record_every, keep_steps, rows_to is None)
 
     derivs = getattr(reference, "derivatives", None) if reference is not None else None
     if reference is not None and (derivs is None or not callable(reference)):
@@ -261,59 +291,145 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
     ref_names = ("y_d", "e") if derivs else ()
     meas_names = MEASURED_CHANNELS if sensor is not None else ()
     names = ("t", "n_cmd", "load") + ref_names + PLANT_CHANNELS + meas_names + ctl_names
+    per_block = ctrl_every * max(1, -(-WARNING_POLL_STEPS // ctrl_every))
     n_rec = (n_steps + record_every - 1) // record_every
-    out = allocate((n_rec, len(names)))            # every cell is written before it is read
-    steps = allocate((n_steps, len(STEP_CHANNELS)))
+    rows_held = n_rec if rows_to is None else per_block // record_every + 1
+    out = allocate((rows_held, len(names)))       # every cell is written before it is read
     col_plant = 3 + len(ref_names)
     col_meas = col_plant + len(PLANT_CHANNELS)
     col_sig = col_meas + len(meas_names)
-
-    times = np.arange(n_steps) * dt                     # t_k = k dt, never accumulated
-    loads = sample(load, times)
-    control_times = times[::ctrl_every]
-    refs = (sample_derivatives(reference, control_times) if derivs is not None
-            else np.zeros((len(control_times), 4)))
-    if derivs is None:
-        yd = np.full(n_steps, math.nan)
-    elif ctrl_every == 1:                 # every step is a control instant: y_d is refs' first
-        yd = np.ascontiguousarray(refs[:, 0])
-    else:
-        yd = sample(reference, times)
-    refs[:, 1 + controller.reference_derivatives:] = 0.0   # only what the controller reads
-    align_setpoint(refs, reference, control_times, sensor)
-    hot = plant.hot_args()
+    control_times = np.arange(0, n_steps, ctrl_every) * dt
+    inputs = Inputs(load, reference, sensor, dt, ctrl_every, controller.reference_derivatives,
+                    n_steps if keep_steps else per_block)
+    kept = allocate((n_steps, len(STEP_CHANNELS))) if keep_steps else None
+    totals = _totals(plant, reference, n_steps, controller, ctl_names)
     status = np.zeros(2)
     kernel = controller.kernel(control_times)
+    hot = plant.hot_args()
     if kernel is not None and (sensor is None or hasattr(sensor, "noise")):
-        block = _compiled_block(controller, kernel, hot, loads, refs, yd, n_steps, ctrl_every,
-                                record_every, out, steps, col_plant, col_sig, col_meas,
-                                sensor, len(control_times), status)
+        block = _compiled_block(controller, kernel, hot, inputs, n_steps, ctrl_every,
+                                record_every, out, col_plant, col_sig, col_meas, sensor,
+                                totals, status)
     else:
-        block = _python_block(plant, controller, hot, loads, refs, yd, n_steps, ctrl_every,
-                              record_every, out, steps, col_plant, col_sig, col_meas,
-                              sensor, derivs is not None, status)
-    return _run(plant, controller, block, status, n_steps, ctrl_every, record_every, names,
-                out, steps, progress, observer)
+        block = _python_block(plant, controller, hot, inputs, n_steps, ctrl_every,
+                              record_every, out, col_plant, col_sig, col_meas, sensor,
+                              derivs is not None, totals, status)
+    rows = Rows(out, record_every, rows_to)
+    return _run(plant, controller, block, status, n_steps, ctrl_every, per_block, names, rows,
+                inputs, kept, totals, progress, observer)
 
 
-Block = Callable[[int, int], int]
+class Inputs:
+    """A run's inputs over a window of steps (:meth:`fill`): the load F(t_k) and y_d(t_k) at
+    every physics step, the reference's values (y_d aligned by the sensor's latency, its
+    derivatives as far as the controller reads them) and the sensor's noise draws at every
+    control instant, and the window's per-step channels, into which the steps are recorded
+    before they are totalled. t_k = k dt, never accumulated; each value is the same whatever
+    window it is made in (the noise is drawn in order)."""
 
+    def __init__(self, load: Any, reference: Any, sensor: Any, dt: float, ctrl_every: int,
+                 derivatives: int, size: int) -> None:
+        self.load, self.reference, self.sensor = load, reference, sensor
+        self.dt, self.ctrl_every, self.derivatives = dt, ctrl_every, derivatives
+        self.steps = allocate((size, len(STEP_CHANNELS)))
+        self.s0 = -1
+        self.k1 = -1
+        self.draw_noise = False      # the compiled loop's sensor law takes its draws from here
+
+    def fill(self, k0: int, k1: int) -> None:
+        """The inputs of steps k0..k1-1 (k0 a control instant), from index 0 of each array."""
+        dt, every, reference = self.dt, self.ctrl_every, self.reference
+        times = np.arange(k0, k1) * dt
+        self.loads = np.ascontiguousarray(sample(self.load, times))
+        control_times = np.arange(k0, k1, every) * dt
+        refs = (sample_derivatives(reference, control_times) if reference is not None
+                else np.zeros((len(control_times), 4)))
+        if reference is None:
+            self.yd = np.full(k1 - k0, math.nan)
+        elif every == 1:                  # every step is a control instant: y_d is refs' first
+            self.yd = np.ascontiguousarray(refs[:, 0])
+        else:
+            self.yd = np.ascontiguousarray(sample(reference, times))
+        refs[:, 1 + self.derivatives:] = 0.0      # only what the controller reads
+        align_setpoint(refs, reference, control_times, self.sensor)
+        self.refs = np.ascontiguousarray(refs)
+        self.noise = (np.ascontiguousarray(self.sensor.noise(len(control_times)))
+                      if self.draw_noise else np.zeros((1, 3)))
+        self.s0, self.k1 = k0, k1
+
+    def window(self, k0: int, k1: int) -> None:
+        """Make sure steps k0..k1-1 are in the window: a new window of exactly those steps
+        unless the one made covers them (a whole run's, made once)."""
+        if not self.s0 <= k0 < k1 <= self.k1:
+            self.fill(k0, k1 if self.steps.shape[0] < self.n_total else self.n_total)
+
+    n_total = 0
+
+
+class Rows:
+    """Where a run's rows go: held in ``out`` (row j at j), or, with a ``sink``, written to it
+    block by block (``out`` holds one block's rows from its first, row r0)."""
+
+    def __init__(self, out: np.ndarray, record_every: int, sink: Any) -> None:
+        self.out, self.record_every, self.sink = out, record_every, sink
+        self.r0 = 0
+        self.written = 0
+
+    def start(self, k0: int) -> int:
+        """The first row index of ``out`` for a block from step k0."""
+        if self.sink is not None:
+            self.r0 = -(-k0 // self.record_every)
+        return self.r0
+
+    def end(self, k: int) -> None:
+        """The block reached step k: its rows to the sink."""
+        if self.sink is not None:
+            j1 = -(-k // self.record_every)
+            if j1 > self.r0:
+                self.sink.write(self.out[:j1 - self.r0])
+                self.written = j1
+
+    def held(self, k: int) -> np.ndarray:
+        return self.out[:-(-k // self.record_every)] if self.sink is None else self.out[:0]
+
+
+Block = Callable[[int, int, int, int], int]
+
+
+def _totals(plant: Plant, reference: Any, n_steps: int, controller: Controller,
+            ctl_names: tuple[str, ...]) -> Totals:
+    """The run's totals, with the rated torque and electrical data of the plant that runs, the
+    drive's limits, the reference's period and the controller's estimates with their ranges."""
+    drive = plant.drive_info()
+    n_max, t_max = drive.get("speed_limit_rev_per_s"), drive.get("torque_limit_Nm")
+    tot = Totals(plant.dt, n_steps, plant.params.motor.rated_torque_Nm, plant.params.electrical,
+                 float(getattr(reference, "period_s", math.inf)) if reference is not None
+                 else math.inf,
+                 math.inf if n_max is None else float(n_max),
+                 math.inf if t_max is None else float(t_max))
+    ranges = controller.meta.get("estimate_ranges") or {}
+    tot.estimates = np.array([[ctl_names.index(n), lo, hi] for n, (lo, hi) in ranges.items()
+                              if n in ctl_names], dtype=float).reshape(-1, 3)
+    tot.estimate_steps = np.zeros(len(tot.estimates))
+    return tot
 
 
 def _run(plant: Plant, controller: Controller, block: Block, status: np.ndarray, n_steps: int,
-         ctrl_every: int, record_every: int, names: tuple[str, ...], out: np.ndarray,
-         steps: np.ndarray, progress: Callable[[int, int], None] | None,
+         ctrl_every: int, per_block: int, names: tuple[str, ...], rows: Rows, inputs: Inputs,
+         kept: np.ndarray | None, totals: Totals,
+         progress: Callable[[int, int], None] | None,
          observer: Callable[[Result], None] | None) -> Result:
     """The one orchestration loop, for compiled and Python controllers alike: blocks of about
-    WARNING_POLL_STEPS physics steps (``block(k0, k1)`` runs the closed loop from k0 to k1 and
-    returns the step reached, ``status`` saying why it stopped early), a mechanism's event
-    carried out at the control instant it falls on, and between blocks the divergence checks,
-    MuJoCo's warning counters, ``progress`` and ``observer``."""
+    WARNING_POLL_STEPS physics steps (``block(k0, k1, s0, r0)`` runs the closed loop from k0
+    to k1 and returns the step reached, ``status`` saying why it stopped early), each block's
+    inputs made and its steps totalled, a mechanism's event carried out at the control instant
+    it falls on, and between blocks the divergence checks, MuJoCo's warning counters,
+    ``progress`` and ``observer``."""
     dt = plant.dt
-    per_block = ctrl_every * max(1, -(-WARNING_POLL_STEPS // ctrl_every))
     events = event_steps(plant, dt, ctrl_every, n_steps)
     done: list[dict[str, Any]] = []
-    meta = _meta(plant, controller, n_steps, ctrl_every, record_every, done)
+    meta = _meta(plant, controller, n_steps, ctrl_every, rows.record_every, done)
+    inputs.n_total = n_steps
     k = 0
     try:
         while k < n_steps:
@@ -321,7 +437,14 @@ def _run(plant: Plant, controller: Controller, block: Block, status: np.ndarray,
                 kind = events.pop(0)[1]
                 plant.event(kind)
                 done.append({"t_s": k * dt, "kind": kind})
-            k = block(k, min(k + per_block, n_steps, events[0][0] if events else n_steps))
+            k1 = min(k + per_block, n_steps, events[0][0] if events else n_steps)
+            inputs.window(k, k1)
+            k0 = k
+            k = block(k0, k1, inputs.s0, rows.start(k0))
+            totals.add(inputs.steps, k0 - inputs.s0, k - inputs.s0, k0)
+            if kept is not None:
+                kept[k0:k] = inputs.steps[k0 - inputs.s0:k - inputs.s0]
+            rows.end(k)
             if status[0] == 1.0:
                 raise DivergenceError(k * dt, f"controller command n = {float(status[1])!r} "
                                       "rev/s")
@@ -333,21 +456,22 @@ def _run(plant: Plant, controller: Controller, block: Block, status: np.ndarray,
             if progress is not None:
                 progress(k, n_steps)
             if observer is not None:
-                observer(_partial(names, out, steps, k, record_every, meta))
+                observer(_partial(names, rows, kept, totals, k, meta))
     except DivergenceError as err:
         meta["mujoco_warnings"] = plant.mujoco_warnings()
-        err.partial = _partial(names, out, steps, k, record_every, meta, copy=True)
+        err.partial = _partial(names, rows, kept, totals, k, meta, copy=True)
         err.partial.meta["diverged_at_s"] = err.time_s
         raise
     meta["mujoco_warnings"] = plant.mujoco_warnings()
     meta["energy"] = plant.energy_balance().as_dict()      # twin/physics/energy.py
-    return Result(names, out, meta, steps)
+    if rows.sink is not None:
+        meta["rows_written"] = rows.written
+    return Result(names, rows.held(n_steps), meta, kept, totals)
 
 
-def _compiled_block(controller: Controller, kernel: Any, hot: tuple[Any, ...],
-                    loads: np.ndarray, refs: np.ndarray, yd: np.ndarray, n_steps: int,
-                    ctrl_every: int, record_every: int, out: np.ndarray, steps: np.ndarray,
-                    col_plant: int, col_sig: int, col_meas: int, sensor: Any, n_control: int,
+def _compiled_block(controller: Controller, kernel: Any, hot: tuple[Any, ...], inputs: Inputs,
+                    n_steps: int, ctrl_every: int, record_every: int, out: np.ndarray,
+                    col_plant: int, col_sig: int, col_meas: int, sensor: Any, totals: Totals,
                     status: np.ndarray) -> Block:
     """Blocks of the run in the compiled :func:`compiled_loop` (law and sensor compiled too)."""
     for name, a in (("params", kernel.params), ("state", kernel.state),
@@ -359,25 +483,30 @@ def _compiled_block(controller: Controller, kernel: Any, hot: tuple[Any, ...],
         raise ConfigError(f"controller {controller.name}: kernel signals has "
                           f"{len(kernel.signals)} values for {len(controller.channels)} channels")
     if sensor is None:
-        sensing = (False, np.zeros(N_SENSOR_PARAMS), np.zeros(N_SENSOR_STATE), np.zeros((1, 3)))
+        sp, ss = np.zeros(N_SENSOR_PARAMS), np.zeros(N_SENSOR_STATE)
     else:
-        sensing = (True, sensor.sp, sensor.ss, sensor.noise(n_control))
+        sp, ss = sensor.sp, sensor.ss
     row = np.zeros(len(PLANT_CHANNELS))
-    args = (kernel.function, kernel.params, kernel.state, kernel.signals, *hot, loads, refs, yd)
-    tail = (n_steps, ctrl_every, row, steps, out, record_every, col_plant, col_sig, *sensing,
-            col_meas, status)
-    run = jit.entry(compiled_loop, *args, 0, 0, *tail)
+    head = (kernel.function, kernel.params, kernel.state, kernel.signals, *hot)
+    est, est_steps = totals.estimates, totals.estimate_steps
+    inputs.draw_noise = sensor is not None
+    run = jit.entry(compiled_loop, *head, np.zeros(1), np.zeros((1, 4)), np.zeros(1), 0, 0,
+                    n_steps, ctrl_every, 0, row, inputs.steps, out, 0, record_every, col_plant,
+                    col_sig, sensor is not None, sp, ss, np.zeros((1, 3)), col_meas, est,
+                    est_steps, status)       # typed with arrays of the windows' kinds
 
-    def block(k0: int, k1: int) -> int:
-        return int(run(*args, k0, k1, *tail))
+    def block(k0: int, k1: int, s0: int, r0: int) -> int:
+        return int(run(*head, inputs.loads, inputs.refs, inputs.yd, k0, k1, n_steps,
+                       ctrl_every, s0, row, inputs.steps, out, r0, record_every, col_plant,
+                       col_sig, sensor is not None, sp, ss, inputs.noise, col_meas, est,
+                       est_steps, status))
     return block
 
 
-def _python_block(plant: Plant, controller: Controller, hot: tuple[Any, ...],
-                  loads: np.ndarray, refs: np.ndarray, yd: np.ndarray, n_steps: int,
-                  ctrl_every: int, record_every: int, out: np.ndarray, steps: np.ndarray,
+def _python_block(plant: Plant, controller: Controller, hot: tuple[Any, ...], inputs: Inputs,
+                  n_steps: int, ctrl_every: int, record_every: int, out: np.ndarray,
                   col_plant: int, col_sig: int, col_meas: int, sensor: Any, has_ref: bool,
-                  status: np.ndarray) -> Block:
+                  totals: Totals, status: np.ndarray) -> Block:
     """Blocks of the run with the controller (and the sensor) called from Python at every
     control instant, the compiled plant (:func:`twin.physics.coupling.advance`) in between: what
     :func:`compiled_loop` does, step for step."""
@@ -385,26 +514,33 @@ def _python_block(plant: Plant, controller: Controller, hot: tuple[Any, ...],
     dt = plant.dt
     row = np.zeros(len(PLANT_CHANNELS))
     sig_cols = len(controller.channels)
+    est = [(int(c), lo, hi) for c, lo, hi in totals.estimates.tolist()]
 
-    def block(k: int, k1: int) -> int:
+    def block(k: int, k1: int, s0: int, r0: int) -> int:
+        i0 = s0 // ctrl_every
         while k < k1:
             t = k * dt
-            y = outputs(float(loads[k]))         # x'' under F(t_k)
+            y = outputs(float(inputs.loads[k - s0]))         # x'' under F(t_k)
             if sensor is not None:
                 y = sensor(t, y)
-            ref = tuple(refs[k // ctrl_every].tolist()) if has_ref else None
+            ref = tuple(inputs.refs[k // ctrl_every - i0].tolist()) if has_ref else None
             u = update(t, y, ref)
             if not -1e9 < u < 1e9:
                 status[0], status[1] = 1.0, u
                 return k
             m = min(ctrl_every, n_steps - k)
-            done = advance(*hot, u, loads, yd, k, m, row, steps, out, record_every, col_plant)
-            j0, j1 = -(-k // record_every), -(-(k + done) // record_every)
+            done = advance(*hot, u, inputs.loads, inputs.yd, k, m, s0, row, inputs.steps, out,
+                           r0, record_every, col_plant)
+            j0, j1 = -(-k // record_every) - r0, -(-(k + done) // record_every) - r0
             if j1 > j0:                                   # the rows recorded in this period
                 if sensor is not None:
                     out[j0:j1, col_meas:col_sig] = y
                 if sig_cols:
                     out[j0:j1, col_sig:] = controller.signals
+            for q, (c, lo, hi) in enumerate(est):
+                value = float(controller.signals[c])
+                if value < lo or value > hi:
+                    totals.estimate_steps[q] += done
             if done < m:
                 status[0] = 2.0
                 return int(k + done)
@@ -413,14 +549,16 @@ def _python_block(plant: Plant, controller: Controller, hot: tuple[Any, ...],
     return block
 
 
-def _partial(names: tuple[str, ...], out: np.ndarray, steps: np.ndarray, k: int,
-             record_every: int, meta: dict[str, Any], copy: bool = False) -> Result:
+def _partial(names: tuple[str, ...], rows: Rows, kept: np.ndarray | None, totals: Totals,
+             k: int, meta: dict[str, Any], copy: bool = False) -> Result:
     """The rows of the first k steps: views for an observer, copies for a diverged run's
     partial result."""
-    rows, per_step = out[:-(-k // record_every)], steps[:k]
+    held, per_step = rows.held(k), (kept[:k] if kept is not None else None)
     if copy:
-        rows, per_step = rows.copy(), per_step.copy()
-    return Result(names, rows, dict(meta), per_step)
+        held = held.copy()
+        per_step = per_step.copy() if per_step is not None else None
+        return Result(names, held, dict(meta), per_step, totals.copy())
+    return Result(names, held, dict(meta), per_step, totals)
 
 
 def _meta(plant: Plant, controller: Controller, n_steps: int, ctrl_every: int,
