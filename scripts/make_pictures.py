@@ -10,7 +10,8 @@
   recordings of :data:`VIEWER_SHOTS`' commands, on a virtual screen. Needs
   `apt-get install xvfb mesa-vulkan-drivers` (and xdotool to park the pointer);
 * viewer_live.png (with --viewer): a headless viewer while :data:`LIVE_SHOT`'s run streams to
-  it.
+  it;
+* duty_cycle.png (only, with --duty-cycle): the one-hour duty cycle's temperatures.
 """
 
 from __future__ import annotations
@@ -217,12 +218,62 @@ def viewer_screenshots(out: Path, display: str = ":97") -> None:
         xvfb.terminate()
 
 
+def duty_cycle(path: Path) -> None:
+    """The shipped one-hour duty cycle with the thermal twin on: the oil's and the winding's
+    temperatures, and the heat into the oil with the viscosity ratio, over the hour (its rows
+    written to a file block by block: the run holds none)."""
+    from twin import scenario
+    from twin.physics.thermal import HEAT_LINES
+    from twin.record.rowfile import RowFile
+    from twin.scenario import assembly
+    with tempfile.TemporaryDirectory() as tmp:
+        rows_path = Path(tmp) / "rows.npy"
+        _, m = assembly.execute(scenario.load("duty-cycle-hour"), rows_to=RowFile(rows_path))
+        rows = np.load(rows_path)
+        t_min = rows["t"] / 60.0
+        heat = sum(rows[name] for name in HEAT_LINES)
+        power = np.gradient(heat, rows["t"])
+        fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 5.6), sharex=True)
+        top.plot(t_min, rows["T_oil_C"], color="#e68c1e", label="oil (and housing)")
+        top.plot(t_min, rows["T_winding_C"], color="#dc3c32", label="motor winding")
+        top.axhline(155.0, color="#dc3c32", lw=0.8, ls="--", label="winding limit (class F)")
+        top.set_ylabel("temperature [degC]")
+        top.legend(loc="center right", fontsize=8)
+        top.set_title("duty-cycle-hour: the paper's cycle under F1 for an hour, tuned pi-ad, "
+                      "full fidelity", fontsize=9)
+        window = 200                                    # 20 s: one work cycle
+        kernel = np.ones(window) / window
+        bottom.plot(t_min[window - 1:], np.convolve(power, kernel, mode="valid"),
+                    color="#3c6edc", label="heat into the oil, per cycle [W]")
+        bottom.set_ylabel("heat [W]")
+        bottom.set_xlabel("time [min]")
+        ratio = bottom.twinx()
+        from twin.physics.thermal import viscosity_ratio
+        th = scenario.load("duty-cycle-hour").plant.thermal
+        ratio.plot(t_min, [viscosity_ratio(th, float(t)) for t in rows["T_oil_C"]],
+                   color="#969696", label="viscosity / its 40 degC value")
+        ratio.set_ylabel("viscosity ratio")
+        bottom.legend(loc="upper left", fontsize=8)
+        ratio.legend(loc="upper right", fontsize=8)
+        fig.tight_layout()
+        fig.savefig(path, dpi=80)
+        plt.close(fig)
+    print(f"  oil {m['oil_temperature_end_C']:.1f} degC, winding "
+          f"{m['winding_temperature_max_C']:.1f} degC after the hour")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--viewer", action="store_true",
                     help="also make the viewer screenshots (needs Xvfb)")
+    ap.add_argument("--duty-cycle", action="store_true",
+                    help="only the one-hour duty cycle's temperatures (duty_cycle.png)")
     args = ap.parse_args()
     OUT.mkdir(exist_ok=True)
+    if args.duty_cycle:
+        duty_cycle(OUT / "duty_cycle.png")
+        print(f"wrote {OUT / 'duty_cycle.png'}")
+        return
     if args.viewer:
         viewer_screenshots(OUT)
         live_screenshot(OUT)

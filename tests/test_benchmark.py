@@ -64,7 +64,7 @@ def test_the_command_rate_metrics_of_a_speed_step() -> None:
     """Open loop, a 0 -> 600 rpm speed step: the command's total variation is 10 rev/s over the
     run, and its RMS rate sqrt(sum (delta n)^2 / (h T)) from the per-step commands; the
     reference-less run has no activity ratio."""
-    res, m = assembly.execute(scenario.load("open-loop-step"))
+    res, m = assembly.execute(scenario.load("open-loop-step", ["record_every=1"]))
     u = res["n_cmd"]
     assert m["chattering_rev_per_s2"] == pytest.approx(10.0 / 2.0, rel=1e-12)
     want = math.sqrt(float(np.sum(np.diff(u) ** 2)) / (1e-4 * 2.0))

@@ -244,11 +244,11 @@ SENTINEL = -7.25e301
 ])
 def test_the_loop_writes_every_cell_of_its_result(compiled: bool, changes: dict[str, Any],
                                                   monkeypatch: pytest.MonkeyPatch) -> None:
-    """The result arrays are allocated uninitialised (twin.simulation.runner.allocate): filled with
+    """The result arrays are allocated uninitialised (twin.simulation.blocks.allocate): filled with
     a sentinel instead, no cell of a finished run still holds it, in either loop and every
     recording layout."""
-    from twin.simulation import runner
-    monkeypatch.setattr(runner, "allocate", lambda shape: np.full(shape, SENTINEL))
+    from twin.simulation import blocks
+    monkeypatch.setattr(blocks, "allocate", lambda shape: np.full(shape, SENTINEL))
     scn = scenario.with_changes(scenario.load("simple-sine-f1"), {"duration_s": 0.2, **changes})
     if not compiled:                                           # the Python loop
         ctl_type = type(assembly.build_controller(scn))

@@ -163,7 +163,8 @@ def test_the_gain_margin_is_where_the_nonlinear_twin_starts_to_oscillate() -> No
         scn = scenario.with_changes(base, {
             "controller.kp": ctl.kp * gm * factor, "reference.kind": "step",
             "reference.before_m": 0.2, "reference.after_m": 0.2, "reference.rise_time_s": 1.0,
-            "load.kind": "step", "load.after_N": 200.0, "load.t0_s": 0.05, "duration_s": 3.6})
+            "load.kind": "step", "load.after_N": 200.0, "load.t0_s": 0.05, "duration_s": 3.6,
+            "record_every": 1})
         growth[factor] = _oscillation_growth(scn)
     assert growth[0.9] < 0.95 and growth[1.1] > 1.05, growth
 

@@ -74,7 +74,7 @@ def test_every_series_is_present_and_equals_the_result(run_and_recording) -> Non
     result, path = run_and_recording
     paths = entity_paths(path)
     stride = record.stride_for(result, 1000.0)
-    assert stride == 10
+    assert stride == 1                           # a scenario's rows are at 1 kHz by default
     t_expected = result.t[::stride]
     series = record.series_for(result)
     for must in ("signals/position", "signals/error", "signals/pressure", "signals/motor/speed",

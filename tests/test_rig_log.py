@@ -33,7 +33,8 @@ def logged(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """4 s of pi-ad on the loaded simple sine, logged at a non-uniform ~1 kHz with a 1 um
     encoder's and 0.25 bar transducers' noise."""
     scn = scenario.with_changes(scenario.load("simple-sine-f1"),
-                                {"controller.kind": "pi-ad", "duration_s": 4.0})
+                                {"controller.kind": "pi-ad", "duration_s": 4.0,
+                                 "record_every": 1})
     res, _ = assembly.execute(scn)
     rng = np.random.default_rng(5)
     k = np.sort(rng.choice(np.arange(1, len(res.t)), size=4000, replace=False))

@@ -68,7 +68,7 @@ def test_csv_load_and_sensing(tmp_path: Path) -> None:
                  + "[sensing]\nposition_resolution_m = 1e-6\n")
     scn = scenario.load(f)
     res, m = assembly.execute(scn)
-    assert res["load"][-1] == pytest.approx(2000.0, rel=1e-2)
+    assert res["load"][-1] == pytest.approx(2000.0 * res.t[-1] / 0.05, rel=1e-12)
     assert m["max_abs_error_m"] < 1e-3
 
 

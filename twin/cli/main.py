@@ -119,6 +119,9 @@ def cmd_run(args: argparse.Namespace) -> int:
                               "module:CLASS or ddh_twin.controllers entry point")
     if args.json:
         files.check_writable(Path(args.json), "--json")
+    if args.rows:
+        from twin.record.rowfile import check_path
+        files.check_writable(check_path(args.rows), "--rows")
     recording.check(args, args.json)
     _check_rate(args.series_hz, "--series-hz")
     _check_rate(args.scene_hz, "--scene-hz")
@@ -127,6 +130,19 @@ def cmd_run(args: argparse.Namespace) -> int:
     scn = scenario.load(args.scenario, sets, controller=args.controller, sensing=args.sensing)
     rrd = Path(args.rrd) if args.rrd else None
     recorded = rrd is not None or args.spawn or args.connect
+    if args.rows and (args.spawn or args.connect or rrd is not None):
+        raise ConfigError("--rows: given with a recording (--rrd, --spawn, --connect); "
+                          "allowed: one of the two (a recording draws the rows it holds)")
+    if not recorded and not args.rows and scn.record_every is None:
+        # only the metrics are wanted: few rows held
+        from dataclasses import replace
+
+        from twin.simulation.metrics import METRICS_RECORD_EVERY
+        scn = replace(scn, record_every=max(scn.rows_every, METRICS_RECORD_EVERY))
+    rows_to = None
+    if args.rows:
+        from twin.record.rowfile import RowFile
+        rows_to = RowFile(args.rows)
     observer = None
     if args.spawn or args.connect:          # stream the series while the run goes
         from twin import record
@@ -134,7 +150,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                                                          args.series_hz)
     try:
         result, metrics = assembly.execute(scn, progress=_Progress(scn.duration_s),
-                                           observer=observer)
+                                           observer=observer, rows_to=rows_to)
     except DivergenceError as err:
         if recorded and err.partial is not None:
             _record(rrd, err.partial, scn, args, diverged=str(err), diverged_at_s=err.time_s)
@@ -160,6 +176,9 @@ def cmd_run(args: argparse.Namespace) -> int:
                                           "diverged_at_s": None, "metrics": metrics})
     if args.rrd:
         print(f"recording written to {args.rrd} (open it with: rerun {args.rrd})")
+    if args.rows:
+        print(f"{result.meta['rows_written']} rows written to {args.rows} (every "
+              f"{scn.rows_every} physics steps; numpy.load({args.rows!r})['p_a'], ...)")
     return 0
 
 
@@ -316,6 +335,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a scenario key, e.g. --set load.kind=F1 (repeatable)")
     r.add_argument("--json", help="also write the metrics to this JSON file")
+    r.add_argument("--rows", metavar="FILE.npy",
+                   help="write the run's rows (every record_every-th step, default 1 kHz) to "
+                        "this .npy file block by block instead of holding them")
     recording.add_flags(r)
     r.add_argument("--series-hz", type=float, default=1000.0,
                    help="sample rate of the recorded time series (default 1000)")

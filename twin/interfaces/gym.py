@@ -39,13 +39,8 @@ from twin.physics.coupling import N_PLANT, REC_PLANT, S_FSTOP, STEP, STEP_CHANNE
 from twin.physics.plant import Plant
 from twin.physics.signals import sample, sample_derivatives
 from twin.scenario import assembly
-from twin.simulation.runner import (
-    WARNING_POLL_STEPS,
-    align_setpoint,
-    event_steps,
-    steps_per,
-    whole_steps,
-)
+from twin.simulation.blocks import align_setpoint
+from twin.simulation.runner import WARNING_POLL_STEPS, event_steps, steps_per, whole_steps
 
 #: The observation vector, in order (SI).
 OBSERVATION = ("x_m", "v_m_per_s", "a_m_per_s2", "p_a_Pa", "p_b_Pa", "y_d_m",

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field, fields, replace
 from twin.core.config import Config, choice, num
 from twin.core.errors import ConfigError
 from twin.physics.electrical import Electrical
+from twin.physics.thermal import Thermal
 
 #: The fidelities of the hydraulic circuit (see twin/physics/hydraulics.py).
 FIDELITIES = ("paper", "full")
@@ -302,6 +303,7 @@ class PlantParams:
     circuit: CircuitTopology = field(default_factory=CircuitTopology)
     mechanism: Mechanism = field(default_factory=Mechanism)
     electrical: Electrical = field(default_factory=Electrical)
+    thermal: Thermal = field(default_factory=Thermal)
 
     def __post_init__(self) -> None:
         for f in fields(self):

@@ -17,7 +17,7 @@ import numpy as np
 from twin.core import jit
 from twin.core.config import check_value
 from twin.core.errors import ConfigError, DivergenceError
-from twin.physics import energy, hydraulics, motor, physics_model
+from twin.physics import energy, hydraulics, motor, physics_model, thermal
 from twin.physics.boom import Boom
 from twin.physics.coupling import (
     N_PLANT,
@@ -118,6 +118,8 @@ class Plant:
             model_ptr=int(self.model._address), data_ptr=int(self.data._address),
             general=self.general, gap_a=gap[0], gap_b=gap[1],
             limit_sensor=self._limit_sensor())
+        self.thermal = (thermal.Node(self.params.thermal, self.circuit, self.mechanics)
+                        if self.params.thermal.enabled else None)   # twin/physics/thermal.py
         self.state = np.zeros(N_STATE)
         self._row = np.zeros(N_PLANT)
         self._one_load = np.zeros(1)
@@ -140,6 +142,11 @@ class Plant:
                 d.qfrc_constraint, d.qacc, self._site_xpos, d.sensordata,
                 self.model.dof_frictionloss,
                 self.state)
+
+    def set_coefficients(self, circuit: Any, mechanics: Any) -> None:
+        """Run on with these coefficients (the thermal node's, at the oil's temperature)."""
+        self.circuit, self.mechanics = circuit, mechanics
+        self.model.dof_damping[self._dof] = mechanics.damping
 
     def _has(self, kind: Any, name: str) -> bool:
         return int(mujoco.mj_name2id(self.model, kind, name)) >= 0
@@ -210,14 +217,10 @@ class Plant:
 
     def reset(self, x0: float = 0.0, load0: float = 0.0, n0: float = 0.0,
               p_b0: float | None = None, p_a0: float | None = None) -> None:
-        """Start at rest at x0, by default with the pressures balancing load0 (and the spring,
-        or the mechanism's weight) and every valve shut.
-
-        p_B starts at ``p_b0`` (default: the accumulator's initial pressure, or the tank's, or
-        the nearest pressure to it at which p_A too keeps its valves shut:
-        twin.physics.hydraulics.rest_pressures) and p_A at ``p_a0`` (default: (F + p_B A_B) / A_A,
-        so a held load does not move).
-        """
+        """Start at rest at x0 (the oil at its start temperature), by default with the pressures
+        balancing load0 (and the spring, or the mechanism's weight) and every valve shut: p_B at
+        ``p_b0`` (default: the low side's pressure, or the nearest at which p_A too keeps its
+        valves shut, hydraulics.rest_pressures), p_A at ``p_a0`` (default: (F + p_B A_B) / A_A)."""
         cyl = self.params.cylinder
         x0 = check_value("x0", x0, 0.0, cyl.stroke_m, False, False, "m")
         load0 = check_value("load0", load0, -math.inf, math.inf, True, True, "N")
@@ -226,6 +229,9 @@ class Plant:
             p_b0 = check_value("p_b0", p_b0, -math.inf, math.inf, True, True, "Pa")
         if p_a0 is not None:
             p_a0 = check_value("p_a0", p_a0, -math.inf, math.inf, True, True, "Pa")
+        if self.thermal is not None:                  # the oil at its start temperature
+            self.thermal.reset()
+            self.set_coefficients(*self.thermal.coefficients()[:2])
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[self._qpos_adr] = x0
         if self.boom is not None:
@@ -417,8 +423,7 @@ class Plant:
     @property
     def pressures(self) -> tuple[float, float, float]:
         """(p_A, p_B, p_acc) [Pa] now."""
-        st = self.state
-        return float(st[S_PA]), float(st[S_PB]), float(st[S_PACC])
+        return float(self.state[S_PA]), float(self.state[S_PB]), float(self.state[S_PACC])
 
     @property
     def oil_content_m3(self) -> tuple[float, float]:
@@ -434,15 +439,11 @@ class Plant:
 
     @property
     def circuit_state(self) -> tuple[float, float, float, float, float]:
-        """(p_A [Pa], p_B [Pa], accumulator gas volume [m^3], n [rev/s], speed-loop integral
-        [rev])."""
-        st = self.state
-        return (float(st[S_PA]), float(st[S_PB]), float(st[S_GAS]), float(st[S_N]),
-                float(st[S_Z]))
+        """(p_A [Pa], p_B [Pa], accumulator gas volume [m^3], n [rev/s], speed-loop integral)."""
+        return tuple(float(self.state[i]) for i in (S_PA, S_PB, S_GAS, S_N, S_Z))  # type: ignore
 
     def mujoco_warnings(self) -> dict[str, int]:
         """MuJoCo's warning counters that are not zero (instabilities are not raised by MuJoCo)."""
         numbers = self._warning_numbers          # a live view of MjData.warning[:].number
-        if not numbers.any():
-            return {}
-        return {name: int(numbers[w]) for name, w in _WARNINGS if numbers[w]}
+        return {name: int(numbers[w]) for name, w in _WARNINGS if numbers[w]} if numbers.any() \
+            else {}

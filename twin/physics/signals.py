@@ -294,6 +294,7 @@ class SplineReference:
 def sample(signal: Any, times: np.ndarray) -> np.ndarray:
     """signal(t) at every time: its vectorised ``sample(times)`` when it has one, else one call
     per time (the signals of twin/physics/signals.py have one)."""
+    times = np.asarray(times, dtype=float)
     vectorised = getattr(signal, "sample", None)
     if vectorised is not None:
         return np.ascontiguousarray(vectorised(times), dtype=float)

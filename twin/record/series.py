@@ -56,6 +56,8 @@ SERIES: dict[str, list[tuple[str, str, float]]] = {
     "signals/power_flows": [(label, f"rate:{ch}", 1.0) for ch, label in POWER_LABELS.items()],
     "signals/load": [("F", "load", KN), ("F_hydraulic", "force_hydraulic", KN),
                      ("F_end_stop", "force_end_stop", KN), ("F_friction", "force_friction", KN)],
+    # the thermal twin's (twin/physics/thermal.py), when the plant has one
+    "signals/temperatures": [("T_oil", "T_oil_C", 1.0), ("T_winding", "T_winding_C", 1.0)],
     # what the controller saw (only with a non-ideal sensor model)
     # (and in a replay what the rig logged): the measured value first, drawn under the twin's
     "signals/measured/position": [("x measured", "x_meas", MM), ("x", "x", MM)],
@@ -78,6 +80,7 @@ PANEL_TITLES = {
     "signals/power": "Shaft power [W]", "signals/flows": "Flows [L/min]",
     "signals/power_flows": "Power per component [W]",
     "signals/load": "Load and forces [kN]",
+    "signals/temperatures": "Oil and winding temperatures [degC]",
     "signals/measured/position": "x and x measured [mm]",
     "signals/measured/velocity": "v and v estimated [mm/s]",
     "signals/measured/acceleration": "a and a estimated [m/s^2]",
@@ -276,7 +279,8 @@ SERIES_COLORS = {"p_a": (220, 60, 50), "p_b": (60, 110, 220), "p_acc": (150, 150
                  "x": (60, 110, 220), "y_d": (150, 150, 150), "n": (60, 110, 220),
                  "torque_motor": (220, 60, 50), "torque_pumps": (60, 110, 220),
                  "diff:x": (60, 110, 220), "diff:p_a": (220, 60, 50),
-                 "diff:p_b": (60, 110, 220)}
+                 "diff:p_b": (60, 110, 220), "T_oil_C": (230, 140, 30),
+                 "T_winding_C": (220, 60, 50)}
 ESTIMATE_COLOR, NOMINAL_COLOR, TRUE_COLOR = (230, 140, 30), (150, 150, 150), (60, 110, 220)
 SPARE_COLORS = [(80, 180, 80), (200, 120, 220), (230, 200, 60), (60, 200, 200)]
 

@@ -71,7 +71,7 @@ def execute(scn: Scenario, progress: Any = None, observer: Any = None, *,
     try:
         result = simulate(b.plant, b.controller, b.load, scn.duration_s,
                           reference=b.reference, control_period_s=scn.controller_period_s,
-                          record_every=scn.record_every, sensor=b.sensor,
+                          record_every=scn.rows_every, sensor=b.sensor,
                           x0=scn.x0_m, p_a0=scn.p_a0_Pa, p_b0=scn.p_b0_Pa,
                           progress=progress, observer=observer, keep_steps=keep_steps,
                           rows_to=rows_to)

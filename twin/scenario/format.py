@@ -9,7 +9,7 @@ Format (every key optional unless marked; unknown keys are errors)::
     duration_s = 20.0                 # required
     dt_s = 1e-4                       # physics step
     x0_m = 0.0                        # start position; default y_d(0), else 0
-    record_every = 1                  # keep every k-th physics step in the result
+    record_every = 10                 # keep every k-th physics step (default: rows at 1 kHz)
     seed = 0                          # for sensor noise
 
     [plant.cylinder]                  # any field of twin.physics.params: cylinder, fluid, pumps,
@@ -59,6 +59,10 @@ from twin.physics.signal_configs import (
 )
 from twin.scenario.plant_keys import perturb_table, perturbed, plant_table
 
+#: The default rate of a result's rows [Hz] (a recording's series are drawn at it; the
+#: metrics come from every physics step whatever the row rate, twin/simulation/totals.py).
+ROW_RATE_HZ = 1000.0
+
 #: The sections of a scenario file (everything else is a top-level key).
 SECTIONS = ("plant", "perturb", "controller", "reference", "load", "sensing")
 
@@ -82,7 +86,9 @@ class Scenario(Config):
     dt_s: float = num(1e-4, "s", "physics step", 0.0, 1e-2, hi_open=False)
     x0_m: float | None = num(None, "m", "start position (default: y_d(0), else 0)", 0.0,
                              math.inf, False, optional=True)
-    record_every: int = integer(1, "keep every k-th physics step in the result", lo=1)
+    record_every: int | None = integer(None, "keep every k-th physics step in the result "
+                                       "(default: rows at 1 kHz, ROW_RATE_HZ)", lo=1,
+                                       optional=True)
     p_a0_bar: float | None = num(None, "bar", "initial chamber A pressure, absolute (default: "
                                  "the one that holds load(0))", 0.0, 1e4, False, False,
                                  optional=True)
@@ -119,7 +125,7 @@ class Scenario(Config):
         plant = self.plant                     # the perturbed plant must be valid too
         from twin.simulation.runner import check_size, whole_steps
         n_steps = whole_steps(self.duration_s, self.dt_s)
-        check_size(n_steps, self.record_every)
+        check_size(n_steps, self.rows_every)
         stroke = plant.cylinder.stroke_m
         if self.x0_m is not None and self.x0_m > stroke:
             raise ConfigError(f"x0_m: got {self.x0_m:g} m; allowed: within the stroke "
@@ -129,6 +135,14 @@ class Scenario(Config):
                 _check_reference(self.reference, self.dt_s, n_steps, stroke)
             except TypeError:                  # a config holding a list: not hashable
                 _check_reference.__wrapped__(self.reference, self.dt_s, n_steps, stroke)
+
+    @property
+    def rows_every(self) -> int:
+        """The row interval the run keeps [physics steps]: ``record_every``, or by default the
+        one of ROW_RATE_HZ (at least every step)."""
+        if self.record_every is not None:
+            return self.record_every
+        return max(1, round(1.0 / (ROW_RATE_HZ * self.dt_s)))
 
     def controller_config(self) -> ControllerConfig:
         """The controller's config as it runs: with ``tuned = true`` the committed tuned values

@@ -10,6 +10,7 @@ import numpy as np
 from twin.physics.electrical import DRIVE_KEYS, drive_summary
 from twin.physics.electrical import PASS as DRIVE_PASS
 from twin.physics.energy import LINE_KEYS as ENERGY_LINE_KEYS
+from twin.physics.thermal import LEDGER_KEYS as THERMAL_KEYS
 from twin.simulation.runner import Result
 
 #: When only the metrics are wanted a run keeps every 100th row in its result (the metrics come
@@ -26,7 +27,8 @@ METRIC_KEYS = (
     "chattering_rev_per_s2", "rms_command_rate_rev_per_s2", "share_at_limit",
     "reference_activity_rev_per_s2", "command_activity_ratio", "estimate_outside_range_share",
 ) + tuple(f"energy_{key}_J" for key in ENERGY_LINE_KEYS) + (
-    "energy_losses_J", "energy_stored_J", "loss_share", "energy_closure_relative") + DRIVE_KEYS
+    "energy_losses_J", "energy_stored_J", "loss_share", "energy_closure_relative") + DRIVE_KEYS \
+    + THERMAL_KEYS
 
 
 def summarize(result: Result, *,
@@ -85,6 +87,7 @@ def summarize(result: Result, *,
     out.update(energy_metrics(result.meta.get("energy")))
     out.update(drive_summary({k: o[k] for k in DRIVE_PASS}, n_steps, dt, tot.electrical,
                              tot.rated_torque_Nm, out.get("energy_input_J")))
+    out.update(result.meta.get("thermal") or {})     # the thermal node's, when on
     return out
 
 
@@ -96,9 +99,18 @@ def reference_activity(reference: object, kff_rev_per_m: float, duration_s: floa
     if reference is None or duration_s <= 0.0:
         return math.nan
     from twin.physics.signals import sample_derivatives
-    t = np.arange(round(duration_s / period_s)) * period_s
-    rate = sample_derivatives(reference, t)[:, 1]
-    return float(kff_rev_per_m * np.sum(np.abs(np.diff(rate))) / duration_s)
+    n = round(duration_s / period_s)
+    total, last = 0.0, math.nan
+    for k0 in range(0, n, _CHUNK):           # in chunks: a long run's instants are many
+        rate = sample_derivatives(reference, np.arange(k0, min(n, k0 + _CHUNK)) * period_s)[:, 1]
+        if k0:
+            total += abs(float(rate[0]) - last)
+        total += float(np.sum(np.abs(np.diff(rate))))
+        last = float(rate[-1])
+    return float(kff_rev_per_m * total / duration_s)
+
+
+_CHUNK = 1_000_000
 
 
 def energy_metrics(balance: dict[str, Any] | None) -> dict[str, float]:

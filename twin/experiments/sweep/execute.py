@@ -33,7 +33,7 @@ def run_one(sweep: Sweep, run: Run, rrd_dir: str | None = None) -> dict[str, Any
     def make() -> Any:
         scn = sweep.scenario_of(run)
         if not rrd_dir:         # only the metrics are kept: they come from every step anyway
-            scn = replace(scn, record_every=max(scn.record_every, METRICS_RECORD_EVERY))
+            scn = replace(scn, record_every=max(scn.rows_every, METRICS_RECORD_EVERY))
         return scn
 
     def keep(scn: Any, result: Any) -> None:       # observes: a recording of the run
