@@ -97,8 +97,22 @@ def time_boom() -> tuple[float, int]:
     return time.perf_counter() - t0, round(scn.duration_s / scn.dt_s)
 
 
+def time_boom_floor() -> float:
+    """us per step of a bare compiled mj_step loop on the boom plant's own model (physics-only,
+    configured as boom-lift runs it): the boom's floor."""
+    scn = scenario.load("boom-lift")
+    n = round(scn.duration_s / scn.dt_s)
+    plant = Plant(scn.plant, None, scn.dt_s)
+    plant.reset(x0=0.1)
+    m, d = plant.model, plant.data
+    _mj_loop(m._address, d._address, 10)
+    t0 = time.perf_counter()
+    _mj_loop(m._address, d._address, n)
+    return (time.perf_counter() - t0) / n * 1e6
+
+
 def time_recording_write() -> float:
-    """Writing the .rrd of the 20 s paper case, every step recorded, at the default rates."""
+    """Writing the .rrd of the 20 s paper case at its default rows (1 kHz) and rates."""
     scn = scenario.load(CASE)
     result, _ = assembly.execute(scn)
     model = mujoco.MjModel.from_xml_path(str(model_path()))
@@ -270,7 +284,7 @@ def peak_rss_mb(duration: float) -> tuple[float, float]:
             f"r, _ = assembly.execute(scenario.load('{CASE}', ('fidelity=full', "
             f"'duration_s={duration}'))); "
             "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]; "
-            "print(int(hwm.split()[1]) / 1024, (r.data.nbytes + r.steps.nbytes) / 2**20)")
+            "print(int(hwm.split()[1]) / 1024, r.data.nbytes / 2**20)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     rss, arrays = out.stdout.split()
     return float(rss), float(arrays)
@@ -327,8 +341,11 @@ def main() -> None:
           f"{statistics.median(ends):.3f} s (min {min(ends):.3f}, max {max(ends):.3f})")
     booms = [time_boom() for _ in range(args.repeats)]
     us = [w / k * 1e6 for w, k in booms]
+    floors = [time_boom_floor() for _ in range(args.repeats)]
+    boom_floor = statistics.median(floors)
     print(f"boom (boom-lift, ABSMC): {statistics.median(us):.2f} us per physics step "
-          f"({min(us):.2f}-{max(us):.2f}), end to end")
+          f"({min(us):.2f}-{max(us):.2f}), end to end; its own bare mj_step "
+          f"{boom_floor:.2f} us: {statistics.median(us) / boom_floor:.2f}x")
     writes = [time_recording_write() for _ in range(args.repeats)]
     print(f"writing the 20 s recording (1 kHz series, 50 Hz scene): median "
           f"{statistics.median(writes):.3f} s (min {min(writes):.3f}, max {max(writes):.3f})")
@@ -353,8 +370,8 @@ def main() -> None:
     print(f"Monte-Carlo speed-up, 2 threads over 1: {rates[2] / rates[1]:.2f}x")
     for dur in (20.0, 100.0):
         rss, arrays = peak_rss_mb(dur)
-        print(f"peak memory, {dur:g} s full-fidelity run: {rss:.0f} MB = recorded arrays "
-              f"{arrays:.0f} MB + {rss - arrays:.0f} MB")
+        print(f"peak memory, {dur:g} s full-fidelity run (rows at 1 kHz): {rss:.0f} MB = "
+              f"recorded rows {arrays:.0f} MB + {rss - arrays:.0f} MB")
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -181,3 +182,28 @@ def test_pi_ad_redesigned_for_the_boom_tracks_it() -> None:
     _, m = assembly.execute(scn)
     assert m["rms_error_m"] < 2e-5
     assert m["max_abs_error_after_settle_m"] < 5e-4
+
+
+@pytest.mark.parametrize("changes", [
+    {"controller.kind": "absmc"},
+    {"controller.kind": "pi-ad", "sensing.preset": "realistic"},
+    {"controller.kind": "pid", "fidelity": "full", "plant.cylinder.coulomb_friction_N": 200.0,
+     "plant.cylinder.breakaway_friction_N": 300.0},
+])
+def test_the_step_reuses_the_forward_pass_of_its_acceleration_bit_for_bit(
+        changes: dict[str, Any], monkeypatch: pytest.MonkeyPatch) -> None:
+    """A mechanism's x'' comes from MuJoCo's forward pass at the control instant; the step then
+    runs only mj_step's check and integrator (issue 32): every channel of every step is the
+    same as with mj_step run whole (twin.physics.plant.REUSE_FORWARD off), with every step a
+    control instant, at 2 kHz with realistic sensing, and with seal friction; the pick's
+    events included."""
+    from twin.physics import plant as plant_module
+    runs = []
+    for reuse in (True, False):
+        monkeypatch.setattr(plant_module, "REUSE_FORWARD", reuse)
+        scn = scenario.with_changes(scenario.load("boom-pick"), {
+            "duration_s": 10.3, "record_every": 1, **changes})   # the pick at 10 s
+        runs.append(assembly.execute(scn, keep_steps=True)[0])
+    assert np.array_equal(runs[0].data, runs[1].data, equal_nan=True)
+    assert np.array_equal(runs[0].steps, runs[1].steps, equal_nan=True)
+    assert runs[0].meta["events"]

@@ -21,7 +21,8 @@ TH = Thermal(enabled=True)
 def test_a_constant_loss_settles_at_ambient_plus_p_over_ha_with_time_constant_c_over_ha() -> None:
     """Constant P in 0.1 s steps (the runner's blocks) for 10 tau: T(t) = T_amb + P/G (1 -
     exp(-t/tau)) at every step (the scheme is the exact solution: 1e-12 relative to the rise,
-    measured 3e-15); at t = tau the rise is 1 - 1/e of P/G and at 10 tau within 0.5 % of it."""
+    measured 4e-13 over the 403 000 blocks); at t = tau the rise is 1 - 1/e of P/G and at
+    10 tau within 0.5 % of it."""
     c, g, amb, p = TH.capacity_J_per_K, TH.conductance_W_per_K, 40.0, 60.0
     tau = c / g
     h = 0.1
@@ -44,7 +45,7 @@ def test_a_constant_loss_settles_at_ambient_plus_p_over_ha_with_time_constant_c_
 
 def test_heat_in_equals_stored_plus_convected() -> None:
     """A varying power over 2 000 blocks: the convected heat (its own closed form) plus
-    C (T_end - T_0) is the heat in to round-off (1e-12 of the heat in)."""
+    C (T_end - T_0) is the heat in to round-off (1e-12 of the heat in; measured 2.3e-13)."""
     c, g, amb = TH.capacity_J_per_K, TH.conductance_W_per_K, 25.0
     t, heat, conv = 30.0, 0.0, 0.0
     for k in range(2000):

@@ -87,22 +87,28 @@ def _mujoco_library() -> Path:
 
 
 _LIB = _mujoco_library()
+#: MuJoCo's C functions the compiled step calls, each (const mjModel*, mjData*) -> void:
+#: mj_step, and for a step whose forward pass is already done (twin.physics.coupling) its
+#: remaining parts, mj_checkAcc and the integrators mj_Euler and mj_implicit.
 mj_step: Any
 mj_forward: Any
+mj_checkAcc: Any  # noqa: N816 (MuJoCo's names)
+mj_Euler: Any  # noqa: N816
+mj_implicit: Any
+_C_FUNCTIONS = ("mj_step", "mj_forward", "mj_checkAcc", "mj_Euler", "mj_implicit")
 if DISABLED:
     _c = ctypes.CDLL(str(_LIB))
-    mj_step = _c.mj_step
-    mj_step.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-    mj_step.restype = None
-    mj_forward = _c.mj_forward
-    mj_forward.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-    mj_forward.restype = None
+    for _name in _C_FUNCTIONS:
+        _f = getattr(_c, _name)
+        _f.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+        _f.restype = None
+        globals()[_name] = _f
 else:
     import llvmlite.binding as _llvm  # type: ignore[import-untyped]
 
     _llvm.load_library_permanently(str(_LIB))
-    mj_step = types.ExternalFunction("mj_step", types.void(types.intp, types.intp))
-    mj_forward = types.ExternalFunction("mj_forward", types.void(types.intp, types.intp))
+    for _name in _C_FUNCTIONS:
+        globals()[_name] = types.ExternalFunction(_name, types.void(types.intp, types.intp))
 
 
 if DISABLED:

@@ -52,17 +52,22 @@ PLANT_CHANNELS = (
 #: Indices of a plant row by channel name (``row[ROW.p_a]``; compile-time constants).
 ROW: Any = namedtuple("Row", PLANT_CHANNELS)(*range(len(PLANT_CHANNELS)))
 
+#: MuJoCo's mjtIntegrator values the step tells apart.
+INTEGRATOR_EULER, INTEGRATOR_RK4 = 0, 1
+
 #: A pressure beyond this magnitude [Pa] (100 000 bar) is taken as divergence.
 PRESSURE_BOUND_PA = 1e10
 
 #: The plant's state vector (``Plant.state``), by position: position [m], velocity [m/s],
 #: pressures [Pa], accumulator gas volume [m^3], shaft speed [rev/s], speed-loop integral [rev],
 #: the last step's end-stop and friction forces [N], the oil contents [m^3 at p0] (entrained-air
-#: fluid), the values a step rejected as divergence (p_A, p_B [Pa], v [m/s]), then from S_E0
-#: the cumulative energies of twin.physics.energy.ENERGY_CHANNELS [J] since the last reset.
+#: fluid), the values a step rejected as divergence (p_A, p_B [Pa], v [m/s]), 1 when a
+#: mechanism's forward pass of now is done (:func:`acceleration`; the step then only
+#: integrates), then from S_E0 the cumulative energies of twin.physics.energy.ENERGY_CHANNELS
+#: [J] since the last reset.
 (S_X, S_V, S_PA, S_PB, S_PACC, S_GAS, S_N, S_Z, S_FSTOP, S_FFRIC, S_SA, S_SB,
- S_BAD_PA, S_BAD_PB, S_BAD_V) = range(15)
-S_E0 = 15
+ S_BAD_PA, S_BAD_PB, S_BAD_V, S_FWD) = range(16)
+S_E0 = 16
 N_STATE = S_E0 + N_ENERGY
 N_PLANT = len(PLANT_CHANNELS)
 
@@ -91,6 +96,7 @@ class Mechanics(NamedTuple):
     gap_a: int               # sites whose distance is the closed loop's gap (-1: none)
     gap_b: int
     limit_sensor: int        # a mechanism's jointlimitfrc sensor of the slide (-1: none)
+    integrator: int          # MuJoCo's opt.integrator (mjtIntegrator); -1: always mj_step
 
 
 @njit
@@ -98,11 +104,13 @@ def acceleration(m: Mechanics, ctrl: Any, qacc: Any, state: Any, load: float) ->
     """x'' now [m/s^2] under the load ``load`` acting now. The slide (model/ddh.xml): Newton's
     law (p_A A_A - p_B A_B - B v - k x - F + F_stop + F_friction) / M, the constraint forces
     (end stops, seal friction) those of the last step. A mechanism: MuJoCo's forward dynamics
-    with the forces of now (mj_forward), the slide's qacc."""
+    with the forces of now (mj_forward), the slide's qacc; the step that follows with the same
+    forces then only integrates (:func:`plant_step`)."""
     if m.general:
         ctrl[m.act_hydraulic] = state[S_PA] * m.area_a - state[S_PB] * m.area_b
         ctrl[m.act_load] = load
         jit.mj_forward(m.model_ptr, m.data_ptr)
+        state[S_FWD] = 1.0
         return float(qacc[m.dof])
     return float((state[S_PA] * m.area_a - state[S_PB] * m.area_b - m.damping * state[S_V]
                   - m.spring * state[S_X] - load + state[S_FSTOP] + state[S_FFRIC]) / m.mass)
@@ -136,12 +144,28 @@ def plant_step(m: Mechanics, c: Circuit, dr: Drive, dt: float, qpos: Any, qvel: 
         a = 0.0
     else:
         a = acceleration(m, ctrl, qacc, state, load)   # x'' at t_k with the load of t_k
+    # a mechanism's forward pass of now done by acceleration() with these very forces: the
+    # step's own would repeat it to the bit (same state, controls and warm start), so only
+    # mj_step's rest runs: the acceleration check and the integrator
+    done = (m.general and state[S_FWD] == 1.0 and ctrl[m.act_hydraulic] == f_hyd
+            and ctrl[m.act_load] == load and m.integrator >= 0
+            and m.integrator != INTEGRATOR_RK4)
+    state[S_FWD] = 0.0
     ctrl[m.act_hydraulic] = f_hyd
     ctrl[m.act_load] = load
     if m.friction:                                 # the Stribeck level at v_k
         r_v = v / m.stribeck_v
-        frictionloss[m.dof] = m.coulomb + (m.static - m.coulomb) * math.exp(-r_v * r_v)
-    jit.mj_step(m.model_ptr, m.data_ptr)
+        level = m.coulomb + (m.static - m.coulomb) * math.exp(-r_v * r_v)
+        done = done and frictionloss[m.dof] == level
+        frictionloss[m.dof] = level
+    if done:
+        jit.mj_checkAcc(m.model_ptr, m.data_ptr)
+        if m.integrator == INTEGRATOR_EULER:
+            jit.mj_Euler(m.model_ptr, m.data_ptr)
+        else:
+            jit.mj_implicit(m.model_ptr, m.data_ptr)
+    else:
+        jit.mj_step(m.model_ptr, m.data_ptr)
     if m.general:
         a = qacc[m.dof]
     gap = 0.0

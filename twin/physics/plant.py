@@ -58,6 +58,11 @@ def model_path(name: str = "ddh.xml") -> Path:
     return p
 
 
+#: A mechanism's step reuses the forward pass its x'' was read from (coupling.plant_step);
+#: False: every step runs mj_step whole (a test compares the two, bit for bit).
+REUSE_FORWARD = True
+
+
 def shipped_model(params: PlantParams) -> Path:
     """The shipped MJCF of a plant's mechanism (``mechanism.model``): model/ddh.xml, the slide,
     or model/boom.xml."""
@@ -117,7 +122,8 @@ class Plant:
             act_hydraulic=self._act_hydraulic, act_load=self._act_load,
             model_ptr=int(self.model._address), data_ptr=int(self.data._address),
             general=self.general, gap_a=gap[0], gap_b=gap[1],
-            limit_sensor=self._limit_sensor())
+            limit_sensor=self._limit_sensor(),
+            integrator=int(self.model.opt.integrator) if REUSE_FORWARD else -1)
         self.thermal = (thermal.Node(self.params.thermal, self.circuit, self.mechanics)
                         if self.params.thermal.enabled else None)   # twin/physics/thermal.py
         self.state = np.zeros(N_STATE)
@@ -331,12 +337,10 @@ class Plant:
     def mechanism_info(self) -> dict[str, Any] | None:
         """The mechanism a result's scene is drawn with: None for the slide; for the boom its
         model and payload (mass, and the pick angle at which it waits on its stand)."""
-        if self.boom is None:
-            return None
         mech = self.params.mechanism
-        return {"model": "boom", "payload_kg": mech.payload_kg if self.boom.has_payload
-                else 0.0, "pick_angle_deg": mech.pick_angle_deg,
-                "attached_at_start": mech.attach_s == 0.0}
+        return None if self.boom is None else {
+            "model": "boom", "payload_kg": mech.payload_kg if self.boom.has_payload else 0.0,
+            "pick_angle_deg": mech.pick_angle_deg, "attached_at_start": mech.attach_s == 0.0}
 
     # -- the mechanism (twin.physics.boom.Boom) ----------------------------------------------------
     def events(self) -> list[tuple[float, str]]:
@@ -408,9 +412,8 @@ class Plant:
     def divergence(self) -> DivergenceError:
         """The error for the step :func:`advance` rejected (its values are in the state)."""
         st = self.state
-        return DivergenceError(float(self.data.time),
-                               f"p_A = {st[S_BAD_PA]:.4g} Pa, p_B = {st[S_BAD_PB]:.4g} Pa, "
-                               f"v = {st[S_BAD_V]:.4g} m/s")
+        return DivergenceError(float(self.data.time), f"p_A = {st[S_BAD_PA]:.4g} Pa, p_B = "
+                               f"{st[S_BAD_PB]:.4g} Pa, v = {st[S_BAD_V]:.4g} m/s")
 
     # -- observers ------------------------------------------------------------------------------
     def outputs(self, load: float) -> tuple[float, float, float, float, float]:
@@ -430,10 +433,9 @@ class Plant:
         """Oil in chambers A and B as the volume it fills at fluid.air_reference_pressure_Pa
         [m^3] (its mass over the density there): the chambers' states in the entrained-air
         model; V / v(p) from the pressures in the linear model."""
-        c, st = self.circuit, self.state
+        c, st, x = self.circuit, self.state, float(self.state[S_X])
         if c.air:
             return float(st[S_SA]), float(st[S_SB])
-        x = float(st[S_X])
         return (self._volume_a(x) * math.exp((st[S_PA] - c.air_p0) / c.beta),
                 self._volume_b(x) * math.exp((st[S_PB] - c.air_p0) / c.beta))
 
@@ -445,5 +447,4 @@ class Plant:
     def mujoco_warnings(self) -> dict[str, int]:
         """MuJoCo's warning counters that are not zero (instabilities are not raised by MuJoCo)."""
         numbers = self._warning_numbers          # a live view of MjData.warning[:].number
-        return {name: int(numbers[w]) for name, w in _WARNINGS if numbers[w]} if numbers.any() \
-            else {}
+        return {name: int(numbers[w]) for name, w in _WARNINGS if numbers[w]}
