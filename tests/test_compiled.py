@@ -256,3 +256,28 @@ def test_the_loop_writes_every_cell_of_its_result(compiled: bool, changes: dict[
     result, _ = assembly.execute(scn, keep_steps=True)
     assert result.steps is not None and len(result.steps) == 2000
     assert not (result.data == SENTINEL).any() and not (result.steps == SENTINEL).any()
+
+
+def test_the_entry_cache_keys_what_numba_types() -> None:
+    """twin.core.jit.entry keys its cache by what decides numba's type (dtype, dimensions,
+    layout, writability; a tuple's items; a cfunc's signature): the cached entry point is the
+    one numba's own typing finds, and arrays numba types differently get different keys."""
+    import numba
+
+    from twin.core import jit
+    a = np.zeros((4, 3))
+    ro = a.copy()
+    ro.setflags(write=False)
+    keys = {jit._type_key(x) for x in (a, a[:, 0], a.T, ro, np.zeros(3), np.zeros(3, np.int64))}
+    assert len(keys) == 6
+    assert len({numba.typeof(x) for x in (a, a[:, 0], a.T, ro, np.zeros(3),
+                                           np.zeros(3, np.int64))}) == 6
+    plant = Plant()
+    args = (*plant.hot_args(), 0.0, np.zeros(1), np.zeros(1), 0, 1, 0, np.zeros(43),
+            np.zeros((1, 11)), np.zeros((1, 46)), 0, 1, 3)
+    from twin.physics.coupling import advance
+    first = jit.entry(advance, *args)
+    sig = tuple(numba.typeof(x) for x in args)
+    assert jit.entry(advance, *args) is first is advance.overloads[sig].entry_point
+    with pytest.raises(TypeError):
+        jit._type_key(object())

@@ -31,6 +31,7 @@ from typing import Any
 
 import mujoco
 import numba
+import numpy as np
 from numba import types
 
 #: True when NUMBA_DISABLE_JIT=1: the decorated functions run as plain Python.
@@ -159,10 +160,41 @@ def entry(dispatcher: Any, *args: Any) -> Callable[..., Any]:
     call compiles (or loads the cache); :func:`announce` says so on the terminal."""
     if DISABLED:
         return dispatcher   # type: ignore[no-any-return]
+    try:                    # numba.typeof of ~40 arguments costs ~1 ms a run: keyed cheaper
+        key = (dispatcher, tuple(_type_key(a) for a in args))
+    except TypeError:
+        key = None
+    if key is not None and key in _ENTRIES:
+        return _ENTRIES[key]  # type: ignore[no-any-return]
     announce(dispatcher)
     sig = tuple(numba.typeof(a) for a in args)  # type: ignore[no-untyped-call]
     dispatcher.compile(sig)
-    return dispatcher.overloads[sig].entry_point  # type: ignore[no-any-return]
+    found = dispatcher.overloads[sig].entry_point
+    if key is not None:
+        _ENTRIES[key] = found
+    return found  # type: ignore[no-any-return]
+
+
+#: Entry points found by :func:`entry`, by dispatcher and the arguments' :func:`_type_key`.
+_ENTRIES: dict[Any, Any] = {}
+
+
+def _type_key(a: Any) -> Any:
+    """What decides numba's type of an argument, cheaply: an array's dtype, dimensions,
+    layout, writability and alignment; a scalar's Python type; a tuple's type and its items'
+    keys; a cfunc's signature. TypeError for anything else (then typed by numba itself)."""
+    if isinstance(a, np.ndarray):
+        f = a.flags
+        return ("array", a.dtype.str, a.ndim, f.c_contiguous, f.f_contiguous, f.writeable,
+                f.aligned)
+    if isinstance(a, (bool, int, float, complex)):
+        return type(a)
+    if isinstance(a, tuple):
+        return (type(a),) + tuple(_type_key(x) for x in a)
+    sig = getattr(a, "_sig", None)
+    if sig is not None and type(a).__name__ == "CFunc":
+        return ("cfunc", str(sig))
+    raise TypeError(type(a).__name__)
 
 
 _said = [False]
