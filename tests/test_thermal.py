@@ -5,6 +5,7 @@ following the viscosity ratio, and a run heated by exactly its loss lines."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -120,3 +121,17 @@ def test_bad_thermal_data_is_refused() -> None:
     with pytest.raises(ConfigError, match=r"plant.thermal.housing_area_m2"):
         scenario.load("simple-sine-f1", ["plant.thermal.housing_area_m2=0"])
     assert thermal.HEAT_LINES[0] == "energy_pump_a_J"
+
+
+def test_the_gym_and_the_fmu_refuse_the_thermal_node(tmp_path: Path) -> None:
+    """Neither steps through the runner, which exchanges with the node: refused, not ignored."""
+    import twin.interfaces.gym as tg
+    env = tg.DDHEnv("simple-sine-f1", ("duration_s=0.05", "plant.thermal.enabled=true"))
+    with pytest.raises(ConfigError, match=r"^plant.thermal.enabled: got true in a Gymnasium"):
+        env.reset(seed=0)
+    pytest.importorskip("pythonfmu")
+    from twin.interfaces import fmu
+    with pytest.raises(ConfigError, match=r"^plant.thermal.enabled: got true for export-fmu"):
+        fmu.export("simple-sine-f1", ["plant.thermal.enabled=true"], tmp_path / "t.fmu")
+    assert not any(k.startswith("plant.thermal.") for k in fmu.parameters(
+        scenario.load("simple-sine-f1")))

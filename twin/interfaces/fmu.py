@@ -194,6 +194,8 @@ def parameters(scn: Any) -> dict[str, tuple[float, str, str]]:
     from dataclasses import fields
     out = {}
     for sec in fields(scn.nominal):
+        if sec.name == "thermal":          # the runner's thermal node: not in an FMU
+            continue
         part = getattr(scn.nominal, sec.name)
         for f in fields(part):
             value = getattr(part, f.name)
@@ -264,6 +266,9 @@ def export(source: str, sets: list[str], out: Path) -> Path:
         raise ConfigError(f"export-fmu: scenario {scn.name} drives the "
                           f"{scn.plant.mechanism.model}; allowed: mechanism.model = cylinder "
                           "(model/ddh.xml, the slide)")
+    if scn.plant.thermal.enabled:
+        raise ConfigError("plant.thermal.enabled: got true for export-fmu; allowed: false (the "
+                          "thermal node exchanges with the circuit in ddh-twin's runner only)")
     text = scenario.write(scenario.with_changes(scn, {"description": f"{scn.description} (as an "
                                                                     "FMU)"}),
                         [f"{source}, baked into an FMU by ddh-twin export-fmu"])
