@@ -280,7 +280,7 @@ def peak_rss_mb(duration: float) -> tuple[float, float]:
     Read from VmHWM in /proc/self/status: ru_maxrss would carry over this (large) parent's
     peak through fork and exec on Linux.
     """
-    code = ("from twin import assembly, scenario; "
+    code = ("from twin import scenario; from twin.scenario import assembly; "
             f"r, _ = assembly.execute(scenario.load('{CASE}', ('fidelity=full', "
             f"'duration_s={duration}'))); "
             "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]; "
