@@ -12,7 +12,7 @@ import pytest
 from twin import scenario
 from twin.physics.signals import simple_sine
 from twin.scenario import assembly
-from twin.simulation.runner import align_setpoint
+from twin.simulation.blocks import align_setpoint
 
 
 class _Latency:
