@@ -244,3 +244,21 @@ def test_a_structural_option_is_fixed_for_the_search_and_kept(tmp_path: Path) ->
     with pytest.raises(ConfigError, match=r"^--option: got 'kp' for pi-ad; allowed: "
                                           r"feedforward$"):
         tune.check_options("pi-ad", {"kp": 1.0})
+
+
+def test_several_noise_seeds_per_training_case() -> None:
+    """--seeds-per-case K: with noisy sensing each training case runs under K seeds (its own
+    s and s + 1000 j), the latency cases once; a noiseless preset is left as it is; 0 refused."""
+    from twin.experiments.cases import TRAINING
+    from twin.experiments.tune import training_set
+    one = training_set("realistic")
+    three = training_set("realistic", seeds_per_case=3)
+    assert len(one) == len(TRAINING) + 2 and len(three) == 3 * len(TRAINING) + 2
+    seeds = [c.changes["seed"] for c in three if not c.survival_only]
+    assert len(set(seeds)) == len(seeds) == 3 * len(TRAINING)
+    assert seeds[:3] == [1, 1001, 2001]
+    assert [c.changes for c in three if c.survival_only] == [
+        c.changes for c in one if c.survival_only]
+    assert training_set("ideal", seeds_per_case=3) == training_set("ideal")
+    with pytest.raises(ConfigError, match=r"^--seeds-per-case: got 0; allowed: an integer >= 1$"):
+        training_set("realistic", seeds_per_case=0)

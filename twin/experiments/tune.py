@@ -222,10 +222,24 @@ def plan(n_dims: int, n_cases: int, generations: int) -> tuple[int, int]:
     return pop, pop * n_cases * generations
 
 
-def training_set(sensing: str, base: Sequence[Case] = TRAINING) -> tuple[Case, ...]:
-    """The training cases of a setting: ``base`` and, when the sensing preset has a latency of d
+def training_set(sensing: str, base: Sequence[Case] = TRAINING,
+                 seeds_per_case: int = 1) -> tuple[Case, ...]:
+    """The training cases of a setting: ``base`` (each run under ``seeds_per_case`` noise seeds
+    when the sensing preset is noisy: its own seed s and s + 1000 j for j = 1 .. k - 1; a
+    noiseless preset's runs do not depend on a seed) and, when the preset has a latency of d
     samples, the latency-mismatch cases: the nominal plant on the first case's run with the
     sensors lagging d + 1 and d - 1 (when d >= 1) samples, the setpoint aligned to d."""
+    if isinstance(seeds_per_case, bool) or not isinstance(seeds_per_case, int) \
+            or seeds_per_case < 1:
+        raise ConfigError(f"--seeds-per-case: got {seeds_per_case!r}; allowed: an integer >= 1")
+    noisy = any(k.endswith(("_noise_Pa", "_noise_m", "_resolution_m")) and v
+                for k, v in PRESETS[sensing].items())
+    if noisy and seeds_per_case > 1:
+        base = tuple(Case(f"{c.name}, seed {int(c.changes.get('seed', 0)) + 1000 * j}",
+                          c.scenario, {**c.changes,
+                                       "seed": int(c.changes.get("seed", 0)) + 1000 * j},
+                          c.survival_only)
+                     for c in base for j in range(seeds_per_case))
     d = int(PRESETS[sensing].get("delay_samples", 0))
     if d == 0 or not base:
         return tuple(base)
@@ -266,13 +280,14 @@ def check_options(kind: str, options: Mapping[str, Any]) -> dict[str, Any]:
 def tune(kind: str, fidelity: str, sensing: str, *, generations: int = GENERATIONS,
          seed: int = 0, workers: int = 2, journal: Path | None = None,
          training: Sequence[Case] | None = None, options: Mapping[str, Any] | None = None,
-         say: Callable[[str], None] | None = None) -> Tuning:
+         say: Callable[[str], None] | None = None, seeds_per_case: int = 1) -> Tuning:
     """Tune ``kind`` for (fidelity, sensing) by the procedure of the module doc, its structural
-    ``options`` fixed."""
+    ``options`` fixed; ``seeds_per_case`` noise seeds per training case (:func:`training_set`)."""
     from scipy.optimize import differential_evolution
     check_setting(kind, fidelity, sensing)
     fixed = check_options(kind, options or {})
-    training = training_set(sensing) if training is None else tuple(training)
+    training = (training_set(sensing, seeds_per_case=seeds_per_case) if training is None
+                else tuple(training))
     dims = dimensions(kind)
     pop, budget = plan(len(dims), len(training), generations)
     generations -= 1                       # scipy's maxiter: the generations after the first
@@ -325,7 +340,7 @@ def tune(kind: str, fidelity: str, sensing: str, *, generations: int = GENERATIO
                       "generations"),
         "search_space": {d.label: [d.tunable.lo, d.tunable.hi, d.tunable.scale] for d in dims},
         "budget_runs": budget, "runs": int(res.nfev) * len(training), "seed": seed,
-        "protocol": PROTOCOL, "options": dict(options or {}),
+        "protocol": PROTOCOL, "options": dict(options or {}), "seeds_per_case": seeds_per_case,
         "objective": ("worst RMS error over the training cases [m]; a diverged run costs "
                       "1 + (1 - t/T); a run at a drive limit more than "
                       f"{LIMIT_SHARE:.0%} of the time, with a command activity above "
@@ -415,7 +430,7 @@ def command(args: Any) -> int:
         if not path.exists():
             check_writable(path, what)
     dims = dimensions(args.kind)
-    training = training_set(args.sensing)
+    training = training_set(args.sensing, seeds_per_case=args.seeds_per_case)
     pop, runs = plan(len(dims), len(training), args.generations)
     print(f"tuning {args.kind} for {args.fidelity} fidelity, {args.sensing} sensing: "
           f"{len(dims)} parameters, population {pop}, {args.generations} generations, "
@@ -426,7 +441,7 @@ def command(args: Any) -> int:
     try:
         result = tune(args.kind, args.fidelity, args.sensing, generations=args.generations,
                       options=options, seed=args.seed, workers=args.workers,
-                      journal=journal, say=stderr)
+                      journal=journal, say=stderr, seeds_per_case=args.seeds_per_case)
     except KeyboardInterrupt:
         print(f"ddh-twin: tuning interrupted; the same command resumes from {journal}",
               file=sys.stderr)
