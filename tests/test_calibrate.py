@@ -178,3 +178,44 @@ def test_cli_bad_requests_are_one_line(tmp_path: Path, extra: list[str], key: st
     r = run_cli("calibrate", str(path), "--scenario", "open-loop-step", *extra)
     assert r.returncode == 2 and key in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_the_residuals_correlation_time() -> None:
+    """Geyer's initial positive sequence: white noise 1 (measured 0.97-1.03 over seeds),
+    an AR(1) of coefficient phi (1 + phi) / (1 - phi) (9 at phi = 0.8; within 10 %), a
+    concatenation of channels each its own."""
+    rng = np.random.default_rng(11)
+    white = [calibrate.correlation_time(rng.normal(size=20_000), 1) for _ in range(5)]
+    assert all(0.9 < t < 1.1 for t in white), white
+    x = np.zeros(50_000)
+    e = rng.normal(size=x.size)
+    for k in range(1, x.size):
+        x[k] = 0.8 * x[k - 1] + e[k]
+    assert calibrate.correlation_time(x, 1) == pytest.approx(9.0, rel=0.1)
+    both = calibrate.correlation_time(np.concatenate([x, rng.normal(size=x.size) * x.std()]), 2)
+    assert both == pytest.approx(5.0, rel=0.15)                   # equal weights: (9 + 1) / 2
+
+
+def test_model_error_is_named_and_widens_the_intervals() -> None:
+    """A log of a plant with seal friction (60 N Coulomb, 80 N break-away) the fitted model
+    lacks: the residual is correlated (tau measured 50 samples against 1 on the twin's own
+    log) and above the noise (misfit 3.76 against 1.04): reported as model error, the
+    bulk modulus's interval 4.5x as wide (0.52 % against 0.11 %). It still misses the
+    generating value (biased 0.66 % by the friction against a 0.26 % half-width): widening for
+    correlation does not remove a model's bias (docs/usage.md)."""
+    t = np.arange(0.0, 0.9 + 1e-9, 1e-3)
+    n = np.interp(t, [k[0] for k in KNOTS], [k[1] for k in KNOTS])
+    true = {"plant.fluid.bulk_modulus_Pa": 1.1e9, "plant.cylinder.damping_N_s_per_m": 400.0}
+    own = rig_log.synthesize(scenario.with_changes(_base(), true), t, n, seed=1)
+    rub = rig_log.synthesize(scenario.with_changes(_base(), {
+        **true, "plant.cylinder.coulomb_friction_N": 60.0,
+        "plant.cylinder.breakaway_friction_N": 80.0}), t, n, seed=1)
+    keys_wanted = list(true)
+    cals = [calibrate.calibrate(log, _base(), calibrate.fit_keys(_base(), keys_wanted, {}, log),
+                                workers=2, intervals={keys_wanted[0]}, starts=1)
+            for log in (own, rub)]
+    assert cals[0].correlation_time == pytest.approx(1.0, abs=0.05) and not cals[0].model_error
+    assert cals[1].correlation_time > 25.0 and cals[1].model_error   # measured 1.004 and 50.3
+    w = [(c.estimates[0].hi95 - c.estimates[0].lo95) / c.estimates[0].value for c in cals]
+    assert w[1] > 3.0 * w[0]                                  # measured 4.5x
+    assert "model error dominates" in calibrate_report.report(cals[1])

@@ -27,7 +27,12 @@ and the median of ten noisy samples biased the damping by 3 % with an interval t
 truth (tested).
 
 After the fit the misfit scale s^2 = max(1, |r|^2 / (N - p)) widens every
-interval when the model does not reach the noise level (model error is not noise).
+interval when the model does not reach the noise level (model error is not noise), and so does
+the residuals' correlation: a residual of model error is a smooth signal, not N independent
+draws, so its integrated autocorrelation time tau (:func:`correlation_time`, Geyer's initial
+positive sequence per channel) divides N into N / tau effective samples and multiplies s^2 by
+max(1, tau) (1 for the white noise of a log the model can reach: today's intervals). A misfit
+s^2 above MODEL_ERROR_MISFIT is reported as model error.
 
 **Intervals.** For each parameter the profile: fixed at values stepping away from the optimum,
 the others refitted, until |r|^2 / s^2 has risen by chi^2_1(0.95) = 3.84; the crossing
@@ -49,6 +54,7 @@ import numpy as np
 from twin import scenario
 from twin.core.errors import ConfigError, DivergenceError
 from twin.rig import log as rig_log
+from twin.rig.residual_stats import MODEL_ERROR_MISFIT, correlation_time, noise_level
 from twin.scenario.plant_keys import plant_key, plant_value
 
 #: chi^2 with one degree of freedom at 95 %: the profile's rise that bounds an interval.
@@ -133,16 +139,6 @@ def fit_keys(scn: Any, keys: list[str], bounds: dict[str, tuple[float, float]],
     if len({k.key for k in out}) != len(out):
         raise ConfigError("--fit: a key given twice; allowed: each key once")
     return out
-
-
-def noise_level(y: np.ndarray) -> float:
-    """sigma of white noise on a signal smooth at the sampling rate (module doc): the median
-    absolute third difference over 0.6745 sqrt(20) (a third difference of white noise has the
-    variance 20 sigma^2; a motion's contributes its jerk dt^3, and the median ignores the
-    corners of its ramps)."""
-    d = np.abs(np.diff(y, 3))
-    s = float(np.median(d)) / (0.6745 * math.sqrt(20.0)) if d.size else 0.0
-    return max(s, 1e-9 * (float(np.ptp(y)) + 1e-300))
 
 
 @dataclass
@@ -342,6 +338,15 @@ class Calibration:
     validate: tuple[float, float] | None
     residuals_train: list[rig_log.Residual]
     residuals_validate: list[rig_log.Residual]
+    correlation_time: float = 1.0  # tau of the residuals [samples] (1: white)
+
+    @property
+    def n_effective(self) -> float:     # the independent samples: n / max(1, tau)
+        return self.n / max(1.0, self.correlation_time)
+
+    @property
+    def model_error(self) -> bool:      # the misfit far above the log's noise: model error
+        return self.scale > MODEL_ERROR_MISFIT
 
     def values(self) -> dict[str, float]:
         """The calibrated keys: each estimate, but a key the log cannot identify (its
@@ -424,13 +429,16 @@ def calibrate(log: rig_log.RigLog, scn: Any, keys: list[FitKey], drive: str = "s
     p = len(keys)
     u_hat, cost = _global(problem, starts)
     scale = max(1.0, cost / max(problem.n - p, 1))
-    se, corr = gauss_newton(problem.jacobian(u_hat), scale)
+    r_hat = problem.residual(u_hat)
+    tau = correlation_time(r_hat, len(problem.channels))
+    widened = scale * max(1.0, tau)          # the residuals' correlation, module doc
+    se, corr = gauss_newton(problem.jacobian(u_hat, r_hat), widened)
     estimates = []
     for i, k in enumerate(keys):
         value = k.start * math.exp(float(u_hat[i]))
         lo = hi = None
         if intervals is True or (intervals and k.key in intervals):
-            lo_u, hi_u = _profile(problem, u_hat, i, cost, scale, float(se[i]))
+            lo_u, hi_u = _profile(problem, u_hat, i, cost, widened, float(se[i]))
             lo = None if lo_u is None else k.start * math.exp(lo_u)
             hi = None if hi_u is None else k.start * math.exp(hi_u)
         estimates.append(Estimate(k.key, k.start, value, lo, hi, float(se[i])))
@@ -438,4 +446,5 @@ def calibrate(log: rig_log.RigLog, scn: Any, keys: list[FitKey], drive: str = "s
     result, _ = rig_log.replay(log, fitted, drive)
     return Calibration(estimates, corr, cost, problem.n, scale, problem.runs, train, validate,
                        rig_log.residuals(result, log, train),
-                       rig_log.residuals(result, log, validate) if validate else [])
+                       rig_log.residuals(result, log, validate) if validate else [],
+                       correlation_time=tau)

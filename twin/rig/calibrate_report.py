@@ -4,6 +4,7 @@ TOML (twin/rig/calibrate.py fits)."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +29,12 @@ def report(cal: Calibration) -> str:
         for e, row in zip(cal.estimates, cal.correlation, strict=True):
             lines.append(f"  {e.key:38s} " + " ".join(f"{v:6.3f}" for v in row))
     lines.append(f"cost |r|^2 = {cal.cost:.4g} over {cal.n} weighted residuals (misfit scale "
-                 f"{cal.scale:.3g}), {cal.runs} runs")
+                 f"{cal.scale:.3g}; correlation time {cal.correlation_time:.3g} samples, "
+                 f"{cal.n_effective:.0f} effective), {cal.runs} runs")
+    if cal.model_error:
+        lines.append(f"model error dominates: the residual's RMS is "
+                     f"{math.sqrt(cal.scale):.2g} x the noise the log shows; the intervals are "
+                     "widened by the misfit and the residuals' correlation")
     lines.append(f"training window {cal.train[0]:g}-{cal.train[1]:g} s:")
     lines.append(rig_log.report(cal.residuals_train))
     if cal.validate:
