@@ -229,17 +229,14 @@ def training_set(sensing: str, base: Sequence[Case] = TRAINING,
     noiseless preset's runs do not depend on a seed) and, when the preset has a latency of d
     samples, the latency-mismatch cases: the nominal plant on the first case's run with the
     sensors lagging d + 1 and d - 1 (when d >= 1) samples, the setpoint aligned to d."""
-    if isinstance(seeds_per_case, bool) or not isinstance(seeds_per_case, int) \
-            or seeds_per_case < 1:
+    if type(seeds_per_case) is not int or seeds_per_case < 1:
         raise ConfigError(f"--seeds-per-case: got {seeds_per_case!r}; allowed: an integer >= 1")
-    noisy = any(k.endswith(("_noise_Pa", "_noise_m", "_resolution_m")) and v
-                for k, v in PRESETS[sensing].items())
-    if noisy and seeds_per_case > 1:
-        base = tuple(Case(f"{c.name}, seed {int(c.changes.get('seed', 0)) + 1000 * j}",
-                          c.scenario, {**c.changes,
-                                       "seed": int(c.changes.get("seed", 0)) + 1000 * j},
-                          c.survival_only)
-                     for c in base for j in range(seeds_per_case))
+    if seeds_per_case > 1 and any(k.endswith(("_noise_Pa", "_noise_m", "_resolution_m")) and v
+                                  for k, v in PRESETS[sensing].items()):     # a noisy preset
+        seeds = [(c, int(c.changes.get("seed", 0)) + 1000 * j)
+                 for c in base for j in range(seeds_per_case)]
+        base = tuple(Case(f"{c.name}, seed {s}", c.scenario, {**c.changes, "seed": s},
+                          c.survival_only) for c, s in seeds)
     d = int(PRESETS[sensing].get("delay_samples", 0))
     if d == 0 or not base:
         return tuple(base)
@@ -286,8 +283,7 @@ def tune(kind: str, fidelity: str, sensing: str, *, generations: int = GENERATIO
     from scipy.optimize import differential_evolution
     check_setting(kind, fidelity, sensing)
     fixed = check_options(kind, options or {})
-    training = (training_set(sensing, seeds_per_case=seeds_per_case) if training is None
-                else tuple(training))
+    training = tuple(training or training_set(sensing, seeds_per_case=seeds_per_case))
     dims = dimensions(kind)
     pop, budget = plan(len(dims), len(training), generations)
     generations -= 1                       # scipy's maxiter: the generations after the first
