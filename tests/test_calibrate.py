@@ -181,7 +181,7 @@ def test_cli_bad_requests_are_one_line(tmp_path: Path, extra: list[str], key: st
 
 
 def test_the_residuals_correlation_time() -> None:
-    """Geyer's initial positive sequence: white noise 1 (measured 0.97-1.03 over seeds),
+    """Geyer's initial positive sequence: white noise 1 (measured 0.99-1.07 over seeds),
     an AR(1) of coefficient phi (1 + phi) / (1 - phi) (9 at phi = 0.8; within 10 %), a
     concatenation of channels each its own."""
     rng = np.random.default_rng(11)
@@ -191,9 +191,9 @@ def test_the_residuals_correlation_time() -> None:
     e = rng.normal(size=x.size)
     for k in range(1, x.size):
         x[k] = 0.8 * x[k - 1] + e[k]
-    assert calibrate.correlation_time(x, 1) == pytest.approx(9.0, rel=0.1)
+    assert calibrate.correlation_time(x, 1) == pytest.approx(9.0, rel=0.1)   # measured -4.4 %
     both = calibrate.correlation_time(np.concatenate([x, rng.normal(size=x.size) * x.std()]), 2)
-    assert both == pytest.approx(5.0, rel=0.15)                   # equal weights: (9 + 1) / 2
+    assert both == pytest.approx(5.0, rel=0.12)   # equal weights: (9 + 1) / 2; measured -4 %
 
 
 def test_model_error_is_named_and_widens_the_intervals() -> None:

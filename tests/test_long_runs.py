@@ -26,12 +26,14 @@ SHORT_S = 0.7
 
 
 def _same(a: dict[str, float], b: dict[str, float], what: str) -> None:
+    """The same metrics to the last bit (the issue asks 1e-12; the sums are added in the same
+    order whatever the rows or blocks, so they are bit-identical, measured and asserted)."""
     assert a.keys() == b.keys(), what
     for k in a:
         if isinstance(a[k], float) and math.isnan(a[k]):
             assert math.isnan(b[k]), (what, k)
         else:
-            assert b[k] == pytest.approx(a[k], rel=1e-12, abs=0.0), (what, k)
+            assert b[k] == a[k], (what, k)
 
 
 @pytest.mark.parametrize("name", sorted(shipped()))

@@ -30,7 +30,7 @@ DP_T = V.transition_bar * BAR
 def test_the_orifice_law_is_the_closed_form_beyond_the_transition() -> None:
     """q = C_d A sqrt(2 dp / rho) with C_d A sqrt(2 / rho) = k a: the rated point exactly, and
     any opening and drop beyond the transition to round-off (the issue asks 1e-9; measured
-    2.2e-16, asserted 2e-15)."""
+    2.2e-16, asserted 5e-16)."""
     q = land_flows(1.0, 35.0 * BAR, 0.0, 0.0, 35.0 * BAR, K, 0.0, 0.0, DP_T)
     assert q[0] == pytest.approx(40.0 * L_PER_MIN, rel=1e-12)     # P->A at the rated drop
     assert q[3] == pytest.approx(40.0 * L_PER_MIN, rel=1e-12)     # B->T
@@ -40,7 +40,7 @@ def test_the_orifice_law_is_the_closed_form_beyond_the_transition() -> None:
         for dp in (2.0 * BAR, 50.0 * BAR, 210.0 * BAR):
             q_pa = land_flows(a, dp, 0.0, 0.0, 0.0, K, 0.0, 0.0, DP_T)[0]
             closed = cd * a * area_max * math.sqrt(2.0 * dp / rho)
-            assert q_pa == pytest.approx(closed, rel=2e-15), (a, dp)
+            assert q_pa == pytest.approx(closed, rel=5e-16), (a, dp)
 
 
 def test_the_laminar_blend_is_continuous_odd_and_monotone() -> None:
@@ -78,7 +78,7 @@ def test_laps_make_a_dead_band_or_a_flow_at_centre() -> None:
 def test_merritts_flow_gain_and_pressure_coefficients() -> None:
     """A matched, symmetric, critically lapped valve at x_v > 0: Q_L through P->A equals
     B->T at p_A = (p_s + p_L)/2, p_B = (p_s - p_L)/2, and its central differences are
-    Merritt's K_q and K_c (5e-10; measured 6e-11, the differences' own error)."""
+    Merritt's K_q and K_c (2e-10; measured 6e-11, the differences' own error)."""
     p_s = 140.0 * BAR
 
     def q_load(x_v: float, p_l: float) -> float:
@@ -90,8 +90,8 @@ def test_merritts_flow_gain_and_pressure_coefficients() -> None:
         h, hp = 1e-6, 1e-3 * BAR
         dq_dx = (q_load(x_v + h, p_l) - q_load(x_v - h, p_l)) / (2 * h)
         dq_dp = (q_load(x_v, p_l + hp) - q_load(x_v, p_l - hp)) / (2 * hp)
-        assert dq_dx == pytest.approx(k_q, rel=5e-10)
-        assert -dq_dp == pytest.approx(k_c, rel=5e-10)
+        assert dq_dx == pytest.approx(k_q, rel=2e-10)
+        assert -dq_dp == pytest.approx(k_c, rel=2e-10)
         assert k_p == pytest.approx(2.0 * (p_s - p_l) / x_v, rel=1e-12)
 
 
@@ -120,8 +120,8 @@ def test_the_spool_responds_at_its_datasheet_bandwidth() -> None:
         basis = np.column_stack([np.sin(2 * np.pi * f * t_arr[keep]),
                                  np.cos(2 * np.pi * f * t_arr[keep])])
         (s, c), *_ = np.linalg.lstsq(basis, x_arr[keep], rcond=None)
-        assert math.hypot(s, c) / 0.01 == pytest.approx(gain, rel=2e-5)
-        assert -math.degrees(math.atan2(c, s)) == pytest.approx(lag, abs=1e-3)
+        assert math.hypot(s, c) / 0.01 == pytest.approx(gain, rel=5e-6)
+        assert -math.degrees(math.atan2(c, s)) == pytest.approx(lag, abs=1e-8)
     assert 1.0 / (2.0 * zeta) == pytest.approx(0.7142857)
     x, v = 0.0, 0.0
     for _ in range(20_000):

@@ -93,7 +93,7 @@ def test_the_laminar_leakage_and_damping_follow_the_viscosity_ratio() -> None:
 
 def test_a_run_heats_its_oil_by_exactly_its_loss_lines() -> None:
     """A loaded full-fidelity run of 5 s: the node's heat in is the sum of the balance's heat
-    lines (1e-12), the ledger closes (1e-11 of the heat in), the oil warms, and the run is the
+    lines (1e-12), the ledger closes (3e-12 of the heat in), the oil warms, and the run is the
     same as with the node off until the first block (0.1 s) ends."""
     on = scenario.load("simple-sine-f1", ["fidelity=full", "duration_s=5.0",
                                           "controller.kind=pi-ad",
@@ -104,7 +104,7 @@ def test_a_run_heats_its_oil_by_exactly_its_loss_lines() -> None:
              "cylinder_leakage", "seal_friction", "damping")
     heat = sum(e[f"{k}_J"] for k in lines)
     assert m["heat_in_J"] == pytest.approx(heat, rel=1e-12)
-    assert abs(m["heat_closure_J"]) < 1e-11 * m["heat_in_J"]      # measured 1e-12
+    assert abs(m["heat_closure_J"]) < 3e-12 * m["heat_in_J"]      # measured 1.0e-12
     assert m["oil_temperature_end_C"] > 40.0
     t_oil = result["T_oil_C"]
     assert t_oil[0] == 40.0 and np.all(np.diff(t_oil) >= 0.0)

@@ -142,9 +142,12 @@ class Inputs:
     window it is made in (the noise is drawn in order)."""
 
     def __init__(self, load: Any, reference: Any, sensor: Any, dt: float, ctrl_every: int,
-                 derivatives: int, size: int) -> None:
+                 derivatives: int, size: int, n_steps: int) -> None:
+        """``size`` steps per window: the run's ``n_steps`` (one window, made once) or a
+        block's."""
         self.load, self.reference, self.sensor = load, reference, sensor
         self.dt, self.ctrl_every, self.derivatives = dt, ctrl_every, derivatives
+        self.whole = n_steps if size >= n_steps else 0
         self.steps = allocate((size, len(STEP_CHANNELS)))
         self.s0 = -1
         self.k1 = -1
@@ -175,9 +178,7 @@ class Inputs:
         """Make sure steps k0..k1-1 are in the window: a new window of exactly those steps
         unless the one made covers them (a whole run's, made once)."""
         if not self.s0 <= k0 < k1 <= self.k1:
-            self.fill(k0, k1 if self.steps.shape[0] < self.n_total else self.n_total)
-
-    n_total = 0
+            self.fill(k0, self.whole or k1)
 
 
 class Rows:

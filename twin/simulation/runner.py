@@ -227,7 +227,7 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
     col_sig = col_meas + len(meas_names)
     control_times = ControlTimes(n_steps, ctrl_every, dt)
     inputs = Inputs(load, reference, sensor, dt, ctrl_every, controller.reference_derivatives,
-                    n_steps if keep_steps else per_block)
+                    n_steps if keep_steps else per_block, n_steps)
     kept = blocks.allocate((n_steps, len(STEP_CHANNELS))) if keep_steps else None
     totals = make_totals(plant, reference, n_steps, controller, ctl_names)
     status = np.zeros(2)
@@ -263,7 +263,6 @@ def _run(plant: Plant, controller: Controller, block: Block, status: np.ndarray,
     events = event_steps(plant, dt, ctrl_every, n_steps)
     done: list[dict[str, Any]] = []
     meta = _meta(plant, controller, n_steps, ctrl_every, rows.record_every, done)
-    inputs.n_total = n_steps
     heat = (Heat(plant, totals, ctrl_every * max(1, -(-round(THERMAL_EXCHANGE_S / dt)
                                                        // ctrl_every)), n_steps)
             if plant.thermal is not None else None)
