@@ -185,9 +185,10 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
     Memory: the run's inputs (load, reference, noise) are made and its per-step channels
     accumulated block by block (``Result.totals``), so a run holds only its rows, every
     ``record_every``-th step; ``keep_steps`` keeps every step's channels too
-    (``Result.steps``), and ``rows_to`` (an object with ``write(rows)``, e.g.
-    :class:`twin.record.rowfile.RowFile`) takes the rows block by block instead of the result
-    holding them (its ``data`` then has none; no ``observer`` then).
+    (``Result.steps``), and ``rows_to`` (an object with ``open(names, n_rows)``,
+    ``write(rows)`` and ``close()``, e.g. :class:`twin.record.rowfile.RowFile`) takes the rows
+    block by block instead of the result holding them (its ``data`` then has none; no
+    ``observer`` then; closed also when the run diverges).
     """
     dt = plant.dt
     duration_s = check_value("duration_s", duration_s, 0.0, 1e5, True, False, "s")
