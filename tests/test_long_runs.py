@@ -43,13 +43,21 @@ def test_the_metrics_do_not_depend_on_rows_or_blocks(name: str, tmp_path: Path,
     every_step, m1 = assembly.execute(replace(scn, record_every=1), keep_steps=True)
     _, m37 = assembly.execute(replace(scn, record_every=37))
     _same(m1, m37, "record_every 37")
-    rows = RowFile(tmp_path / "rows.npy")
-    streamed, m_file = assembly.execute(replace(scn, record_every=1), rows_to=rows)
-    _same(m1, m_file, "rows to a file")
-    written = np.load(tmp_path / "rows.npy")
-    assert written.dtype.names == every_step.names and len(streamed) == 0
-    for j, n in enumerate(every_step.names):
-        assert np.array_equal(written[n], every_step.data[:, j], equal_nan=True), n
+    for suffix in (".npy", ".parquet"):
+        path = tmp_path / f"rows{suffix}"
+        streamed, m_file = assembly.execute(replace(scn, record_every=1), rows_to=RowFile(path))
+        _same(m1, m_file, f"rows to a {suffix} file")
+        assert len(streamed) == 0
+        if suffix == ".npy":
+            written = np.load(path)
+            columns = {n: written[n] for n in written.dtype.names}
+        else:
+            import pyarrow.parquet as pq
+            table = pq.read_table(path)
+            columns = {n: table.column(n).to_numpy() for n in table.column_names}
+        assert tuple(columns) == every_step.names
+        for j, n in enumerate(every_step.names):
+            assert np.array_equal(columns[n], every_step.data[:, j], equal_nan=True), n
     monkeypatch.setattr(runner, "WARNING_POLL_STEPS", 333)   # other blocks (and events)
     _, m_blocks = assembly.execute(scn)
     _same(m1, m_blocks, "blocks of 333 steps")
@@ -88,6 +96,11 @@ def test_a_diverged_run_writes_its_rows_up_to_the_divergence(tmp_path: Path) -> 
                         20.0, x0=0.01, rows_to=RowFile(path))
     rows = np.load(path)
     assert 0 < len(rows) <= round(err.value.time_s / 4e-3) + 1
+    import pyarrow.parquet as pq
+    with pytest.raises(DivergenceError):
+        runner.simulate(Plant(None, "paper", dt=4e-3), OpenLoop(Constant(5.0)), Constant(0.0),
+                        20.0, x0=0.01, rows_to=RowFile(tmp_path / "d.parquet"))
+    assert pq.read_table(tmp_path / "d.parquet").num_rows == len(rows)
     assert rows["t"][-1] <= err.value.time_s and np.isfinite(rows["x"]).all()
     assert err.value.partial is not None and err.value.partial.totals is not None
     assert err.value.partial.totals.steps_done == len(rows)

@@ -178,7 +178,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"recording written to {args.rrd} (open it with: rerun {args.rrd})")
     if args.rows:
         print(f"{result.meta['rows_written']} rows written to {args.rows} (every "
-              f"{scn.rows_every} physics steps; numpy.load({args.rows!r})['p_a'], ...)")
+              f"{scn.rows_every} physics steps, a float64 column per channel in SI)")
     return 0
 
 
@@ -335,9 +335,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a scenario key, e.g. --set load.kind=F1 (repeatable)")
     r.add_argument("--json", help="also write the metrics to this JSON file")
-    r.add_argument("--rows", metavar="FILE.npy",
+    r.add_argument("--rows", metavar="FILE.parquet",
                    help="write the run's rows (every record_every-th step, default 1 kHz) to "
-                        "this .npy file block by block instead of holding them")
+                        "this .parquet (or .npy) file block by block instead of holding them")
     recording.add_flags(r)
     r.add_argument("--series-hz", type=float, default=1000.0,
                    help="sample rate of the recorded time series (default 1000)")

@@ -1,13 +1,15 @@
 """A run's rows written to a file block by block as the run goes (``ddh-twin run --rows
-FILE.npy``; ``simulate(rows_to=RowFile(...))``), so a long run at a fine row rate holds none of
-them: a NumPy ``.npy`` file of one record per row with a float64 field per channel (the
-result's names: ``t``, ``x``, ``p_a``, ... in SI units), readable without the twin::
+FILE.parquet`` or ``FILE.npy``; ``simulate(rows_to=RowFile(...))``), so a long run at a fine row
+rate holds none of them: a float64 column per channel (the result's names: ``t``, ``x``,
+``p_a``, ... in SI units), readable without the twin::
 
-    rows = numpy.load("run.npy", mmap_mode="r")     # rows["t"], rows["p_a"], ...
+    rows = pyarrow.parquet.read_table("run.parquet")     # or pandas.read_parquet, polars, ...
+    rows = numpy.load("run.npy", mmap_mode="r")          # rows["t"], rows["p_a"], ...
 
-The header is written first with room for every row the run can have and rewritten at
-:meth:`RowFile.close` with the rows written (a diverged run's file holds the rows up to the
-divergence, and says so by its length).
+Parquet: row groups of PARQUET_ROW_GROUP rows, written as they fill (so at most one group is
+held). NumPy: one record per row; the header is written first with room for every row the run
+can have and rewritten at :meth:`RowFile.close` with the rows written. Either way a diverged
+run's file holds the rows up to the divergence.
 """
 
 from __future__ import annotations
@@ -22,10 +24,15 @@ from twin.core.errors import ConfigError
 _MAGIC = b"\x93NUMPY\x01\x00"       # format 1.0: a 2-byte header length
 
 
+#: The rows of a Parquet row group (about 30 MB of a run's ~60 channels).
+PARQUET_ROW_GROUP = 65_536
+
+
 def check_path(path: str | Path) -> Path:
-    """A row file's path, or a ConfigError when it is not a .npy file's."""
-    if Path(path).suffix != ".npy":
-        raise ConfigError(f"--rows: got {str(path)!r}; allowed: a file name ending in .npy")
+    """A row file's path, or a ConfigError when it is not a .parquet or .npy file's."""
+    if Path(path).suffix not in (".parquet", ".npy"):
+        raise ConfigError(f"--rows: got {str(path)!r}; allowed: a file name ending in "
+                          ".parquet or .npy")
     return Path(path)
 
 
@@ -48,10 +55,18 @@ class RowFile:
             raise ConfigError(f"--rows: cannot write {str(self.path)!r} ({err.strerror}); "
                               "allowed: a writable file path") from None
         self.names, self.n_max = tuple(names), int(n_rows)
+        self.rows = 0
+        if self.path.suffix == ".parquet":
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+            self.schema = pa.schema([(n, pa.float64()) for n in self.names])
+            self.file.close()
+            self.file = pq.ParquetWriter(str(self.path), self.schema)
+            self.pending: list[np.ndarray] = []
+            return
         self.dtype = np.dtype([(n, "<f8") for n in self.names])
         self.size = len(self._header(self.n_max, 0))
         self.file.write(self._header(self.n_max, self.size))
-        self.rows = 0
 
     def _header(self, n: int, size: int) -> bytes:
         """The .npy header of n rows, padded with spaces to ``size`` bytes (0: to the next
@@ -70,12 +85,32 @@ class RowFile:
             raise ValueError(f"rows of {rows.shape[1]} values for {len(self.names)} names")
         if self.rows + len(rows) > self.n_max:
             raise ValueError(f"more than the {self.n_max} rows the file was opened for")
-        self.file.write(np.ascontiguousarray(rows, dtype="<f8").tobytes())
         self.rows += len(rows)
+        if self.path.suffix == ".parquet":
+            self.pending.append(np.array(rows, dtype=float))       # a copy: the buffer is reused
+            if sum(len(p) for p in self.pending) >= PARQUET_ROW_GROUP:
+                self._flush()
+            return
+        self.file.write(np.ascontiguousarray(rows, dtype="<f8").tobytes())
+
+    def _flush(self) -> None:
+        """The pending rows as one Parquet row group."""
+        import pyarrow as pa
+        if self.pending:
+            block = np.concatenate(self.pending)
+            self.pending = []
+            self.file.write_table(pa.Table.from_arrays(
+                [pa.array(block[:, j]) for j in range(block.shape[1])], schema=self.schema))
 
     def close(self) -> None:
-        """The header rewritten with the rows written; the file closed."""
-        if self.file is None or self.file.closed:
+        """The rows still pending written (Parquet) or the header rewritten with the rows
+        written (NumPy); the file closed."""
+        if self.file is None or getattr(self.file, "closed", False):
+            return
+        if self.path.suffix == ".parquet":
+            self._flush()
+            self.file.close()
+            self.file = None
             return
         self.file.seek(0)
         self.file.write(self._header(self.rows, self.size))
