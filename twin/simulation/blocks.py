@@ -32,7 +32,7 @@ from twin.physics.energy import N_ENERGY
 from twin.physics.plant import Plant
 from twin.physics.sensing import N_SENSOR_PARAMS, N_SENSOR_STATE, sense
 from twin.physics.signals import sample, sample_derivatives
-from twin.simulation.totals import Totals
+from twin.simulation.totals import SLOTS, Totals
 
 #: How the result arrays are allocated: uninitialised, as the loop writes every cell of the
 #: rows it reaches and a result holds only those (a test fills them with a sentinel instead and
@@ -226,6 +226,10 @@ THERMAL_CHANNELS = ("T_oil_C", "T_winding_C")
 THERMAL_EXCHANGE_S = 0.1
 
 
+#: The winding temperature's slot in a run's totals (twin/simulation/totals.py).
+_WINDING = SLOTS.index("temperature_end_C")
+
+
 class Heat:
     """The thermal node's schedule in a run: exchanges every ``every`` physics steps (the
     last at the run's end); ``shown`` the oil's and the winding's temperature [degC] at the
@@ -239,7 +243,7 @@ class Heat:
     @staticmethod
     def _now(plant: Plant, totals: Totals) -> tuple[float, float]:
         assert plant.thermal is not None
-        return plant.thermal.temperature_C, float(totals.as_dict()["temperature_end_C"])
+        return plant.thermal.temperature_C, float(totals.values[_WINDING])
 
     def exchange(self, plant: Plant, totals: Totals, k: int, n_steps: int) -> None:
         node = plant.thermal
@@ -302,7 +306,7 @@ def compiled_block(controller: Controller, kernel: Any, hot: tuple[Any, ...], in
     return block
 
 
-def python_block(plant: Plant, controller: Controller, hot: tuple[Any, ...], inputs: Inputs,
+def python_block(plant: Plant, controller: Controller, inputs: Inputs,
                   n_steps: int, ctrl_every: int, record_every: int, out: np.ndarray,
                   col_plant: int, col_sig: int, col_meas: int, sensor: Any, has_ref: bool,
                   totals: Totals, status: np.ndarray) -> Block:

@@ -239,7 +239,7 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
                                 record_every, out, col_plant, col_sig, col_meas, sensor,
                                 totals, status)
     else:
-        block = python_block(plant, controller, hot, inputs, n_steps, ctrl_every,
+        block = python_block(plant, controller, inputs, n_steps, ctrl_every,
                               record_every, out, col_plant, col_sig, col_meas, sensor,
                               derivs is not None, totals, status)
     rows = Rows(out, record_every, rows_to)
