@@ -102,7 +102,7 @@ def test_the_spool_responds_at_its_datasheet_bandwidth() -> None:
     and a gain of 1/(2 zeta) (measured within 2e-6 and 1e-9 deg); a step settles at the
     command; a command beyond the stroke is clipped."""
     dt = 1e-5
-    phi, gamma = spool_matrices(V, dt)
+    sp = spool_matrices(V, dt)
     zeta = V.damping_ratio
     for f in (V.bandwidth_Hz, V.bandwidth_Hz / 10.0):
         r = f / V.bandwidth_Hz
@@ -112,7 +112,7 @@ def test_the_spool_responds_at_its_datasheet_bandwidth() -> None:
         x, v, xs, ts = 0.0, 0.0, [], []
         for k in range(n):
             t = k * dt
-            x, v = spool_step(phi, gamma, x, v, 0.01 * math.sin(2 * math.pi * f * t))
+            x, v = spool_step(sp, x, v, 0.01 * math.sin(2 * math.pi * f * t))
             xs.append(x)
             ts.append(t + dt)
         t_arr, x_arr = np.array(ts), np.array(xs)
@@ -125,9 +125,9 @@ def test_the_spool_responds_at_its_datasheet_bandwidth() -> None:
     assert 1.0 / (2.0 * zeta) == pytest.approx(0.7142857)
     x, v = 0.0, 0.0
     for _ in range(20_000):
-        x, v = spool_step(phi, gamma, x, v, 0.5)
+        x, v = spool_step(sp, x, v, 0.5)
     assert x == pytest.approx(0.5, abs=1e-9)
-    assert spool_step(phi, gamma, 0.0, 0.0, 7.0)[0] == spool_step(phi, gamma, 0.0, 0.0, 1.0)[0]
+    assert spool_step(sp, 0.0, 0.0, 7.0)[0] == spool_step(sp, 0.0, 0.0, 1.0)[0]
 
 
 def test_bad_valve_data_is_refused() -> None:

@@ -15,13 +15,14 @@ SCHEME_WARNING = 0.01
 
 #: The bar chart's segments: (label, lines of a balance summed into it).
 SEGMENTS = (
-    ("pumps (volumetric)", ("pump A", "pump B", "case drains")),
+    ("pumps (volumetric)", ("pump A", "pump B", "case drains", "supply pump")),
+    ("throttling (valve lands)", ("land P-A", "land A-T", "land P-B", "land B-T")),
     ("valves", ("check valves", "relief valves")),
     ("cylinder (leakage, friction, damping, stops)",
      ("cylinder leakage", "seal friction", "damping", "end stops", "linkage")),
     ("motor friction", ("motor friction",)),
-    ("stored (shaft, oil, accumulator, mass)",
-     ("shaft", "oil", "accumulator", "moving mass", "spring", "mechanism")),
+    ("stored (shaft, oil, supply, accumulator, mass)",
+     ("shaft", "oil", "supply line", "accumulator", "moving mass", "spring", "mechanism")),
     ("work on the load", ("load",)),
     ("scheme (numerical)", ("scheme",)),
 )
@@ -94,10 +95,7 @@ def analyze(scn: Any, json_path: str | None = None, png: str | None = None,
 
 def result_balance(result: Any) -> Balance:
     """A result's whole-run balance (``meta["energy"]``) as a :class:`Balance`."""
-    d = result.meta["energy"]
-    lines = {line: float(d[f"{key}_J"])
-             for key, (line, _) in zip(energy.LINE_KEYS, energy.LINES, strict=True)}
-    return Balance(lines, dict(energy.LINES), float(d["duration_s"]))
+    return energy.from_dict(result.meta["energy"])
 
 
 def segments(bal: Balance) -> dict[str, float]:

@@ -79,6 +79,13 @@ def cmd_export_fmu(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compare_drives(args: argparse.Namespace) -> int:
+    """The DDH against the valve drive (twin/experiments/compare_drives.py)."""
+    from twin.experiments import compare_drives
+    print(compare_drives.command(args))
+    return 0
+
+
 def add_analysis_commands(sub: Any) -> None:
     """The parsers of analyze, replay, calibrate and export-fmu."""
     an = sub.add_parser("analyze", help="frequency: the plant linearised at rest (natural "
@@ -140,6 +147,20 @@ def add_analysis_commands(sub: Any) -> None:
     ex.add_argument("out", help="the FMU file to write (NAME.fmu)")
     ex.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ex.set_defaults(func=cmd_export_fmu)
+    cd = sub.add_parser("compare-drives", help="the DDH against the valve-controlled drive on "
+                        "the same cylinder, load and cycle: tracking, effort, energy per "
+                        "component (twin/experiments/compare_drives.py)")
+    cd.add_argument("scenario", help="a DDH scenario TOML file or the name of a shipped one")
+    cd.add_argument("--controller", help="the DDH's controller kind (default: the scenario's)")
+    cd.add_argument("--valve-controller", default="pi-ad",
+                    help="the valve drives' kind when the DDH's is absmc (default pi-ad)")
+    cd.add_argument("--sensing", choices=("ideal", "realistic"), help="a sensing preset")
+    cd.add_argument("--tuned", action="store_true", help="each drive's committed tuned values "
+                    "(settings full and full-valve)")
+    cd.add_argument("--json", help="every drive's numbers as JSON into this file")
+    cd.add_argument("--png", help="the energy bars as a picture (extra plots)")
+    cd.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    cd.set_defaults(func=cmd_compare_drives)
 
 
 def _log_arguments(p: Any) -> None:

@@ -369,7 +369,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "procedure (twin/experiments/tune.py)")
     tu.add_argument("kind", help="the controller kind (absmc, pid, p-ff, pi-ad, adrc, or a "
                     "user's FILE.py:CLASS)")
-    tu.add_argument("--fidelity", default="paper", help="paper | full (default paper)")
+    tu.add_argument("--fidelity", default="paper",
+                    help="paper | full | full-valve (the valve drive) (default paper)")
     tu.add_argument("--sensing", default="ideal", help="a sensor preset (default ideal)")
     tu.add_argument("--generations", type=int, default=GENERATIONS,
                     help=f"generations of the search, the same for every controller (default "

@@ -52,6 +52,7 @@ from twin.control.base import (
     command_channel,
 )
 from twin.core.config import Tunable, choice, flag, num, numbers
+from twin.core.errors import ConfigError
 from twin.core.jit import njit
 from twin.physics.params import PlantParams
 
@@ -196,6 +197,10 @@ class ABSMCConfig(ControllerConfig):
                              math.inf, False, tune=Tunable(1e-4, 100.0, "log"))
 
     def build(self, nominal: PlantParams) -> ABSMC:
+        if nominal.circuit.topology == "valve":
+            raise ConfigError("controller.kind: got 'absmc' with circuit.topology = 'valve'; "
+                              "allowed: pid, p-ff, pi-ad, adrc (ABSMC's law is the DDH's: "
+                              "its input is the pump speed, eqs. 5-6)")
         return ABSMC(self, nominal)
 
 

@@ -47,6 +47,7 @@ from twin.control.base import (
     ControllerConfig,
     Layout,
     command_channel,
+    command_limit_rpm,
     velocity_feedforward_rev_per_m,
 )
 from twin.control.linear import LinearController
@@ -120,7 +121,7 @@ class ADRCConfig(ControllerConfig):
             d = design_adrc(nominal)
             changes = {k: v for k, v in d.items() if getattr(self, k) is None}
         if self.limit_rpm is None:
-            changes["limit_rpm"] = nominal.motor.speed_limit_rpm
+            changes["limit_rpm"] = command_limit_rpm(nominal)
         return replace(self, **changes) if changes else self
 
     def build(self, nominal: PlantParams) -> ADRC:

@@ -224,9 +224,22 @@ class CompiledController(Controller):
 
 def velocity_feedforward_rev_per_m(nominal: PlantParams) -> float:
     """K_ff = A_A / (D_A eta_A) [rev/m]: the speed n_ff = K_ff y_d' at which pump A's flow fills
-    chamber A as fast as the reference moves (100 % velocity feed-forward, nominal model)."""
+    chamber A as fast as the reference moves (100 % velocity feed-forward, nominal model).
+    The valve drive (``circuit.topology = "valve"``), whose command is the spool's u: K_ff =
+    A_A / K_q [1/(m/s)], K_q = k sqrt(p_S / 2) the flow gain of the land P->A at half the
+    supply's drop (twin.physics.servo_valve.linear_coefficients at no load)."""
     cyl, pumps = nominal.cylinder, nominal.pumps
+    if nominal.circuit.topology == "valve":
+        k_q = nominal.servo_valve.k_m3_per_s_sqrt_Pa * math.sqrt(nominal.supply.pressure_Pa / 2.0)
+        return cyl.area_a_m2 / k_q
     return cyl.area_a_m2 / (pumps.displacement_a_m3_per_rev * pumps.efficiency_a)
+
+
+def command_limit_rpm(nominal: PlantParams) -> float:
+    """The default limit of a baseline's command, in its ``limit_rpm`` field's unit: the
+    drive's speed limit, or for the valve drive the spool's full stroke (u = 1 written as
+    60, the "rpm" of 1 unit per second)."""
+    return 60.0 if nominal.circuit.topology == "valve" else nominal.motor.speed_limit_rpm
 
 
 def tuned_gains(kind: str) -> dict[str, float]:
@@ -306,7 +319,7 @@ class BaselineConfig(ControllerConfig):
         tuned = tuned_gains(self.kind)
         changes: dict[str, Any] = {k: v for k, v in tuned.items() if getattr(self, k) is None}
         if self.limit_rpm is None:
-            changes["limit_rpm"] = nominal.motor.speed_limit_rpm
+            changes["limit_rpm"] = command_limit_rpm(nominal)
         return replace(self, **changes) if changes else self
 
     def gains(self, *names: str) -> tuple[float, ...]:

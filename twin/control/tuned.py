@@ -10,15 +10,39 @@ from pathlib import Path
 from typing import Any
 
 from twin.core.errors import ConfigError
+from twin.physics.params import FIDELITIES
 
 #: The committed tuned parameters, per "kind/fidelity/sensing".
 TUNED_FILE = "tuned.json"
 
-__all__ = ["TUNED_FILE", "read_tuned", "setting_key", "tuned_params"]
+__all__ = ["SETTINGS", "TUNED_FILE", "read_tuned", "setting_changes", "setting_fidelity",
+           "setting_key", "tuned_params"]
+
+
+#: The drive a setting's name may add to its fidelity: ``full-valve`` is full fidelity on the
+#: valve-controlled drive (``circuit.topology = "valve"``, twin/physics/valve_drive.py).
+VALVE_SUFFIX = "-valve"
+#: The settings a controller is tuned for: each fidelity, and full fidelity on the valve drive.
+SETTINGS = (*FIDELITIES, "full" + VALVE_SUFFIX)
 
 
 def setting_key(kind: str, fidelity: str, sensing: str) -> str:
     return f"{kind}/{fidelity}/{sensing}"
+
+
+def setting_fidelity(fidelity: str, topology: str) -> str:
+    """The setting's fidelity label of a plant: its fidelity, ``-valve`` added for the valve
+    drive (its tuned values are its own)."""
+    return fidelity + VALVE_SUFFIX if topology == "valve" else fidelity
+
+
+def setting_changes(setting: str) -> dict[str, str]:
+    """The scenario changes a setting's fidelity label stands for: ``{"fidelity": ...}``, and
+    the valve drive's topology for a ``-valve`` label."""
+    if setting.endswith(VALVE_SUFFIX):
+        return {"fidelity": setting.removesuffix(VALVE_SUFFIX),
+                "plant.circuit.topology": "valve"}
+    return {"fidelity": setting}
 
 
 def read_tuned(path: Path | None = None) -> dict[str, Any]:

@@ -68,7 +68,7 @@ import numpy as np
 
 from twin import scenario
 from twin.control import CONTROLLERS
-from twin.control.tuned import setting_key
+from twin.control.tuned import SETTINGS, setting_changes, setting_key
 from twin.core.config import Tunable
 from twin.core.errors import ConfigError
 from twin.experiments.cases import EVALUATION, TRAINING, Case
@@ -79,7 +79,6 @@ from twin.experiments.tuned_file import (  # the committed file: written and sum
     report,
     summary,
 )
-from twin.physics.params import FIDELITIES
 from twin.physics.sensing import PRESETS
 from twin.scenario import assembly
 from twin.simulation.metrics import METRICS_RECORD_EVERY
@@ -106,8 +105,8 @@ def check_setting(kind: str, fidelity: str, sensing: str) -> None:
     if kind not in CONTROLLERS or not CONTROLLERS[kind].tunables():
         allowed = [k for k, c in CONTROLLERS.items() if c.tunables()]
         raise ConfigError(f"tune: got controller {kind!r}; allowed: {', '.join(allowed)}")
-    if fidelity not in FIDELITIES:
-        raise ConfigError(f"--fidelity: got {fidelity!r}; allowed: {', '.join(FIDELITIES)}")
+    if fidelity not in SETTINGS:
+        raise ConfigError(f"--fidelity: got {fidelity!r}; allowed: {', '.join(SETTINGS)}")
     if sensing not in PRESETS:
         raise ConfigError(f"--sensing: got {sensing!r}; allowed: {', '.join(PRESETS)}")
 
@@ -170,8 +169,8 @@ def case_scenario(case: Case, kind: str, fidelity: str, sensing: str,
                   params: Mapping[str, Any]) -> scenario.Scenario:
     """The scenario of one case for a controller and setting with the given parameters."""
     return scenario.with_changes(scenario.load(case.scenario), {
-        "controller.kind": kind, **params, "fidelity": fidelity, "sensing.preset": sensing,
-        **case.changes, "record_every": METRICS_RECORD_EVERY})
+        "controller.kind": kind, **params, **setting_changes(fidelity),
+        "sensing.preset": sensing, **case.changes, "record_every": METRICS_RECORD_EVERY})
 
 
 def run_case(case: Case, kind: str, fidelity: str, sensing: str,

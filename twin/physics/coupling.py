@@ -38,16 +38,18 @@ from typing import Any, NamedTuple
 
 from twin.core import jit
 from twin.core.jit import njit
-from twin.physics import energy, hydraulics, motor
+from twin.physics import energy, hydraulics, motor, valve_drive
 from twin.physics.energy import ENERGY_CHANNELS, N_ENERGY
 from twin.physics.hydraulics import FLOW_NAMES, Circuit, pump_torque_Nm
 from twin.physics.motor import TWO_PI, Drive
+from twin.physics.servo_valve import spool_step
+from twin.physics.valve_drive import VALVE_CHANNELS
 
 #: Values the plant reports for each step, in this order (SI; docs/usage.md "Results and channels").
 PLANT_CHANNELS = (
     "x", "v", "a", "p_a", "p_b", "p_acc", "n", "torque_motor", "torque_pumps", "power_shaft",
     "force_hydraulic", "force_end_stop", "force_friction", "constraint_gap",
-) + FLOW_NAMES + ENERGY_CHANNELS
+) + FLOW_NAMES + VALVE_CHANNELS + ENERGY_CHANNELS
 
 #: Indices of a plant row by channel name (``row[ROW.p_a]``; compile-time constants).
 ROW: Any = namedtuple("Row", PLANT_CHANNELS)(*range(len(PLANT_CHANNELS)))
@@ -63,11 +65,12 @@ PRESSURE_BOUND_PA = 1e10
 #: the last step's end-stop and friction forces [N], the oil contents [m^3 at p0] (entrained-air
 #: fluid), the values a step rejected as divergence (p_A, p_B [Pa], v [m/s]), 1 when a
 #: mechanism's forward pass of now is done (:func:`acceleration`; the step then only
-#: integrates), then from S_E0 the cumulative energies of twin.physics.energy.ENERGY_CHANNELS
-#: [J] since the last reset.
+#: integrates), the valve drive's supply pressure [Pa] and spool position and velocity [1, 1/s]
+#: (twin/physics/valve_drive.py), then from S_E0 the cumulative energies of
+#: twin.physics.energy.ENERGY_CHANNELS [J] since the last reset.
 (S_X, S_V, S_PA, S_PB, S_PACC, S_GAS, S_N, S_Z, S_FSTOP, S_FFRIC, S_SA, S_SB,
- S_BAD_PA, S_BAD_PB, S_BAD_V, S_FWD) = range(16)
-S_E0 = 16
+ S_BAD_PA, S_BAD_PB, S_BAD_V, S_FWD, S_PS, S_XV, S_VV) = range(19)
+S_E0 = 19
 N_STATE = S_E0 + N_ENERGY
 N_PLANT = len(PLANT_CHANNELS)
 
@@ -128,16 +131,25 @@ def plant_step(m: Mechanics, c: Circuit, dr: Drive, dt: float, qpos: Any, qvel: 
     Seal friction: MuJoCo's frictionloss at the Stribeck level F_c + (F_s - F_c) exp(-(v/v_s)^2)
     of v_k. MuJoCo adds the joint-limit row only when x_k is beyond a limit; off the limits the
     whole constraint force is friction, at a limit it is reported as the end stop's.
+
+    The valve drive (``c.valve``, twin/physics/valve_drive.py): ``n_cmd`` is the spool command
+    u in [-1, 1]; the motor runs the supply pump at its constant speed command; the lands open
+    with the spool at t_k, which u then moves over the step.
     """
     x, v = state[S_X], state[S_V]
     p_a, p_b, p_acc = state[S_PA], state[S_PB], state[S_PACC]
     n_old = state[S_N]
-    t_p = pump_torque_Nm(c, p_a, p_b, p_acc)
+    if c.valve:
+        t_p = valve_drive.pump_torque_Nm(c, p_a, p_b, state[S_PS])
+        speed_cmd = c.n_supply
+    else:
+        t_p = pump_torque_Nm(c, p_a, p_b, p_acc)
+        speed_cmd = n_cmd
     if dr.ideal:                                   # the ideal drive: n follows the command
-        n = motor.ideal_speed(dr, dt, n_cmd, n_old) if dr.limited else n_cmd
+        n = motor.ideal_speed(dr, dt, speed_cmd, n_old) if dr.limited else speed_cmd
         t_m = t_p
     else:
-        n, z, t_m = motor.step(dr, dt, n_cmd, n_old, state[S_Z], t_p)
+        n, z, t_m = motor.step(dr, dt, speed_cmd, n_old, state[S_Z], t_p)
         state[S_Z] = z
     f_hyd = p_a * m.area_a - p_b * m.area_b
     if m.general:                                  # x'' at t_k: what mj_step computes below
@@ -184,12 +196,22 @@ def plant_step(m: Mechanics, c: Circuit, dr: Drive, dt: float, qpos: Any, qvel: 
     if m.friction and not m.general and 0.0 <= x <= m.stroke:   # no limit row: friction
         f_friction = f_stop
         f_stop = 0.0
-    # 3. chambers and accumulator, one consistent step (twin.physics.hydraulics.step)
-    p_a1, p_b1, gas1, s_a1, s_b1 = hydraulics.step(c, dt, x1, v1, p_a, p_b, p_acc,
-                                                   state[S_GAS], state[S_SA], state[S_SB],
-                                                   n, row, ROW.q_pump_a)
+    # 3. chambers and accumulator (or the valve drive's supply line), one consistent step
+    p_s, x_v = state[S_PS], state[S_XV]
+    if c.valve:
+        p_a1, p_b1, p_s1 = valve_drive.step(c, dt, x1, v1, p_a, p_b, p_s, x_v, n, row,
+                                            ROW.q_pump_a, ROW.displacement_fraction)
+        gas1, s_a1, s_b1 = state[S_GAS], state[S_SA], state[S_SB]
+    else:
+        p_a1, p_b1, gas1, s_a1, s_b1 = hydraulics.step(c, dt, x1, v1, p_a, p_b, p_acc,
+                                                       state[S_GAS], state[S_SA], state[S_SB],
+                                                       n, row, ROW.q_pump_a)
+        p_s1 = 0.0
+        for j in range(len(VALVE_CHANNELS)):
+            row[ROW.p_supply + j] = 0.0
     if not (-PRESSURE_BOUND_PA < p_a1 < PRESSURE_BOUND_PA
-            and -PRESSURE_BOUND_PA < p_b1 < PRESSURE_BOUND_PA and -1e3 < v1 < 1e3):
+            and -PRESSURE_BOUND_PA < p_b1 < PRESSURE_BOUND_PA and -1e3 < v1 < 1e3
+            and -PRESSURE_BOUND_PA < p_s1 < PRESSURE_BOUND_PA):
         state[S_BAD_PA] = p_a1
         state[S_BAD_PB] = p_b1
         state[S_BAD_V] = v1
@@ -208,12 +230,21 @@ def plant_step(m: Mechanics, c: Circuit, dr: Drive, dt: float, qpos: Any, qvel: 
     row[ROW.force_end_stop] = f_stop
     row[ROW.force_friction] = f_friction
     row[ROW.constraint_gap] = gap
+    row[ROW.p_supply] = p_s
+    row[ROW.x_spool] = x_v
     for j in range(N_ENERGY):       # the energies at t_k, then step k's (twin.physics.energy)
         row[ROW.energy_input_J + j] = state[S_E0 + j]
     p_acc1 = hydraulics.accumulator_pressure(c, gas1) if c.acc_dynamic else p_acc
-    energy.accumulate(m, c, dr, dt, state, S_E0, row, ROW.q_pump_a, x, v, x1, v1, p_a, p_b,
-                      p_a1, p_b1, p_acc, p_acc1, n_old, n, t_m, t_p, f_hyd, load, f_stop,
-                      f_friction)
+    if c.valve:
+        valve_drive.accumulate(m, c, dr, dt, state, S_E0, row, ROW.q_pump_a,
+                               ROW.displacement_fraction, x, v, x1, v1, p_a, p_b, p_a1, p_b1,
+                               p_s, p_s1, n_old, n, t_m, t_p, f_hyd, load, f_stop, f_friction)
+        state[S_PS] = p_s1
+        state[S_XV], state[S_VV] = spool_step(c.spool, x_v, state[S_VV], n_cmd)
+    else:
+        energy.accumulate(m, c, dr, dt, state, S_E0, row, ROW.q_pump_a, x, v, x1, v1, p_a,
+                          p_b, p_a1, p_b1, p_acc, p_acc1, n_old, n, t_m, t_p, f_hyd, load,
+                          f_stop, f_friction)
     state[S_SA] = s_a1
     state[S_SB] = s_b1
     state[S_X] = x1

@@ -73,11 +73,19 @@ ENERGY_CHANNELS = (
     "energy_piston_J",         # F_h,k v_bar: delivered to the mechanics
     "energy_load_J",           # work on the load
     "energy_scheme_J",         # the coupling's numerical work at the ports
+    # the valve drive's (twin/physics/valve_drive.py; zero in a DDH)
+    "energy_land_pa_J",        # throttling across each land of the servo valve
+    "energy_land_at_J",
+    "energy_land_pb_J",
+    "energy_land_bt_J",
+    "energy_supply_pump_J",    # the supply pump's volumetric loss
+    "energy_supply_line_J",    # stored in the supply line (oil, gas accumulator)
 )
 N_ENERGY = len(ENERGY_CHANNELS)
 (E_IN, E_MOTOR_FRICTION, E_PUMP_A, E_PUMP_B, E_DRAINS, E_CHECK, E_RELIEF, E_LEAKAGE,
  E_SEAL_FRICTION, E_DAMPING, E_END_STOPS, E_OIL, E_ACC, E_PISTON, E_LOAD,
- E_SCHEME) = range(N_ENERGY)
+ E_SCHEME, E_LAND_PA, E_LAND_AT, E_LAND_PB, E_LAND_BT, E_SUPPLY_PUMP,
+ E_SUPPLY_LINE) = range(N_ENERGY)
 
 
 @njit
@@ -142,10 +150,13 @@ def accumulate(m: Any, c: Any, dr: Any, dt: float, energy: Any, at_e: int, row: 
 LINES = (
     ("input", "input"),
     ("motor friction", "loss"), ("pump A", "loss"), ("pump B", "loss"),
+    ("supply pump", "loss"), ("land P-A", "loss"), ("land A-T", "loss"),
+    ("land P-B", "loss"), ("land B-T", "loss"),
     ("case drains", "loss"), ("check valves", "loss"), ("relief valves", "loss"),
     ("cylinder leakage", "loss"), ("seal friction", "loss"), ("damping", "loss"),
     ("end stops", "loss"), ("linkage", "loss"),
-    ("shaft", "stored"), ("oil", "stored"), ("accumulator", "stored"), ("moving mass", "stored"),
+    ("shaft", "stored"), ("oil", "stored"), ("supply line", "stored"), ("accumulator", "stored"),
+    ("moving mass", "stored"),
     ("spring", "stored"), ("mechanism", "stored"),
     ("load", "work"),
     ("scheme", "scheme"),
@@ -153,7 +164,7 @@ LINES = (
 
 
 #: The lines' keys in a balance's dict and the metrics (``energy_<key>_J``).
-LINE_KEYS = tuple(line.lower().replace(" ", "_") for line, _ in LINES)
+LINE_KEYS = tuple(line.lower().replace(" ", "_").replace("-", "_") for line, _ in LINES)
 
 
 @dataclass(frozen=True)
@@ -291,12 +302,22 @@ def balance(e1: Any, e0: Any, s1: Stored, s0: Stored, duration_s: float,
     lines = {
         "input": float(d[E_IN]), "motor friction": float(d[E_MOTOR_FRICTION]),
         "pump A": float(d[E_PUMP_A]), "pump B": float(d[E_PUMP_B]),
+        "supply pump": float(d[E_SUPPLY_PUMP]), "land P-A": float(d[E_LAND_PA]),
+        "land A-T": float(d[E_LAND_AT]), "land P-B": float(d[E_LAND_PB]),
+        "land B-T": float(d[E_LAND_BT]),
         "case drains": float(d[E_DRAINS]), "check valves": float(d[E_CHECK]),
         "relief valves": float(d[E_RELIEF]), "cylinder leakage": float(d[E_LEAKAGE]),
         "seal friction": float(d[E_SEAL_FRICTION]), "damping": float(d[E_DAMPING]),
         "end stops": float(d[E_END_STOPS]), "linkage": linkage,
-        "shaft": s1.shaft - s0.shaft, "oil": float(d[E_OIL]), "accumulator": gas,
+        "shaft": s1.shaft - s0.shaft, "oil": float(d[E_OIL]),
+        "supply line": float(d[E_SUPPLY_LINE]), "accumulator": gas,
         "moving mass": mass, "spring": spring, "mechanism": mech,
         "load": float(d[E_LOAD]), "scheme": scheme,
     }
     return Balance(lines, dict(LINES), duration_s)
+
+
+def from_dict(d: dict[str, Any]) -> Balance:
+    """A balance from its :meth:`Balance.as_dict` (a result's ``meta["energy"]``)."""
+    lines = {line: float(d[f"{key}_J"]) for key, (line, _) in zip(LINE_KEYS, LINES, strict=True)}
+    return Balance(lines, dict(LINES), float(d["duration_s"]))

@@ -125,6 +125,26 @@ class Circuit(NamedTuple):
     air_inv_n: float
     p_vapour: float
     v_vapour: float
+    # the valve drive (circuit.topology = "valve", twin/physics/valve_drive.py)
+    valve: bool = False
+    supply_kind: int = 0
+    k_v: float = 0.0
+    lap_v: float = 0.0
+    c_lv: float = 0.0
+    dpt_v: float = 1.0
+    d_s: float = 0.0
+    c_s: float = 0.0
+    n_supply: float = 0.0
+    p_set: float = 0.0
+    band: float = 1.0
+    margin: float = 0.0
+    p_relief_s: float = 0.0
+    k_relief_s: float = 0.0
+    v_line: float = 1.0
+    acc_s_v0: float = 0.0
+    acc_s_p0: float = 1.0
+    acc_s_inv_kappa: float = 1.0
+    spool: tuple[float, ...] = (0.0,) * 6    # Phi (row-major), Gamma over the plant's dt
 
 
 def circuit(params: PlantParams) -> Circuit:
@@ -173,6 +193,9 @@ def circuit(params: PlantParams) -> Circuit:
         p_vapour=fl.vapour_pressure_Pa, v_vapour=0.0)
     if c.air:
         c = c._replace(v_vapour=float(specific_volume(c, c.p_vapour)))
+    if params.circuit.topology == "valve":
+        from twin.physics import valve_drive
+        c = valve_drive.coefficients(c, params)
     return c
 
 

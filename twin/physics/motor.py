@@ -20,7 +20,7 @@ fidelity (the command within the speed limit and, optionally, a slew limit: :fun
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from twin.core.errors import ConfigError
 from twin.core.jit import njit
@@ -106,3 +106,16 @@ def ideal_speed(dr: Drive, dt: float, n_cmd: float, n: float) -> float:
     if s > 0.0:
         n_c = n + s if n_c > n + s else (n - s if n_c < n - s else n_c)
     return n_c
+
+
+def info(dr: Drive, valve: bool = False) -> dict[str, Any]:
+    """The drive that runs, as a result reports it: ``kind`` ideal | pi, its limits (None:
+    none; the paper's ideal motor has none, an explicitly ideal drive its speed limit, the PI
+    drive both), the rated torque it is judged against (where the motor is modelled, the PI
+    drive) and the limit of the controller's command: the speed limit [rev/s], or for the
+    valve drive (whose motor holds the supply's speed) the spool's stroke, 1."""
+    speed_limit = None if dr.ideal and not dr.limited else dr.speed_limit
+    return {"kind": "ideal" if dr.ideal else "pi", "speed_limit_rev_per_s": speed_limit,
+            "torque_limit_Nm": None if dr.ideal else dr.torque_limit,
+            "rated_torque_Nm": None if dr.ideal else dr.rated_torque,
+            "command_limit": 1.0 if valve else speed_limit}

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field, fields, replace
 from twin.core.config import Config, choice, num
 from twin.core.errors import ConfigError
 from twin.physics.electrical import Electrical
+from twin.physics.servo_valve import ServoValve
 from twin.physics.thermal import Thermal
 
 #: The fidelities of the hydraulic circuit (see twin/physics/hydraulics.py).
@@ -246,10 +247,12 @@ class CircuitTopology(Config):
     or a tank at a stated pressure (open circuit; check valves and relief valves to the tank)."""
 
     where = "circuit"
-    topology: str = choice("closed", ("closed", "open"),
+    topology: str = choice("closed", ("closed", "open", "valve"),
                             "closed: the gas accumulator of the paper's Figure 1 (full fidelity; "
                             "paper fidelity holds it at its initial pressure); open: a tank at "
-                            "tank_pressure_Pa, in both fidelities")
+                            "tank_pressure_Pa, in both fidelities; valve: the valve-controlled "
+                            "drive DDH replaces (a constant-pressure [plant.supply] and a 4/3 "
+                            "[plant.servo_valve], return to the tank; twin/physics/valve_drive.py)")
     tank_pressure_Pa: float = num(1e5, "Pa", "open circuit: tank pressure, absolute; both "
                                  "circuits: the pumps' case (case drain) pressure", 0.0)
     pump_flow: str = choice("auto", ("auto", "scaled", "leaking"),
@@ -262,6 +265,45 @@ class CircuitTopology(Config):
     accumulator: str = choice("auto", ("auto", "fixed", "gas"), "fixed: at its initial "
                               "pressure (the paper) | gas: polytropic; auto: as the fidelity "
                               "preset says")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Supply(Config):
+    """The valve drive's pressure supply (``circuit.topology = "valve"``,
+    twin/physics/valve_drive.py): one pump on the motor of [plant.motor] at a constant speed,
+    into a supply line (oil, and a gas accumulator when ``accumulator_volume_m3`` > 0)."""
+
+    where = "supply"
+    pump: str = choice("fixed", ("fixed", "compensated", "load-sensing"),
+                       "fixed: a fixed pump, the relief valve at pressure_Pa spills what the "
+                       "valve does not take; compensated: a pressure-compensated pump holds "
+                       "pressure_Pa; load-sensing: it holds the highest chamber pressure + "
+                       "margin_Pa (at most pressure_Pa)")
+    pressure_Pa: float = num(100e5, "Pa", "relief setting (fixed) or compensator setting / "
+                             "maximum (compensated, load-sensing), above the tank", 0.0)
+    displacement_m3_per_rev: float = num(16e-6, "m^3/rev", "the supply pump's (full) "
+                                         "displacement", 0.0)
+    speed_rpm: float = num(1500.0, "rpm", "the supply motor's constant speed command", 0.0)
+    leakage_m3_per_s_Pa: float = num(2e-12, "m^3/(s*Pa)", "the pump's laminar leakage (2e-12: "
+                                     "95 % volumetric at 1500 rpm and 100 bar)", 0.0,
+                                     lo_open=False)
+    compensator_band_Pa: float = num(5e5, "Pa", "compensated, load-sensing: the displacement "
+                                     "falls from full to zero over this band below the setting",
+                                     0.0)
+    margin_Pa: float = num(15e5, "Pa", "load-sensing: the supply above the highest chamber "
+                           "pressure", 0.0)
+    relief_above_Pa: float = num(20e5, "Pa", "compensated, load-sensing: the safety relief "
+                                 "valve cracks this far above pressure_Pa", 0.0, lo_open=False)
+    relief_conductance_m3_per_s_Pa: float = num(5e-9, "m^3/(s*Pa)", "the supply relief valve "
+                                                "past cracking (30 L/min at 1 bar)", 0.0)
+    line_volume_m3: float = num(0.5e-3, "m^3", "oil in the supply line", 0.0)
+    accumulator_volume_m3: float = num(0.0, "m^3", "a gas accumulator on the supply line "
+                                       "(0: none)", 0.0, lo_open=False)
+    accumulator_precharge_Pa: float = num(60e5, "Pa", "its gas precharge, absolute", 0.0)
+
+    @property
+    def speed_rev_per_s(self) -> float:
+        return self.speed_rpm / 60.0
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -304,6 +346,8 @@ class PlantParams:
     mechanism: Mechanism = field(default_factory=Mechanism)
     electrical: Electrical = field(default_factory=Electrical)
     thermal: Thermal = field(default_factory=Thermal)
+    supply: Supply = field(default_factory=Supply)
+    servo_valve: ServoValve = field(default_factory=ServoValve)
 
     def __post_init__(self) -> None:
         for f in fields(self):

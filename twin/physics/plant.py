@@ -17,7 +17,7 @@ import numpy as np
 from twin.core import jit
 from twin.core.config import check_value
 from twin.core.errors import ConfigError, DivergenceError
-from twin.physics import energy, hydraulics, motor, physics_model, thermal
+from twin.physics import energy, hydraulics, motor, physics_model, thermal, valve_drive
 from twin.physics.boom import Boom
 from twin.physics.coupling import (
     N_PLANT,
@@ -32,6 +32,7 @@ from twin.physics.coupling import (
     S_PA,
     S_PACC,
     S_PB,
+    S_PS,
     S_SA,
     S_SB,
     S_V,
@@ -93,6 +94,7 @@ class Plant:
         self.fidelity = preset_of(self.params)      # a label: paper | full | custom
         self.dt = check_value("dt", dt, 0.0, 1e-2, True, False, "s")
         self.circuit = hydraulics.circuit(self.params)
+        self.circuit = valve_drive.with_spool(self.circuit, self.params, self.dt)
         self.drive = motor.drive(self.params)
         if mjcf is None:
             mjcf = shipped_model(self.params)
@@ -248,7 +250,10 @@ class Plant:
         st[S_X] = x0
         p_low = self.low_side_pressure_Pa()
         force = self.force_at_rest_N(x0, load0)
-        if p_b0 is None and p_a0 is None:
+        if c.valve:                  # the supply running, the spool centred
+            p_a0, p_b0, st[S_PS] = valve_drive.at_rest(c, force, p_b0, p_a0)
+            n0 = c.n_supply
+        elif p_b0 is None and p_a0 is None:
             p_a0, p_b0 = hydraulics.rest_pressures(c, force, p_low)
         elif p_b0 is None:
             p_b0 = p_low
@@ -268,7 +273,8 @@ class Plant:
         if self._friction:
             self.model.dof_frictionloss[self._dof] = self.params.cylinder.friction_N(0.0)
         # Preload the speed-loop integrator so the drive already holds the pumps' torque.
-        t_p = hydraulics.pump_torque_Nm(c, float(st[S_PA]), float(st[S_PB]), float(st[S_PACC]))
+        t_p = (valve_drive.pump_torque_Nm if c.valve else hydraulics.pump_torque_Nm)(
+            c, float(st[S_PA]), float(st[S_PB]), float(st[S_PS] if c.valve else st[S_PACC]))
         dr = self.drive
         st[S_Z] = 0.0 if dr.ideal else t_p / (motor.TWO_PI * dr.ki)
         self._stored0 = self.stored()
@@ -323,16 +329,8 @@ class Plant:
                 else load0 + self.params.cylinder.spring_N_per_m * x0)
 
     def drive_info(self) -> dict[str, Any]:
-        """The drive that runs, as a result reports it: ``kind`` ideal | pi, its limits (None:
-        none; the paper's ideal motor has none, an explicitly ideal drive its speed limit, the
-        PI drive both) and the rated torque it is judged against (where the motor is modelled,
-        the PI drive)."""
-        dr = self.drive
-        return {"kind": "ideal" if dr.ideal else "pi",
-                "speed_limit_rev_per_s": (None if dr.ideal and not dr.limited
-                                          else dr.speed_limit),
-                "torque_limit_Nm": None if dr.ideal else dr.torque_limit,
-                "rated_torque_Nm": None if dr.ideal else dr.rated_torque}
+        """The drive that runs, as a result reports it (twin.physics.motor.info)."""
+        return motor.info(self.drive, self.circuit.valve)
 
     def mechanism_info(self) -> dict[str, Any] | None:
         """The mechanism a result's scene is drawn with: None for the slide; for the boom its

@@ -1,5 +1,5 @@
 """A 4/3 proportional servo valve, the part a valve-controlled drive throttles its flow with
-(issue 33; the first part of that drive: pure functions, not yet in a plant).
+(issue 33; pure functions; the drive that uses it is twin/physics/valve_drive.py).
 
 Lands and openings. The spool position x_v is normalised to [-1, 1] (its full stroke); each of
 the four lands P->A, B->T (open for x_v > 0) and P->B, A->T (open for x_v < 0) opens by::
@@ -102,6 +102,16 @@ def root_flow(dp: float, dp_t: float) -> float:
 
 
 @njit
+def root_slope(dp: float, dp_t: float) -> float:
+    """d f / d dp of :func:`root_flow` [1/sqrt(Pa)]: 1 / (2 sqrt|dp|) beyond +-dp_t, the
+    cubic's slope inside (continuous at +-dp_t)."""
+    if dp >= dp_t or dp <= -dp_t:
+        return 0.5 / math.sqrt(abs(dp))
+    s = math.sqrt(dp_t)
+    return 1.25 / s - 0.75 * dp * dp / (dp_t * dp_t * s)
+
+
+@njit
 def opening(x_v: float, sign: float, lap: float) -> float:
     """a(x_v) of a land that opens for sign * x_v > 0 (module doc), in [0, 1]."""
     return min(max((sign * x_v - lap) / (1.0 - lap), 0.0), 1.0)
@@ -119,8 +129,9 @@ def land_flows(x_v: float, p_s: float, p_t: float, p_a: float, p_b: float, k: fl
     return q_pa, q_at, q_pb, q_bt
 
 
-def spool_matrices(valve: ServoValve, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """(Phi, Gamma) of the spool's exact zero-order-hold discretisation over dt."""
+def spool_matrices(valve: ServoValve, dt: float) -> tuple[float, ...]:
+    """The spool's exact zero-order-hold discretisation over dt: (Phi_00, Phi_01, Phi_10,
+    Phi_11, Gamma_0, Gamma_1) (the plant's Circuit.spool)."""
     from scipy.linalg import expm
     w = 2.0 * math.pi * valve.bandwidth_Hz
     a = np.array([[0.0, 1.0], [-w * w, -2.0 * valve.damping_ratio * w]])
@@ -128,16 +139,16 @@ def spool_matrices(valve: ServoValve, dt: float) -> tuple[np.ndarray, np.ndarray
     m = np.zeros((3, 3))
     m[:2, :2], m[:2, 2] = a * dt, b * dt
     e = expm(m)
-    return np.ascontiguousarray(e[:2, :2]), np.ascontiguousarray(e[:2, 2])
+    return tuple(float(v) for v in (e[0, 0], e[0, 1], e[1, 0], e[1, 1], e[0, 2], e[1, 2]))
 
 
 @njit
-def spool_step(phi: Any, gamma: Any, x_v: float, v_v: float, u: float) -> tuple[float, float]:
-    """The spool over one step under the command u, held (clipped to [-1, 1]); the position
-    stays within the stroke."""
+def spool_step(sp: Any, x_v: float, v_v: float, u: float) -> tuple[float, float]:
+    """The spool over one step under the command u, held (clipped to [-1, 1]), with ``sp``
+    from :func:`spool_matrices`; the position stays within the stroke."""
     u = min(max(u, -1.0), 1.0)
-    x1 = phi[0, 0] * x_v + phi[0, 1] * v_v + gamma[0] * u
-    v1 = phi[1, 0] * x_v + phi[1, 1] * v_v + gamma[1] * u
+    x1 = sp[0] * x_v + sp[1] * v_v + sp[4] * u
+    v1 = sp[2] * x_v + sp[3] * v_v + sp[5] * u
     return min(max(x1, -1.0), 1.0), v1
 
 

@@ -150,8 +150,9 @@ class Scenario(Config):
         decided elsewhere made explicit (``resolve``)."""
         cfg = self.controller
         if cfg.tuned:
-            from twin.control.tuned import tuned_params
-            values = tuned_params(cfg.kind, self.fidelity, self.sensing.preset)
+            from twin.control.tuned import setting_fidelity, tuned_params
+            values = tuned_params(cfg.kind, setting_fidelity(
+                self.fidelity, self.nominal.circuit.topology), self.sensing.preset)
             fields_: dict[str, Any] = {("lam" if k == "lambda" else k): (
                 tuple(v) if isinstance(v, list) else v) for k, v in values.items()}
             cfg = replace(cfg, **fields_, tuned=False)

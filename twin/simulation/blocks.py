@@ -259,7 +259,7 @@ def make_totals(plant: Plant, reference: Any, n_steps: int, controller: Controll
     """The run's totals, with the rated torque and electrical data of the plant that runs, the
     drive's limits, the reference's period and the controller's estimates with their ranges."""
     drive = plant.drive_info()
-    n_max, t_max = drive.get("speed_limit_rev_per_s"), drive.get("torque_limit_Nm")
+    n_max, t_max = drive.get("command_limit"), drive.get("torque_limit_Nm")
     tot = Totals(plant.dt, n_steps, plant.params.motor.rated_torque_Nm, plant.params.electrical,
                  float(getattr(reference, "period_s", math.inf)) if reference is not None
                  else math.inf,
