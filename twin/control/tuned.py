@@ -16,7 +16,7 @@ from twin.physics.params import FIDELITIES
 TUNED_FILE = "tuned.json"
 
 __all__ = ["SETTINGS", "TUNED_FILE", "read_tuned", "setting_changes", "setting_fidelity",
-           "setting_key", "tuned_params"]
+           "setting_key", "setting_sized", "tuned_params"]
 
 
 #: The drive a setting's name may add to its fidelity: ``full-valve`` is full fidelity on the
@@ -43,6 +43,15 @@ def setting_changes(setting: str) -> dict[str, str]:
         return {"fidelity": setting.removesuffix(VALVE_SUFFIX),
                 "plant.circuit.topology": "valve"}
     return {"fidelity": setting}
+
+
+def setting_sized(scn: Any) -> dict[str, float]:
+    """The changes that size a scenario's motor to its valve drive's supply
+    (twin.physics.valve_drive.sized_motor_keys; none for a DDH)."""
+    if scn.nominal.circuit.topology != "valve":
+        return {}
+    from twin.physics.valve_drive import sized_motor_keys
+    return sized_motor_keys(scn.nominal)
 
 
 def read_tuned(path: Path | None = None) -> dict[str, Any]:

@@ -7,7 +7,7 @@ scenario's circuit; each valve drive (one per supply kind: a fixed pump with a r
 a pressure-compensated pump, a load-sensing pump; twin/physics/valve_drive.py) runs the
 scenario's cylinder and mechanics with ``circuit.topology = "valve"``, the scenario's
 ``[plant.supply]`` and ``[plant.servo_valve]``, and its motor sized to the supply
-(valve_drive.sized_supply_motor: the same motor model and loss shares scaled to the supply's
+(valve_drive.sized_motor_keys: the same motor model and loss shares scaled to the supply's
 torque and speed). Each drive runs its own controller kind, with the committed tuned values of
 its own setting when ``--tuned`` is given (``full`` | ``full-valve``, ddh-twin tune); ABSMC's
 law is the DDH's, so a valve drive runs ``--valve-controller`` (default pi-ad) in its place.
@@ -54,7 +54,7 @@ GROUPS = (
 def variants(scn: Any, valve_controller: str) -> dict[str, Any]:
     """The DDH and the valve drives of a scenario, by label (module doc)."""
     from twin import scenario
-    from twin.physics.valve_drive import sized_supply_motor
+    from twin.control.tuned import setting_sized
     if scn.nominal.circuit.topology == "valve":
         raise ConfigError("compare-drives: the scenario is already a valve drive "
                           "(circuit.topology = 'valve'); allowed: a DDH scenario")
@@ -64,20 +64,12 @@ def variants(scn: Any, valve_controller: str) -> dict[str, Any]:
     for label, supply in VALVE_DRIVES:
         v = scenario.with_changes(ddh, {"plant.circuit.topology": "valve",
                                         "plant.supply.pump": supply})
-        sized = sized_supply_motor(v.nominal)
-        changes: dict[str, Any] = {f"plant.{sec}.{k}": getattr(getattr(sized, sec), k)
-                                   for sec, keys in _SIZED.items() for k in keys}
+        changes: dict[str, Any] = dict(setting_sized(v))
         if kind != ddh.controller.kind:
             changes["controller.kind"] = kind
             changes["controller.tuned"] = ddh.controller.tuned
         out[label] = scenario.with_changes(v, changes)
     return out
-
-
-_SIZED = {"motor": ("rated_torque_Nm", "rated_speed_rpm", "torque_limit_Nm", "inertia_kg_m2"),
-          "electrical": ("torque_constant_Nm_per_A", "winding_resistance_ohm",
-                         "iron_loss_W_per_rad_s", "iron_loss_W_per_rad2_s2",
-                         "thermal_resistance_K_per_W")}
 
 
 def measure(scn: Any) -> dict[str, Any]:

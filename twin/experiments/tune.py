@@ -68,7 +68,7 @@ import numpy as np
 
 from twin import scenario
 from twin.control import CONTROLLERS
-from twin.control.tuned import SETTINGS, setting_changes, setting_key
+from twin.control.tuned import SETTINGS, setting_changes, setting_key, setting_sized
 from twin.core.config import Tunable
 from twin.core.errors import ConfigError
 from twin.experiments.cases import EVALUATION, TRAINING, Case
@@ -168,9 +168,10 @@ def decode(dims: Sequence[Dimension], x: Sequence[float]) -> dict[str, Any]:
 def case_scenario(case: Case, kind: str, fidelity: str, sensing: str,
                   params: Mapping[str, Any]) -> scenario.Scenario:
     """The scenario of one case for a controller and setting with the given parameters."""
-    return scenario.with_changes(scenario.load(case.scenario), {
+    scn = scenario.with_changes(scenario.load(case.scenario), {
         "controller.kind": kind, **params, **setting_changes(fidelity),
         "sensing.preset": sensing, **case.changes, "record_every": METRICS_RECORD_EVERY})
+    return scenario.with_changes(scn, setting_sized(scn))
 
 
 def run_case(case: Case, kind: str, fidelity: str, sensing: str,

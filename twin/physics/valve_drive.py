@@ -80,8 +80,8 @@ def coefficients(c: Any, params: Any) -> Any:
     if params.motor.drive == "pi" and need > params.motor.torque_limit_Nm:
         raise ConfigError(f"plant.motor.torque_limit_Nm: got {params.motor.torque_limit_Nm:g} "
                           f"N*m for a supply that needs {need:g} N*m (D_S p_S / 2 pi); allowed: "
-                          f">= {need:g}, or a smaller supply (valve_drive.sized_supply_motor "
-                          "sizes the motor as compare-drives does)")
+                          f">= {need:g}, or a smaller supply (valve_drive.sized_motor_keys "
+                          "sizes the motor as compare-drives and tune do)")
     return c._replace(
         valve=True, d_a=0.0, d_b=0.0, c_pump_a=0.0, c_pump_b=0.0, c_drain_a=0.0,
         c_drain_b=0.0, acc_dynamic=False, acc_p_fixed=params.circuit.tank_pressure_Pa,
@@ -102,27 +102,27 @@ def supply_torque_Nm(params: Any) -> float:
                  / (2.0 * math.pi))
 
 
-def sized_supply_motor(params: Any) -> Any:
-    """``params`` with the motor (and its electrical data) scaled to drive the supply: rated
-    torque the supply's (:func:`supply_torque_Nm`) at the supply's speed, the torque limit,
-    inertia and speed loop in the DDH motor's proportions (limit / rated kept, inertia times
-    the torque ratio); the electrical data scaled by the rated power ratio s so copper and iron
-    losses are the same shares of rated power (rated current kept: k_t times the torque ratio,
-    R times s; iron coefficients times s; R_th over s, so the rated point runs as hot)."""
-    from dataclasses import replace
+def sized_motor_keys(params: Any) -> dict[str, float]:
+    """The plant keys that size the motor (and its electrical data) to drive ``params``'s
+    supply (scenario.with_changes sets them): rated torque the supply's
+    (:func:`supply_torque_Nm`) at the supply's speed; torque limit, inertia in the DDH motor's
+    proportions (limit / rated kept, inertia times the torque ratio); the electrical data
+    scaled by the rated power ratio s so copper and iron losses are the same shares of rated
+    power (rated current kept: k_t times the torque ratio, R times s; iron coefficients times
+    s; R_th over s, so the rated point runs as hot)."""
     mo, el = params.motor, params.electrical
     t_r = supply_torque_Nm(params)
     r_t = t_r / mo.rated_torque_Nm
     s = r_t * params.supply.speed_rpm / mo.rated_speed_rpm
-    motor = replace(mo, rated_torque_Nm=t_r, rated_speed_rpm=params.supply.speed_rpm,
-                    torque_limit_Nm=mo.torque_limit_Nm * r_t,
-                    inertia_kg_m2=mo.inertia_kg_m2 * r_t)
-    electrical = replace(el, torque_constant_Nm_per_A=el.torque_constant_Nm_per_A * r_t,
-                         winding_resistance_ohm=el.winding_resistance_ohm * s,
-                         iron_loss_W_per_rad_s=el.iron_loss_W_per_rad_s * s,
-                         iron_loss_W_per_rad2_s2=el.iron_loss_W_per_rad2_s2 * s,
-                         thermal_resistance_K_per_W=el.thermal_resistance_K_per_W / s)
-    return replace(params, motor=motor, electrical=electrical)
+    return {"plant.motor.rated_torque_Nm": t_r,
+            "plant.motor.rated_speed_rpm": params.supply.speed_rpm,
+            "plant.motor.torque_limit_Nm": mo.torque_limit_Nm * r_t,
+            "plant.motor.inertia_kg_m2": mo.inertia_kg_m2 * r_t,
+            "plant.electrical.torque_constant_Nm_per_A": el.torque_constant_Nm_per_A * r_t,
+            "plant.electrical.winding_resistance_ohm": el.winding_resistance_ohm * s,
+            "plant.electrical.iron_loss_W_per_rad_s": el.iron_loss_W_per_rad_s * s,
+            "plant.electrical.iron_loss_W_per_rad2_s2": el.iron_loss_W_per_rad2_s2 * s,
+            "plant.electrical.thermal_resistance_K_per_W": el.thermal_resistance_K_per_W / s}
 
 
 def with_spool(c: Any, params: Any, dt: float) -> Any:
