@@ -40,7 +40,7 @@ from twin.core.errors import ConfigError
 from twin.physics.plant import Plant
 
 #: The unit of each output's response per rev/s of the speed command.
-OUTPUT_UNITS = {"x": "m", "v": "m/s", "p_a": "Pa", "p_b": "Pa", "p_l": "Pa"}
+OUTPUT_UNITS = {"x": "m", "v": "m/s", "p_a": "Pa", "p_b": "Pa", "p_l": "Pa", "x_spool": "1"}
 
 
 def positions(texts: list[str] | None, stroke_m: float) -> list[float]:
@@ -69,6 +69,9 @@ def plant_data(plant: Plant, positions_m: Any, load_N: float = 0.0, output: str 
     """Per position the rest point, the hydraulic mode against its analytic value, the drift
     and the response n_cmd -> ``output`` (module doc's JSON); and the linear models."""
     slide_linear = not plant.general and not plant.circuit.air
+    if output == "x_spool" and not plant.circuit.valve:
+        raise ConfigError("--output x_spool: needs the valve drive (circuit.topology = "
+                          "'valve'); allowed for a DDH: x, v, p_a, p_b, p_l")
     rows, lins = [], []
     for x in positions_m:
         lin = linearize(plant, float(x), load_N)
@@ -99,23 +102,28 @@ def plant_data(plant: Plant, positions_m: Any, load_N: float = 0.0, output: str 
                      "--set plant.cylinder.coulomb_friction_N=0 --set plant.cylinder."
                      "breakaway_friction_N=0 for the sliding dynamics")
     return {"load_N": float(load_N), "output": output, "output_unit": OUTPUT_UNITS[output],
-            "positions": rows, "notes": notes}, lins
+            "input": "u" if plant.circuit.valve else "n_cmd", "positions": rows,
+            "notes": notes}, lins
 
 
 def report(data: dict[str, Any]) -> str:
     """The table of ``ddh-twin analyze frequency`` from :func:`plant_data`: per position the
     operating point and the hydraulic mode, then the response at the first position."""
-    lines = [f"{'x [mm]':>8s} {'n_trim [rpm]':>12s} {'f_n [Hz]':>9s} {'zeta':>8s} "
+    valve = data.get("input") == "u"       # the valve drive's command: the spool's u
+    lines = [f"{'x [mm]':>8s} {'u_trim [-]' if valve else 'n_trim [rpm]':>12s} "
+             f"{'f_n [Hz]':>9s} {'zeta':>8s} "
              f"{'analytic f_n [Hz]':>18s} {'drift p_A, p_B [bar/s]':>24s}"]
     for r in data["positions"]:
         ref = f"{'-':>18s}" if r["analytic_f_n_Hz"] is None else f"{r['analytic_f_n_Hz']:18.2f}"
-        lines.append(f"{r['x_m'] * 1e3:8.1f} {r['n_trim_rev_per_s'] * 60.0:12.3f} "
+        trim = r["n_trim_rev_per_s"] * (1.0 if valve else 60.0)
+        lines.append(f"{r['x_m'] * 1e3:8.1f} {trim:12.3g} "
                      f"{r['f_n_Hz']:9.2f} {r['zeta']:8.4f} {ref} "
                      f"{r['drift_p_a_Pa_per_s'] / 1e5:11.3g}, {r['drift_p_b_Pa_per_s'] / 1e5:.3g}")
     lines += [f"note: {n}" for n in data["notes"]]
     first, output = data["positions"][0], data["output"]
-    lines.append(f"\nresponse n_cmd -> {output} at x = {first['x_m'] * 1e3:.1f} mm "
-                 f"({data['output_unit']} per rev/s):")
+    lines.append(f"\nresponse {'u' if valve else 'n_cmd'} -> {output} at x = "
+                 f"{first['x_m'] * 1e3:.1f} mm ({data['output_unit']} per "
+                 f"{'unit of u' if valve else 'rev/s'}):")
     lines.append(f"{'f [Hz]':>9s} {'gain [dB]':>10s} {'phase [deg]':>12s}")
     lines += [f"{b['f_Hz']:9.3f} {b['gain_dB']:10.2f} {b['phase_deg']:12.2f}"
               for b in first["bode"]]

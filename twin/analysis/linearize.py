@@ -10,6 +10,10 @@ part, which no frequency response sees):
 
     A = dPhi/ds,  B = dPhi/du,   s = (dq, q', p_A, p_B [, V_gas] [, n] [, z]),  u = n_cmd [rev/s]
 
+(the valve drive, twin/physics/valve_drive.py: s adds the supply pressure and the spool's
+position and velocity, and u is the spool command [-1, 1]; its rest point holds the spool at
+the trimmed command)
+
 with dq MuJoCo's position tangent (``mj_differentiatePos``: either mechanism), q' its velocities,
 the chamber pressures (with the entrained-air fluid the oil contents follow the pressure as at
 ``reset``), the accumulator gas volume when it is dynamic, and the drive's speed and speed-loop
@@ -46,10 +50,13 @@ from twin.physics.coupling import (
     S_PA,
     S_PACC,
     S_PB,
+    S_PS,
     S_SA,
     S_SB,
     S_V,
+    S_VV,
     S_X,
+    S_XV,
     S_Z,
 )
 from twin.physics.plant import Plant
@@ -64,8 +71,8 @@ ROW_INDEX = {name: i for i, name in enumerate(PLANT_CHANNELS)}
 VALVES = (("q_check_a", "check valve A"), ("q_check_b", "check valve B"),
           ("q_relief_a", "relief valve A"), ("q_relief_b", "relief valve B"))
 
-#: The outputs of the model, in the rows of C.
-OUTPUTS = ("x", "v", "p_a", "p_b", "p_l")
+#: The outputs of the model, in the rows of C (x_spool: the valve drive's; 0 in a DDH).
+OUTPUTS = ("x", "v", "p_a", "p_b", "p_l", "x_spool")
 
 
 @dataclass(frozen=True)
@@ -104,6 +111,8 @@ class Stepper:
         extra = [("p_a", S_PA), ("p_b", S_PB)]
         if c.acc_dynamic:
             extra.append(("gas_volume", S_GAS))
+        if c.valve:
+            extra += [("p_supply", S_PS), ("x_spool", S_XV), ("v_spool", S_VV)]
         if not dr.ideal or dr.limited:
             extra.append(("n", S_N))
         if not dr.ideal:
@@ -155,7 +164,8 @@ class Stepper:
 
 def state_scales(stepper: Stepper) -> np.ndarray:
     """The central-difference step of each state: 1e-6 of its typical size."""
-    sizes = {"p_a": 1e7, "p_b": 1e7, "gas_volume": 1e-3, "n": 50.0, "z": 1.0}
+    sizes = {"p_a": 1e7, "p_b": 1e7, "gas_volume": 1e-3, "n": 50.0, "z": 1.0,
+             "p_supply": 1e7, "x_spool": 1.0, "v_spool": 1e3}
     nv = stepper.nv
     scales: np.ndarray = 1e-6 * np.array([0.4] * nv + [0.1] * nv
                                          + [sizes[name] for name, _ in stepper.extra])
@@ -167,6 +177,8 @@ def operating_pressures(plant: Plant, x0_m: float, load_N: float) -> tuple[float
     VALVE_MARGIN_PA above the low-pressure side (the plant is left reset at x0_m)."""
     plant.reset(x0_m, load_N)                       # poses a mechanism at x0 first
     c = plant.circuit
+    if c.valve:                      # the valve drive's rest: the chambers between P and T
+        return float(plant.state[S_PA]), float(plant.state[S_PB])
     p_low = plant.low_side_pressure_Pa()
     force = plant.force_at_rest_N(x0_m, load_N)
     p_b = p_low + VALVE_MARGIN_PA                   # both chambers clear of their check valves
@@ -197,29 +209,36 @@ def trim(plant: Plant, x0_m: float, load_N: float = 0.0) -> Trim:
     p_a, p_b = operating_pressures(plant, x0_m, load_N)
     slide = plant.model.joint("slide")
     dof = int(slide.dofadr[0])
-    scale = np.array([1e5, 1e5, 1e-2])
+    valve = plant.circuit.valve          # also the supply pressure, the spool at the command
+    scale = np.array([1e5, 1e5, 1e-2] + ([1e5] if valve else []))
+
+    def start(z: np.ndarray) -> None:
+        plant.reset(x0_m, load_N, float(z[2]), p_a0=float(z[0]), p_b0=float(z[1]))
+        if valve:
+            plant.state[S_PS], plant.state[S_XV] = z[3], z[2]
 
     def residual(z: np.ndarray) -> np.ndarray:
-        plant.reset(x0_m, load_N, float(z[2]), p_a0=float(z[0]), p_b0=float(z[1]))
+        start(z)
         plant.step(float(z[2]), load_N)
         st = plant.state
-        return np.array([(st[S_PA] - z[0]) / plant.dt, (st[S_PB] - z[1]) / plant.dt,
-                         float(plant.data.qvel[dof]) / plant.dt * 1e5])
+        r = [(st[S_PA] - z[0]) / plant.dt, (st[S_PB] - z[1]) / plant.dt,
+             float(plant.data.qvel[dof]) / plant.dt * 1e5]
+        return np.array(r + ([(st[S_PS] - z[3]) / plant.dt] if valve else []))
 
-    z = np.array([p_a, p_b, 0.0])
+    z = np.array([p_a, p_b, 0.0] + ([float(plant.state[S_PS])] if valve else []))
     r = residual(z)
     for _ in range(20):
-        if np.max(np.abs(r[:2])) < 1.0 and abs(r[2]) < 1.0:
+        if np.max(np.abs(r)) < 1.0:
             break
         jac = np.column_stack([(residual(z + dz) - residual(z - dz)) / (2.0 * dz[j])
                                for j, dz in enumerate(np.diag(scale * 1e-3))])
         z = z - np.linalg.lstsq(jac, r, rcond=None)[0]
         r = residual(z)
-    plant.reset(x0_m, load_N, float(z[2]), p_a0=float(z[0]), p_b0=float(z[1]))
+    start(z)
     row = plant.step(float(z[2]), load_N)
     open_ = tuple(label for name, label in VALVES
                   if abs(row[ROW_INDEX[name]]) > OPEN_FLOW_M3_PER_S)
-    plant.reset(x0_m, load_N, float(z[2]), p_a0=float(z[0]), p_b0=float(z[1]))
+    start(z)
     return Trim(float(z[0]), float(z[1]), float(z[2]), float(np.max(np.abs(r[:2]))), open_)
 
 
@@ -255,6 +274,8 @@ def linearize(plant: Plant, x0_m: float, load_N: float = 0.0) -> Linear:
     C[2, ia] = 1.0
     C[3, ib] = 1.0
     C[4, ia], C[4, ib] = 1.0, -plant.circuit.area_b / plant.circuit.area_a
+    if plant.circuit.valve:
+        C[5, 2 * nv + [k for k, _ in stepper.extra].index("x_spool")] = 1.0
     return Linear(A, B, C, plant.dt, stepper.names, x0_m, load_N, drift / plant.dt, h / 1e-6,
                   op)
 

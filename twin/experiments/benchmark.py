@@ -39,10 +39,10 @@ from pathlib import Path
 from typing import Any
 
 from twin import scenario
-from twin.control.tuned import read_tuned, setting_key
+from twin.control.tuned import SETTINGS as TUNED_SETTINGS
+from twin.control.tuned import read_tuned, setting_changes, setting_key, setting_sized
 from twin.core.errors import ConfigError
 from twin.experiments import cases
-from twin.physics.params import FIDELITIES
 from twin.physics.sensing import PRESETS
 from twin.scenario import assembly
 from twin.simulation.metrics import METRICS_RECORD_EVERY
@@ -129,9 +129,9 @@ class Job:
 def check_settings(settings: Sequence[str]) -> None:
     for s in settings:
         fid, _, sens = s.partition("/")
-        if fid not in FIDELITIES or sens not in PRESETS:
+        if fid not in TUNED_SETTINGS or sens not in PRESETS:
             raise ConfigError(f"--setting: got {s!r}; allowed: FIDELITY/SENSING with "
-                              f"FIDELITY one of {', '.join(FIDELITIES)} and SENSING one of "
+                              f"FIDELITY one of {', '.join(TUNED_SETTINGS)} and SENSING one of "
                               f"{', '.join(PRESETS)}")
 
 
@@ -170,13 +170,14 @@ def jobs(controllers: Sequence[str], settings: Sequence[str], families: Sequence
 def run_job(job: Job) -> dict[str, Any]:
     """One run of the benchmark: its identity, status and the kept metrics."""
     fid, _, sens = job.setting.partition("/")
-    changes: dict[str, Any] = {"controller.kind": job.controller, "fidelity": fid,
+    changes: dict[str, Any] = {"controller.kind": job.controller, **setting_changes(fid),
                                "sensing.preset": sens}
     changes.update({f"controller.{k}": v for k, v in (job.params or {}).items()})
     changes.update({**job.case.changes, "seed": job.seed, "record_every": METRICS_RECORD_EVERY})
 
     def make() -> scenario.Scenario:
-        return scenario.with_changes(scenario.load(job.case.scenario), changes)
+        scn = scenario.with_changes(scenario.load(job.case.scenario), changes)
+        return scenario.with_changes(scn, setting_sized(scn))   # a valve drive's motor
 
     out = assembly.run_case(make)
     row = {"controller": job.controller, "setting": job.setting, "family": job.family,

@@ -318,8 +318,8 @@ class Plant:
                               self.circuit.acc_dynamic, self.general)
 
     def low_side_pressure_Pa(self) -> float:
-        """The circuit's low side at the start: the accumulator's, or the open circuit's tank."""
-        return float(self.circuit.acc_p_fixed if self.params.circuit.topology == "open"
+        """The circuit's low side at the start: the accumulator's, or the tank (open, valve)."""
+        return float(self.circuit.acc_p_fixed if self.params.circuit.topology != "closed"
                      else self.params.accumulator.initial_pressure_Pa)
 
     def force_at_rest_N(self, x0: float, load0: float) -> float:

@@ -70,6 +70,10 @@ SUPPLY_KINDS = {"fixed": 0, "compensated": 1, "load-sensing": 2}
 def coefficients(c: Any, params: Any) -> Any:
     """The valve drive's coefficients (twin/physics/valve_drive.py): no pumps on the chambers,
     the tank the low side, the supply and the servo valve's numbers (a hydraulics.Circuit)."""
+    from twin.physics.params import preset_of
+    if preset_of(params) == "paper":
+        raise ConfigError("plant.circuit.topology: got 'valve' in paper fidelity; allowed: "
+                          "the valve drive in full fidelity (fidelity = 'full')")
     if c.air or params.thermal.enabled:
         raise ConfigError("plant: circuit.topology = 'valve' with fluid.model = 'entrained-air' "
                           "or thermal.enabled; allowed: the valve drive with a linear fluid and "
