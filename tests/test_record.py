@@ -570,7 +570,8 @@ def test_the_recorder_takes_the_drive_from_the_result() -> None:
                                           "plant.motor.torque_limit_Nm=8.0"))
     result, _ = assembly.execute(pi)
     assert result.meta["drive"] == {"kind": "pi", "speed_limit_rev_per_s": 50.0,
-                                    "torque_limit_Nm": 8.0, "rated_torque_Nm": 4.5}
+                                    "torque_limit_Nm": 8.0, "rated_torque_Nm": 4.5,
+                                    "command_limit": 50.0, "command": "speed"}
     assert any(e[2].startswith("motor torque saturated") for e in record.events(result))
     assert "signals/motor/command" in record.series_for(result)
     ideal = scenario.load("simple-sine-f1", ("duration_s=1.0", "fidelity=full",

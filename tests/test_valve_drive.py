@@ -236,3 +236,35 @@ def test_the_linearised_valve_drive_has_the_spools_bandwidth_and_the_hydraulic_m
     with pytest.raises(ConfigError, match=r"x_spool: needs the valve drive"):
         from twin.analysis.frequency import plant_data
         plant_data(Plant(scenario.load("simple-sine").plant, None), [0.2], output="x_spool")
+
+
+def test_the_gym_and_the_fmu_refuse_a_valve_drive() -> None:
+    """Their action / input is the DDH's pump speed: a valve drive is one line, not a run."""
+    pytest.importorskip("gymnasium")
+    pytest.importorskip("pythonfmu")
+    from pathlib import Path
+
+    from twin.interfaces import fmu
+    from twin.interfaces.gym import DDHEnv
+    sets = ["fidelity=full", "plant.circuit.topology=valve", "plant.motor.torque_limit_Nm=80"]
+    env = DDHEnv("simple-sine-f1", tuple(sets + ["controller.kind=p-ff"]))
+    with pytest.raises(ConfigError, match=r"circuit.topology = 'valve' in a Gymnasium"):
+        env.reset(seed=0)
+    out = Path("/tmp/ddh-never-written.fmu")
+    with pytest.raises(ConfigError, match=r"got 'valve' for export-fmu"):
+        fmu.export("simple-sine-f1", sets, out)
+    assert not out.exists()
+
+
+def test_a_valve_drives_recording_shows_its_spool_supply_and_lands() -> None:
+    """The recording's panels follow the drive that ran: the spool's command and position,
+    the supply and tank pressures, the lands' flows; no pump-speed command panel."""
+    from twin import record
+    result, _ = assembly.execute(valve_scenario(**{"duration_s": 0.3}))
+    series = record.series_for(result)
+    assert [n for n, _, _ in series["signals/spool"]] == ["u from the controller", "x_spool"]
+    assert "p_S" in [n for n, _, _ in series["signals/pressure"]]
+    assert "P -> A" in [n for n, _, _ in series["signals/flows"]]
+    assert "signals/motor/command" not in series
+    ddh, _ = assembly.execute(scenario.load("simple-sine-f1", ("duration_s=0.3",)))
+    assert "signals/spool" not in record.series_for(ddh)

@@ -194,8 +194,8 @@ def parameters(scn: Any) -> dict[str, tuple[float, str, str]]:
     from dataclasses import fields
     out = {}
     for sec in fields(scn.nominal):
-        if sec.name == "thermal":          # the runner's thermal node: not in an FMU
-            continue
+        if sec.name in ("thermal", "supply", "servo_valve"):   # not in an FMU (the runner's
+            continue                                         # thermal node, the valve drive)
         part = getattr(scn.nominal, sec.name)
         for f in fields(part):
             value = getattr(part, f.name)
@@ -269,6 +269,9 @@ def export(source: str, sets: list[str], out: Path) -> Path:
     if scn.plant.thermal.enabled:
         raise ConfigError("plant.thermal.enabled: got true for export-fmu; allowed: false (the "
                           "thermal node exchanges with the circuit in ddh-twin's runner only)")
+    if scn.plant.circuit.topology == "valve":
+        raise ConfigError("plant.circuit.topology: got 'valve' for export-fmu; allowed: a DDH "
+                          "circuit (closed, open: the FMU's input is the pump speed)")
     text = scenario.write(scenario.with_changes(scn, {"description": f"{scn.description} (as an "
                                                                     "FMU)"}),
                         [f"{source}, baked into an FMU by ddh-twin export-fmu"])

@@ -92,10 +92,11 @@ class DDHEnv(gymnasium.Env):
             draw = monte_carlo_draw(self.monte_carlo, int(self.np_random.integers(2**31)))
             scn = scenario.with_changes(scn, draw)
         same = self.plant is not None and scn is self.scn
-        if scn.plant.thermal.enabled:
-            raise ConfigError("plant.thermal.enabled: got true in a Gymnasium environment; "
-                              "allowed: false (the thermal node exchanges with the circuit in "
-                              "ddh-twin's runner only)")
+        if scn.plant.thermal.enabled or scn.plant.circuit.topology == "valve":
+            raise ConfigError("plant: thermal.enabled or circuit.topology = 'valve' in a "
+                              "Gymnasium environment; allowed: neither (the thermal node "
+                              "exchanges with the circuit in ddh-twin's runner only; the "
+                              "action is the DDH's pump speed)")
         b = assembly.build(scn, controller=False, plant=self.plant if same else None)
         self.plant = b.plant
         self.scn = scn

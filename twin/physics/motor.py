@@ -113,9 +113,11 @@ def info(dr: Drive, valve: bool = False) -> dict[str, Any]:
     none; the paper's ideal motor has none, an explicitly ideal drive its speed limit, the PI
     drive both), the rated torque it is judged against (where the motor is modelled, the PI
     drive) and the limit of the controller's command: the speed limit [rev/s], or for the
-    valve drive (whose motor holds the supply's speed) the spool's stroke, 1."""
+    valve drive (whose motor holds the supply's speed) the spool's stroke, 1; ``command``
+    what the controller commands: ``speed`` or the valve drive's ``spool``."""
     speed_limit = None if dr.ideal and not dr.limited else dr.speed_limit
     return {"kind": "ideal" if dr.ideal else "pi", "speed_limit_rev_per_s": speed_limit,
             "torque_limit_Nm": None if dr.ideal else dr.torque_limit,
             "rated_torque_Nm": None if dr.ideal else dr.rated_torque,
-            "command_limit": 1.0 if valve else speed_limit}
+            "command_limit": 1.0 if valve else speed_limit,
+            "command": "spool" if valve else "speed"}

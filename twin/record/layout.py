@@ -208,8 +208,8 @@ def legend_args(t: np.ndarray | None, columns: Sequence[np.ndarray], names: Sequ
 
 #: The plant's panels of a run layout, in their order (those the result has).
 PLANT_PANELS = ("signals/position", "signals/error", "signals/pressure", "signals/motor/speed",
-                "signals/motor/command", "signals/motor/torque", "signals/flows", "signals/load",
-                "signals/temperatures")
+                "signals/motor/command", "signals/spool", "signals/motor/torque", "signals/flows",
+                "signals/load", "signals/temperatures")
 
 
 def panel_paths(series: dict[str, list[tuple[str, str, float]]]) -> list[str]:

@@ -44,6 +44,16 @@ POWER_LABELS = {
 
 #: Time-series entities: path -> [(series name, channel, factor)], in display units; the unit is
 #: in the panel's title (:data:`PANEL_TITLES`), so the legends stay small.
+#: The valve drive's (twin/physics/valve_drive.py) in place of the pumps' speed command.
+VALVE_SERIES: dict[str, list[tuple[str, str, float]]] = {
+    "signals/pressure": [("p_A", "p_a", BAR), ("p_B", "p_b", BAR), ("p_S", "p_supply", BAR),
+                         ("p_T", "p_acc", BAR)],
+    "signals/spool": [("u from the controller", "n_cmd", 1.0), ("x_spool", "x_spool", 1.0)],
+    "signals/flows": [("P -> A", "q_valve_pa", L_PER_MIN), ("A -> T", "q_valve_at", L_PER_MIN),
+                      ("P -> B", "q_valve_pb", L_PER_MIN), ("B -> T", "q_valve_bt", L_PER_MIN),
+                      ("pump -> supply", "q_supply", L_PER_MIN),
+                      ("supply relief", "q_relief_supply", L_PER_MIN)],
+}
 SERIES: dict[str, list[tuple[str, str, float]]] = {
     "signals/position": [("y_d", "y_d", MM), ("x", "x", MM)],     # x drawn over y_d
     "signals/error": [("e = x - y_d", "e", MM)],
@@ -75,6 +85,7 @@ SERIES: dict[str, list[tuple[str, str, float]]] = {
 PANEL_TITLES = {
     "signals/position": "Position [mm]", "signals/error": "Tracking error [{unit}]",
     "signals/pressure": "Pressures [bar]", "signals/velocity": "Velocity [mm/s]",
+    "signals/spool": "Spool: command and position [-]",
     "signals/motor/speed": "Motor speed [rpm]", "signals/motor/command":
     "Raw command [rpm]", "signals/motor/torque": "Motor torque [N*m]",
     "signals/power": "Shaft power [W]", "signals/flows": "Flows [L/min]",
@@ -184,6 +195,10 @@ def series_for(result: Result) -> dict[str, list[tuple[str, str, float]]]:
             ("n_cmd to the drive", f"limited:{speed_limit_rev_per_s!r}:n_cmd", RPM),
             ("n", "n", RPM)]
         table["signals/motor/command"] = [("n_cmd from the controller", "n_cmd", RPM)]
+    if (result.meta.get("drive") or {}).get("command") == "spool":    # the valve drive
+        table.update(VALVE_SERIES)
+        table["signals/motor/speed"] = [("n", "n", RPM)]
+        del table["signals/motor/command"]
     for path, items in table.items():
         have = [it for it in items if has(result, it[1])]     # (a rate: a part that worked)
         if any(it[1].endswith("_meas") for it in items) and not any(
