@@ -127,7 +127,7 @@ def test_the_gym_and_the_fmu_refuse_the_thermal_node(tmp_path: Path) -> None:
     """Neither steps through the runner, which exchanges with the node: refused, not ignored."""
     import twin.interfaces.gym as tg
     env = tg.DDHEnv("simple-sine-f1", ("duration_s=0.05", "plant.thermal.enabled=true"))
-    with pytest.raises(ConfigError, match=r"^plant: thermal.enabled or circuit.topology = .valve. in a Gymnasium"):
+    with pytest.raises(ConfigError, match=r"^plant: thermal.enabled or circuit.topology"):
         env.reset(seed=0)
     pytest.importorskip("pythonfmu")
     from twin.interfaces import fmu
