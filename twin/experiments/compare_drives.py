@@ -152,9 +152,10 @@ def bars_png(path: str, title: str, runs: dict[str, dict[str, Any]]) -> None:
     fig, ax = plt.subplots(figsize=(10.0, 1.2 + 0.8 * len(labels)))
     left = [0.0] * len(labels)
     colours = plt.get_cmap("tab10").colors   # type: ignore[attr-defined]
+    biggest = max(runs[k]["electrical_J"] for k in labels) / 1e3
     for j, (g, _) in enumerate(GROUPS):
         vals = [max(runs[k]["groups"][g], 0.0) / 1e3 for k in labels]
-        if not any(v > 1e-6 for v in vals):
+        if not any(v > 2e-3 * biggest for v in vals):     # invisible at this scale
             continue
         ax.barh(range(len(labels)), vals, left=left, label=g, color=colours[j % 10])
         left = [a + b for a, b in zip(left, vals, strict=True)]

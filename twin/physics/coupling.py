@@ -206,9 +206,7 @@ def plant_step(m: Mechanics, c: Circuit, dr: Drive, dt: float, qpos: Any, qvel: 
         p_a1, p_b1, gas1, s_a1, s_b1 = hydraulics.step(c, dt, x1, v1, p_a, p_b, p_acc,
                                                        state[S_GAS], state[S_SA], state[S_SB],
                                                        n, row, ROW.q_pump_a)
-        p_s1 = 0.0
-        for j in range(len(VALVE_CHANNELS)):
-            row[ROW.p_supply + j] = 0.0
+        p_s1 = 0.0           # (a DDH leaves the valve channels of its zeroed row alone)
     if not (-PRESSURE_BOUND_PA < p_a1 < PRESSURE_BOUND_PA
             and -PRESSURE_BOUND_PA < p_b1 < PRESSURE_BOUND_PA and -1e3 < v1 < 1e3
             and -PRESSURE_BOUND_PA < p_s1 < PRESSURE_BOUND_PA):
@@ -230,8 +228,9 @@ def plant_step(m: Mechanics, c: Circuit, dr: Drive, dt: float, qpos: Any, qvel: 
     row[ROW.force_end_stop] = f_stop
     row[ROW.force_friction] = f_friction
     row[ROW.constraint_gap] = gap
-    row[ROW.p_supply] = p_s
-    row[ROW.x_spool] = x_v
+    if c.valve:
+        row[ROW.p_supply] = p_s
+        row[ROW.x_spool] = x_v
     for j in range(N_ENERGY):       # the energies at t_k, then step k's (twin.physics.energy)
         row[ROW.energy_input_J + j] = state[S_E0 + j]
     p_acc1 = hydraulics.accumulator_pressure(c, gas1) if c.acc_dynamic else p_acc
