@@ -84,6 +84,7 @@ def measure(scn: Any) -> dict[str, Any]:
                             for ln in lines)
     period = getattr(scn.reference.build(), "period_s", math.inf)
     cycles = scn.duration_s / period if math.isfinite(period) and period > 0 else math.nan
+    cycles = cycles if cycles >= 1.0 - 1e-9 else math.nan      # per cycle: whole ones only
     who = result.meta["controller"] + ("*" if scn.controller.tuned else "")
     return {"controller": who, "metrics": metrics, "groups": groups, "cycles": cycles,
             "shaft_J": bal.input_J, "electrical_J": float(metrics["energy_electrical_J"]),
