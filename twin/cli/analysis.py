@@ -79,6 +79,37 @@ def cmd_export_fmu(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_stream(args: argparse.Namespace) -> int:
+    """A log played as a live stream (twin/rig/stream.py)."""
+    from twin.rig import log as rig_log
+    from twin.rig import stream
+    stream.address(args.to)
+    mapping = dict(files.parse_assignment(m, "--map") for m in args.map)
+    log = rig_log.read(args.log, {k: str(v) for k, v in mapping.items()})
+    sent = stream.stream(log, args.to, args.speed)
+    print(f"streamed {sent['samples']:.0f} samples ({sent['span_s']:.4g} s of log) to "
+          f"{args.to} in {sent['wall_s']:.4g} s; latest sample {1e3 * sent['max_late_s']:.3g} "
+          "ms behind its time")
+    return 0
+
+
+def cmd_follow(args: argparse.Namespace) -> int:
+    """The twin in step with a live stream (twin/rig/stream.py)."""
+    from twin.rig import stream
+    _scenario_of(args)
+    stream.address(args.source)
+    if args.json:
+        files.check_writable(Path(args.json), "--json")
+    scn = scenario.load(args.scenario, args.set)
+    print(f"following {args.source} with {scn.name} (until its end message or "
+          f"{args.timeout:g} s of silence) ...", flush=True)
+    out = stream.follow(args.source, scn, args.timeout)
+    print(out.report())
+    if args.json:
+        files.dump_json(Path(args.json), out.summary())
+    return 0
+
+
 def cmd_compare_drives(args: argparse.Namespace) -> int:
     """The DDH against the valve drive (twin/experiments/compare_drives.py)."""
     from twin.experiments import compare_drives
@@ -147,6 +178,26 @@ def add_analysis_commands(sub: Any) -> None:
     ex.add_argument("out", help="the FMU file to write (NAME.fmu)")
     ex.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ex.set_defaults(func=cmd_export_fmu)
+    st = sub.add_parser("stream", help="play a rig log as a live UDP stream of samples "
+                        "(twin/rig/stream.py: the message format)")
+    st.add_argument("log", help="a CSV or Parquet log (docs/usage.md: the log format)")
+    st.add_argument("--to", required=True, metavar="URL", help="udp://HOST:PORT")
+    st.add_argument("--speed", type=float, default=1.0,
+                    help="times real time (default 1; 0: as fast as it can send)")
+    st.add_argument("--map", action="append", default=[], metavar="THEIRS=OURS")
+    st.set_defaults(func=cmd_stream)
+    fo = sub.add_parser("follow", help="run the twin in step with a live stream of a drive's "
+                        "measurements; report its residuals and lag")
+    fo.add_argument("source", metavar="SOURCE", help="udp://HOST:PORT to listen at")
+    fo.add_argument("scenario", nargs="?", help="the scenario whose plant follows (a TOML "
+                    "file or the name of a shipped one)")
+    fo.add_argument("--scenario", dest="scenario_flag", metavar="SCENARIO",
+                    help="the same, as a flag")
+    fo.add_argument("--timeout", type=float, default=10.0,
+                    help="stop after this many seconds without a sample (default 10)")
+    fo.add_argument("--json", help="the summary (lags, residuals) as JSON into this file")
+    fo.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    fo.set_defaults(func=cmd_follow)
     cd = sub.add_parser("compare-drives", help="the DDH against the valve-controlled drive on "
                         "the same cylinder, load and cycle: tracking, effort, energy per "
                         "component (twin/experiments/compare_drives.py)")
