@@ -66,7 +66,7 @@ def test_the_follower_is_the_twin_driven_by_the_samples() -> None:
     lg = a_log(3.0 * np.sin(2 * np.pi * 2.0 * t), t)
     scn = scenario.load("simple-sine", SETS)
     url = f"udp://127.0.0.1:{free_port()}"
-    out = follow_in_thread(url, scn, lambda: stream.stream(lg, url, speed=0.0))
+    out = follow_in_thread(url, scn, lambda: stream.stream(lg, url, speed=5.0))
     assert len(out.t) == len(t) and out.dropped == 0
     # offline: the same plant, the same start, the command of sample k-1 held to sample k
     plant = Plant(scn.plant, None, scn.dt_s)
@@ -88,7 +88,7 @@ def test_under_a_constant_command_the_follower_is_the_replay() -> None:
     lg = rig_log.RigLog("constant", t, {"n_cmd": np.full(len(t), 2.0)})
     scn = scenario.load("simple-sine", SETS)
     url = f"udp://127.0.0.1:{free_port()}"
-    out = follow_in_thread(url, scn, lambda: stream.stream(lg, url, speed=0.0))
+    out = follow_in_thread(url, scn, lambda: stream.stream(lg, url, speed=5.0))
     replayed, _ = rig_log.replay(lg, scn, "speed")
     assert out.measured == {}                              # nothing measured to compare
     inside = np.array(out.t) <= replayed.t[-1] + 1e-12    # the replay's rows end a step early
@@ -142,9 +142,72 @@ def test_the_command_line_pair(tmp_path: Path) -> None:
         if port in Path("/proc/net/udp").read_text():
             break
         time.sleep(0.1)
-    assert main(["stream", str(path), "--to", url, "--speed", "0"]) == 0
+    assert main(["stream", str(path), "--to", url, "--speed", "5"]) == 0
     th.join(60.0)
     assert code == [0]
     summary = json.loads(json_path.read_text())
     assert summary["samples"] == len(t) and summary["dropped"] == 0
     assert main(["stream", str(path), "--to", "udp://nowhere"]) == 2
+
+
+def test_the_follower_estimates_online_as_the_estimator_does() -> None:
+    """``follow(..., estimate=Settings())``: the leakage estimates per sample are the online
+    estimator's on the same samples (twin/rig/online.py), bit for bit."""
+    from twin.rig import online
+    scn = scenario.load("simple-sine", ["fidelity=full", "x0_m=0.2"])
+    t = np.arange(0.0, 1.0, 1e-3)
+    lg = online.drifting_log(scn, t, 0.5 * np.sin(np.pi * t), np.full(len(t), 1.5),
+                             load_N=8000.0, hold_m=0.2)
+    url = f"udp://127.0.0.1:{free_port()}"
+    ready, result = threading.Event(), []
+    th = threading.Thread(target=lambda: result.append(stream.follow(
+        url, scn, 5.0, ready.set, estimate=online.Settings())))
+    th.start()
+    assert ready.wait(30.0)
+    stream.stream(lg, url, speed=2.0)
+    th.join(60.0)
+    out = result[0]
+    assert len(out.t) == len(t) and out.dropped == 0
+    from twin.scenario import assembly
+    plant = assembly.build(scn, controller=False).plant
+    ch = lg.channels
+    plant.reset(x0=float(ch["x"][0]), load0=8000.0, p_a0=float(ch["p_a"][0]),
+                p_b0=float(ch["p_b"][0]))
+    est = online.Estimator(plant)
+    est.start()
+    want = []
+    for k in range(len(t)):
+        if k:
+            est.predict(float(ch["n_cmd"][k - 1]), 8000.0, 10)
+        est.update({n: float(ch[n][k]) for n in ch}, float(t[k]))
+        want.append(est.multiple("A"))
+    assert out.leakage["A"] == want
+    assert out.summary()["leakage_final"]["A"]["low"] > 1.0      # 1.5x seen within 1 s
+
+
+def test_a_followed_stream_is_recorded_as_it_arrives(tmp_path: Path) -> None:
+    """``follow --rrd`` (twin/record/following.py): the measured and twin channels, the
+    leakage bands with --estimate and the alarm event are in the file, the batches adding up
+    to every sample."""
+    from twin.record.following import PANELS, FollowRecording
+    from twin.rig import online
+    from rerun.chunk import RrdReader
+    scn = scenario.load("simple-sine", ["fidelity=full", "x0_m=0.2"])
+    t = np.arange(0.0, 1.5, 1e-3)
+    lg = online.drifting_log(scn, t, 0.5 * np.sin(np.pi * t), np.interp(t, [0, 0.3, 1.5],
+                                                                         [1, 1, 4]),
+                             load_N=8000.0, hold_m=0.2)
+    url = f"udp://127.0.0.1:{free_port()}"
+    path = tmp_path / "follow.rrd"
+    rec = FollowRecording("test", str(path), None)
+    ready, result = threading.Event(), []
+    th = threading.Thread(target=lambda: result.append(stream.follow(
+        url, scn, 5.0, ready.set, estimate=online.Settings(), recording=rec)))
+    th.start()
+    assert ready.wait(30.0)
+    stream.stream(lg, url, speed=2.0)
+    th.join(60.0)
+    out = result[0]
+    assert rec.sent == len(out.t) == len(t) and out.alarms and rec.events == 1
+    paths = {str(ch.entity_path) for ch in RrdReader(str(path)).stream()}
+    assert {f"/{p}" for p in PANELS} | {"/follow/events"} <= paths

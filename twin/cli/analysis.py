@@ -100,11 +100,26 @@ def cmd_follow(args: argparse.Namespace) -> int:
     stream.address(args.source)
     if args.json:
         files.check_writable(Path(args.json), "--json")
+    recording.check(args, args.json)
     scn = scenario.load(args.scenario, args.set)
     print(f"following {args.source} with {scn.name} (until its end message or "
           f"{args.timeout:g} s of silence) ...", flush=True)
-    out = stream.follow(args.source, scn, args.timeout)
+    settings = None
+    if args.estimate:
+        from twin.rig.online import Settings
+        if not (args.alarm > 1.0):
+            raise ConfigError(f"--alarm: got {args.alarm!r}; allowed: a multiple > 1")
+        settings = Settings(alarm_multiple=args.alarm)
+    rec = None
+    where = recording.targets(args)
+    if where:
+        from twin.record.following import FollowRecording
+        rec = FollowRecording(scn.name, next((p for p, s in where if s is None), None),
+                              next((s for _, s in where if s is not None), None))
+    out = stream.follow(args.source, scn, args.timeout, estimate=settings, recording=rec)
     print(out.report())
+    if args.rrd:
+        print(f"recording written to {args.rrd}")
     if args.json:
         files.dump_json(Path(args.json), out.summary())
     return 0
@@ -195,7 +210,13 @@ def add_analysis_commands(sub: Any) -> None:
                     help="the same, as a flag")
     fo.add_argument("--timeout", type=float, default=10.0,
                     help="stop after this many seconds without a sample (default 10)")
+    fo.add_argument("--estimate", action="store_true", help="estimate the state and both "
+                    "pumps' leakage online (an EKF on the twin's step, twin/rig/online.py)")
+    fo.add_argument("--alarm", type=float, default=2.0, help="with --estimate: raise an alarm "
+                    "when a pump's leakage exceeds this multiple of its calibrated value "
+                    "(its 95 %% lower bound, for 0.1 s; default 2)")
     fo.add_argument("--json", help="the summary (lags, residuals) as JSON into this file")
+    recording.add_flags(fo, "the followed stream (sent as it arrives)")
     fo.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     fo.set_defaults(func=cmd_follow)
     cd = sub.add_parser("compare-drives", help="the DDH against the valve-controlled drive on "

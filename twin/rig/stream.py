@@ -41,6 +41,8 @@ SI_COLUMNS = {"n": "n_rev_per_s", "n_cmd": "n_cmd_rev_per_s", "y_d": "y_d_m", "x
               "load": "load_N"}
 #: A datagram is at most this long [bytes].
 MAX_DATAGRAM = 65_507
+#: A follower's recording gets the new samples every this much stream time [s].
+RECORD_EVERY_S = 0.1
 #: The twin's estimate for each sample (SI), kept whether or not the sample measured it.
 ESTIMATED = ("x", "v", "p_a", "p_b", "p_acc", "n")
 END = {"end": True}
@@ -109,6 +111,10 @@ class Follow:
     measured: dict[str, list[float]] = field(default_factory=dict)
     dropped: int = 0
     wall_s: float = 0.0
+    #: with an estimator (twin/rig/online.py): per sample each pump's leakage multiple and
+    #: its 95 % band, (estimate, low, high); the alarms raised, (time [s], pump, estimate)
+    leakage: dict[str, list[tuple[float, float, float]]] = field(default_factory=dict)
+    alarms: list[tuple[float, str, float]] = field(default_factory=list)
 
     def summary(self) -> dict[str, Any]:
         """Samples, span, lags [s] (median, 95 %, max), wall over span, residual RMS and max per
@@ -126,6 +132,10 @@ class Follow:
             d = np.asarray(self.twin[ch]) - np.asarray(meas)
             out["residuals"][ch] = {"rms": float(np.sqrt(np.mean(d * d))),
                                     "max_abs": float(np.max(np.abs(d)))}
+        if self.leakage:
+            out["leakage_final"] = {p: {"multiple": v[-1][0], "low": v[-1][1],
+                                        "high": v[-1][2]} for p, v in self.leakage.items()}
+            out["alarms"] = [{"t_s": t, "pump": p, "multiple": m} for t, p, m in self.alarms]
         return out
 
     def report(self) -> str:
@@ -136,6 +146,12 @@ class Follow:
                  f" ms, 95 % {1e3 * s['lag_p95_s']:.3g} ms, max {1e3 * s['lag_max_s']:.3g} ms"]
         for ch, r in s["residuals"].items():
             lines.append(f"  residual {ch:<6} RMS {r['rms']:.4g}  max {r['max_abs']:.4g} (SI)")
+        for pump, v in s.get("leakage_final", {}).items():
+            lines.append(f"  pump {pump} leakage at the end: {v['multiple']:.3f} x calibrated "
+                         f"(95 % {v['low']:.3f}-{v['high']:.3f})")
+        for a in s.get("alarms", []):
+            lines.append(f"  ALARM at {a['t_s']:.3f} s: pump {a['pump']} leaks {a['multiple']:.2f}"
+                         " x its calibrated value")
         return "\n".join(lines)
 
 
@@ -161,9 +177,15 @@ def _si(sample: dict[str, Any]) -> dict[str, float] | None:
     return out
 
 
-def follow(url: str, scn: Any, timeout_s: float = 5.0, ready: Any = None) -> Follow:
+def follow(url: str, scn: Any, timeout_s: float = 5.0, ready: Any = None,
+           estimate: Any = None, recording: Any = None) -> Follow:
     """Run the twin in step with the stream arriving at ``url`` (module doc) until its end
-    message or ``timeout_s`` of silence. ``ready()`` is called once the socket listens."""
+    message or ``timeout_s`` of silence. ``ready()`` is called once the socket listens.
+    ``estimate`` (twin.rig.online.Settings): the twin is the online estimator of
+    twin/rig/online.py, each sample's measurements correcting its state and the pumps'
+    leakage, instead of the open-loop twin. ``recording`` (twin.record.following
+    .FollowRecording): the samples sent to it every RECORD_EVERY_S of stream time, and at the
+    end."""
     from twin.scenario import assembly
     host, port = address(url)
     if not (math.isfinite(timeout_s) and timeout_s > 0.0):
@@ -184,6 +206,7 @@ def follow(url: str, scn: Any, timeout_s: float = 5.0, ready: Any = None) -> Fol
         t_prev = math.nan
         t_twin, cmd, load_prev, key = 0.0, 0.0, None, None
         start_wall = math.nan
+        t_sent = -math.inf
         while True:
             try:
                 raw = sock.recv(MAX_DATAGRAM)
@@ -216,6 +239,12 @@ def follow(url: str, scn: Any, timeout_s: float = 5.0, ready: Any = None) -> Fol
                 plant.reset(x0=values.get("x", scn.x0_m or 0.0),
                             load0=values.get("load", b.load(0.0)), p_a0=values.get("p_a"),
                             p_b0=values.get("p_b"))
+                if estimate is not None:
+                    from twin.rig.online import Estimator
+                    est = Estimator(plant, estimate)
+                    est.start()
+                    out.leakage = {"A": [], "B": []}
+                    out.alarms = est.alarms              # the estimator's list, as it grows
                 t0 = float(t)
                 out.twin = {ch: [] for ch in ESTIMATED}
                 out.measured = {ch: [] for ch in COMPARED if ch in values}
@@ -223,19 +252,32 @@ def follow(url: str, scn: Any, timeout_s: float = 5.0, ready: Any = None) -> Fol
                 n_steps = int(round((float(t) - t0 - t_twin) / dt))
                 if n_steps >= 1:
                     load = load_prev if load_prev is not None else b.load(t_twin)
-                    plant.advance(cmd, load, n_steps)
+                    if estimate is not None:
+                        est.predict(cmd, load, n_steps)
+                    else:
+                        plant.advance(cmd, load, n_steps)
                     t_twin += n_steps * dt
-            state = _estimate(plant, load_prev if load_prev is not None else 0.0)
+            if estimate is not None:
+                est.update(values, float(t) - t0)
+                for pump in ("A", "B"):
+                    out.leakage[pump].append(est.multiple(pump))
+            state = _estimate(plant, values.get("load", load_prev or 0.0))
             for ch in ESTIMATED:
                 out.twin[ch].append(state[ch])
             for ch in out.measured:
                 out.measured[ch].append(values.get(ch, math.nan))
             out.t.append(float(t))
             out.lag_s.append(time.perf_counter() - arrived)
+            if recording is not None and float(t) - t_sent >= RECORD_EVERY_S:
+                recording.send(out)
+                t_sent = float(t)
             cmd = values.get(key, cmd)                     # type: ignore[arg-type]
             load_prev = values.get("load", load_prev)
             t_prev = float(t)
         out.wall_s = time.perf_counter() - start_wall if out.t else 0.0
+    if recording is not None:
+        recording.send(out)
+        recording.close()
     if not out.t:
         raise ConfigError(f"follow: no sample arrived at {url} within {timeout_s:g} s; "
                           "allowed: a stream in the format of twin/rig/stream.py")
