@@ -189,9 +189,10 @@ def test_a_followed_stream_is_recorded_as_it_arrives(tmp_path: Path) -> None:
     """``follow --rrd`` (twin/record/following.py): the measured and twin channels, the
     leakage bands with --estimate and the alarm event are in the file, the batches adding up
     to every sample."""
+    from rerun.chunk import RrdReader
+
     from twin.record.following import PANELS, FollowRecording
     from twin.rig import online
-    from rerun.chunk import RrdReader
     scn = scenario.load("simple-sine", ["fidelity=full", "x0_m=0.2"])
     t = np.arange(0.0, 1.5, 1e-3)
     lg = online.drifting_log(scn, t, 0.5 * np.sin(np.pi * t), np.interp(t, [0, 0.3, 1.5],
