@@ -5,7 +5,8 @@ and held 10 s (1 kHz, 1 um and 0.2 bar of noise, the machine holding 200 mm unde
 a 0.5 Hz excitation), the EKF on the twin's own step: measured, the estimate within 0.57 % of
 the truth after 5 s of each stretch (the issue asks 10 %), its 95 % band holding the truth at
 every sample after the first 5 s (asks 90 %), the 2x alarm 1.6 s after the crossing (asks
-within 5 s); on 60 s of a nominal log, no alarm (scripts/bench_estimator.py runs 10 minutes).
+within 5 s); on 60 s of a nominal log, no alarm (scripts/bench_estimator.py runs 10 minutes:
+none, the estimate within 0.9950-1.0048x).
 Pump B's leakage, with chamber B near the accumulator's pressure, is barely observable here:
 its band stays wide (0.3-3.7x) and holds 1.
 """
