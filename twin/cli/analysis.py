@@ -20,8 +20,9 @@ def _scenario_of(args: argparse.Namespace) -> None:
     ``--scenario`` (kept as an alias): exactly one of the two."""
     flag = args.scenario_flag
     if args.scenario is None and flag is None:
-        raise ConfigError(f"{args.command}: no scenario; allowed: {args.command} LOG SCENARIO "
-                          "(a TOML file or a shipped name)")
+        what = "SOURCE" if args.command == "follow" else "LOG"
+        raise ConfigError(f"{args.command}: no scenario; allowed: {args.command} {what} "
+                          "SCENARIO (a TOML file or a shipped name)")
     if args.scenario is not None and flag is not None and flag != args.scenario:
         raise ConfigError(f"--scenario {flag}: the scenario is also given as {args.scenario}; "
                           "allowed: one of the two")

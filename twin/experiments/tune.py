@@ -2,7 +2,7 @@
 training set, and the tuned parameters kept as data with their provenance.
 
 **Setting.** A controller is tuned for the setting it is judged in: a fidelity (``paper`` |
-``full``) and a sensor preset (``ideal`` | ``realistic``, twin.physics.sensing.PRESETS).
+``full`` | ``full-valve``, the valve drive) and a sensor preset (``ideal`` | ``realistic``).
 
 **Search space.** The fields the controller's config declares tunable
 (``ControllerConfig.tunables()``: range and scale; a list field such as ABSMC's lambda is one
@@ -32,23 +32,20 @@ costs more than any feasible one, and the worst case's RMS is minimised.
 0.7, Latin-hypercube start, no gradient polish, ``updating = "deferred"`` so a generation's
 candidates run in parallel on threads; the compiled loop releases the GIL). Why it: global,
 derivative-free and bounded, indifferent to the discontinuities a divergence makes, in scipy
-already, and reproducible from its seed. CMA-ES would need a new dependency for a similar
-search.
+already, and reproducible from its seed (CMA-ES would need a new dependency).
 
 **Equal search effort**: every controller gets the same number of generations
 (:data:`GENERATIONS`) and the same POPSIZE candidates per searched dimension, so the runs
 (candidates x training cases x generations) grow with the dimensions alike (:func:`plan`).
-Every evaluation goes to a journal (one JSON line per
-candidate); a run started again with the same journal replays it (same seed, same candidates)
-and so resumes where it stopped.
+Every evaluation goes to a journal (one JSON line per candidate); a run started again with the
+same journal replays it (same seed, same candidates) and so resumes where it stopped.
 
 **Training and held-out sets** are disjoint and stated in twin/experiments/cases.py
 (:data:`TRAINING`, :data:`JUDGED`, :data:`HELD_OUT`, :data:`EVALUATION`): training on perturbed
 plants of the loaded simple sine clear of the end stops (10 s, each parameter on both sides of
 nominal, a noise seed per plant) and the setting's latency-mismatch cases
-(:func:`training_set`), evaluation on the judged cases, on the
-paper's six cases with the nominal plant (20 s) and on other loads, starts, long runs, a
-Monte-Carlo sample and the boom.
+(:func:`training_set`), evaluation on the judged cases, on the paper's six cases with the
+nominal plant (20 s) and on other loads, starts, long runs, a Monte-Carlo sample and the boom.
 """
 
 from __future__ import annotations
@@ -107,6 +104,9 @@ def check_setting(kind: str, fidelity: str, sensing: str) -> None:
         raise ConfigError(f"tune: got controller {kind!r}; allowed: {', '.join(allowed)}")
     if fidelity not in SETTINGS:
         raise ConfigError(f"--fidelity: got {fidelity!r}; allowed: {', '.join(SETTINGS)}")
+    if kind == "absmc" and "plant.circuit.topology" in setting_changes(fidelity):
+        raise ConfigError(f"tune: got absmc for {fidelity}; allowed: the valve drive's kinds "
+                          "(pid, p-ff, pi-ad, adrc): ABSMC's law is the DDH's")
     if sensing not in PRESETS:
         raise ConfigError(f"--sensing: got {sensing!r}; allowed: {', '.join(PRESETS)}")
 
