@@ -52,7 +52,7 @@ def test_a_rising_leakage_is_tracked_and_raises_the_alarm() -> None:
     r, est = estimate(log, scn)
     held = np.concatenate([[1.0], truth[:-1]])      # the multiple over the interval to t_k
     settled = (t >= 5.0) & ((t < 10.0) | (t >= 15.0))  # 5 s into each stretch
-    assert np.max(np.abs(r[settled, 1] / held[settled] - 1.0)) <= 0.02
+    assert np.max(np.abs(r[settled, 1] / held[settled] - 1.0)) <= 0.017   # measured 0.0057
     after = t >= 5.0
     inside = (r[:, 2] <= held) & (held <= r[:, 3])
     assert inside[after].mean() >= 0.98
@@ -68,7 +68,7 @@ def test_a_nominal_stream_raises_no_alarm_and_bad_setups_are_refused() -> None:
                               load_N=LOAD_N, hold_m=0.2, seed=3)
     r, est = estimate(log, scn)
     assert est.alarms == []
-    assert np.max(np.abs(r[t >= 5.0, 1] - 1.0)) <= 0.05
+    assert np.max(np.abs(r[t >= 5.0, 1] - 1.0)) <= 0.012       # measured 0.0041
     paper = assembly.build(scenario.load("simple-sine"), controller=False).plant
     with pytest.raises(ConfigError, match=r"no leakage to estimate"):
         online.Estimator(paper)

@@ -3,8 +3,8 @@ in the documented message format, ``follow`` runs the twin in step with it.
 
 Checked: over loopback UDP the follower's twin equals the twin driven offline by the same
 samples as the module doc says (the command of sample k-1 held up to sample k), bit for bit;
-under a constant command it equals ``replay`` of the log at every sample (1e-16 measured: the
-two time grids round differently; tolerance 1e-12); bad datagrams and
+under a constant command it equals ``replay`` of the log at every sample (1.1e-16 measured: the
+two time grids round differently; tolerance 4e-16); bad datagrams and
 samples out of time order are dropped and counted, an unknown column in the first sample is a
 one-line error, and the CLI pair works end to end. The lags are reported, not timed here
 (docs/performance.md measures them: a 1 kHz stream on this machine).
@@ -96,7 +96,7 @@ def test_under_a_constant_command_the_follower_is_the_replay() -> None:
     for ch in ("x", "p_a", "p_b", "n"):
         want = np.interp(np.array(out.t)[inside], replayed.t, replayed[ch])
         got = np.array(out.twin[ch])[inside]       # (interp at t_k = k*1e-3 vs k*1e-4 rows)
-        assert np.max(np.abs(got - want)) <= 1e-12 * np.max(np.abs(want)), ch
+        assert np.max(np.abs(got - want)) <= 4e-16 * np.max(np.abs(want)), ch
 
 
 def test_bad_datagrams_are_dropped_and_a_bad_first_sample_refused() -> None:

@@ -4,10 +4,10 @@ documented equations, and the comparison's wiring.
 
 Measured (this suite's runs): a blocked valve puts the whole pump flow across the relief valve
 to 1.9e-15 and its loss rate is (p_S - p_T) q to 1.7e-13 (differences of cumulative energies;
-tolerances 1e-14 and 1e-12); the energy balance closes to <= 2.2e-15 of the scale on every
-supply, with a supply accumulator and on the boom (tolerance 2e-14; the issue asks 1e-9); the
-closed loop's x agrees with scipy's Radau to 3.6e-6 of its range (tolerance 2e-5; the issue asks
-0.5 %), p_A / p_B / p_S to 5.2e-5 / 4.4e-5 / 3.2e-5 of theirs (tolerance 3e-4).
+tolerances 6e-15 and 5e-13); the energy balance closes to <= 2.2e-15 of the scale on every
+supply, with a supply accumulator and on the boom (tolerance 7e-15; the issue asks 1e-9); the
+closed loop's x agrees with scipy's Radau to 3.6e-6 of its range (tolerance 1.1e-5; the issue
+asks 0.5 %), p_A / p_B / p_S to 5.2e-5 / 4.4e-5 / 3.2e-5 of theirs (tolerances 3x those).
 """
 
 from __future__ import annotations
@@ -53,14 +53,14 @@ def test_a_blocked_valve_puts_the_pump_flow_across_the_relief_valve() -> None:
     col = {name: i for i, name in enumerate(PLANT_CHANNELS)}
     tail = rows[-1000:]
     q_rs, q_s = tail[:, col["q_relief_supply"]], tail[:, col["q_supply"]]
-    assert np.max(np.abs(q_rs - q_s)) <= 1e-14 * np.max(q_s)
+    assert np.max(np.abs(q_rs - q_s)) <= 6e-15 * np.max(q_s)
     assert np.min(q_s) > 3.5e-4                    # 16 cm^3/rev at 1500 rpm, less leakage
     assert np.max(np.abs(tail[:, col["x_spool"]])) == 0.0
     p_t = scn.plant.circuit.tank_pressure_Pa
     e = tail[:, col["energy_relief_valves_J"]]
     rate = np.diff(e) / scn.dt_s
     expect = (tail[:-1, col["p_supply"]] - p_t) * q_rs[:-1]
-    assert np.max(np.abs(rate - expect)) <= 1e-12 * np.max(expect)
+    assert np.max(np.abs(rate - expect)) <= 5e-13 * np.max(expect)
     assert float(np.mean(tail[:, col["p_supply"]])) == pytest.approx(
         scn.plant.supply.pressure_Pa + p_t + 0.5 * scn.plant.valves.relief_transition_Pa
         + float(np.mean(q_rs)) / scn.plant.supply.relief_conductance_m3_per_s_Pa, rel=1e-12)
@@ -79,7 +79,7 @@ def test_the_energy_balance_closes(pump: str, base: str, accumulator: float) -> 
         changes.update({"controller.kp": 200.0, "duration_s": 3.0})
     result, metrics = assembly.execute(valve_scenario(base, **changes))
     bal = energy.from_dict(result.meta["energy"])
-    assert bal.closure_relative <= 2e-14
+    assert bal.closure_relative <= 7e-15
     lands = sum(bal.lines[f"land {x}"] for x in ("P-A", "A-T", "P-B", "B-T"))
     assert lands > 0.05 * bal.input_J
     assert bal.lines["supply pump"] > 0.0
@@ -150,9 +150,9 @@ def radau(scn: scenario.Scenario, y0: list[float], t_eval: np.ndarray) -> np.nda
 
 def test_the_closed_loop_agrees_with_an_independent_integration() -> None:
     """The twin's valve drive under p-ff (its command at every physics step, held) against
-    Radau on the documented equations: x within 2e-5 of its range and each pressure within
-    3e-4 of its range (RMS), on 2 s of the loaded simple sine clear of the stops, the valve
-    2 % overlapped."""
+    Radau on the documented equations: x within 1.1e-5 of its range and each pressure within
+    3x its measured agreement (RMS), on 2 s of the loaded simple sine clear of the stops, the
+    valve 2 % overlapped."""
     scn = valve_scenario(**{"plant.motor.drive": "ideal", "plant.servo_valve.lap": 0.02})
     result, _ = assembly.execute(scn)
     t = result.t
@@ -160,8 +160,8 @@ def test_the_closed_loop_agrees_with_an_independent_integration() -> None:
     y = radau(scn, y0, t)
     assert np.ptp(result["x"]) > 0.05                      # it moved
     assert np.max(np.abs(result["x_spool"])) > 0.1         # the spool opened
-    for name, i, tol in (("x", 0, 2e-5), ("p_a", 2, 3e-4), ("p_b", 3, 3e-4),
-                         ("p_supply", 4, 3e-4)):
+    for name, i, tol in (("x", 0, 1.1e-5), ("p_a", 2, 1.6e-4), ("p_b", 3, 1.4e-4),
+                         ("p_supply", 4, 1e-4)):
         rms = float(np.sqrt(np.mean((result[name] - y[i]) ** 2)))
         assert rms <= tol * float(np.ptp(y[i])), (name, rms / float(np.ptp(y[i])))
 
@@ -174,12 +174,12 @@ def test_compare_drives_runs_every_drive_on_the_same_cycle() -> None:
     runs = compare_drives.compare(scn)
     assert list(runs) == ["DDH"] + [label for label, _ in compare_drives.VALVE_DRIVES]
     for label, m in runs.items():
-        assert m["closure_relative"] <= 2e-14
+        assert m["closure_relative"] <= 1.5e-14        # measured <= 5.0e-15
         assert m["metrics"]["duration_s"] == 2.0
         if label != "DDH":
             assert 0.0 < m["ddh_saving"] < 1.0
-            assert m["throttling_share"] > 0.05
-    assert runs["valve, fixed pump"]["relief_share"] > 0.3
+            assert m["throttling_share"] > 0.3            # measured 0.50-0.72
+    assert runs["valve, fixed pump"]["relief_share"] > 0.25     # measured 0.31
     assert runs["valve, PC pump"]["relief_share"] < 1e-6
     text = compare_drives.table(scn.name, runs)
     assert "DDH's saving" in text and "throttling" in text
@@ -224,7 +224,7 @@ def test_the_linearised_valve_drive_has_the_spools_bandwidth_and_the_hydraulic_m
     plant = Plant(scn.plant, None, scn.dt_s)
     lin = linearize(plant, 0.2, 0.0)
     zeta, f_90 = scn.plant.servo_valve.damping_ratio, scn.plant.servo_valve.bandwidth_Hz
-    for f, rel, deg in ((f_90, 5e-4, 2e-5), (f_90 / 10.0, 5e-6, 1e-6)):
+    for f, rel, deg in ((f_90, 5e-4, 1.6e-5), (f_90 / 10.0, 5e-6, 5e-7)):
         h = frequency_response(lin, [f], "x_spool")[0]
         r = f / f_90
         gain = 1.0 / math.hypot(1.0 - r * r, 2.0 * zeta * r)
@@ -232,7 +232,7 @@ def test_the_linearised_valve_drive_has_the_spools_bandwidth_and_the_hydraulic_m
         assert abs(h) == pytest.approx(gain, rel=rel)
         assert -math.degrees(float(np.angle(h))) == pytest.approx(lag, abs=deg)
     assert hydraulic_mode(lin).frequency_Hz == pytest.approx(
-        analytic_natural_frequency_Hz(plant, 0.2), rel=1e-4)
+        analytic_natural_frequency_Hz(plant, 0.2), rel=8e-5)
     with pytest.raises(ConfigError, match=r"x_spool: needs the valve drive"):
         from twin.analysis.frequency import plant_data
         plant_data(Plant(scenario.load("simple-sine").plant, None), [0.2], output="x_spool")

@@ -14,18 +14,7 @@ from twin.physics.energy import Balance
 SCHEME_WARNING = 0.01
 
 #: The bar chart's segments: (label, lines of a balance summed into it).
-SEGMENTS = (
-    ("pumps (volumetric)", ("pump A", "pump B", "case drains", "supply pump")),
-    ("throttling (valve lands)", ("land P-A", "land A-T", "land P-B", "land B-T")),
-    ("valves", ("check valves", "relief valves")),
-    ("cylinder (leakage, friction, damping, stops)",
-     ("cylinder leakage", "seal friction", "damping", "end stops", "linkage")),
-    ("motor friction", ("motor friction",)),
-    ("stored (shaft, oil, supply, accumulator, mass)",
-     ("shaft", "oil", "supply line", "accumulator", "moving mass", "spring", "mechanism")),
-    ("work on the load", ("load",)),
-    ("scheme (numerical)", ("scheme",)),
-)
+SEGMENTS = energy.GROUPS
 
 
 def cycle_table(result: Any, period_s: float) -> str:

@@ -27,28 +27,16 @@ from pathlib import Path
 from typing import Any
 
 from twin.core.errors import ConfigError
+from twin.physics import energy
 
 #: The valve drives compared: (label, supply.pump).
 VALVE_DRIVES = (("valve, fixed pump", "fixed"), ("valve, PC pump", "compensated"),
                 ("valve, LS pump", "load-sensing"))
 
 #: Where the energy goes, grouped for the table and the bars: (label, balance lines or
-#: electrical metrics). Every line of twin.physics.energy.LINES is in exactly one group.
-GROUPS = (
-    ("motor (copper, iron, inverter)", ("@energy_copper_J", "@energy_iron_J",
-                                        "@energy_inverter_J")),
-    ("motor friction", ("motor friction",)),
-    ("pumps (volumetric)", ("pump A", "pump B", "case drains", "supply pump")),
-    ("throttling (valve lands)", ("land P-A", "land A-T", "land P-B", "land B-T")),
-    ("relief valves", ("relief valves",)),
-    ("check valves", ("check valves",)),
-    ("cylinder (leakage, friction, damping, stops)",
-     ("cylinder leakage", "seal friction", "damping", "end stops", "linkage")),
-    ("stored (shaft, oil, supply, accumulator, mass)",
-     ("shaft", "oil", "supply line", "accumulator", "moving mass", "spring", "mechanism")),
-    ("work on the load", ("load",)),
-    ("scheme (numerical)", ("scheme",)),
-)
+#: electrical metrics "@..."): the motor's electrical losses, then twin.physics.energy.GROUPS.
+GROUPS = ((("motor (copper, iron, inverter)",
+            ("@energy_copper_J", "@energy_iron_J", "@energy_inverter_J")),) + energy.GROUPS)
 
 
 def variants(scn: Any, valve_controller: str) -> dict[str, Any]:

@@ -163,6 +163,22 @@ LINES = (
 )
 
 
+#: The lines grouped for tables and pictures (label, lines): every line but the input in
+#: exactly one group (twin.analysis.energy_report's bars, twin.experiments.compare_drives).
+GROUPS = (
+    ("motor friction", ("motor friction",)),
+    ("pumps (volumetric)", ("pump A", "pump B", "case drains", "supply pump")),
+    ("throttling (valve lands)", ("land P-A", "land A-T", "land P-B", "land B-T")),
+    ("relief valves", ("relief valves",)),
+    ("check valves", ("check valves",)),
+    ("cylinder (leakage, friction, damping, stops)",
+     ("cylinder leakage", "seal friction", "damping", "end stops", "linkage")),
+    ("stored (shaft, oil, supply, accumulator, mass)",
+     ("shaft", "oil", "supply line", "accumulator", "moving mass", "spring", "mechanism")),
+    ("work on the load", ("load",)),
+    ("scheme (numerical)", ("scheme",)),
+)
+
 #: The lines' keys in a balance's dict and the metrics (``energy_<key>_J``).
 LINE_KEYS = tuple(line.lower().replace(" ", "_").replace("-", "_") for line, _ in LINES)
 

@@ -61,6 +61,10 @@ CHANNELS: dict[str, dict[str, float]] = {
     "load": {"N": 1.0, "kN": 1e3},
 }
 TIME_COLUMN = "t_s"
+#: The SI column of each channel (what write_csv and a live stream write).
+SI_COLUMNS = {"n": "n_rev_per_s", "n_cmd": "n_cmd_rev_per_s", "y_d": "y_d_m", "x": "x_m",
+              "v": "v_m_per_s", "p_a": "p_a_Pa", "p_b": "p_b_Pa", "p_acc": "p_acc_Pa",
+              "load": "load_N"}
 MAX_ROWS = 20_000_000
 MAX_GAP_FACTOR = 20.0
 #: The replay starts from the median of the samples in the log's first START_WINDOW_S (a log
@@ -346,9 +350,7 @@ def synthesize(scn: Any, t: Any, n_cmd: Any, noise: dict[str, float] | None = No
 
 def write_csv(log: RigLog, path: str | Path) -> None:
     """A log as CSV in the log format (SI columns: t_s, n_cmd_rev_per_s, x_m, p_a_Pa, ...)."""
-    si = {"n": "n_rev_per_s", "n_cmd": "n_cmd_rev_per_s", "y_d": "y_d_m", "x": "x_m",
-          "v": "v_m_per_s", "p_a": "p_a_Pa", "p_b": "p_b_Pa", "p_acc": "p_acc_Pa",
-          "load": "load_N"}
+    si = SI_COLUMNS
     names = list(log.channels)
     with open(path, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)

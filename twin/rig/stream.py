@@ -33,12 +33,8 @@ from urllib.parse import urlparse
 import numpy as np
 
 from twin.core.errors import ConfigError
-from twin.rig.log import COMPARED, TIME_COLUMN, RigLog, parse_column
+from twin.rig.log import COMPARED, SI_COLUMNS, TIME_COLUMN, RigLog, parse_column
 
-#: The SI column of each channel a stream sends (the log format's SI spellings).
-SI_COLUMNS = {"n": "n_rev_per_s", "n_cmd": "n_cmd_rev_per_s", "y_d": "y_d_m", "x": "x_m",
-              "v": "v_m_per_s", "p_a": "p_a_Pa", "p_b": "p_b_Pa", "p_acc": "p_acc_Pa",
-              "load": "load_N"}
 #: A datagram is at most this long [bytes].
 MAX_DATAGRAM = 65_507
 #: A follower's recording gets the new samples every this much stream time [s].
