@@ -89,19 +89,23 @@ N_ENERGY = len(ENERGY_CHANNELS)
 
 
 @njit
+def shaft_speed(dr: Any, n0: float, n1: float) -> tuple[float, float]:
+    """(w_s [rad/s], the motor friction's power [W]) over a step from n0 to n1 [rev/s] (module
+    doc): the PI drive's mean speed, the ideal drive's new one (no inertia, no friction)."""
+    if dr.ideal:
+        return 2.0 * math.pi * n1, 0.0
+    w_s = math.pi * (n0 + n1)
+    return w_s, dr.friction * 2.0 * math.pi * n0 * w_s
+
+
+@njit
 def accumulate(m: Any, c: Any, dr: Any, dt: float, energy: Any, at_e: int, row: Any, at_q: int,
                x: float, v: float, x1: float, v1: float, p_a: float, p_b: float, p_a1: float,
                p_b1: float, p_acc: float, p_acc1: float, n0: float, n1: float, t_m: float,
                t_p: float, f_hyd: float, load: float, f_stop: float, f_friction: float) -> None:
     """Add step k's energy of every component (module doc) to ``energy[at_e:at_e + N_ENERGY]``;
     the flows used over the step are ``row[at_q:]`` (twin.physics.hydraulics.FLOW_NAMES order)."""
-    two_pi = 2.0 * math.pi
-    if dr.ideal:
-        w_s = two_pi * n1
-        friction = 0.0
-    else:
-        w_s = math.pi * (n0 + n1)
-        friction = dr.friction * two_pi * n0 * w_s
+    w_s, friction = shaft_speed(dr, n0, n1)
     pa, pb, pc = 0.5 * (p_a + p_a1), 0.5 * (p_b + p_b1), 0.5 * (p_acc + p_acc1)
     dpa, dpb = pa - pc, pb - pc
     q_pa, q_pb, q_la, q_lb = row[at_q], row[at_q + 1], row[at_q + 2], row[at_q + 3]

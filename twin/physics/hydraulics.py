@@ -28,11 +28,10 @@ and the accumulator gas volume V_g (p_acc = p_0 (V_0 / V_g)^kappa) shrinks by th
 
     dV_g/dt = -(q_pump_b - q_pump_a + q_relief_a + q_relief_b - q_check_a - q_check_b).
 
-Fidelities (chosen by name, :func:`circuit`):
-  * ``paper``: e = eta, no pump leakage, no valves (K = 0), the accumulator a constant pressure;
-    cylinder leakage only when given. These are exactly the corrected paper equations.
-  * ``full``: e = 1 with laminar pump leakage from the stated volumetric efficiency, check and
-    relief valves, a polytropic accumulator.
+Fidelities (:func:`circuit`): ``paper``, e = eta, no pump leakage, no valves, the accumulator
+a constant pressure (exactly the corrected paper equations); ``full``, e = 1 with laminar pump
+leakage from the stated volumetric efficiency, check and relief valves, a polytropic
+accumulator. The valve-controlled drive's circuit is twin/physics/valve_drive.py.
 
 The oil (``fluid.model``): ``linear`` keeps beta constant, as the paper. ``entrained-air`` is
 the isothermal-liquid mixture of Simscape's Isothermal Liquid library (constant amount of
@@ -49,8 +48,8 @@ V / s exceeds v(p_vap), the oil has cavitated and p = p_vap: a chamber pulled to
 neither stiffens nor falls below the vapour pressure, and oil mass is conserved exactly. Port
 flows are volumetric at the chamber's pressure.
 
-``ramp(d, w)`` is 0 for d <= 0, d^2/(2w) for 0 < d < w and d - w/2 beyond: continuous with a
-continuous slope, zero when closed, so a valve is smooth enough to integrate and exactly shut.
+``ramp(d, w)``: 0 for d <= 0, d^2/(2w) for 0 < d < w, d - w/2 beyond: continuous in value and
+slope, zero when closed, so a valve is smooth enough to integrate and exactly shut.
 """
 
 from __future__ import annotations
@@ -264,6 +263,19 @@ def accumulator_pressure(c: Circuit, gas_volume: float) -> float:
 
 
 @njit
+def chamber_valves(c: Circuit, p_a: float, p_b: float, p_low: float) -> tuple[float, ...]:
+    """Each chamber's check valve (from the low side p_low, the accumulator or a tank) and
+    relief valve (to it): (q_check_a, q_check_b, q_relief_a, q_relief_b) and their opening
+    slopes, in that order."""
+    r_ca, s_ca = ramp(p_low - p_a - c.p_check, c.w_check)
+    r_cb, s_cb = ramp(p_low - p_b - c.p_check, c.w_check)
+    r_ra, s_ra = ramp(p_a - p_low - c.p_relief, c.w_relief)
+    r_rb, s_rb = ramp(p_b - p_low - c.p_relief, c.w_relief)
+    return (c.k_check * r_ca, c.k_check * r_cb, c.k_relief * r_ra, c.k_relief * r_rb,
+            s_ca, s_cb, s_ra, s_rb)
+
+
+@njit
 def evaluate(c: Circuit, x: float, v: float, p_a: float, p_b: float, p_acc: float,
              n: float) -> tuple[float, ...]:
     """Right-hand side of the circuit at one state (p_acc from :func:`accumulator_pressure`).
@@ -272,27 +284,16 @@ def evaluate(c: Circuit, x: float, v: float, p_a: float, p_b: float, p_acc: floa
     k_b)`` where ``dp_*`` are [Pa/s], ``dgas`` [m^3/s] (the accumulator gas volume's rate),
     ``j_a = d(dp_a/dt)/dp_a`` and ``j_b = d(dp_b/dt)/dp_b`` [1/s] (the chambers' own
     conductance, <= 0, used by the semi-implicit step), the flows in :data:`FLOW_NAMES` order,
-    the four valves' opening slopes d ramp / d dp [-] and k = beta / V of each chamber [Pa/m^3].
-    """
+    the four valves' opening slopes d ramp / d dp [-] (times K = 0 without valves), k = beta / V
+    of each chamber [Pa/m^3]."""
     q_pump_leak_a = c.c_pump_a * (p_a - p_acc)
     q_pump_leak_b = c.c_pump_b * (p_b - p_acc)
     q_pump_a = n * c.d_a * c.e_a - q_pump_leak_a
     q_pump_b = n * c.d_b * c.e_b + q_pump_leak_b
-    if c.k_check > 0.0:
-        r, s_cva = ramp(p_acc - p_a - c.p_check, c.w_check)
-        q_check_a = c.k_check * r
-        r, s_cvb = ramp(p_acc - p_b - c.p_check, c.w_check)
-        q_check_b = c.k_check * r
-        r, s_rva = ramp(p_a - p_acc - c.p_relief, c.w_relief)
-        q_relief_a = c.k_relief * r
-        r, s_rvb = ramp(p_b - p_acc - c.p_relief, c.w_relief)
-        q_relief_b = c.k_relief * r
-        g_a = c.k_check * s_cva + c.k_relief * s_rva
-        g_b = c.k_check * s_cvb + c.k_relief * s_rvb
-    else:
-        q_check_a = q_check_b = q_relief_a = q_relief_b = 0.0
-        s_cva = s_cvb = s_rva = s_rvb = 0.0
-        g_a = g_b = 0.0
+    (q_check_a, q_check_b, q_relief_a, q_relief_b, s_cva, s_cvb, s_rva,
+     s_rvb) = chamber_valves(c, p_a, p_b, p_acc)        # (all 0 without valves: K = 0)
+    g_a = c.k_check * s_cva + c.k_relief * s_rva
+    g_b = c.k_check * s_cvb + c.k_relief * s_rvb
     q_leak_internal = c.c_i * (p_a - p_b)
     q_leak_external_a = c.c_e * p_a
     q_leak_external_b = c.c_e * p_b
@@ -430,7 +431,6 @@ def rest_pressures(c: Circuit, force_N: float, p_low: float) -> tuple[float, flo
     b_lo = max(lo, (aa * lo - force_N) / ab)
     b_hi = min(hi, (aa * hi - force_N) / ab)
     if b_lo > b_hi:
-        from twin.core.errors import ConfigError
         raise ConfigError(
             f"load: the force {force_N:g} N needed at rest cannot be held with every valve shut "
             f"(both chambers within [{lo / 1e5:g}, {hi / 1e5:g}] bar); allowed: "

@@ -46,7 +46,7 @@ from typing import Any
 from twin.core.errors import ConfigError
 from twin.core.jit import njit
 from twin.physics import energy as en
-from twin.physics.hydraulics import ramp
+from twin.physics.hydraulics import chamber_valves, ramp
 from twin.physics.servo_valve import opening, root_flow, root_slope, spool_matrices
 
 #: The valve drive's own plant channels (twin/physics/coupling.py), zero in a DDH's rows.
@@ -197,17 +197,7 @@ def step(c: Any, dt: float, x1: float, v1: float, p_a: float, p_b: float, p_s: f
     q_rs = c.k_relief_s * r
     g_rs = c.k_relief_s * s_rs
     # the chambers' valves to and from the tank, cylinder leakage
-    if c.k_check > 0.0:
-        r, s_ca = ramp(p_t - p_a - c.p_check, c.w_check)
-        q_ca = c.k_check * r
-        r, s_cb = ramp(p_t - p_b - c.p_check, c.w_check)
-        q_cb = c.k_check * r
-        r, s_ra = ramp(p_a - p_t - c.p_relief, c.w_relief)
-        q_ra = c.k_relief * r
-        r, s_rb = ramp(p_b - p_t - c.p_relief, c.w_relief)
-        q_rb = c.k_relief * r
-    else:
-        q_ca = q_cb = q_ra = q_rb = s_ca = s_cb = s_ra = s_rb = 0.0
+    q_ca, q_cb, q_ra, q_rb, s_ca, s_cb, s_ra, s_rb = chamber_valves(c, p_a, p_b, p_t)
     q_li = c.c_i * (p_a - p_b)
     q_ea, q_eb = c.c_e * p_a, c.c_e * p_b
     into_a = q_pa - q_at + q_ca - q_ra - q_li - q_ea - c.area_a * v1
@@ -271,13 +261,7 @@ def accumulate(m: Any, c: Any, dr: Any, dt: float, e: Any, at_e: int, row: Any, 
     """Add step k's energy of every component (module doc; the slots of
     twin.physics.energy.ENERGY_CHANNELS from ``at_e``); the flows are ``row[at_q:]`` and
     ``row[at_v:]`` as :func:`step` wrote them."""
-    two_pi = 2.0 * math.pi
-    if dr.ideal:
-        w_s = two_pi * n1
-        friction = 0.0
-    else:
-        w_s = math.pi * (n0 + n1)
-        friction = dr.friction * two_pi * n0 * w_s
+    w_s, friction = en.shaft_speed(dr, n0, n1)
     p_t = c.acc_p_fixed
     pa, pb, ps = 0.5 * (p_a + p_a1), 0.5 * (p_b + p_b1), 0.5 * (p_s + p_s1)
     q_ca, q_cb, q_ra, q_rb = row[at_q + 4], row[at_q + 5], row[at_q + 6], row[at_q + 7]
