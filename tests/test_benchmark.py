@@ -93,12 +93,12 @@ def test_the_eso_finds_a_constant_disturbance_on_its_own_model() -> None:
     b0, f, h = 1e-3, 0.02, 1e-4
     wc, wo = 2 * math.pi * 2.0, 2 * math.pi * 6.0
     p = np.array([wc, wo, b0, h, 1e9])
-    st, sig = np.zeros(3), np.zeros(5)
+    st, iv = np.zeros(3), np.zeros(5)
     x = 0.1
     for k in range(round(60.0 / (wo * h))):
-        u = adrc_law(p, st, sig, k, k * h, x, 0.0, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0)
+        u = adrc_law(p, st, iv, k, k * h, x, 0.0, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0)
         x += h * (b0 * u + f)
-    assert sig[2] == pytest.approx(f, rel=1e-13)           # adrc_disturbance
+    assert iv[2] == pytest.approx(f, rel=1e-13)           # adrc_disturbance
     assert abs(0.1 - x) < 2e-11
 
 

@@ -105,8 +105,8 @@ class _PythonOnly(Controller):
         return self.inner.update(t, y, ref)  # type: ignore[no-any-return]
 
     @property  # type: ignore[override]
-    def signals(self) -> tuple[float, ...]:
-        return self.inner.signals  # type: ignore[no-any-return]
+    def internals(self) -> tuple[float, ...]:
+        return self.inner.internals  # type: ignore[no-any-return]
 
 
 @pytest.mark.parametrize("kind", ["absmc", "pid", "p-ff", "pi-ad", "pi-ad-sensed"])
@@ -132,11 +132,11 @@ def test_compiled_closed_loop_equals_the_python_path(kind: str) -> None:
     assert np.array_equal(compiled.steps, python.steps, equal_nan=True)
 
 
-def _user_law(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float, a: float,
+def _user_law(p: Any, st: Any, iv: Any, i: int, t: float, x: float, v: float, a: float,
               p_a: float, p_b: float, yd: float, yd1: float, yd2: float, yd3: float) -> float:
     """A user's P + feed-forward written as a kernel: u = K_ff y_d' + Kp (y_d - x)."""
     u = p[1] * yd1 + p[0] * (yd - x)
-    sig[0] = u
+    iv[0] = u
     return float(u)
 
 
@@ -150,23 +150,23 @@ class _UserController(Controller):
     def __init__(self, compiled: bool) -> None:
         self._p = np.array([127.84, velocity_feedforward_rev_per_m(PlantParams())])
         self._st = np.zeros(0)
-        self._sig = np.zeros(1)
+        self._iv = np.zeros(1)
         self.compiled = compiled
 
     def kernel(self, control_times: Any) -> Kernel | None:
-        return Kernel(USER_KERNEL, self._p, self._st, self._sig) if self.compiled else None
+        return Kernel(USER_KERNEL, self._p, self._st, self._iv) if self.compiled else None
 
     def reset(self, plant: object, period_s: float) -> None:
-        self._sig[:] = 0.0
+        self._iv[:] = 0.0
 
     def update(self, t: float, y: Any, ref: Any) -> float:
         u = self._p[1] * ref[1] + self._p[0] * (ref[0] - y[0])
-        self._sig[0] = u
+        self._iv[0] = u
         return float(u)
 
     @property  # type: ignore[override]
-    def signals(self) -> tuple[float, ...]:
-        return (float(self._sig[0]),)
+    def internals(self) -> tuple[float, ...]:
+        return (float(self._iv[0]),)
 
 
 def test_a_users_controller_runs_in_python_and_as_a_kernel() -> None:

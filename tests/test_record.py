@@ -204,10 +204,10 @@ class _OwnController(Controller):
     channels = (Channel("my_gain_state", "Pa", "mine", "my state"),)
 
     def reset(self, plant: object, period_s: float) -> None:
-        self.signals = (0.0,)
+        self.internals = (0.0,)
 
     def update(self, t, y, ref):
-        self.signals = (1e5 * t,)
+        self.internals = (1e5 * t,)
         return 1.0
 
 

@@ -38,12 +38,12 @@ class Hold(Controller):
         self.kp = config.kp
 
     def reset(self, plant: object, period_s: float) -> None:
-        self.signals = (0.0, 0.0)
+        self.internals = (0.0, 0.0)
 
     def update(self, t, y, ref):
         e = ref[0] - y[0]
         u = self.kp * e
-        self.signals = (e, u)
+        self.internals = (e, u)
         return u
 
 
@@ -112,7 +112,7 @@ def test_a_plant_change_is_checked_against_the_scenarios_own_plant() -> None:
 
 def test_a_compiled_law_declares_its_arrays_once() -> None:
     """The parameter array is built by name from the layout: a missing or unknown name is an
-    error, the period goes to ``dt`` by name, and a layout whose signals are not the channels
+    error, the period goes to ``dt`` by name, and a layout whose internals are not the channels
     is refused."""
     from twin.control.pid import LAYOUT, PID, PIDConfig
     with pytest.raises(ValueError, match=r"missing \['n_max'\], unknown \['limit'\]"):
@@ -124,7 +124,7 @@ def test_a_compiled_law_declares_its_arrays_once() -> None:
 
     class Wrong(PID):
         channels = PID.channels[:-1]
-    with pytest.raises(ValueError, match="signals are not its channels"):
+    with pytest.raises(ValueError, match="internals are not its channels"):
         Wrong(PIDConfig().resolve(PlantParams()))
 
 
@@ -151,3 +151,13 @@ def test_every_tracking_controller_declares_what_may_be_tuned() -> None:
         assert set(cfg.structural) <= names, kind
         assert not set(cfg.structural) & set(cfg.tunables()), kind
     assert "projection" in CONTROLLERS["absmc"].structural
+
+
+def test_a_controller_written_for_the_old_name_is_told_the_new_one() -> None:
+    """A user's controller that still sets ``signals`` (the name before 'internals') gets one
+    line naming the rename, not a silent zero row or a broadcast error."""
+    class Old(Hold):
+        def reset(self, plant: object, period_s: float) -> None:
+            self.signals = (0.0, 0.0)
+    with pytest.raises(ConfigError, match="'signals' is now called 'internals'"):
+        Old(HoldConfig()).reset(None, 1e-4)

@@ -43,12 +43,12 @@ class MyP(Controller):
 
     def __init__(self, gain: float, kff: float, limit_rev_per_s: float) -> None:
         self.gain, self.kff, self.limit = gain, kff, limit_rev_per_s
-        self.signals = (0.0, 0.0)
+        self.internals = (0.0, 0.0)
 
     def update(self, t: float, y: tuple[float, ...],
                ref: tuple[float, float, float, float] | None) -> float:
         assert ref is not None
         e = ref[0] - y[0]
         u = max(-self.limit, min(self.limit, self.kff * ref[1] + self.gain * e))
-        self.signals = (e, u)
+        self.internals = (e, u)
         return u

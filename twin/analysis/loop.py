@@ -103,11 +103,11 @@ def _controller_model(controller: CompiledController, y0: np.ndarray,
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(A_c, B_c, C_c, D_c) of a compiled controller's law at y0 with the reference ref."""
     st0 = np.array(controller._st, copy=True)
-    sig0 = np.array(controller._sig, copy=True)
+    sig0 = np.array(controller._iv, copy=True)
 
     def call(st: np.ndarray, y: np.ndarray) -> tuple[float, np.ndarray]:
         controller._st[:] = st
-        controller._sig[:] = sig0
+        controller._iv[:] = sig0
         u = controller.update(0.0, tuple(float(v) for v in y), ref)
         return u, np.array(controller._st, copy=True)
 

@@ -222,7 +222,7 @@ P, S, G = LAYOUT.p, LAYOUT.s, LAYOUT.g
 
 
 @njit
-def absmc_law(p: Any, est: Any, sig: Any, i: int, t: float, x1: float, x2: float, x3: float,
+def absmc_law(p: Any, est: Any, iv: Any, i: int, t: float, x1: float, x2: float, x3: float,
               p_a: float, p_b: float, yd: float, yd1: float, yd2: float, yd3: float) -> float:
     """One update of eqs. 10-29 (module doc) at x = x1, x' = x2, x'' = x3 and the reference
     (yd and its derivatives yd1, yd2, yd3): returns u (eq. 27), advances the estimates ``est``
@@ -261,23 +261,23 @@ def absmc_law(p: Any, est: Any, sig: Any, i: int, t: float, x1: float, x2: float
             lo, hi = p[P.lo1 + j], p[P.hi1 + j]
             v = est[j]
             est[j] = lo if v < lo else (hi if v > hi else v)
-    sig[G.e1] = e1
-    sig[G.e2] = e2
-    sig[G.e3] = e3
-    sig[G.y1] = y1
-    sig[G.y2] = y2
-    sig[G.s] = s
-    sig[G.u] = u
-    sig[G.tau1_hat] = t1
-    sig[G.tau2_hat] = t2
-    sig[G.tau3_hat] = t3
-    sig[G.tau4_hat] = t4
-    sig[G.a4_hat] = a4
+    iv[G.e1] = e1
+    iv[G.e2] = e2
+    iv[G.e3] = e3
+    iv[G.y1] = y1
+    iv[G.y2] = y2
+    iv[G.s] = s
+    iv[G.u] = u
+    iv[G.tau1_hat] = t1
+    iv[G.tau2_hat] = t2
+    iv[G.tau3_hat] = t3
+    iv[G.tau4_hat] = t4
+    iv[G.a4_hat] = a4
     return float(u)
 
 
 class ABSMC(CompiledController):
-    """The controller. ``signals`` after each update: e1, e2, e3, y1, y2, s, u and the five
+    """The controller. ``internals`` after each update: e1, e2, e3, y1, y2, s, u and the five
     estimates (ESTIMATES order) used for that u; ``meta`` holds their constant nominal values."""
 
     name = "absmc"
@@ -315,7 +315,7 @@ class ABSMC(CompiledController):
             self._p[P.rate1 + i] = period_s * il              # dt * (1/lambda_i)
         self._p[P.leak] = period_s * self.config.sigma_per_s  # dt * sigma
         self._st[:] = self.initial
-        self._sig[:] = 0.0
+        self._iv[:] = 0.0
 
     @property
     def report(self) -> StabilityReport:

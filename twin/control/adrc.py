@@ -69,7 +69,7 @@ P, S, G = LAYOUT.p, LAYOUT.s, LAYOUT.g
 
 
 @njit
-def adrc_law(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float, a: float,
+def adrc_law(p: Any, st: Any, iv: Any, i: int, t: float, x: float, v: float, a: float,
              p_a: float, p_b: float, yd: float, yd1: float, yd2: float, yd3: float) -> float:
     """The ESO's correction, the law and the ESO's prediction (module doc), one update (arrays
     as LAYOUT). The estimate starts at the first measured x with no disturbance."""
@@ -89,11 +89,11 @@ def adrc_law(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float, a:
     u = lim if u_free > lim else (-lim if u_free < -lim else u_free)
     st[S.z1] = z1 + h * (z2 + b0 * u)
     st[S.z2] = z2
-    sig[G.adrc_error] = yd - z1
-    sig[G.adrc_x_hat] = z1
-    sig[G.adrc_disturbance] = z2
-    sig[G.n_ff] = n_ff
-    sig[G.u] = u
+    iv[G.adrc_error] = yd - z1
+    iv[G.adrc_x_hat] = z1
+    iv[G.adrc_disturbance] = z2
+    iv[G.n_ff] = n_ff
+    iv[G.u] = u
     return float(u)
 
 

@@ -6,7 +6,7 @@ integrate over), then ``update(t, y, ref)`` at every control instant with what t
 gives, ``y = (x [m], v [m/s], x'' [m/s^2], p_A [Pa], p_B [Pa])`` (every controller gets the same
 y; each uses what its law needs), and, for tracking controllers, ``ref = (y_d, y_d', y_d'',
 y_d''')`` with the derivatives above the controller's ``reference_derivatives`` set to zero
-(None in open loop). After each update ``signals`` holds the controller's internal values, named
+(None in open loop). After each update ``internals`` holds the controller's internal values, named
 by ``channels`` (:class:`Channel`: name, unit, recording panel, display), for recording.
 
 Everything the runner and the assembly use is on :class:`Controller`, with a default:
@@ -16,7 +16,7 @@ its display colour, which fields a tuning may change and over which range) is on
 class, :class:`ControllerConfig`.
 
 Compiled controllers (all shipped ones) are :class:`CompiledController`: the law is one ``@njit``
-function of :data:`KERNEL_SIGNATURE` over a parameter, a state and a signal array, whose layout
+function of :data:`KERNEL_SIGNATURE` over a parameter, a state and an internals array, whose layout
 is declared once by a :class:`Layout` (names -> indices -> sizes; the law reads ``p[P.kp]``).
 The same source is compiled twice: for arrays (``update``) and, as a numba ``cfunc``, for
 pointers (``kernel``, which the compiled closed loop of twin/simulation/runner.py calls; a pointer
@@ -39,15 +39,16 @@ from numba import types
 
 from twin.core import jit
 from twin.core.config import Config, Tunable, flag, num, tunable_fields
+from twin.core.errors import ConfigError
 from twin.core.jit import njit
 from twin.physics.params import PlantParams
 
 _F8 = types.float64
 _PTR = types.CPointer(types.float64)  # type: ignore[no-untyped-call]
 
-#: u [rev/s] = law(params, state, signals, i, t, x, v, a, p_A, p_B, y_d, y_d1, y_d2, y_d3):
+#: u [rev/s] = law(params, state, internals, i, t, x, v, a, p_A, p_B, y_d, y_d1, y_d2, y_d3):
 #: i is the index of the control instant, t its time [s]; the rest as ``update``'s y and ref
-#: (zeros without a reference). It updates state and signals in place.
+#: (zeros without a reference). It updates state and internals in place.
 KERNEL_SIGNATURE = _F8(_PTR, _PTR, _PTR, types.int64, _F8, _F8, _F8, _F8, _F8, _F8, _F8, _F8,
                        _F8, _F8)
 
@@ -59,7 +60,7 @@ class Kernel(NamedTuple):
     function: Any            # a numba cfunc of KERNEL_SIGNATURE
     params: np.ndarray
     state: np.ndarray
-    signals: np.ndarray      # len(channels) values, the controller's ``signals``
+    internals: np.ndarray      # len(channels) values, the controller's ``internals``
 
 
 def kernel_function(law: Any) -> Any:
@@ -81,7 +82,7 @@ DISPLAY_UNITS = {"m": ("mm", 1e3), "m/s": ("mm/s", 1e3), "m/s^2": ("mm/s^2", 1e3
 
 @dataclass(frozen=True)
 class Channel:
-    """One internal signal of a controller, as the result and the recorder see it.
+    """One internal value of a controller, as the result and the recorder see it.
 
     ``name`` is the result channel, ``unit`` its SI unit, ``panel`` the recording panel it is drawn
     in (beside the other channels of that panel); ``estimate`` marks an adaptive estimate whose
@@ -110,24 +111,24 @@ def command_channel() -> Channel:
 
 class Layout:
     """A compiled law's arrays declared once: the names of its parameters and its state, and its
-    signals (the controller's channels). ``p``, ``s`` and ``g`` are named tuples of their
+    internals (the controller's channels). ``p``, ``s`` and ``g`` are named tuples of their
     indices, which the law reads as compile-time constants (``p[P.kp]``); ``params(**values)``
     builds the parameter array by name and refuses a missing or an unknown one."""
 
     def __init__(self, params: Sequence[str], state: Sequence[str],
                  channels: Sequence[Channel]) -> None:
         self.param_names, self.state_names = tuple(params), tuple(state)
-        self.signal_names = tuple(c.name for c in channels)
+        self.internal_names = tuple(c.name for c in channels)
         for what, names in (("params", self.param_names), ("state", self.state_names),
-                            ("signals", self.signal_names)):
+                            ("internals", self.internal_names)):
             if len(set(names)) != len(names) or not all(n.isidentifier() for n in names):
                 raise ValueError(f"Layout {what}: {names!r}; allowed: distinct identifiers")
         self.p: Any = namedtuple("ParamIndex", self.param_names)(
             *range(len(self.param_names)))
         self.s: Any = namedtuple("StateIndex", self.state_names)(
             *range(len(self.state_names)))
-        self.g: Any = namedtuple("SignalIndex", self.signal_names)(
-            *range(len(self.signal_names)))
+        self.g: Any = namedtuple("InternalIndex", self.internal_names)(
+            *range(len(self.internal_names)))
 
     def params(self, **values: float) -> np.ndarray:
         missing = [n for n in self.param_names if n not in values]
@@ -140,7 +141,7 @@ class Layout:
 
 class Controller:
     """The interface the runner drives. A user's controller subclasses it and gives ``name``,
-    ``channels``, ``reset``, ``update`` and ``signals`` (module doc); the rest has defaults."""
+    ``channels``, ``reset``, ``update`` and ``internals`` (module doc); the rest has defaults."""
 
     name: ClassVar[str] = "controller"
     channels: ClassVar[tuple[Channel, ...]] = ()
@@ -148,7 +149,17 @@ class Controller:
     reference_derivatives: ClassVar[int] = 3
     period_s: float = math.nan
     #: the values of ``channels`` after the last update
-    signals: tuple[float, ...] = ()
+    internals: tuple[float, ...] = ()
+
+    @property
+    def signals(self) -> tuple[float, ...]:
+        raise ConfigError(f"controller {self.name}: 'signals' is now called 'internals' "
+                          "(the values of its channels); rename it")
+
+    @signals.setter
+    def signals(self, values: tuple[float, ...]) -> None:
+        raise ConfigError(f"controller {self.name}: 'signals' is now called 'internals' "
+                          "(the values of its channels); rename it")
 
     def reset(self, plant: object, period_s: float) -> None:
         self.period_s = period_s
@@ -168,57 +179,57 @@ class Controller:
 
     @property
     def meta(self) -> dict[str, Any]:
-        """Constant values the result carries beside the signals (nominal estimates, ...)."""
+        """Constant values the result carries beside the internals (nominal estimates, ...)."""
         return {}
 
 
 class CompiledController(Controller):
     """A controller with a compiled law: the class gives ``layout`` and ``law`` (an ``@njit``
     function of KERNEL_SIGNATURE); ``_setup(**params)`` makes the arrays; ``reset`` zeroes state
-    and signals and writes the control period into the ``dt`` parameter (when the layout has
+    and internals and writes the control period into the ``dt`` parameter (when the layout has
     one); ``update`` and ``kernel`` call the same law (module doc)."""
 
     layout: ClassVar[Layout]
     law: ClassVar[Any]
     _p: np.ndarray
     _st: np.ndarray
-    _sig: np.ndarray
+    _iv: np.ndarray
     _functions: ClassVar[dict[Any, Any]] = {}
 
     def _setup(self, **params: float) -> None:
         cls = type(self)
-        if cls.layout.signal_names != tuple(c.name for c in self.channels):
-            raise ValueError(f"{cls.__name__}: the layout's signals are not its channels")
+        if cls.layout.internal_names != tuple(c.name for c in self.channels):
+            raise ValueError(f"{cls.__name__}: the layout's internals are not its channels")
         self._p = cls.layout.params(**params)
         self._st = np.zeros(len(cls.layout.state_names))
-        self._sig = np.zeros(len(self.channels))
-        self._law = jit.entry(cls.law, self._p, self._st, self._sig, 0, *(0.0,) * 10)
+        self._iv = np.zeros(len(self.channels))
+        self._law = jit.entry(cls.law, self._p, self._st, self._iv, 0, *(0.0,) * 10)
 
     def reset(self, plant: object, period_s: float) -> None:
         self.period_s = period_s
         if "dt" in self.layout.param_names:
             self._p[self.layout.p.dt] = period_s
         self._st[:] = 0.0
-        self._sig[:] = 0.0
+        self._iv[:] = 0.0
 
     @property
-    def signals(self) -> tuple[float, ...]:
-        return tuple(self._sig.tolist())
+    def internals(self) -> tuple[float, ...]:
+        return tuple(self._iv.tolist())
 
-    @signals.setter
-    def signals(self, values: tuple[float, ...]) -> None:
-        self._sig[:] = values
+    @internals.setter
+    def internals(self, values: tuple[float, ...]) -> None:
+        self._iv[:] = values
 
     def kernel(self, control_times: Any) -> Kernel:
         law = type(self).law
         if law not in self._functions:                 # one cfunc per law, on first use
             self._functions[law] = kernel_function(law)
-        return Kernel(self._functions[law], self._p, self._st, self._sig)
+        return Kernel(self._functions[law], self._p, self._st, self._iv)
 
     def update(self, t: float, y: tuple[float, ...],
                ref: tuple[float, float, float, float] | None) -> float:
         r = (0.0, 0.0, 0.0, 0.0) if ref is None else ref
-        return self._law(self._p, self._st, self._sig, 0, t, y[0], y[1],  # type: ignore[no-any-return]
+        return self._law(self._p, self._st, self._iv, 0, t, y[0], y[1],  # type: ignore[no-any-return]
                          y[2], y[3], y[4], r[0], r[1], r[2], r[3])
 
 

@@ -48,7 +48,7 @@ class OpenLoop(Controller):
 
 
 @njit
-def open_loop_law(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float, a: float,
+def open_loop_law(p: Any, st: Any, iv: Any, i: int, t: float, x: float, v: float, a: float,
                   p_a: float, p_b: float, yd: float, yd1: float, yd2: float, yd3: float
                   ) -> float:
     """The i-th sample of the profile."""

@@ -43,7 +43,7 @@ P, S, G = LAYOUT.p, LAYOUT.s, LAYOUT.g
 
 
 @njit
-def pff_law(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float, a: float,
+def pff_law(p: Any, st: Any, iv: Any, i: int, t: float, x: float, v: float, a: float,
             p_a: float, p_b: float, yd: float, yd1: float, yd2: float, yd3: float) -> float:
     """P(I) + feed-forward (module doc), one update (arrays as LAYOUT)."""
     kp, ki, kff, dt, lim = p[P.kp], p[P.ki], p[P.kff], p[P.dt], p[P.n_max]
@@ -51,10 +51,10 @@ def pff_law(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float, a: 
     n_ff = kff * yd1
     u_free = n_ff + kp * e + ki * st[S.z]
     u, st[S.z] = limit_and_integrate(u_free, e, st[S.z], dt, lim)
-    sig[G.pff_error] = e
-    sig[G.pff_integral] = st[S.z]
-    sig[G.n_ff] = n_ff
-    sig[G.u] = u
+    iv[G.pff_error] = e
+    iv[G.pff_integral] = st[S.z]
+    iv[G.n_ff] = n_ff
+    iv[G.u] = u
     return float(u)
 
 

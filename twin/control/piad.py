@@ -53,7 +53,7 @@ P, S, G = LAYOUT.p, LAYOUT.s, LAYOUT.g
 
 
 @njit
-def piad_law(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float, a: float,
+def piad_law(p: Any, st: Any, iv: Any, i: int, t: float, x: float, v: float, a: float,
              p_a: float, p_b: float, yd: float, yd1: float, yd2: float, yd3: float) -> float:
     """PI + feed-forward + high-passed load-pressure feedback (module doc), one update (arrays
     as LAYOUT; alpha = A_B/A_A). The high-pass starts at the first load pressure."""
@@ -69,11 +69,11 @@ def piad_law(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float, a:
     n_ff = kff * yd1
     u_free = n_ff + kp * e + ki * st[S.z] - kpl * hp
     u, st[S.z] = limit_and_integrate(u_free, e, st[S.z], dt, lim)
-    sig[G.piad_error] = e
-    sig[G.piad_integral] = st[S.z]
-    sig[G.p_load_hp] = hp
-    sig[G.n_ff] = n_ff
-    sig[G.u] = u
+    iv[G.piad_error] = e
+    iv[G.piad_integral] = st[S.z]
+    iv[G.p_load_hp] = hp
+    iv[G.n_ff] = n_ff
+    iv[G.u] = u
     return float(u)
 
 

@@ -43,7 +43,7 @@ P, S, G = LAYOUT.p, LAYOUT.s, LAYOUT.g
 
 
 @njit
-def pid_law(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float, a: float,
+def pid_law(p: Any, st: Any, iv: Any, i: int, t: float, x: float, v: float, a: float,
             p_a: float, p_b: float, yd: float, yd1: float, yd2: float, yd3: float) -> float:
     """The PID of the module doc, one update (arrays as LAYOUT). The filter starts at the
     first error (no kick)."""
@@ -56,10 +56,10 @@ def pid_law(p: Any, st: Any, sig: Any, i: int, t: float, x: float, v: float, a: 
     st[S.w] += dt * de
     u_free = kp * e + ki * st[S.z] + kd * de
     u, st[S.z] = limit_and_integrate(u_free, e, st[S.z], dt, lim)
-    sig[G.pid_error] = e
-    sig[G.pid_integral] = st[S.z]
-    sig[G.pid_derivative] = de
-    sig[G.u] = u
+    iv[G.pid_error] = e
+    iv[G.pid_integral] = st[S.z]
+    iv[G.pid_derivative] = de
+    iv[G.u] = u
     return float(u)
 
 

@@ -40,12 +40,12 @@ from twin.simulation.totals import SLOTS, Totals
 allocate = np.empty
 
 @njit
-def compiled_loop(law: Any, cp: Any, cs: Any, csig: Any, m: Any, c: Any, dr: Any, dt: float,
+def compiled_loop(law: Any, cp: Any, cs: Any, cint: Any, m: Any, c: Any, dr: Any, dt: float,
                   qpos: Any, qvel: Any, ctrl: Any, qfrc: Any, qacc: Any, site_xpos: Any,
                   sensordata: Any, frictionloss: Any, state: Any,
                   loads: Any, refs: Any, yd: Any, k0: int, k1: int, n_steps: int,
                   ctrl_every: int, s0: int, row: Any, steps: Any, out: Any, r0: int,
-                  record_every: int, col_plant: int, col_sig: int, sensed: bool, sp: Any,
+                  record_every: int, col_plant: int, col_int: int, sensed: bool, sp: Any,
                   ss: Any, noise: Any, col_meas: int, est: Any, est_steps: Any,
                   status: Any) -> int:
     """Steps k0 to k1 of the run, compiled: at every control instant k (a multiple of
@@ -54,10 +54,10 @@ def compiled_loop(law: Any, cp: Any, cs: Any, csig: Any, m: Any, c: Any, dr: Any
     with the reference's values of its instant to the controller's ``law`` (a cfunc of
     KERNEL_SIGNATURE, twin/control/base.py), whose command is held for ctrl_every physics steps
     (:func:`twin.physics.coupling.advance`, which records); the rows recorded in that period get
-    what the controller saw from column col_meas and its signals from col_sig. The per-step
+    what the controller saw from column col_meas and its internals from col_int. The per-step
     inputs (loads, yd) and the per-step channels (steps) are windows from step s0, the
     per-instant ones (refs, noise) from instant s0 // ctrl_every, the rows from row r0. Each
-    estimate q (est[q] = signal column, low, high) counts in est_steps[q] the physics steps it
+    estimate q (est[q] = internals column, low, high) counts in est_steps[q] the physics steps it
     is held outside [low, high]. Returns the step reached; status[0] = 1 when the command left
     +-1e9 rev/s (status[1]: the command), 2 when the plant diverged."""
     k = k0
@@ -71,7 +71,7 @@ def compiled_loop(law: Any, cp: Any, cs: Any, csig: Any, m: Any, c: Any, dr: Any
             x, v, a, p_a, p_b = sense(sp, ss, noise[i - i0, 0], noise[i - i0, 1],
                                       noise[i - i0, 2], x, v, a, p_a, p_b)
         j = i - i0
-        u = law(jit.pointer(cp), jit.pointer(cs), jit.pointer(csig), i, k * dt, x, v, a, p_a, p_b,
+        u = law(jit.pointer(cp), jit.pointer(cs), jit.pointer(cint), i, k * dt, x, v, a, p_a, p_b,
                 refs[j, 0], refs[j, 1], refs[j, 2], refs[j, 3])
         if not -1e9 < u < 1e9:
             status[0] = 1.0
@@ -89,10 +89,10 @@ def compiled_loop(law: Any, cp: Any, cs: Any, csig: Any, m: Any, c: Any, dr: Any
                 out[j, col_meas + 2] = a
                 out[j, col_meas + 3] = p_a
                 out[j, col_meas + 4] = p_b
-            for q in range(len(csig)):
-                out[j, col_sig + q] = csig[q]
+            for q in range(len(cint)):
+                out[j, col_int + q] = cint[q]
         for q in range(est.shape[0]):
-            value = csig[int(est[q, 0])]
+            value = cint[int(est[q, 0])]
             if value < est[q, 1] or value > est[q, 2]:
                 est_steps[q] += done
         if done < n:
@@ -274,41 +274,41 @@ def make_totals(plant: Plant, reference: Any, n_steps: int, controller: Controll
 
 def compiled_block(controller: Controller, kernel: Any, hot: tuple[Any, ...], inputs: Inputs,
                     n_steps: int, ctrl_every: int, record_every: int, out: np.ndarray,
-                    col_plant: int, col_sig: int, col_meas: int, sensor: Any, totals: Totals,
+                    col_plant: int, col_int: int, col_meas: int, sensor: Any, totals: Totals,
                     status: np.ndarray) -> Block:
     """Blocks of the run in the compiled :func:`compiled_loop` (law and sensor compiled too)."""
     for name, a in (("params", kernel.params), ("state", kernel.state),
-                    ("signals", kernel.signals)):
+                    ("internals", kernel.internals)):
         if not (isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous):
             raise ConfigError(f"controller {controller.name}: kernel {name} must be a "
                               "C-contiguous float64 numpy array (the cfunc reads it by pointer)")
-    if len(kernel.signals) != len(controller.channels):
-        raise ConfigError(f"controller {controller.name}: kernel signals has "
-                          f"{len(kernel.signals)} values for {len(controller.channels)} channels")
+    if len(kernel.internals) != len(controller.channels):
+        raise ConfigError(f"controller {controller.name}: kernel internals has "
+                          f"{len(kernel.internals)} values for {len(controller.channels)} channels")
     if sensor is None:
         sp, ss = np.zeros(N_SENSOR_PARAMS), np.zeros(N_SENSOR_STATE)
     else:
         sp, ss = sensor.sp, sensor.ss
     row = np.zeros(len(PLANT_CHANNELS))
-    law = (kernel.function, kernel.params, kernel.state, kernel.signals)
+    law = (kernel.function, kernel.params, kernel.state, kernel.internals)
     est, est_steps = totals.estimates, totals.estimate_steps
     inputs.draw_noise = sensor is not None
     run = jit.entry(compiled_loop, *law, *hot, np.zeros(1), np.zeros((1, 4)), np.zeros(1), 0, 0,
                     n_steps, ctrl_every, 0, row, inputs.steps, out, 0, record_every, col_plant,
-                    col_sig, sensor is not None, sp, ss, np.zeros((1, 3)), col_meas, est,
+                    col_int, sensor is not None, sp, ss, np.zeros((1, 3)), col_meas, est,
                     est_steps, status)       # typed with arrays of the windows' kinds
 
     def block(k0: int, k1: int, s0: int, r0: int, hot: tuple[Any, ...]) -> int:
         return int(run(*law, *hot, inputs.loads, inputs.refs, inputs.yd, k0, k1, n_steps,
                        ctrl_every, s0, row, inputs.steps, out, r0, record_every, col_plant,
-                       col_sig, sensor is not None, sp, ss, inputs.noise, col_meas, est,
+                       col_int, sensor is not None, sp, ss, inputs.noise, col_meas, est,
                        est_steps, status))
     return block
 
 
 def python_block(plant: Plant, controller: Controller, inputs: Inputs,
                   n_steps: int, ctrl_every: int, record_every: int, out: np.ndarray,
-                  col_plant: int, col_sig: int, col_meas: int, sensor: Any, has_ref: bool,
+                  col_plant: int, col_int: int, col_meas: int, sensor: Any, has_ref: bool,
                   totals: Totals, status: np.ndarray) -> Block:
     """Blocks of the run with the controller (and the sensor) called from Python at every
     control instant, the compiled plant (:func:`twin.physics.coupling.advance`) in between: what
@@ -337,11 +337,11 @@ def python_block(plant: Plant, controller: Controller, inputs: Inputs,
             j0, j1 = -(-k // record_every) - r0, -(-(k + done) // record_every) - r0
             if j1 > j0:                                   # the rows recorded in this period
                 if sensor is not None:
-                    out[j0:j1, col_meas:col_sig] = y
+                    out[j0:j1, col_meas:col_int] = y
                 if sig_cols:
-                    out[j0:j1, col_sig:] = controller.signals
+                    out[j0:j1, col_int:] = controller.internals
             for q, (c, lo, hi) in enumerate(est):
-                value = float(controller.signals[c])
+                value = float(controller.internals[c])
                 if value < lo or value > hi:
                     totals.estimate_steps[q] += done
             if done < m:

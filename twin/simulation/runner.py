@@ -17,7 +17,7 @@ x, v, commands, speeds, torques, pressures, power and force go into a block-size
 and from there into the run's totals (``Result.totals``, twin/simulation/totals.py), from which
 the metrics are computed, so they depend neither on ``record_every`` nor on the blocks; every
 ``record_every``-th full row (the state at t_k, the command and load over [t_k, t_k+1], the flows
-of that step, the controller's internal signals and, with a non-ideal sensor, what the controller
+of that step, the controller's internal values and, with a non-ideal sensor, what the controller
 saw) goes into ``Result.data`` or, with ``rows_to``, to a file. Between blocks: a mechanism's
 events, the divergence checks, MuJoCo's warnings, progress, the observer, and the thermal node's
 exchange with the circuit (at fixed instants).
@@ -225,7 +225,7 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
     out = blocks.allocate((rows_held, len(names)))       # every cell is written before it is read
     col_plant = 3 + len(ref_names)
     col_meas = col_plant + len(PLANT_CHANNELS)
-    col_sig = col_meas + len(meas_names)
+    col_int = col_meas + len(meas_names)
     control_times = ControlTimes(n_steps, ctrl_every, dt)
     inputs = Inputs(load, reference, sensor, dt, ctrl_every, controller.reference_derivatives,
                     n_steps if keep_steps else per_block, n_steps)
@@ -236,11 +236,11 @@ def simulate(plant: Plant, controller: Controller, load: Callable[[float], float
     hot = plant.hot_args()
     if kernel is not None and (sensor is None or hasattr(sensor, "noise")):
         block = compiled_block(controller, kernel, hot, inputs, n_steps, ctrl_every,
-                                record_every, out, col_plant, col_sig, col_meas, sensor,
+                                record_every, out, col_plant, col_int, col_meas, sensor,
                                 totals, status)
     else:
         block = python_block(plant, controller, inputs, n_steps, ctrl_every,
-                              record_every, out, col_plant, col_sig, col_meas, sensor,
+                              record_every, out, col_plant, col_int, col_meas, sensor,
                               derivs is not None, totals, status)
     rows = Rows(out, record_every, rows_to)
     if rows_to is not None:

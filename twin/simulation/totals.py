@@ -68,7 +68,7 @@ class Totals:
     torque_limit_Nm: float = math.inf
     settle_s: float = SETTLE_S
     values: np.ndarray = field(default_factory=lambda: np.zeros(N_SLOTS))
-    #: The controller's estimates with physical ranges: rows of (signal column, low, high),
+    #: The controller's estimates with physical ranges: rows of (internals column, low, high),
     #: and the physics steps each was held outside its range.
     estimates: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     estimate_steps: np.ndarray = field(default_factory=lambda: np.zeros(0))
