@@ -63,7 +63,7 @@ CASE = "simple-sine-f1"
 def _floor_model(physics_only: bool = True) -> tuple[mujoco.MjModel, mujoco.MjData]:
     """The MJCF as the plant configures it (same options, e.g. collision detection off): the
     physics-only model the plant runs on, or the file as written."""
-    m = Plant(scenario.load(CASE).plant, "full", physics_only=physics_only).model
+    m = Plant(scenario.load(CASE).true_plant, "full", physics_only=physics_only).model
     return m, mujoco.MjData(m)
 
 
@@ -102,7 +102,7 @@ def time_boom_floor() -> float:
     configured as boom-lift runs it): the boom's floor."""
     scn = scenario.load("boom-lift")
     n = round(scn.duration_s / scn.dt_s)
-    plant = Plant(scn.plant, None, scn.dt_s)
+    plant = Plant(scn.true_plant, None, scn.dt_s)
     plant.reset(x0=0.1)
     m, d = plant.model, plant.data
     _mj_loop(m._address, d._address, 10)

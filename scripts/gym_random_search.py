@@ -61,7 +61,7 @@ def main() -> None:
     ap.add_argument("--episode-s", type=float, default=4.0, help="training episode [s]")
     args = ap.parse_args()
     train = DDHEnv("simple-sine-f1", (*SETS, f"duration_s={args.episode_s}"))
-    cyl = train.base.plant.cylinder
+    cyl = train.base.true_plant.cylinder
     alpha = cyl.area_b_m2 / cyl.area_a_m2
     rng = np.random.default_rng(0)
     theta = np.zeros(4)

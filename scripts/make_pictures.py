@@ -249,7 +249,7 @@ def duty_cycle(path: Path) -> None:
         bottom.set_xlabel("time [min]")
         ratio = bottom.twinx()
         from twin.physics.thermal import viscosity_ratio
-        th = scenario.load("duty-cycle-hour").plant.thermal
+        th = scenario.load("duty-cycle-hour").true_plant.thermal
         ratio.plot(t_min, [viscosity_ratio(th, float(t)) for t in rows["T_oil_C"]],
                    color="#969696", label="viscosity / its 40 degC value")
         ratio.set_ylabel("viscosity ratio")

@@ -176,7 +176,7 @@ def test_pi_ad_redesigned_for_the_boom_tracks_it() -> None:
     11.4 um RMS, 0.275 mm max after 1 s), where the 100 kg design swings and ABSMC diverges."""
     from twin.control.design import design_piad
     scn = scenario.load("boom-pick", controller="pi-ad")
-    gains = design_piad(scn.nominal)
+    gains = design_piad(scn.nominal_plant)
     scn = scenario.with_changes(scn, {**{f"controller.{k}": v for k, v in gains.items()},
                                       "record_every": 10})
     _, m = assembly.execute(scn)

@@ -64,7 +64,7 @@ def test_replay_of_the_truth_is_at_the_noise_level() -> None:
 
 def _rest_pressures_bar(scn) -> tuple[float, float]:
     from twin.physics.plant import Plant
-    plant = Plant(scn.plant, scn.fidelity, scn.dt_s)
+    plant = Plant(scn.true_plant, scn.fidelity, scn.dt_s)
     plant.reset(scn.x0_m, 3000.0)
     p = plant.pressures
     return p[0] * 1e-5, p[1] * 1e-5
@@ -156,7 +156,7 @@ def test_cli_calibrates_and_writes_a_scenario(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr
     assert "95 % interval" in r.stdout and "validation window" in r.stdout
     scn = scenario.load(str(out))
-    assert scn.nominal.fluid.bulk_modulus_Pa == pytest.approx(1.1e9, rel=0.02)
+    assert scn.nominal_plant.fluid.bulk_modulus_Pa == pytest.approx(1.1e9, rel=0.02)
     assert scn.fidelity == "paper" and scn.p_a0_bar is not None
 
 

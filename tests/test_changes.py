@@ -26,8 +26,9 @@ def test_set_and_with_changes_give_the_same_scenario(tmp_path: Path) -> None:
     sets = [f"{k}={v!r}" if not isinstance(v, str) else f"{k}={v}" for k, v in pairs]
     assert scenario.load(f, sets) == typed
     assert typed.controller.kind == "pid" and typed.controller.period_s == 2e-4
-    assert typed.nominal.cylinder.bore_m == pytest.approx(0.070)
-    assert typed.plant.cylinder.mass_kg == 200.0 and typed.nominal.cylinder.mass_kg == 100.0
+    assert typed.nominal_plant.cylinder.bore_m == pytest.approx(0.070)
+    assert typed.true_plant.cylinder.mass_kg == 200.0
+    assert typed.nominal_plant.cylinder.mass_kg == 100.0
 
 
 def test_a_kind_takes_the_keys_given_with_it(tmp_path: Path, monkeypatch) -> None:
@@ -49,7 +50,7 @@ def test_relations_are_checked_on_the_changed_scenario() -> None:
     scn = scenario.load("simple-sine", ["plant.cylinder.stroke_m=0.25",
                                         "reference.kind=step", "reference.after_m=0.2",
                                         "reference.t0_s=1", "reference.rise_time_s=0.1"])
-    assert scn.nominal.cylinder.stroke_m == 0.25
+    assert scn.nominal_plant.cylinder.stroke_m == 0.25
     with pytest.raises(ConfigError, match=r"^reference: y_d = 0\.25 m at t = 3\.66"):
         scenario.load("simple-sine", ["plant.cylinder.stroke_m=0.25"])
     with pytest.raises(ConfigError, match=r"^controller\.k1: got 0"):

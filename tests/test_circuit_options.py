@@ -308,14 +308,14 @@ def test_datasheet_units_at_the_edge(tmp_path) -> None:
                  'leakage_coefficient_a_L_per_min_bar = 0.006\n'
                  '[plant.accumulator]\nvolume_L = 1.5\n[plant.cylinder]\nbore_mm = 63.0\n'
                  'dead_volume_a_cm3 = 60.0\n')
-    nom = scenario.load(f).nominal
+    nom = scenario.load(f).nominal_plant
     assert nom.circuit.tank_pressure_Pa == 2e5
     assert nom.pumps.displacement_a_m3_per_rev == pytest.approx(14e-6, rel=1e-15)
     assert nom.pumps.leakage_coefficient_a_m3_per_s_Pa == pytest.approx(1e-12, rel=1e-15)
     assert nom.accumulator.volume_m3 == pytest.approx(1.5e-3, rel=1e-15)
     assert nom.cylinder.bore_m == pytest.approx(0.063, rel=1e-15)
     assert nom.cylinder.dead_volume_a_m3 == pytest.approx(60e-6, rel=1e-15)
-    assert scenario.load(f, ["plant.circuit.tank_pressure_Pa=3e5"]).nominal.circuit \
+    assert scenario.load(f, ["plant.circuit.tank_pressure_Pa=3e5"]).nominal_plant.circuit \
         .tank_pressure_Pa == 3e5
     with pytest.raises(ConfigError, match=r"^plant\.circuit\.tank_pressure_bar: got -1; "
                        r"allowed: a finite number in \(0, inf\) bar$"):
@@ -331,4 +331,4 @@ def test_datasheet_units_at_the_edge(tmp_path) -> None:
                        r"tank_pressure_Pa, tank_pressure_bar, topology, valves$"):
         scenario.load(f, ["plant.circuit.tank_pres_bar=1"])
     changed = scenario.with_changes(scenario.load(f), {"plant.cylinder.rod_mm": 40.0})
-    assert changed.nominal.cylinder.rod_m == pytest.approx(0.04, rel=1e-15)
+    assert changed.nominal_plant.cylinder.rod_m == pytest.approx(0.04, rel=1e-15)

@@ -123,7 +123,7 @@ def test_compiled_closed_loop_equals_the_python_path(kind: str) -> None:
     scn = scenario.with_changes(scenario.load("simple-sine-f1"), changes)
     compiled, _ = assembly.execute(scn, keep_steps=True)
     ctl = assembly.build_controller(scn)
-    plant = Plant(scn.plant, scn.fidelity, scn.dt_s)
+    plant = Plant(scn.true_plant, scn.fidelity, scn.dt_s)
     python = simulate(plant, _PythonOnly(ctl), load_f1(), 0.5, reference=simple_sine(),
                       control_period_s=2e-4, record_every=3, sensor=assembly.build_sensor(scn),
                       keep_steps=True)
@@ -219,7 +219,7 @@ def test_mujocos_timer_callback_is_cleared_and_changes_nothing() -> None:
     try:
         for on in (True, False):
             jit.mujoco_timer(on)
-            plant = Plant(scn.plant, scn.fidelity, scn.dt_s)
+            plant = Plant(scn.true_plant, scn.fidelity, scn.dt_s)
             plant.advance(1.0, 0.0, 50)
             step = plant.data.timer[int(mujoco.mjtTimer.mjTIMER_STEP)]
             runs[on] = (assembly.execute(scn, keep_steps=True)[0], step.duration)

@@ -37,12 +37,12 @@ def test_what_each_preset_means_for_the_circuit_and_the_drive() -> None:
 
 def test_an_explicit_field_overrides_the_preset() -> None:
     scn = scenario.load("simple-sine", ["plant.circuit.valves=on", "plant.motor.drive=pi"])
-    assert scn.fidelity == "paper" and preset_of(scn.plant) == "custom"
-    c = hydraulics.circuit(scn.plant)
+    assert scn.fidelity == "paper" and preset_of(scn.true_plant) == "custom"
+    c = hydraulics.circuit(scn.true_plant)
     assert c.k_check > 0.0 and not c.acc_dynamic                 # valves on, gas still fixed
-    assert not motor.drive(scn.plant).ideal
+    assert not motor.drive(scn.true_plant).ideal
     full = scenario.with_changes(scn, {"fidelity": "full"})     # the rest follows the preset
-    assert hydraulics.circuit(full.plant).acc_dynamic
+    assert hydraulics.circuit(full.true_plant).acc_dynamic
     assert scenario.write(scn).count('valves = "on"') == 1
 
 

@@ -66,7 +66,7 @@ def test_seeded_monte_carlo_episodes_repeat_and_differ() -> None:
     masses, trajectories = [], []
     for seed in (1, 1, 2):
         obs, _ = env.reset(seed=seed)
-        masses.append(env.scn.plant.cylinder.mass_kg)
+        masses.append(env.scn.true_plant.cylinder.mass_kg)
         xs = []
         for _ in range(50):
             obs, *_ = env.step([0.05])

@@ -128,7 +128,7 @@ def test_the_design_pi_ad_keeps_its_6_dB_and_loses_it_on_the_full_circuit() -> N
     assert lp.stable and lp.gain_margin == pytest.approx(2.0, rel=0.01)     # measured 2.005
     assert 40.0 < lp.phase_margin_deg < 70.0                   # measured 54.2
     full = scenario.with_changes(scn, {"fidelity": "full"})
-    lp = loop.loop(Plant(full.plant, "full"), assembly.build_controller(full), 0.2)
+    lp = loop.loop(Plant(full.true_plant, "full"), assembly.build_controller(full), 0.2)
     assert not lp.stable and lp.largest_pole > 1.001           # measured 1.0037
     with pytest.raises(ConfigError, match=r"^controller: got 'absmc'; allowed: a controller "
                                           r"with a linear form"):
@@ -195,8 +195,8 @@ def test_a_design_for_the_full_circuit_is_one_option_away() -> None:
     from twin.control import design
     from twin.scenario import assembly
     scn = scenario.load("simple-sine-f1", ("fidelity=full",), controller="pi-ad")
-    margins = TwinMargins(scn.nominal, "full")
-    gains = {k: v for k, v in design.design_piad(scn.nominal, margins).items()
+    margins = TwinMargins(scn.nominal_plant, "full")
+    gains = {k: v for k, v in design.design_piad(scn.nominal_plant, margins).items()
              if k != "tau_hp_s"}
     worst, _ = margins.worst_margin(assembly_controller(scn, "pi-ad", gains))
     assert design.GAIN_MARGIN <= worst < 2.2

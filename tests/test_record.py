@@ -297,7 +297,7 @@ def test_readable_series_events_and_scale(tmp_path: Path) -> None:
     assert policies and all(p is not None for p in policies)
     series = record.series_for(result)
     limited = record.channel_values(result, series["signals/motor/speed"][0][1])
-    assert np.max(np.abs(limited)) <= scn.plant.motor.speed_limit_rev_per_s
+    assert np.max(np.abs(limited)) <= scn.true_plant.motor.speed_limit_rev_per_s
     assert "signals/motor/command" in series
     ev = record.events(result)
     assert ev and all(" from " in e[2] and " to " in e[2] for e in ev)

@@ -96,8 +96,8 @@ def test_changing_the_kind_keeps_the_period_and_takes_defaults() -> None:
     scn = scenario.with_changes(scenario.load("simple-sine-f1"), {"controller.period_s": 2e-4})
     pid = scenario.with_changes(scn, {"controller.kind": "pid"})
     assert pid.controller.kind == "pid" and pid.controller.period_s == 2e-4
-    resolved = pid.controller.resolve(pid.nominal)
-    assert resolved.kp is not None and resolved.limit_rpm == pid.nominal.motor.speed_limit_rpm
+    resolved = pid.controller.resolve(pid.nominal_plant)
+    assert resolved.kp is not None and resolved.limit_rpm == pid.nominal_plant.motor.speed_limit_rpm
 
 
 def test_a_plant_change_is_checked_against_the_scenarios_own_plant() -> None:
@@ -105,7 +105,7 @@ def test_a_plant_change_is_checked_against_the_scenarios_own_plant() -> None:
     default 60 mm one."""
     scn = scenario.with_changes(scenario.load("simple-sine"), {"plant.cylinder.bore_m": 0.1})
     wide = scenario.with_changes(scn, {"plant.cylinder.rod_m": 0.07})
-    assert wide.nominal.cylinder.rod_m == 0.07 and wide.nominal.cylinder.bore_m == 0.1
+    assert wide.nominal_plant.cylinder.rod_m == 0.07 and wide.nominal_plant.cylinder.bore_m == 0.1
     with pytest.raises(ConfigError, match=r"^plant\.cylinder\.rod_m"):
         scenario.with_changes(scn, {"plant.cylinder.rod_m": 0.12})
 

@@ -76,6 +76,6 @@ def test_a_latency_mismatch_moves_only_the_setpoint_by_the_assumed_latency() -> 
     from twin.physics.sensing import Sensor
     scn = scenario.load("simple-sine", ["sensing.preset=realistic", "sensing.delay_samples=2",
                                         "sensing.assumed_delay_samples=1"])
-    sensor = Sensor(scn.sensing, scn.nominal)
+    sensor = Sensor(scn.sensing, scn.nominal_plant)
     sensor.reset((0.0,) * 5, 5e-4)
     assert sensor.setpoint_delay_s == pytest.approx(5e-4, rel=1e-15)

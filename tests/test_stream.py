@@ -69,7 +69,7 @@ def test_the_follower_is_the_twin_driven_by_the_samples() -> None:
     out = follow_in_thread(url, scn, lambda: stream.stream(lg, url, speed=5.0))
     assert len(out.t) == len(t) and out.dropped == 0
     # offline: the same plant, the same start, the command of sample k-1 held to sample k
-    plant = Plant(scn.plant, None, scn.dt_s)
+    plant = Plant(scn.true_plant, None, scn.dt_s)
     ch = lg.channels
     plant.reset(x0=float(ch["x"][0]), load0=5000.0, p_a0=float(ch["p_a"][0]),
                 p_b0=float(ch["p_b"][0]))

@@ -74,7 +74,7 @@ def test_the_laminar_leakage_and_damping_follow_the_viscosity_ratio() -> None:
     from twin.physics.plant import Plant
     scn = scenario.load("simple-sine-f1", ["fidelity=full", "plant.thermal.enabled=true",
                                            "plant.thermal.start_temperature_C=70"])
-    plant = Plant(scn.plant, None, scn.dt_s)
+    plant = Plant(scn.true_plant, None, scn.dt_s)
     node = plant.thermal
     assert node is not None
     c0, m0 = node.base_circuit, node.base_mechanics

@@ -47,7 +47,7 @@ def test_a_blocked_valve_puts_the_pump_flow_across_the_relief_valve() -> None:
     """Spool centred, no valve leakage, a fixed pump: at steady state every m^3 the pump
     delivers leaves through the relief valve, and the relief's loss is (p_S - p_T) q."""
     scn = valve_scenario("simple-sine", **{"plant.servo_valve.leakage_L_per_min": 0.0})
-    plant = Plant(scn.plant, None, scn.dt_s)
+    plant = Plant(scn.true_plant, None, scn.dt_s)
     plant.reset(x0=0.2, load0=0.0)
     rows = plant.advance(0.0, 0.0, 5000)          # 0.5 s with the spool held at centre
     col = {name: i for i, name in enumerate(PLANT_CHANNELS)}
@@ -56,14 +56,14 @@ def test_a_blocked_valve_puts_the_pump_flow_across_the_relief_valve() -> None:
     assert np.max(np.abs(q_rs - q_s)) <= 6e-15 * np.max(q_s)
     assert np.min(q_s) > 3.5e-4                    # 16 cm^3/rev at 1500 rpm, less leakage
     assert np.max(np.abs(tail[:, col["x_spool"]])) == 0.0
-    p_t = scn.plant.circuit.tank_pressure_Pa
+    p_t = scn.true_plant.circuit.tank_pressure_Pa
     e = tail[:, col["energy_relief_valves_J"]]
     rate = np.diff(e) / scn.dt_s
     expect = (tail[:-1, col["p_supply"]] - p_t) * q_rs[:-1]
     assert np.max(np.abs(rate - expect)) <= 5e-13 * np.max(expect)
     assert float(np.mean(tail[:, col["p_supply"]])) == pytest.approx(
-        scn.plant.supply.pressure_Pa + p_t + 0.5 * scn.plant.valves.relief_transition_Pa
-        + float(np.mean(q_rs)) / scn.plant.supply.relief_conductance_m3_per_s_Pa, rel=1e-12)
+        scn.true_plant.supply.pressure_Pa + p_t + 0.5 * scn.true_plant.valves.relief_transition_Pa
+        + float(np.mean(q_rs)) / scn.true_plant.supply.relief_conductance_m3_per_s_Pa, rel=1e-12)
 
 
 @pytest.mark.parametrize("pump,base,accumulator", [
@@ -92,7 +92,7 @@ def test_oil_is_conserved_step_by_step() -> None:
     scn = valve_scenario(**{"record_every": 1, "duration_s": 0.5,
                             "plant.supply.pump": "compensated"})
     result, _ = assembly.execute(scn)
-    c = hydraulics.circuit(scn.plant)
+    c = hydraulics.circuit(scn.true_plant)
     r = {n: result[n] for n in ("x", "v", "p_a", "p_b", "p_supply", "q_valve_pa", "q_valve_at",
                                 "q_valve_pb", "q_valve_bt", "q_supply", "q_relief_supply",
                                 "q_check_a", "q_check_b", "q_relief_a", "q_relief_b")}
@@ -114,14 +114,14 @@ def radau(scn: scenario.Scenario, y0: list[float], t_eval: np.ndarray) -> np.nda
     """The valve drive's documented equations (module doc of twin/physics/valve_drive.py) for
     the slide under p-ff (u = K_ff y_d' + Kp (y_d - x), continuous) with the spool's
     second-order dynamics, the pump at its constant speed, integrated by Radau."""
-    p = scn.plant
+    p = scn.true_plant
     sv, sup, cyl = p.servo_valve, p.supply, p.cylinder
     ref, load = scn.reference.build(), scn.load.build()
     k = sv.rated_flow_L_per_min * 1e-3 / 60.0 / math.sqrt(sv.rated_drop_bar * 1e5)
     c_l = sv.leakage_L_per_min * 1e-3 / 60.0 / (0.5 * sv.leakage_at_bar * 1e5)
     w, zeta = 2.0 * math.pi * sv.bandwidth_Hz, sv.damping_ratio
     p_t, beta = p.circuit.tank_pressure_Pa, p.fluid.bulk_modulus_Pa
-    kff, kp = velocity_feedforward_rev_per_m(scn.nominal), float(scn.controller.kp)
+    kff, kp = velocity_feedforward_rev_per_m(scn.nominal_plant), float(scn.controller.kp)
     q_geo = sup.displacement_m3_per_rev * sup.speed_rpm / 60.0
     w_rv, k_rv = p.valves.relief_transition_Pa, sup.relief_conductance_m3_per_s_Pa
 
@@ -190,7 +190,7 @@ def test_compare_drives_runs_every_drive_on_the_same_cycle() -> None:
 def test_bad_valve_drives_are_refused() -> None:
     """A motor too small for the supply, ABSMC on a valve drive, entrained air, a DDH scenario
     given to compare-drives as a valve drive: each a one-line ConfigError."""
-    base = with_fidelity(replace(scenario.load("simple-sine").nominal,
+    base = with_fidelity(replace(scenario.load("simple-sine").nominal_plant,
                                  circuit=CircuitTopology(topology="valve")), "full")
     with pytest.raises(ConfigError, match=r"torque_limit_Nm.*needs 25.46"):
         Plant(base, None)
@@ -221,9 +221,9 @@ def test_the_linearised_valve_drive_has_the_spools_bandwidth_and_the_hydraulic_m
         linearize,
     )
     scn = valve_scenario("simple-sine")
-    plant = Plant(scn.plant, None, scn.dt_s)
+    plant = Plant(scn.true_plant, None, scn.dt_s)
     lin = linearize(plant, 0.2, 0.0)
-    zeta, f_90 = scn.plant.servo_valve.damping_ratio, scn.plant.servo_valve.bandwidth_Hz
+    zeta, f_90 = scn.true_plant.servo_valve.damping_ratio, scn.true_plant.servo_valve.bandwidth_Hz
     for f, rel, deg in ((f_90, 5e-4, 1.6e-5), (f_90 / 10.0, 5e-6, 5e-7)):
         h = frequency_response(lin, [f], "x_spool")[0]
         r = f / f_90
@@ -235,7 +235,7 @@ def test_the_linearised_valve_drive_has_the_spools_bandwidth_and_the_hydraulic_m
         analytic_natural_frequency_Hz(plant, 0.2), rel=8e-5)
     with pytest.raises(ConfigError, match=r"x_spool: needs the valve drive"):
         from twin.analysis.frequency import plant_data
-        plant_data(Plant(scenario.load("simple-sine").plant, None), [0.2], output="x_spool")
+        plant_data(Plant(scenario.load("simple-sine").true_plant, None), [0.2], output="x_spool")
 
 
 def test_the_gym_and_the_fmu_refuse_a_valve_drive() -> None:

@@ -62,7 +62,7 @@ def test_changed_scenarios_round_trip(case: str, tmp_path: Path) -> None:
     scn = scenario.load("simple-sine-f1", CASES[case])
     again = _again(scn, tmp_path)
     assert again == scn
-    assert again.plant == scn.plant                      # the perturbed machine too
+    assert again.true_plant == scn.true_plant                      # the perturbed machine too
 
 
 def test_written_files_are_canonical_si_and_quoted_perturbations() -> None:
@@ -129,8 +129,8 @@ def test_a_scenario_calibrated_from_a_datasheet_base_runs(tmp_path: Path) -> Non
     cal = scenario.load(str(out))
     # measured 1.0918e9: 0.74 % off on this 0.3 s log with the start pressures kept from the
     # log (--keep-start; fitting them too removes that bias, tests/test_calibrate.py)
-    assert cal.nominal.fluid.bulk_modulus_Pa == pytest.approx(1.1e9, rel=0.02)
-    leak = cal.nominal.pumps.leakage_coefficient_a_m3_per_s_Pa * 60.0 * 1e5 / 1e-3
+    assert cal.nominal_plant.fluid.bulk_modulus_Pa == pytest.approx(1.1e9, rel=0.02)
+    leak = cal.nominal_plant.pumps.leakage_coefficient_a_m3_per_s_Pa * 60.0 * 1e5 / 1e-3
     assert 0.005 <= leak <= 0.08
     res = tmp_path / "run.json"
     r = _cli("run", str(out), "--json", str(res))

@@ -90,7 +90,7 @@ def command(args: Any) -> str:
                           f"frequency: {', '.join(loop.LINEAR_FORMS)} (the kinds with a "
                           "linear form)")
     scn = scenario.load(args.scenario, args.set)
-    at = frequency.positions(args.at, scn.plant.cylinder.stroke_m)
+    at = frequency.positions(args.at, scn.true_plant.cylinder.stroke_m)
     text = []
     note = None
     if args.design:
@@ -121,9 +121,10 @@ def design(scn: Any, kind: str | None) -> tuple[dict[str, float], str]:
                           "(pid's procedure is a search over simulated runs, "
                           "scripts/tune_baselines.py)")
     from twin.scenario.assembly import build_sensor
-    margins = TwinMargins(scn.nominal, scn.fidelity, scn.dt_s, scn.controller_period_s,
+    margins = TwinMargins(scn.nominal_plant, scn.fidelity, scn.dt_s, scn.controller_period_s,
                           build_sensor(scn))
-    gains = (design.design_pff if kind == "p-ff" else design.design_piad)(scn.nominal, margins)
+    design_of = design.design_pff if kind == "p-ff" else design.design_piad
+    gains = design_of(scn.nominal_plant, margins)
     gains = {k: v for k, v in gains.items() if k != "tau_hp_s"}
     sets = " ".join(f"--set controller.{k}={v:.6g}" for k, v in gains.items())
     worst = margins.worst_margin(assembly_controller(scn, kind, gains))

@@ -80,6 +80,13 @@ def cmd_export_fmu(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_fmu_env(args: argparse.Namespace) -> int:
+    """The environment a C/C++ master needs for the FMU (twin/interfaces/fmu.py)."""
+    from twin.interfaces import fmu
+    print(fmu.env_command(args))
+    return 0
+
+
 def cmd_stream(args: argparse.Namespace) -> int:
     """A log played as a live stream (twin/rig/stream.py)."""
     from twin.rig import log as rig_log
@@ -194,6 +201,11 @@ def add_analysis_commands(sub: Any) -> None:
     ex.add_argument("out", help="the FMU file to write (NAME.fmu)")
     ex.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ex.set_defaults(func=cmd_export_fmu)
+    fe = sub.add_parser("fmu-env", help="what a C/C++ FMI master needs to run the FMU in its "
+                        "own process (export lines for a shell; --exec runs a command in it)")
+    fe.add_argument("--exec", dest="exec_cmd", nargs=argparse.REMAINDER, metavar="COMMAND",
+                    help="run COMMAND [ARGS ...] in that environment (the rest of the line)")
+    fe.set_defaults(func=cmd_fmu_env)
     st = sub.add_parser("stream", help="play a rig log as a live UDP stream of samples "
                         "(twin/rig/stream.py: the message format)")
     st.add_argument("log", help="a CSV or Parquet log (docs/usage.md: the log format)")

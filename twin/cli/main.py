@@ -163,7 +163,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if recorded:
         _record(rrd, result, scn, args)
     ctl = scn.controller.kind + (paper.TUNED_MARK if scn.controller.tuned else "")
-    valve = ", the valve drive" if scn.nominal.circuit.topology == "valve" else ""
+    valve = ", the valve drive" if scn.nominal_plant.circuit.topology == "valve" else ""
     print(f"{scn.name}  ({scn.fidelity} fidelity{valve}, {scn.sensing.preset} sensing, {ctl}, "
           f"{scn.duration_s:g} s at dt = {scn.dt_s:g} s)"
           + (f"  [{ctl}: the committed tuned values of this setting]" if scn.controller.tuned

@@ -48,10 +48,10 @@ def setting_changes(setting: str) -> dict[str, str]:
 def setting_sized(scn: Any) -> dict[str, float]:
     """The changes that size a scenario's motor to its valve drive's supply
     (twin.physics.valve_drive.sized_motor_keys; none for a DDH)."""
-    if scn.nominal.circuit.topology != "valve":
+    if scn.nominal_plant.circuit.topology != "valve":
         return {}
     from twin.physics.valve_drive import sized_motor_keys
-    return sized_motor_keys(scn.nominal)
+    return sized_motor_keys(scn.nominal_plant)
 
 
 def read_tuned(path: Path | None = None) -> dict[str, Any]:

@@ -43,7 +43,7 @@ def variants(scn: Any, valve_controller: str) -> dict[str, Any]:
     """The DDH and the valve drives of a scenario, by label (module doc)."""
     from twin import scenario
     from twin.control.tuned import setting_sized
-    if scn.nominal.circuit.topology == "valve":
+    if scn.nominal_plant.circuit.topology == "valve":
         raise ConfigError("compare-drives: the scenario is already a valve drive "
                           "(circuit.topology = 'valve'); allowed: a DDH scenario")
     ddh = scenario.with_changes(scn, {"fidelity": "full"})

@@ -199,7 +199,7 @@ def run_case(case: Case, kind: str, fidelity: str, sensing: str,
     at_limit = share > LIMIT_SHARE
     activity = float(out.get("command_activity_ratio", math.nan))
     hot = float(out.get("winding_temperature_max_C", -math.inf))
-    limit_C = scn.plant.electrical.winding_limit_C
+    limit_C = scn.true_plant.electrical.winding_limit_C
     excess = [share] if at_limit else []
     if activity > ACTIVITY_LIMIT and protocol >= 2:
         excess.append(1.0 - ACTIVITY_LIMIT / activity)

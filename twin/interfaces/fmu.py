@@ -193,10 +193,10 @@ def parameters(scn: Any) -> dict[str, tuple[float, str, str]]:
     ``plant.<section>.<field>`` -> (value in SI, unit, description)."""
     from dataclasses import fields
     out = {}
-    for sec in fields(scn.nominal):
+    for sec in fields(scn.nominal_plant):
         if sec.name in ("thermal", "supply", "servo_valve"):   # not in an FMU (the runner's
             continue                                         # thermal node, the valve drive)
-        part = getattr(scn.nominal, sec.name)
+        part = getattr(scn.nominal_plant, sec.name)
         for f in fields(part):
             value = getattr(part, f.name)
             if isinstance(value, float) and not isinstance(value, bool) \
@@ -262,14 +262,14 @@ def export(source: str, sets: list[str], out: Path) -> Path:
         raise ConfigError(f"export-fmu: got {out.name!r}; allowed: a file name ending in .fmu")
     files.check_writable(out, "export-fmu OUT")
     scn = scenario.load(source, sets)              # checked here, not inside the importing tool
-    if scn.plant.mechanism.model != "cylinder":
+    if scn.true_plant.mechanism.model != "cylinder":
         raise ConfigError(f"export-fmu: scenario {scn.name} drives the "
-                          f"{scn.plant.mechanism.model}; allowed: mechanism.model = cylinder "
+                          f"{scn.true_plant.mechanism.model}; allowed: mechanism.model = cylinder "
                           "(model/ddh.xml, the slide)")
-    if scn.plant.thermal.enabled:
+    if scn.true_plant.thermal.enabled:
         raise ConfigError("plant.thermal.enabled: got true for export-fmu; allowed: false (the "
                           "thermal node exchanges with the circuit in ddh-twin's runner only)")
-    if scn.plant.circuit.topology == "valve":
+    if scn.true_plant.circuit.topology == "valve":
         raise ConfigError("plant.circuit.topology: got 'valve' for export-fmu; allowed: a DDH "
                           "circuit (closed, open: the FMU's input is the pump speed)")
     text = scenario.write(scenario.with_changes(scn, {"description": f"{scn.description} (as an "
@@ -287,3 +287,49 @@ def export(source: str, sets: list[str], out: Path) -> Path:
 def command(args: Any) -> str:
     path = export(args.scenario, args.set, Path(args.out))
     return f"FMU (FMI 2.0 co-simulation) written to {path}"
+
+
+def host_environment(environ: dict[str, str] | None = None) -> dict[str, str]:
+    """The environment a master's own process (a C/C++ tool, no Python in it) needs to run the
+    FMU: pythonfmu's binary calls CPython without linking libpython, so this Python's shared
+    libpython goes first in ``LD_PRELOAD``; the interpreter it starts finds its prefix, the venv
+    and ddh-twin's (editable) install from the ``python3`` first on ``PATH``, so this Python's
+    ``bin`` goes first there (``PYTHONPATH`` does not reach an editable install's path hook, and
+    ``PYTHONHOME`` cannot name a venv). Linux only (the FMU's binary is linux64)."""
+    import os
+    import sys
+    import sysconfig
+    env = dict(os.environ if environ is None else environ)
+    if not sys.platform.startswith("linux"):
+        raise ConfigError(f"fmu-env: got platform {sys.platform!r}; allowed: linux (the FMU "
+                          "carries a linux64 binary)")
+    libdir, soname = sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("INSTSONAME")
+    lib = Path(str(libdir)) / str(soname)
+    if not sysconfig.get_config_var("Py_ENABLE_SHARED") or not lib.is_file():
+        raise ConfigError(f"fmu-env: this Python ({sys.executable}) has no shared libpython; "
+                          "allowed: a Python built with --enable-shared (Debian's python3; "
+                          "pyenv with PYTHON_CONFIGURE_OPTS=--enable-shared)")
+    preload = [p for p in env.get("LD_PRELOAD", "").replace(" ", ":").split(":") if p]
+    env["LD_PRELOAD"] = ":".join([str(lib)] + [p for p in preload if p != str(lib)])
+    here = str(Path(sys.executable).parent)
+    rest = [p for p in env.get("PATH", "").split(os.pathsep) if p and p != here]
+    env["PATH"] = os.pathsep.join([here] + rest)
+    return env
+
+
+def env_command(args: Any) -> str:
+    """``ddh-twin fmu-env``: the export lines for a shell, or (``--exec CMD ...``) run CMD in
+    that environment (it replaces this process; its exit code is the command's)."""
+    import os
+    import shlex
+    import shutil
+    env = host_environment()
+    if not args.exec_cmd:
+        return "\n".join(f"export {k}={shlex.quote(env[k])}" for k in ("LD_PRELOAD", "PATH"))
+    cmd = list(args.exec_cmd)
+    found = shutil.which(cmd[0], path=env["PATH"])
+    if found is None:
+        raise ConfigError(f"fmu-env --exec: no command {cmd[0]!r}; allowed: a program on PATH "
+                          "or a path to one")
+    os.execve(found, cmd, env)
+    raise AssertionError("unreachable")  # pragma: no cover

@@ -72,8 +72,8 @@ class DDHEnv(gymnasium.Env):
         self.period_s = self.ctrl_every * self.base.dt_s
         self.error_scale_m, self.effort_weight = error_scale_m, effort_weight
         self.end_stop_force_N = end_stop_force_N
-        self.n_max = float(self.base.plant.motor.speed_limit_rev_per_s)
-        stroke = float(self.base.plant.cylinder.stroke_m)
+        self.n_max = float(self.base.true_plant.motor.speed_limit_rev_per_s)
+        stroke = float(self.base.true_plant.cylinder.stroke_m)
         high = np.array([2.0 * stroke, 1e3, 1e7, 1e10, 1e10, 2.0 * stroke, 1e3, 1e7, 1e11])
         low = -high
         low[0] = low[5] = -stroke
@@ -92,7 +92,7 @@ class DDHEnv(gymnasium.Env):
             draw = monte_carlo_draw(self.monte_carlo, int(self.np_random.integers(2**31)))
             scn = scenario.with_changes(scn, draw)
         same = self.plant is not None and scn is self.scn
-        if scn.plant.thermal.enabled or scn.plant.circuit.topology == "valve":
+        if scn.true_plant.thermal.enabled or scn.true_plant.circuit.topology == "valve":
             raise ConfigError("plant: thermal.enabled or circuit.topology = 'valve' in a "
                               "Gymnasium environment; allowed: neither (the thermal node "
                               "exchanges with the circuit in ddh-twin's runner only; the "
@@ -108,7 +108,7 @@ class DDHEnv(gymnasium.Env):
         self.refs = sample_derivatives(reference, times[::self.ctrl_every])
         self.yd = np.ascontiguousarray(sample(reference, times))
         x0 = scn.x0_m if scn.x0_m is not None else min(max(float(self.refs[0, 0]), 0.0),
-                                                        scn.plant.cylinder.stroke_m)
+                                                        scn.true_plant.cylinder.stroke_m)
         plant.reset(x0=x0, load0=float(self.loads[0]), p_a0=scn.p_a0_Pa, p_b0=scn.p_b0_Pa)
         self.sensor = assembly.build_sensor(scn, seed)   # reset's seed, else the scenario's
         if self.sensor is not None:

@@ -198,7 +198,7 @@ def write_scenario_run(path: str | Path, result: Result, scn: Any, *, series_hz:
 def scenario_model(scn: Any) -> mujoco.MjModel:
     """The shipped MJCF a scenario's plant uses (for its scene)."""
     from twin.physics.plant import shipped_model
-    return mujoco.MjModel.from_xml_path(str(shipped_model(scn.plant)))
+    return mujoco.MjModel.from_xml_path(str(shipped_model(scn.true_plant)))
 
 
 def live_stream(scn: Any, spawn: bool, connect: str | None, series_hz: float) -> LiveStream:
@@ -225,6 +225,7 @@ def scenario_metadata(scn: Any) -> dict[str, Any]:
             "controller": scn.controller_config().as_table(),
             "reference": scn.reference.as_table(), "load": scn.load.as_table(),
             "sensing": scn.sensing.as_table(), "perturb": dict(scn.perturb),
-            "plant": asdict(scn.plant), "rated_torque_Nm": scn.plant.motor.rated_torque_Nm}
+            "plant": asdict(scn.true_plant),
+            "rated_torque_Nm": scn.true_plant.motor.rated_torque_Nm}
 
 

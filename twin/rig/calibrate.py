@@ -112,9 +112,9 @@ def fit_keys(scn: Any, keys: list[str], bounds: dict[str, tuple[float, float]],
         else:
             # a plant key in its own spelling's unit (bore_mm in mm: fitted as spelled); a
             # perturbation factor from the scenario's (1 when it has none)
-            value = plant_value(scn.nominal, parts[1], parts[2]) if parts[0] == "plant" else (
-                None if plant_value(scn.nominal, parts[1], parts[2]) is None else
-                scn.perturb.get(f"{parts[1]}.{plant_key(scn.nominal, parts[1], parts[2])}", 1.0))
+            value = plant_value(scn.nominal_plant, *parts[1:3]) if parts[0] == "plant" else (
+                None if plant_value(scn.nominal_plant, *parts[1:3]) is None else
+                scn.perturb.get(f"{parts[1]}.{plant_key(scn.nominal_plant, *parts[1:3])}", 1.0))
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"--fit {key}: not a numeric key of plant.{parts[1]}; allowed: "
                               "plant keys with a number as their value (docs/model.md), in SI "

@@ -262,7 +262,7 @@ def replay(log: RigLog, scn: Any, drive: str = "speed") -> tuple[Any, list[Resid
         sensor = b.sensor                        # the scenario's [sensing], as in a run
     plant = b.plant
     start = shifted.t <= START_WINDOW_S         # the start state: the median of its samples
-    stroke = scn.plant.cylinder.stroke_m        # (a noisy x(0) at an end stop stays inside)
+    stroke = scn.true_plant.cylinder.stroke_m        # (a noisy x(0) at an end stop stays inside)
 
     def initial(name: str) -> float | None:
         return float(np.median(ch[name][start])) if name in ch else None

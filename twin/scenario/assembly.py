@@ -34,7 +34,7 @@ def build(scn: Scenario, *, controller: bool = True, plant: Any = None) -> Build
     resets the same machine), else a new one of the scenario's perturbed plant."""
     from twin.physics.plant import Plant
     return Build(scenario=scn,
-                 plant=plant if plant is not None else Plant(scn.plant, None, scn.dt_s),
+                 plant=plant if plant is not None else Plant(scn.true_plant, None, scn.dt_s),
                  controller=build_controller(scn) if controller else None,
                  sensor=build_sensor(scn),
                  reference=scn.reference.build(),
@@ -44,14 +44,14 @@ def build(scn: Scenario, *, controller: bool = True, plant: Any = None) -> Build
 def build_controller(scn: Scenario) -> Controller:
     """The scenario's controller (its tuned values where it asks for them), set up with the
     nominal plant (not the perturbed one)."""
-    return scn.controller_config().build(scn.nominal)
+    return scn.controller_config().build(scn.nominal_plant)
 
 
 def build_sensor(scn: Scenario, seed: int | None = None) -> Any:
     """The scenario's sensor model (twin.physics.sensing), or None when the sensing is ideal;
     its noise seeded by ``seed`` (default: the scenario's)."""
     from twin.physics.sensing import Sensor
-    sensor = Sensor(scn.sensing, scn.nominal, scn.seed if seed is None else seed)
+    sensor = Sensor(scn.sensing, scn.nominal_plant, scn.seed if seed is None else seed)
     return None if sensor.ideal else sensor
 
 
@@ -81,7 +81,7 @@ def execute(scn: Scenario, progress: Any = None, observer: Any = None, *,
         raise
     if report is not None:
         result.meta["stability"] = report.message()
-    activity = reference_activity(b.reference, velocity_feedforward_rev_per_m(scn.nominal),
+    activity = reference_activity(b.reference, velocity_feedforward_rev_per_m(scn.nominal_plant),
                                   scn.duration_s, scn.controller_period_s or scn.dt_s)
     metrics = summarize(result, reference_activity_rev_per_s2=activity)
     return result, metrics

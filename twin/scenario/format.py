@@ -75,8 +75,9 @@ def _default_controller() -> ControllerConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class Scenario(Config):
-    """One run: settings, the nominal plant (what the controller is set up with), the factors
-    that make the real plant from it, and the typed configs of every part."""
+    """One run: settings, ``nominal_plant`` (the ``[plant]`` table: what the controller is set up
+    with), the ``perturb`` factors that make ``true_plant`` from it (the machine that runs), and
+    the typed configs of every part."""
 
     where = ""
     name: str = text("scenario", "the run's name (default: the file name)")
@@ -96,7 +97,7 @@ class Scenario(Config):
                                  "the accumulator's initial pressure)", 0.0, 1e4, False, False,
                                  optional=True)
     seed: int = integer(0, "seed of the sensor noise")
-    nominal: PlantParams = field(default_factory=PlantParams)
+    nominal_plant: PlantParams = field(default_factory=PlantParams)
     perturb: Mapping[str, float] = field(default_factory=dict)
     controller: ControllerConfig = field(default_factory=_default_controller)
     reference: ReferenceConfig = field(default_factory=NoReference)
@@ -122,7 +123,7 @@ class Scenario(Config):
             from twin.simulation.runner import steps_per
             steps_per(self.controller_period_s, self.dt_s, "controller.period_s" if smp is None
                       else "sensing.sample_period_s")
-        plant = self.plant                     # the perturbed plant must be valid too
+        plant = self.true_plant                # the perturbed plant must be valid too
         from twin.simulation.runner import check_size, whole_steps
         n_steps = whole_steps(self.duration_s, self.dt_s)
         check_size(n_steps, self.rows_every)
@@ -152,18 +153,18 @@ class Scenario(Config):
         if cfg.tuned:
             from twin.control.tuned import setting_fidelity, tuned_params
             values = tuned_params(cfg.kind, setting_fidelity(
-                self.fidelity, self.nominal.circuit.topology), self.sensing.preset)
+                self.fidelity, self.nominal_plant.circuit.topology), self.sensing.preset)
             fields_: dict[str, Any] = {("lam" if k == "lambda" else k): (
                 tuple(v) if isinstance(v, list) else v) for k, v in values.items()}
             cfg = replace(cfg, **fields_, tuned=False)
-        return cfg.resolve(self.nominal)
+        return cfg.resolve(self.nominal_plant)
 
     @property
-    def plant(self) -> PlantParams:
+    def true_plant(self) -> PlantParams:
         """The machine that runs: the nominal plant with its fidelity preset resolved (every
         field saying "auto" set as ``fidelity`` says, twin.physics.params.with_fidelity) and the
         perturbations applied."""
-        return perturbed(with_fidelity(self.nominal, self.fidelity), self.perturb)
+        return perturbed(with_fidelity(self.nominal_plant, self.fidelity), self.perturb)
 
     @property
     def p_a0_Pa(self) -> float | None:
@@ -244,7 +245,7 @@ def parse(data: dict[str, Any], *, name: str = "scenario", base_dir: Path = Path
                            default_kind="none")
     load = from_table(LOADS, data.get("load", {}), "load", default_kind="none")
     sensing = sensing_table(data.get("sensing", {}))
-    return Scenario(**{"name": name, **top}, nominal=nominal, perturb=perturb,
+    return Scenario(**{"name": name, **top}, nominal_plant=nominal, perturb=perturb,
                     controller=_with_dirs(controller, base_dir),
                     reference=_with_dirs(reference, base_dir),
                     load=_with_dirs(load, base_dir), sensing=sensing, base_dir=base_dir)
@@ -334,9 +335,10 @@ def _change(scn: Scenario, key: str, value: Any) -> Scenario:
     if head in TOP_KEYS and not rest:
         return replace(scn, **{head: value})
     if head == "plant" and len(rest) == 2:
-        return replace(scn, nominal=plant_table({rest[0]: {rest[1]: value}}, base=scn.nominal))
+        return replace(scn, nominal_plant=plant_table({rest[0]: {rest[1]: value}},
+                                                      base=scn.nominal_plant))
     if head == "perturb" and rest:
-        factors = {**scn.perturb, **perturb_table({".".join(rest): value}, scn.nominal)}
+        factors = {**scn.perturb, **perturb_table({".".join(rest): value}, scn.nominal_plant)}
         return replace(scn, perturb=factors)
     registries: dict[str, Any] = {"controller": CONTROLLERS, "reference": REFERENCES,
                                   "load": LOADS}

@@ -76,8 +76,8 @@ def scenario_table(scn: Scenario) -> dict[str, Any]:
             out[key] = value
     plant: dict[str, Any] = {}
     paper = PlantParams()
-    for f in fields(scn.nominal):
-        section = config_table(getattr(scn.nominal, f.name), getattr(paper, f.name))
+    for f in fields(scn.nominal_plant):
+        section = config_table(getattr(scn.nominal_plant, f.name), getattr(paper, f.name))
         section.pop("kind", None)
         if section:
             plant[f.name] = section
