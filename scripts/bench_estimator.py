@@ -1,6 +1,6 @@
 """Benchmark: the online estimator (twin/rig/online.py, issue 34 item 3) on logs the twin made.
 
-1. The drifting stream of tests/test_online.py (pump A's leakage 1x for 10 s, rising to 3x over
+1. The drifting stream of tests/rig/test_online.py (pump A's leakage 1x for 10 s, rising to 3x over
    60 s, held 10 s; 1 kHz, 1 um / 0.2 bar noise): the largest error of the estimate 5 s into
    each stretch, the share of samples whose 95 % band holds the truth, the 2x alarm's delay.
 2. ``--minutes`` (default 10) of a nominal stream: alarms raised (the target is none), the

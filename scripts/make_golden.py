@@ -9,8 +9,8 @@ than SPREAD_REL, relative) is an **exact** golden: its values, compared tightly.
 move (pressure noise through a controller that reads the pressures; a run riding a limit into
 an end stop is chaotic: one ulp of noise moves it as much as a MuJoCo release does) is a
 **statistical** golden: per metric the mean and the standard deviation over the seeds,
-compared as means over the same seeds (tests/test_paper.py). Run it only when a change of the
-physics or the controllers is intended, and say why in the commit.
+compared as means over the same seeds (tests/experiments/test_paper.py). Run it only when a
+change of the physics or the controllers is intended, and say why in the commit.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """A simulated frequency-response analysis of the nonlinear twin, as a lab does it: the check
 of the linearised model (twin/analysis/linearize.py) against the twin itself
-(tests/test_linearize.py,
+(tests/analysis/test_linearize.py,
 docs/verification.md)."""
 
 from __future__ import annotations

@@ -20,11 +20,12 @@ resource.
 * **Errors reach the master's log as text** with a category (``logStatusError``); nothing is
   raised into pythonfmu's wrapper.
 * ``DefaultExperiment``: from 0 to the scenario's duration in steps of the physics step.
-* **Not fixed: an abort at exit** in a host that imports only fmpy (``corrupted double-linked
-  list``, exit 134, in a share of runs that depends on the paths: 1-6 of 10 measured). gdb
-  shows the heap found corrupt in the finaliser of scipy's bundled libgfortran, which numba
-  loads lazily inside the first doStep; importing ``scipy.linalg`` in the host first avoids it
-  (0 of 10), doing so in the slave only changed the share. docs/usage.md says what to do.
+* **No abort at exit**: pythonfmu 0.7's binary releases its interpreter state twice when the
+  process exits, writing into freed memory (``corrupted double-linked list``, exit 134, in a
+  share of runs that depended on the heap's layout); the slave holds the state once per process
+  so that neither release frees it (:data:`FINALIZE_PROLOGUE`, :func:`hold_interpreter_state`).
+* ``ddh-twin fmu-env`` (:func:`host_environment`): what a C/C++ master needs to run the FMU in
+  its own process (the host's libpython preloaded, this Python's ``bin`` first on PATH).
 * The FMU does not carry Python: the importing tool needs a Python with ddh-twin installed
   (pythonfmu's model), the same that built it (docs/usage.md, "FMU export").
 """
@@ -93,6 +94,7 @@ class DDHTwin(Fmi2Slave):
             self.register_variable(Boolean(name, causality=Fmi2Causality.output,
                                            variability=Fmi2Variability.discrete,
                                            description=doc))
+        fmu.hold_interpreter_state(self.resources)
 
     def _real(self, name, unit, doc, **kwargs):
         self._units[name] = unit
@@ -216,6 +218,50 @@ def start(scn: Any, values: dict[str, float], x0_m: float, load_N: float) -> Any
     plant = assembly.build(changed, controller=False).plant
     plant.reset(x0=x0_m, load0=load_N, p_a0=scn.p_a0_Pa, p_b0=scn.p_b0_Pa)
     return plant
+
+
+#: pythonfmu 0.7's binary holds its interpreter state (PyState) in a global shared_ptr that is
+#: released twice at process exit: once by the C++ exit handlers (which free it) and again by the
+#: library's destructor, ``finalizePythonInterpreter`` (``pyState = nullptr`` on the destroyed
+#: pointer), which decrements the count inside the freed block: heap corruption, found by
+#: valgrind ("Invalid read of size 4 at finalizePythonInterpreter ... 8 bytes inside a block of
+#: size 128 free'd", the block made in createInstance, freed in __run_exit_handlers); glibc
+#: reports it later, when another library frees at exit, as "corrupted double-linked list" or
+#: "corrupted unsorted chunks" (exit 134), in a share of runs that depends on what the heap
+#: holds. The slave adds two to that count, once per process: both releases then leave it
+#: above zero, the block is never freed and nothing is corrupted (the interpreter pythonfmu
+#: started in a C master is then not finalised at exit: the process just ends). The count is
+#: found from ``finalizePythonInterpreter``'s own machine code, which is checked byte for byte
+#: against pythonfmu 0.7.0's linux64 build (sha256 4be156a5...); any other build is left alone.
+FINALIZE_PROLOGUE = bytes.fromhex("f30f1efa 55 660fefc0 53 4883ec08 488b2d".replace(" ", ""))
+_HELD: list[bool] = []
+
+
+def hold_interpreter_state(resources: str) -> bool:
+    """Add two to pythonfmu's interpreter-state count (above), once per process. True when it
+    did (now or before); False where the FMU's linux64 binary is not found or is not the build
+    this was checked on (then the abort at exit can happen)."""
+    import ctypes
+    import sys
+    if _HELD:
+        return _HELD[0]
+    binary = Path(resources).parent / "binaries" / "linux64" / "DDHTwin.so"
+    held = False
+    if sys.platform.startswith("linux") and binary.is_file():
+        lib = ctypes.CDLL(str(binary))                # the loaded library: the same handle
+        at = ctypes.cast(lib.finalizePythonInterpreter, ctypes.c_void_p).value or 0
+        code = ctypes.string_at(at, len(FINALIZE_PROLOGUE) + 4)
+        if code[:len(FINALIZE_PROLOGUE)] == FINALIZE_PROLOGUE:
+            # mov rel32(%rip), %rbp loads the control block pointer (pyState + 8); the count
+            # (_M_use_count) is the int 8 bytes into the control block
+            rel = int.from_bytes(code[len(FINALIZE_PROLOGUE):], "little", signed=True)
+            block = ctypes.c_void_p.from_address(at + len(code) + rel).value
+            if block:
+                count = ctypes.c_int.from_address(block + 8)
+                count.value += 2
+                held = True
+    _HELD.append(held)
+    return held
 
 
 def grid_steps(t_s: float, dt: float) -> int:

@@ -27,7 +27,7 @@ acceleration the equations have at that instant.
 Velocity from the old pressures, then pressures from the new velocity: a symplectic (Stoermer-Verlet
 like) splitting, so the almost undamped hydraulic mode neither gains nor loses energy numerically;
 its frequency error is about (w dt)^2/24, 0.05 % at 170 Hz and dt = 1e-4 s. The suite checks the
-scheme against a stiff scipy integration of the same equations (tests/test_cross_check.py).
+scheme against a stiff scipy integration of the same equations (tests/physics/test_cross_check.py).
 """
 
 from __future__ import annotations

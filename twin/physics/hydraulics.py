@@ -2,7 +2,7 @@
 
 No simulator lives here: every function takes the state, the inputs and a :class:`Circuit` of
 coefficients and returns numbers, so the circuit can be tested alone, linearised, or integrated by
-another solver (tests/test_cross_check.py integrates it with scipy's Radau).
+another solver (tests/physics/test_cross_check.py integrates it with scipy's Radau).
 
 Circuit (paper Figure 1, DESIGN.md). Pump A moves oil from the accumulator into chamber A, pump B
 from chamber B into the accumulator, both on one shaft turning at n [rev/s] (n > 0 extends).

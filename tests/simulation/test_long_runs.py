@@ -85,8 +85,9 @@ def test_a_long_run_holds_only_its_rows() -> None:
 
 
 def test_a_diverged_run_writes_its_rows_up_to_the_divergence(tmp_path: Path) -> None:
-    """dt = 4 ms cannot resolve the mode near the cap (tests/test_plant.py): the file holds the
-    rows up to the divergence, readable, and the partial result's metrics are there too."""
+    """dt = 4 ms cannot resolve the mode near the cap (tests/physics/test_plant.py): the file
+    holds the rows up to the divergence, readable, and the partial result's metrics are there
+    too."""
     from twin.control.open_loop import OpenLoop
     from twin.physics.plant import Plant
     from twin.physics.signals import Constant

@@ -72,6 +72,7 @@ def _run(tmp_path: Path, disable_jit: bool) -> dict[str, Any]:
     return json.loads(path.read_text())  # type: ignore[no-any-return]
 
 
+@pytest.mark.slow
 def test_the_same_code_runs_compiled_and_as_plain_python(tmp_path: Path) -> None:
     """Every recorded value of seven short runs is bit for bit the same with NUMBA_DISABLE_JIT=1
     (the functions run as Python, mj_step through ctypes) as compiled."""

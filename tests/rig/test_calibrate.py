@@ -70,6 +70,7 @@ def _rest_pressures_bar(scn) -> tuple[float, float]:
     return p[0] * 1e-5, p[1] * 1e-5
 
 
+@pytest.mark.slow
 def test_known_parameters_are_recovered_inside_their_intervals() -> None:
     """Oil stiffness, damping and mass from a start 27 %, 4x and 1.5x off (nominal): each
     inside its 95 % interval, the intervals narrow (measured: beta 0.3 %, damping 1.3 %, mass
@@ -92,6 +93,7 @@ def test_known_parameters_are_recovered_inside_their_intervals() -> None:
     assert val["x"] < 1.2e-3 and val["p_a"] < 0.3
 
 
+@pytest.mark.slow
 def test_intervals_are_honest_over_seeds() -> None:
     """Twelve noise seeds, oil stiffness and damping fitted (start pressures as nuisance):
     each parameter's interval holds the truth in at least 10 of 12 (95 % nominal; measured
@@ -126,6 +128,7 @@ def test_a_sensor_delay_is_recovered() -> None:
     assert got["delay_s"].hi95 - got["delay_s"].lo95 < 2e-4
 
 
+@pytest.mark.slow
 def test_a_parameter_the_log_cannot_see_is_named() -> None:
     """The relief valve's cracking pressure in paper fidelity (no valves): its profile is flat
     to both bounds, the report says NOT IDENTIFIABLE, its correlations are undefined; the oil
@@ -144,6 +147,7 @@ def test_a_parameter_the_log_cannot_see_is_named() -> None:
     assert beta.identified and beta.covers(1.1e9)
 
 
+@pytest.mark.slow
 def test_cli_calibrates_and_writes_a_scenario(tmp_path: Path) -> None:
     log = _log(4, duration=0.9, true={"plant.fluid.bulk_modulus_Pa": 1.1e9})
     path = tmp_path / "rig.csv"
@@ -196,6 +200,7 @@ def test_the_residuals_correlation_time() -> None:
     assert both == pytest.approx(5.0, rel=0.12)   # equal weights: (9 + 1) / 2; measured -4 %
 
 
+@pytest.mark.slow
 def test_model_error_is_named_and_widens_the_intervals() -> None:
     """A log of a plant with seal friction (60 N Coulomb, 80 N break-away) the fitted model
     lacks: the residual is correlated (tau measured 50 samples against 1 on the twin's own

@@ -85,7 +85,7 @@ EXTEND_THEN_RETRACT = Table([0.0, 0.05, 1.2, 1.3, 2.0], [0.0, 20.0, 20.0, -20.0,
 
 def test_flow_bookkeeping_full() -> None:
     """In a run where every valve kind opens, the accumulator's gas volume follows its net
-    inflow step by step (the chambers' own balance: tests/test_bookkeeping.py)."""
+    inflow step by step (the chambers' own balance: tests/physics/test_bookkeeping.py)."""
     r = run("full", EXTEND_THEN_RETRACT, Constant(3000.0), 2.0, x0=0.36, params=LEAKY)
     flows = [r[name] for name in FLOW_NAMES]
     _, _, into_acc = net_port_flows(flows)

@@ -108,6 +108,7 @@ def test_bad_actions_and_scenarios_are_refused() -> None:
     assert np.all(np.isfinite(obs))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sensing", ["ideal", "realistic"])
 def test_the_vector_env_is_its_lone_envs(sensing: str) -> None:
     """VectorDDHEnv (three plants, numba's threads) against three lone DDHEnv with the same

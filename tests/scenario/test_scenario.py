@@ -46,6 +46,7 @@ def test_malformed_scenario(tmp_path: Path, name: str) -> None:
     assert len(lines) == 1 and key in lines[0] and "Traceback" not in r.stderr, r.stderr
 
 
+@pytest.mark.slow
 def test_good_scenario_runs_and_writes_json(tmp_path: Path) -> None:
     f = tmp_path / "good.toml"
     f.write_text(GOOD)

@@ -48,6 +48,7 @@ def _same(a: dict[int, dict[str, str]], b: dict[int, dict[str, str]]) -> None:
             assert a[k][c] == b[k][c], (k, c, a[k][c], b[k][c])
 
 
+@pytest.mark.slow
 def test_same_results_with_one_two_workers_and_dask(tmp_path: Path) -> None:
     from distributed import LocalCluster
     sw = sweep.load(_write(tmp_path, SMALL.format(duration=0.3)))

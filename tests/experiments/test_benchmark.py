@@ -26,7 +26,7 @@ from twin.physics.sensing import PRESETS
 from twin.scenario import assembly
 from twin.simulation.metrics import reference_activity
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 USER = f"{ROOT / 'docs' / 'examples' / 'my_controller.py'}:MyPConfig"
 
 
@@ -236,6 +236,7 @@ def test_the_benchmark_refuses_bad_input_in_one_line(args: list[str], message: s
     assert len(res.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_the_benchmark_command_writes_its_json(tmp_path: Path) -> None:
     out = tmp_path / "b.json"
     res = _cli("benchmark", "p-ff", "--setting", "paper/ideal", "--families", "mid-stroke",

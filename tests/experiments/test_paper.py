@@ -13,7 +13,8 @@ from twin.experiments import paper
 
 pytestmark = pytest.mark.slow          # 96 runs of 20 s: about 100 s on 2 cores
 
-GOLDEN = json.loads((Path(__file__).parent / "golden" / "paper_metrics.json").read_text())
+GOLDEN = json.loads((Path(__file__).resolve().parents[1] / "golden" / "paper_metrics.json")
+                    .read_text())
 #: An exact golden (a run that does not move with the noise seed, scripts/make_golden.py):
 #: measured to agree to 1.5e-14 relative between two machines and to 1.1e-12 between MuJoCo
 #: 4.0.1 and 4.1.0 (the end stop's constraint force differs in its last bits there).

@@ -167,3 +167,50 @@ def test_bad_export_requests_are_one_line(args: list[str], key: str, tmp_path: P
     r = run_cli(*args)
     assert r.returncode == 2 and key in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+HOST_ONLY_FMPY = """
+import sys
+import fmpy
+import numpy as np
+t = np.arange(0.0, 0.05 + 1e-12, 1e-3)
+inp = np.zeros(len(t), dtype=[("time", float), ("n_cmd_rpm", float), ("load_N", float)])
+inp["time"], inp["n_cmd_rpm"], inp["load_N"] = t, 300 * np.sin(2 * np.pi * t), 2e3 + 1e3 * t
+res = fmpy.simulate_fmu(sys.argv[1], stop_time=0.05, step_size=1e-3, output_interval=1e-3,
+                        input=inp, output=["x_m"])
+held = sys.modules["twin.interfaces.fmu"]._HELD
+print(repr(float(res["x_m"][-1])), held)
+"""
+
+
+def test_a_host_that_imports_only_fmpy_exits_cleanly(built: Path, tmp_path: Path) -> None:
+    """pythonfmu 0.7's binary releases its interpreter state twice at exit (the second release
+    writes into the freed block: twin/interfaces/fmu.py, FINALIZE_PROLOGUE); the slave holds
+    the state, so a fresh process that imports only fmpy (and numpy) ends with exit 0 and its
+    results. Measured before: 5 to 6 of 6 such runs aborted (exit 134) on this machine; after:
+    0 of 8. Here 4 runs, the FMU unzipped at paths of different lengths (the heap's layout,
+    and so the old abort, depended on them)."""
+    import subprocess
+    import sys
+
+    from fmpy import extract
+    script = tmp_path / "host.py"
+    script.write_text(HOST_ONLY_FMPY)
+    outs = []
+    for k in range(4):
+        where = extract(str(built), unzipdir=str(tmp_path / ("d" * (1 + 7 * k))))
+        r = subprocess.run([sys.executable, str(script), where], capture_output=True,
+                           text=True, timeout=600)
+        assert r.returncode == 0, (k, r.returncode, r.stderr[-1000:])
+        outs.append(r.stdout.split())
+    assert {o[1] for o in outs} == {"[True]"}        # the state was held in each
+    assert len({o[0] for o in outs}) == 1 and float(outs[0][0]) > 0.1   # same run, it moved
+
+
+def test_the_state_is_left_alone_where_the_binary_is_not_the_checked_one(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(fmu, "_HELD", [])
+    (tmp_path / "resources").mkdir()
+    assert fmu.hold_interpreter_state(str(tmp_path / "resources")) is False
+    assert fmu._HELD == [False]
+    assert fmu.hold_interpreter_state(str(tmp_path / "resources")) is False   # decided once

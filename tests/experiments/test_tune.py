@@ -132,6 +132,7 @@ def test_an_infeasible_candidate_costs_more_than_any_feasible_one() -> None:
     assert bad["status"] == "refused" and bad["cost"] == 2.0
 
 
+@pytest.mark.slow
 def test_the_committed_tuned_values_meet_their_constraints_when_re_run() -> None:
     """Every committed setting: its training cases re-run with its values survive, are at a limit
     at most 5 % of the time, and reach the costs it records: to 1e-6 (bit for bit on the machine

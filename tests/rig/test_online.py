@@ -43,6 +43,7 @@ def estimate(log: object, scn: scenario.Scenario, settings: online.Settings | No
     return np.array(rows), est
 
 
+@pytest.mark.slow
 def test_a_rising_leakage_is_tracked_and_raises_the_alarm() -> None:
     scn = scenario.load("simple-sine", ["fidelity=full", "x0_m=0.2"])
     t = np.arange(0.0, 80.0, 1e-3)
@@ -61,6 +62,7 @@ def test_a_rising_leakage_is_tracked_and_raises_the_alarm() -> None:
     assert np.all((r[after, 4] <= 1.0) & (1.0 <= r[after, 5]))    # B: wide, and holds 1
 
 
+@pytest.mark.slow
 def test_a_nominal_stream_raises_no_alarm_and_bad_setups_are_refused() -> None:
     scn = scenario.load("simple-sine", ["fidelity=full", "x0_m=0.2"])
     t = np.arange(0.0, 60.0, 1e-3)

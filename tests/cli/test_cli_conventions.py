@@ -162,14 +162,14 @@ def test_the_tune_report_aligns_and_shows_no_nan() -> None:
 
 def test_the_usage_page_lists_every_shipped_scenario() -> None:
     from twin.core.files import shipped
-    text = (Path(__file__).parent.parent / "docs" / "usage.md").read_text(encoding="utf-8")
+    text = (Path(__file__).resolve().parents[2] / "docs" / "usage.md").read_text(encoding="utf-8")
     part = text[text.index("Shipped scenarios (`ddh-twin list`)"):][:800]
     assert all(f"`{name}`" in part for name in shipped()), sorted(shipped())
 
 
 def test_what_the_docs_examples_write_is_ignored_by_git() -> None:
     import subprocess
-    root = Path(__file__).parent.parent
+    root = Path(__file__).resolve().parents[2]
     if not (root / ".git").exists():
         pytest.skip("not a git checkout (an installed copy)")
     names = ["b.json", "bode.png", "energy.json", "energy.png", "calibrated.toml", "run.rrd"]

@@ -128,7 +128,7 @@ def test_a_scenario_calibrated_from_a_datasheet_base_runs(tmp_path: Path) -> Non
     assert r.returncode == 0, r.stderr
     cal = scenario.load(str(out))
     # measured 1.0918e9: 0.74 % off on this 0.3 s log with the start pressures kept from the
-    # log (--keep-start; fitting them too removes that bias, tests/test_calibrate.py)
+    # log (--keep-start; fitting them too removes that bias, tests/rig/test_calibrate.py)
     assert cal.nominal_plant.fluid.bulk_modulus_Pa == pytest.approx(1.1e9, rel=0.02)
     leak = cal.nominal_plant.pumps.leakage_coefficient_a_m3_per_s_Pa * 60.0 * 1e5 / 1e-3
     assert 0.005 <= leak <= 0.08
