@@ -28,7 +28,7 @@ POSITIONS = (0.05, 0.2, 0.35)
 
 
 @pytest.mark.parametrize(("fidelity", "params", "tol"), [
-    ("paper", P, 3e-3),          # measured 2.5e-4
+    ("paper", P, 7.5e-4),        # measured 2.5e-4
     ("full", TIGHT, 1e-2),       # measured 3.5e-3 (the motor's speed loop couples in)
 ])
 def test_the_natural_frequency_is_the_analytic_one(fidelity: str, params: PlantParams,
@@ -44,7 +44,7 @@ def test_the_natural_frequency_is_the_analytic_one(fidelity: str, params: PlantP
 @pytest.mark.parametrize(("fidelity", "params"), [("paper", P), ("full", TIGHT)])
 def test_the_linear_model_agrees_with_a_simulated_frequency_analysis(
         fidelity: str, params: PlantParams) -> None:
-    """Gain within 0.2 dB and phase within 2 deg at 20 log-spaced frequencies from 1 Hz to
+    """Gain within 0.07 dB and phase within 0.7 deg at 20 log-spaced frequencies from 1 Hz to
     0.95 f_n at three positions (measured: paper 0.021 dB / 0.21 deg, full 0.013 dB /
     0.12 deg; the issue asks 0.5 dB / 3 deg)."""
     plant = Plant(params, fidelity)
@@ -57,7 +57,7 @@ def test_the_linear_model_agrees_with_a_simulated_frequency_analysis(
             sim = fra.response(plant, x, float(f))
             worst_db = max(worst_db, abs(20.0 * math.log10(abs(sim) / abs(h))))
             worst_deg = max(worst_deg, abs(math.degrees(np.angle(sim / h))))
-    assert worst_db < 0.2 and worst_deg < 2.0, (worst_db, worst_deg)
+    assert worst_db < 0.07 and worst_deg < 0.7, (worst_db, worst_deg)
 
 
 def test_low_frequencies_are_the_pumps_flow_into_the_piston_area() -> None:
@@ -73,7 +73,7 @@ def test_low_frequencies_are_the_pumps_flow_into_the_piston_area() -> None:
                 + ab * pumps.displacement_b_m3_per_rev * pumps.efficiency_b / vb)
                / (aa**2 / va + ab**2 / vb))
     want = v_per_n / (2.0 * math.pi * 0.5)
-    assert abs(h) == pytest.approx(want, rel=3e-4)          # measured 3.1e-5 at 0.5 Hz
+    assert abs(h) == pytest.approx(want, rel=1e-4)          # measured 3.1e-5 at 0.5 Hz
     assert math.degrees(np.angle(h)) == pytest.approx(-90.0, abs=0.1)   # -90.0096
 
 

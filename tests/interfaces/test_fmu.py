@@ -49,7 +49,7 @@ def test_the_fmu_is_the_twin_at_every_communication_step(built: Path) -> None:
         for n in names[:4]:
             want[n].append(now[n])
     for n in names[:4]:
-        np.testing.assert_allclose(res[n], want[n], rtol=1e-9, atol=1e-12, err_msg=n)
+        np.testing.assert_array_equal(res[n], want[n], err_msg=n)     # measured: identical
     assert np.ptp(res["x_m"]) > 1e-3 and not res["diverged"].any()
 
 

@@ -54,8 +54,8 @@ def test_a_shipped_controllers_law_as_the_policy_gives_its_tracking_error(
     _, metrics = assembly.execute(scn)
     env = tg.DDHEnv("simple-sine-f1", (*sets, f"sensing.preset={sensing}"))
     total = _run_policy(env, assembly.build_controller(scn))
-    tol = 1e-9
-    assert env.rms_error_m() == pytest.approx(metrics["rms_error_m"], rel=tol)
+    tol = 1e-12                    # measured 9e-14 (ideal), identical (realistic, 0.7 s)
+    assert env.rms_error_m() == pytest.approx(metrics["rms_error_m"], rel=tol, abs=0.0)
     # the reward's tracking term is -mean(e^2)/scale^2 per step
     n_periods = env.n_steps // env.ctrl_every
     assert -total >= env.rms_error_m() ** 2 / 1e-6 * n_periods * 0.999

@@ -18,7 +18,7 @@ P = PlantParams()
 
 def test_chamber_jacobian_against_finite_differences() -> None:
     """j_a = d(dp_A/dt)/dp_A and j_b = d(dp_B/dt)/dp_B from evaluate() against central
-    differences over states that open and blend every valve (full fidelity): within 1e-6
+    differences over states that open and blend every valve (full fidelity): within 3e-7
     relative of the largest term (measured 9.8e-8)."""
     c = hydraulics.circuit(with_fidelity(LEAKY, "full"))
     rng = np.random.default_rng(7)
@@ -39,7 +39,7 @@ def test_chamber_jacobian_against_finite_differences() -> None:
                 - hydraulics.evaluate(c, x, v, p_a, p_b - h, p_acc, n)[1]) / (2 * h)
         worst = max(worst, abs(fd_a - r[3]) / max(abs(r[3]), 1.0),
                     abs(fd_b - r[4]) / max(abs(r[4]), 1.0))
-    assert worst < 1e-6, worst
+    assert worst < 3e-7, worst
 
 
 def test_adaptive_law_eq29_one_update() -> None:
@@ -91,9 +91,9 @@ def _balance_residuals(dt: float) -> list[float]:
 def test_oil_volume_balance_of_a_run() -> None:
     """Over a 2 s full-fidelity run in which every valve kind opens, the oil each chamber took in
     through its ports equals its volume change plus its compression, int Q dt = dV + int V/beta
-    dp, relative to the oil that went through it: A within 1e-5, B within 5e-3 (measured 1.2e-6
+    dp, relative to the oil that went through it: A within 4e-6, B within 2e-3 (measured 1.2e-6
     and 6.7e-4: B's check valve is stiff, and the step is implicit in its flow while the recorded
     flow is that at the start of the step); halving dt shrinks both (measured 3.7e-7, 1.7e-4)."""
     coarse, fine = _balance_residuals(1e-4), _balance_residuals(5e-5)
-    assert coarse[0] < 1e-5 and coarse[1] < 5e-3, coarse
+    assert coarse[0] < 4e-6 and coarse[1] < 2e-3, coarse
     assert fine[0] < 0.6 * coarse[0] and fine[1] < 0.6 * coarse[1], (coarse, fine)

@@ -145,7 +145,7 @@ def _simscape_bulk_modulus(p: float, alpha: float, n: float, beta_l: float, p0: 
 @pytest.mark.parametrize("n", [1.0, 1.4])
 def test_bulk_modulus_against_its_closed_form(alpha: float, n: float) -> None:
     """beta(p) against Simscape's closed form at 0.05 to 400 bar (measured 1.7e-15; bound
-    2e-14);
+    5e-15);
     pressure() inverts v(p) (1e-12, or 1 uPa: v is known to 1e-16 and dp = beta dv); the
     linear model's is the constant."""
     fl = Fluid(model="entrained-air", air_fraction=alpha, air_polytropic_index=n)
@@ -153,7 +153,7 @@ def test_bulk_modulus_against_its_closed_form(alpha: float, n: float) -> None:
     for p in (5e3, 2e4, 1e5, 5e5, 2e6, 1e7, 4e7):
         want = _simscape_bulk_modulus(p, alpha, n, fl.bulk_modulus_Pa,
                                       fl.air_reference_pressure_Pa)
-        assert hydraulics.bulk_modulus(c, p) == pytest.approx(want, rel=2e-14)
+        assert hydraulics.bulk_modulus(c, p) == pytest.approx(want, rel=5e-15)
         v = hydraulics.specific_volume(c, p)
         assert hydraulics.pressure(c, v, 1e5) == pytest.approx(p, rel=1e-12, abs=1e-6)
     betas = [hydraulics.bulk_modulus(c, p) for p in (5e3, 2e4, 1e5, 5e5, 2e6, 1e7, 4e7)]
@@ -216,7 +216,7 @@ def test_open_circuit_quasi_static_velocity(fidelity: str) -> None:
     """Open circuit, ideal drive at n = 20 rev/s, pump leakage c = 1e-11 each, 3 kN: at steady
     state A_A v = n D_A - c (p_A - p_t), A_B v = n D_B + c (p_B - p_t) and
     p_A A_A - p_B A_B = F + B v, so v = (n (D_A A_A + D_B A_B) + c (p_t (A_A - A_B) - F))
-    / (A_A^2 + A_B^2 + B c). Over the last 0.2 s of 1 s within 2e-7 (measured 1.8e-8)."""
+    / (A_A^2 + A_B^2 + B c). Over the last 0.2 s of 1 s within 6e-8 (measured 1.8e-8)."""
     c, n, f, p_t = 1e-11, 20.0, 3000.0, 1e5
     params = replace(P, circuit=replace(P.circuit, topology="open", tank_pressure_Pa=p_t),
                      motor=replace(P.motor, drive="ideal"),
@@ -229,7 +229,7 @@ def test_open_circuit_quasi_static_velocity(fidelity: str) -> None:
     v = (n * (d_a * a_a + d_b * a_b) + c * (p_t * (a_a - a_b) - f)) / (
         a_a**2 + a_b**2 + CYL.damping_N_s_per_m * c)
     late = r.t > 0.8
-    assert np.max(np.abs(r["v"][late] / v - 1.0)) < 2e-7
+    assert np.max(np.abs(r["v"][late] / v - 1.0)) < 6e-8
     assert r["p_a"][-1] == pytest.approx(p_t + (n * d_a - a_a * v) / c, rel=1e-6)
 
 
@@ -268,11 +268,11 @@ def _friction_run(force: float, duration: float) -> object:
 
 
 def test_static_friction_holds_a_force_below_break_away() -> None:
-    """770 N net (above F_c, below F_s) for 1 s: the piston moves less than 0.8 um (measured
+    """770 N net (above F_c, below F_s) for 1 s: the piston moves less than 0.25 um (measured
     0.077 um: MuJoCo's friction constraint, made nearly hard; the issue asks 1 um) and friction
     balances the force."""
     r = _friction_run(700.0, 1.0)
-    assert np.max(np.abs(r["x"] - 0.1)) < 8e-7
+    assert np.max(np.abs(r["x"] - 0.1)) < 2.5e-7
     net = r["force_hydraulic"][-1] + 700.0
     assert net > 500.0
     assert r["force_friction"][-1] == pytest.approx(-net, rel=1e-6)
@@ -280,12 +280,12 @@ def test_static_friction_holds_a_force_below_break_away() -> None:
 
 def test_sliding_friction_is_coulomb_above_the_stribeck_velocity() -> None:
     """1 kN pulls through break-away; once v >> v_s the piston accelerates by (F - F_c)/M:
-    within 3e-5 (measured 3.1e-6; the issue asks 1 %)."""
+    within 1e-5 (measured 3.1e-6; the issue asks 1 %)."""
     r = _friction_run(1000.0, 0.2)
     fast = r["v"] > 0.05
     accel = np.polyfit(r.t[fast], r["v"][fast], 1)[0]
     net = np.mean(r["force_hydraulic"][fast]) + 1000.0
-    assert accel == pytest.approx((net - 500.0) / CYL.mass_kg, rel=3e-5)
+    assert accel == pytest.approx((net - 500.0) / CYL.mass_kg, rel=1e-5)
     assert np.allclose(r["force_friction"][fast], -500.0, rtol=1e-9)
     assert r["force_friction"][:50].min() < -790.0       # break-away: F_s before it slides
 

@@ -4,7 +4,7 @@ The same pure-function circuit (twin.physics.hydraulics.evaluate), the same driv
 (twin.physics.motor.rates) and
 Newton's law M x'' = p_A A_A - p_B A_B - B x' - k x - F, integrated by scipy's Radau (rtol 1e-9)
 with no MuJoCo, must agree with the twin on a 2 s open-loop run with a speed step and a load step:
-x within 0.005 % of the stroke and each pressure within 0.6 % of its range (RMS); measured x
+x within 0.0015 % of the stroke and each pressure within 0.2 % of its range (RMS); measured x
 0.00047 %, p_A / p_B 0.013 / 0.009 % (paper) and 0.027 / 0.060 % (full). This checks the coupling
 scheme of twin/physics/plant.py.
 """
@@ -60,8 +60,8 @@ def test_twin_agrees_with_radau(fidelity: str) -> None:
     twin = simulate(plant, OpenLoop(SPEED), LOAD, 2.0, x0=x0, record_every=10)
     plant.reset(x0=x0, load0=LOAD(0.0))
     y = reference_solution(params, fidelity, x0, plant.circuit_state, twin.t)
-    assert np.sqrt(np.mean((twin["x"] - y[0]) ** 2)) < 5e-5 * params.cylinder.stroke_m
+    assert np.sqrt(np.mean((twin["x"] - y[0]) ** 2)) < 1.5e-5 * params.cylinder.stroke_m
     for name, row in (("p_a", 2), ("p_b", 3)):
         rms = np.sqrt(np.mean((twin[name] - y[row]) ** 2))
-        assert rms < 6e-3 * np.ptp(y[row]), (name, rms, np.ptp(y[row]))
+        assert rms < 2e-3 * np.ptp(y[row]), (name, rms, np.ptp(y[row]))
     assert np.ptp(y[0]) > 0.03               # it really moved (about 6 cm)

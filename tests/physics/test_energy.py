@@ -103,8 +103,8 @@ def test_per_cycle_balance_closes_and_adds_up() -> None:
         assert b.closure_relative < CLOSURE
     whole = energy.between(result, 0.0, 20.0)
     for line in whole.lines:
-        assert sum(b.lines[line] for b in cycles) == pytest.approx(whole.lines[line],
-                                                                   rel=1e-9, abs=1e-9)
+        assert sum(b.lines[line] for b in cycles) == pytest.approx(   # measured <= 6e-14
+            whole.lines[line], rel=1e-12, abs=1e-12)
 
 
 def test_holding_a_load_the_input_is_the_pumps_leakage() -> None:

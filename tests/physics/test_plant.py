@@ -170,7 +170,7 @@ def test_torque_limit_makes_speed_droop() -> None:
 
 @pytest.mark.parametrize("fidelity", ["paper", "full"])
 def test_convergence_halving_the_step(fidelity: str) -> None:
-    """Halving dt from 1e-4 s changes x(t) by < 0.0025 % of the stroke and p(t) by < 0.3 % of
+    """Halving dt from 1e-4 s changes x(t) by < 0.00075 % of the stroke and p(t) by < 0.1 % of
     its range (RMS) over a 2 s open-loop run with a speed step and a load step (measured: x
     0.00022 / 0.00025 %, p 0.010, 0.006 / 0.021, 0.031 % in paper / full fidelity)."""
     speed = Table([0.0, 0.2, 0.3, 1.2, 1.3], [0.0, 0.0, 12.0, 12.0, -6.0])
@@ -178,11 +178,11 @@ def test_convergence_halving_the_step(fidelity: str) -> None:
     coarse = run(fidelity, speed, load, 2.0, x0=0.1, dt=1e-4)
     fine = run(fidelity, speed, load, 2.0, x0=0.1, dt=5e-5)
     x_f = fine["x"][::2]
-    assert np.sqrt(np.mean((coarse["x"] - x_f) ** 2)) < 2.5e-5 * CYL.stroke_m
+    assert np.sqrt(np.mean((coarse["x"] - x_f) ** 2)) < 7.5e-6 * CYL.stroke_m
     for name in ("p_a", "p_b"):
         p_c, p_f = coarse[name], fine[name][::2]
         rms = np.sqrt(np.mean((p_c - p_f) ** 2))
-        assert rms < 3e-3 * np.ptp(p_f), (name, rms, np.ptp(p_f))
+        assert rms < 1e-3 * np.ptp(p_f), (name, rms, np.ptp(p_f))
 
 
 def test_divergence_is_a_typed_error_with_its_time() -> None:
