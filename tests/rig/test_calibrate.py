@@ -15,6 +15,7 @@ from conftest import run_cli
 from twin import scenario
 from twin.rig import calibrate, calibrate_report
 from twin.rig import log as rig_log
+from twin.rig import residual_stats as calibrate_stats
 
 SETS = ("fidelity=paper", "load.kind=constant", "load.force_N=3000.0", "x0_m=0.2")
 TRUE = {"plant.fluid.bulk_modulus_Pa": 1.1e9, "plant.cylinder.damping_N_s_per_m": 400.0,
@@ -200,14 +201,35 @@ def test_the_residuals_correlation_time() -> None:
     assert both == pytest.approx(5.0, rel=0.12)   # equal weights: (9 + 1) / 2; measured -4 %
 
 
+def test_the_block_jackknife_against_its_closed_form() -> None:
+    """One parameter that shifts every sample alike (a column of ones) and a residual constant
+    on each of five blocks, v_b: leaving block b out moves the estimate by -(sum v - v_b)/4,
+    so the jackknife's standard error is the standard error of the block means, sd(v)/sqrt(5),
+    and the half-width t(0.975, 4) times it (exact; measured 1e-16)."""
+    from scipy.stats import t as student
+    v = np.array([0.3, -1.2, 0.8, 2.0, -0.4])
+    r = np.repeat(v, 40)
+    jac = np.ones((r.size, 1))
+    want = student.ppf(0.975, 4) * np.std(v, ddof=1) / math.sqrt(5)
+    got = calibrate_stats.block_jackknife(jac, r, 1, 5)
+    assert got[0] == pytest.approx(want, rel=1e-12)
+    two = calibrate_stats.block_jackknife(np.ones((2 * r.size, 1)), np.concatenate([r, r]), 2)
+    assert two[0] == pytest.approx(want, rel=1e-12)          # the blocks cut every channel
+    assert calibrate_stats.block_jackknife(jac[:6], r[:6], 1, 5)[0] == 0.0     # too short
+
+
 @pytest.mark.slow
 def test_model_error_is_named_and_widens_the_intervals() -> None:
     """A log of a plant with seal friction (60 N Coulomb, 80 N break-away) the fitted model
     lacks: the residual is correlated (tau measured 50 samples against 1 on the twin's own
-    log) and above the noise (misfit 3.76 against 1.04): reported as model error, the
-    bulk modulus's interval 4.5x as wide (0.52 % against 0.11 %). It still misses the
-    generating value (biased 0.66 % by the friction against a 0.26 % half-width): widening for
-    correlation does not remove a model's bias (docs/usage.md)."""
+    log) and above the noise (misfit 3.76 against 1.04): reported as model error. The
+    friction biases the bulk modulus by 0.66 %; widening for the correlation alone gave a
+    0.26 % half-width that missed it, the delete-a-block jackknife widens it to hold it (half-
+    width measured 0.78 %, 13.6x the 0.057 % on the twin's own log, which it leaves as it
+    was). A log of the full-fidelity circuit (check valves, accumulator, the PI speed loop)
+    fitted with the paper model: the
+    residual 100x the noise (misfit measured 1.1e4), no interval (the model does not reach
+    the log), the estimate kept as an effective value."""
     t = np.arange(0.0, 0.9 + 1e-9, 1e-3)
     n = np.interp(t, [k[0] for k in KNOTS], [k[1] for k in KNOTS])
     true = {"plant.fluid.bulk_modulus_Pa": 1.1e9, "plant.cylinder.damping_N_s_per_m": 400.0}
@@ -215,12 +237,19 @@ def test_model_error_is_named_and_widens_the_intervals() -> None:
     rub = rig_log.synthesize(scenario.with_changes(_base(), {
         **true, "plant.cylinder.coulomb_friction_N": 60.0,
         "plant.cylinder.breakaway_friction_N": 80.0}), t, n, seed=1)
+    full = rig_log.synthesize(scenario.with_changes(_base(), {**true, "fidelity": "full"}), t, n,
+                              seed=1)
     keys_wanted = list(true)
     cals = [calibrate.calibrate(log, _base(), calibrate.fit_keys(_base(), keys_wanted, {}, log),
                                 workers=2, intervals={keys_wanted[0]}, starts=1)
-            for log in (own, rub)]
+            for log in (own, rub, full)]
     assert cals[0].correlation_time == pytest.approx(1.0, abs=0.05) and not cals[0].model_error
     assert cals[1].correlation_time > 25.0 and cals[1].model_error   # measured 1.004 and 50.3
-    w = [(c.estimates[0].hi95 - c.estimates[0].lo95) / c.estimates[0].value for c in cals]
-    assert w[1] > 3.0 * w[0]                                  # measured 4.5x
+    beta = [c.estimates[0] for c in cals]
+    assert beta[0].covers(1.1e9) and beta[1].covers(1.1e9)
+    w = [(b.hi95 - b.lo95) / b.value for b in beta[:2]]
+    assert w[1] > 5.0 * w[0]                                  # measured 13.6x
     assert "model error dominates" in calibrate_report.report(cals[1])
+    assert cals[2].unreached and beta[2].lo95 is None and beta[2].hi95 is None
+    assert cals[2].values()[keys_wanted[0]] == beta[2].value != beta[2].start
+    assert "does not reach the log" in calibrate_report.report(cals[2])

@@ -32,7 +32,13 @@ the residuals' correlation: a residual of model error is a smooth signal, not N 
 draws, so its integrated autocorrelation time tau (:func:`correlation_time`, Geyer's initial
 positive sequence per channel) divides N into N / tau effective samples and multiplies s^2 by
 max(1, tau) (1 for the white noise of a log the model can reach: today's intervals). A misfit
-s^2 above MODEL_ERROR_MISFIT is reported as model error.
+s^2 above MODEL_ERROR_MISFIT or a tau above MODEL_ERROR_TAU is reported as model error.
+Neither removes a model's bias, so under model error each interval is also widened to the
+delete-a-block jackknife's (:func:`block_jackknife`: the estimate's spread when each fifth of
+the training window is left out, which a model error that changes with the motion moves);
+above GROSS_MISFIT (the residual 10x the log's noise) the model
+does not reach the log and no interval is given (open: the values are the model's effective
+ones, kept in ``--out``).
 
 **Intervals.** For each parameter the profile: fixed at values stepping away from the optimum,
 the others refitted, until |r|^2 / s^2 has risen by chi^2_1(0.95) = 3.84; the crossing
@@ -54,7 +60,8 @@ import numpy as np
 from twin import scenario
 from twin.core.errors import ConfigError, DivergenceError
 from twin.rig import log as rig_log
-from twin.rig.residual_stats import MODEL_ERROR_MISFIT, correlation_time, noise_level
+from twin.rig import residual_stats as stats
+from twin.rig.residual_stats import correlation_time, gauss_newton, noise_level
 from twin.scenario.plant_keys import plant_key, plant_value
 
 #: chi^2 with one degree of freedom at 95 %: the profile's rise that bounds an interval.
@@ -345,34 +352,20 @@ class Calibration:
         return self.n / max(1.0, self.correlation_time)
 
     @property
-    def model_error(self) -> bool:      # the misfit far above the log's noise: model error
-        return self.scale > MODEL_ERROR_MISFIT
+    def model_error(self) -> bool:      # misfit or correlation: model error, not noise
+        return stats.model_error(self.scale, self.correlation_time)
+
+    @property
+    def unreached(self) -> bool:        # the model does not reach the log: no intervals
+        return self.scale > stats.GROSS_MISFIT
 
     def values(self) -> dict[str, float]:
         """The calibrated keys: each estimate, but a key the log cannot identify (its
-        interval open on a side) keeps its start value: the log says nothing about it."""
-        return {e.key: e.value if e.identified else e.start for e in self.estimates}
-
-
-def gauss_newton(jac: np.ndarray, scale: float) -> tuple[np.ndarray, np.ndarray]:
-    """(standard errors in u, correlation matrix) from the Jacobian at the optimum: the keys
-    whose column is nil (no effect on the log) get inf and NaN rows; the rest (J^T J)^-1."""
-    p = jac.shape[1]
-    norms = np.linalg.norm(jac, axis=0)
-    seen = norms > 1e-9 * max(float(norms.max()), 1e-300)
-    se = np.full(p, math.inf)
-    corr = np.full((p, p), math.nan)
-    idx = np.nonzero(seen)[0]
-    if idx.size:
-        sub = jac[:, idx]
-        try:
-            cov = np.linalg.inv(sub.T @ sub) * scale
-        except np.linalg.LinAlgError:
-            return se, corr
-        s = np.sqrt(np.maximum(np.diag(cov), 0.0))
-        se[idx] = s
-        corr[np.ix_(idx, idx)] = cov / np.outer(s, s)
-    return se, corr
+        interval open on a side) keeps its start value: the log says nothing about it. Where
+        the model does not reach the log (no intervals) the estimates are kept: the model's
+        effective values."""
+        return {e.key: e.value if e.identified or self.unreached else e.start
+                for e in self.estimates}
 
 
 def _profile(problem: Problem, u_hat: np.ndarray, i: int, cost: float, scale: float,
@@ -432,13 +425,19 @@ def calibrate(log: rig_log.RigLog, scn: Any, keys: list[FitKey], drive: str = "s
     r_hat = problem.residual(u_hat)
     tau = correlation_time(r_hat, len(problem.channels))
     widened = scale * max(1.0, tau)          # the residuals' correlation, module doc
-    se, corr = gauss_newton(problem.jacobian(u_hat, r_hat), widened)
+    jac = problem.jacobian(u_hat, r_hat)
+    se, corr = gauss_newton(jac, widened)
+    jk = (stats.block_jackknife(jac, r_hat, len(problem.channels))
+          if stats.model_error(scale, tau) else np.zeros(p))   # model error only
+    reached = scale <= stats.GROSS_MISFIT            # else no intervals (module doc)
     estimates = []
     for i, k in enumerate(keys):
         value = k.start * math.exp(float(u_hat[i]))
         lo = hi = None
-        if intervals is True or (intervals and k.key in intervals):
+        if reached and (intervals is True or (intervals and k.key in intervals)):
             lo_u, hi_u = _profile(problem, u_hat, i, cost, widened, float(se[i]))
+            lo_u = None if lo_u is None else min(lo_u, float(u_hat[i] - jk[i]))
+            hi_u = None if hi_u is None else max(hi_u, float(u_hat[i] + jk[i]))
             lo = None if lo_u is None else k.start * math.exp(lo_u)
             hi = None if hi_u is None else k.start * math.exp(hi_u)
         estimates.append(Estimate(k.key, k.start, value, lo, hi, float(se[i])))

@@ -19,7 +19,8 @@ def report(cal: Calibration) -> str:
     for e in cal.estimates:
         lo = "open" if e.lo95 is None else f"{e.lo95:.5g}"
         hi = "open" if e.hi95 is None else f"{e.hi95:.5g}"
-        note = "" if e.identified else "  NOT IDENTIFIABLE from this log" + (
+        note = "" if e.identified else "  no interval: the model does not reach the log " \
+            "(an effective value)" if cal.unreached else "  NOT IDENTIFIABLE from this log" + (
             "" if (e.lo95 is None and e.hi95 is None) else
             f" ({'below' if e.lo95 is None else 'above'} the estimate)") + (
             ": kept at its start")
@@ -31,10 +32,15 @@ def report(cal: Calibration) -> str:
     lines.append(f"cost |r|^2 = {cal.cost:.4g} over {cal.n} weighted residuals (misfit scale "
                  f"{cal.scale:.3g}; correlation time {cal.correlation_time:.3g} samples, "
                  f"{cal.n_effective:.0f} effective), {cal.runs} runs")
-    if cal.model_error:
+    if cal.unreached:
+        lines.append(f"the model does not reach the log: the residual's RMS is "
+                     f"{math.sqrt(cal.scale):.2g} x the noise the log shows (above 10 x), so no "
+                     "interval is given; the estimates are this model's effective values")
+    elif cal.model_error:
         lines.append(f"model error dominates: the residual's RMS is "
-                     f"{math.sqrt(cal.scale):.2g} x the noise the log shows; the intervals are "
-                     "widened by the misfit and the residuals' correlation")
+                     f"{math.sqrt(cal.scale):.2g} x the noise the log shows, correlated over "
+                     f"{cal.correlation_time:.3g} samples; the intervals are widened by the "
+                     "misfit, the correlation and the block jackknife")
     lines.append(f"training window {cal.train[0]:g}-{cal.train[1]:g} s:")
     lines.append(rig_log.report(cal.residuals_train))
     if cal.validate:
@@ -59,6 +65,8 @@ def scenario_toml(base: str, sets: list[str], cal: Calibration, log_name: str) -
         lo = "open" if e.lo95 is None else f"{e.lo95:.6g}"
         hi = "open" if e.hi95 is None else f"{e.hi95:.6g}"
         head.append(f"{e.key} = {e.value:.6g}, 95 % interval {lo} .. {hi}" if e.identified
+                    else f"{e.key} = {e.value:.6g}: the model does not reach the log, an "
+                    "effective value, no interval" if cal.unreached
                     else f"{e.key}: not identifiable from this log, kept at {e.start:.6g}")
     return scenario.write(scn, head)
 
