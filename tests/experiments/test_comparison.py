@@ -185,7 +185,7 @@ def _growth_rate(e: np.ndarray, dt: float, t0: float) -> float:
 def test_pi_ad_simulated_growth_rate_matches_the_linear_analysis() -> None:
     """At x* the linearised loop with pi-ad's output x 0.9 / 1.1 of its gain margin decays /
     grows at the rate of its rightmost eigenvalue; the simulated loop does the same (within
-    20 % of the rate, measured 2.2 % and 0.4 %)."""
+    7 % of the rate, measured 2.2 % and 0.4 %)."""
     x_star = linear.lowest_frequency_position(P)
     g = tuned_gains("pi-ad")
     base = PIAD(PIADConfig(**g))
@@ -198,12 +198,12 @@ def test_pi_ad_simulated_growth_rate_matches_the_linear_analysis() -> None:
         want = float(np.max(linear.eigenvalues(P, x_star, base.linear(), s).real))
         got = _growth_rate(_regulate(scaled, x_star, 1.2), 1e-4, 0.3)
         assert np.sign(got) == np.sign(want)
-        assert got == pytest.approx(want, rel=0.20), (f, got, want)
+        assert got == pytest.approx(want, rel=0.07), (f, got, want)
 
 
 def test_plain_p_stable_below_and_unstable_above_its_limit() -> None:
     """Plain P at x = 0.2 m: 0.5 x the limit decays, 1.5 x grows (rates of +-0.25 1/s, slow
-    because the hydraulic mode has almost no damping), as the eigenvalues say (within 10 %;
+    because the hydraulic mode has almost no damping), as the eigenvalues say (within 4 %;
     measured 1.2 % and 0.6 %)."""
     x0 = 0.2
     unit_p = PFF(PFFConfig(kp=1.0, ki=0.0)).linear()
@@ -212,7 +212,7 @@ def test_plain_p_stable_below_and_unstable_above_its_limit() -> None:
         want = float(np.max(linear.eigenvalues(P, x0, unit_p, f * lim).real))
         got = _growth_rate(_regulate(PFF(PFFConfig(kp=f * lim, ki=0.0)), x0, 4.0), 1e-4, 0.5)
         assert np.sign(got) == np.sign(want) and abs(want) > 0.1
-        assert got == pytest.approx(want, rel=0.10), (f, got, want)
+        assert got == pytest.approx(want, rel=0.04), (f, got, want)
 
 
 # -- the sensor model --------------------------------------------------------------------------
