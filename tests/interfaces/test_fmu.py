@@ -178,7 +178,7 @@ inp = np.zeros(len(t), dtype=[("time", float), ("n_cmd_rpm", float), ("load_N", 
 inp["time"], inp["n_cmd_rpm"], inp["load_N"] = t, 300 * np.sin(2 * np.pi * t), 2e3 + 1e3 * t
 res = fmpy.simulate_fmu(sys.argv[1], stop_time=0.05, step_size=1e-3, output_interval=1e-3,
                         input=inp, output=["x_m"])
-held = sys.modules["twin.interfaces.fmu"]._HELD
+held = list(sys.modules["twin.interfaces.fmu"]._HELD.values())
 print(repr(float(res["x_m"][-1])), held)
 """
 
@@ -209,8 +209,9 @@ def test_a_host_that_imports_only_fmpy_exits_cleanly(built: Path, tmp_path: Path
 
 def test_the_state_is_left_alone_where_the_binary_is_not_the_checked_one(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(fmu, "_HELD", [])
+    monkeypatch.setattr(fmu, "_HELD", {})
     (tmp_path / "resources").mkdir()
     assert fmu.hold_interpreter_state(str(tmp_path / "resources")) is False
-    assert fmu._HELD == [False]
+    assert list(fmu._HELD.values()) == [False]
     assert fmu.hold_interpreter_state(str(tmp_path / "resources")) is False   # decided once
+    assert len(fmu._HELD) == 1

@@ -234,18 +234,19 @@ def start(scn: Any, values: dict[str, float], x0_m: float, load_N: float) -> Any
 #: found from ``finalizePythonInterpreter``'s own machine code, which is checked byte for byte
 #: against pythonfmu 0.7.0's linux64 build (sha256 4be156a5...); any other build is left alone.
 FINALIZE_PROLOGUE = bytes.fromhex("f30f1efa 55 660fefc0 53 4883ec08 488b2d".replace(" ", ""))
-_HELD: list[bool] = []
+_HELD: dict[str, bool] = {}                 # per loaded binary (its path): held or not
 
 
 def hold_interpreter_state(resources: str) -> bool:
-    """Add two to pythonfmu's interpreter-state count (above), once per process. True when it
-    did (now or before); False where the FMU's linux64 binary is not found or is not the build
-    this was checked on (then the abort at exit can happen)."""
+    """Add two to pythonfmu's interpreter-state count (above), once per loaded binary (two
+    unzipped copies of the FMU are two libraries, each with its own state). True when it did
+    (now or before); False where the FMU's linux64 binary is not found or is not the build this
+    was checked on (then the abort at exit can happen)."""
     import ctypes
     import sys
-    if _HELD:
-        return _HELD[0]
     binary = Path(resources).parent / "binaries" / "linux64" / "DDHTwin.so"
+    if str(binary) in _HELD:
+        return _HELD[str(binary)]
     held = False
     if sys.platform.startswith("linux") and binary.is_file():
         lib = ctypes.CDLL(str(binary))                # the loaded library: the same handle
@@ -260,7 +261,7 @@ def hold_interpreter_state(resources: str) -> bool:
                 count = ctypes.c_int.from_address(block + 8)
                 count.value += 2
                 held = True
-    _HELD.append(held)
+    _HELD[str(binary)] = held
     return held
 
 
