@@ -249,7 +249,9 @@ def hold_interpreter_state(resources: str) -> bool:
         return _HELD[str(binary)]
     held = False
     if sys.platform.startswith("linux") and binary.is_file():
-        lib = ctypes.CDLL(str(binary))                # the loaded library: the same handle
+        # the loaded library (the same handle); ctypes never closes it, so the library stays
+        # loaded at this path for the process's life: its state is held once, by path
+        lib = ctypes.CDLL(str(binary))
         at = ctypes.cast(lib.finalizePythonInterpreter, ctypes.c_void_p).value or 0
         code = ctypes.string_at(at, len(FINALIZE_PROLOGUE) + 4)
         if code[:len(FINALIZE_PROLOGUE)] == FINALIZE_PROLOGUE:
