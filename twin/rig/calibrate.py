@@ -362,10 +362,10 @@ class Calibration:
     def values(self) -> dict[str, float]:
         """The calibrated keys: each estimate, but a key the log cannot identify (its
         interval open on a side) keeps its start value: the log says nothing about it. Where
-        the model does not reach the log (no intervals) the estimates are kept: the model's
-        effective values."""
-        return {e.key: e.value if e.identified or self.unreached else e.start
-                for e in self.estimates}
+        the model does not reach the log (no intervals) the estimates of keys with an effect
+        are kept: the model's effective values."""
+        return {e.key: e.value if e.identified or (self.unreached and math.isfinite(e.rel_se))
+                else e.start for e in self.estimates}
 
 
 def _profile(problem: Problem, u_hat: np.ndarray, i: int, cost: float, scale: float,
