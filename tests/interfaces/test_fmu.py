@@ -187,7 +187,7 @@ def test_a_host_that_imports_only_fmpy_exits_cleanly(built: Path, tmp_path: Path
     """pythonfmu 0.7's binary releases its interpreter state twice at exit (the second release
     writes into the freed block: twin/interfaces/fmu.py, FINALIZE_PROLOGUE); the slave holds
     the state, so a fresh process that imports only fmpy (and numpy) ends with exit 0 and its
-    results. Measured before: 5 to 6 of 6 such runs aborted (exit 134) on this machine; after:
+    results. Measured before: 5 of 6 such runs aborted (exit 134) on this machine; after:
     0 of 8. Here 4 runs, the FMU unzipped at paths of different lengths (the heap's layout,
     and so the old abort, depended on them)."""
     import subprocess
