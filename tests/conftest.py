@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
+import pytest
 
 
 class LoadStep:
@@ -45,3 +48,13 @@ def run_cli(*args: str) -> CliRun:
         except SystemExit as exc:                  # argparse's own exits
             rc = int(exc.code or 0)
     return CliRun(rc, out.getvalue(), err.getvalue())
+
+
+@pytest.fixture(scope="session")
+def built(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The FMU of open-loop-step in full fidelity, built once for the FMU tests
+    (tests/interfaces: fmpy, libcosim, the C master)."""
+    out = tmp_path_factory.mktemp("fmu") / "ddh.fmu"
+    r = run_cli("export-fmu", "open-loop-step", str(out), "--set", "fidelity=full")
+    assert r.returncode == 0, r.stderr
+    return out

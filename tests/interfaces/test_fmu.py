@@ -17,14 +17,6 @@ from twin import scenario
 from twin.interfaces import fmu
 
 
-@pytest.fixture(scope="module")
-def built(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("fmu") / "ddh.fmu"
-    r = run_cli("export-fmu", "open-loop-step", str(out), "--set", "fidelity=full")
-    assert r.returncode == 0, r.stderr
-    return out
-
-
 def test_the_fmu_validates(built: Path) -> None:
     assert validate_fmu(str(built)) == []
 

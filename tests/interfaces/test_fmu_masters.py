@@ -22,14 +22,6 @@ from twin.interfaces import fmu
 NAMES = ("x_m", "p_a_Pa", "p_b_Pa", "v_m_per_s")
 
 
-@pytest.fixture(scope="module")
-def built(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("fmu") / "ddh.fmu"
-    r = run_cli("export-fmu", "open-loop-step", str(out), "--set", "fidelity=full")
-    assert r.returncode == 0, r.stderr
-    return out
-
-
 def twin_steps(commands_rpm: list[float], load_N: float, per_step: int) -> np.ndarray:
     """The twin's own steps: per communication step ``per_step`` physics steps with the command
     held; the outputs after each."""
