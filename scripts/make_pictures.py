@@ -127,6 +127,10 @@ VIEWER_SHOTS: tuple[tuple[str, tuple[str, ...]], ...] = (
                          "--rrd bode.rrd", "rerun bode.rrd")),
     ("viewer_replay.png", ("ddh-twin replay docs/examples/rig_log.csv open-loop-step "
                            "--set fidelity=paper --rrd replay.rrd", "rerun replay.rrd")),
+    ("viewer_energy.png", ("ddh-twin analyze energy simple-sine-f1 --set fidelity=full "
+                           "--rrd energy.rrd", "rerun energy.rrd")),
+    ("viewer_sweep.png", ("ddh-twin sweep docs/examples/mass_sweep.toml --rrd-dir runs",
+                          "rerun runs/run00001.rrd")),
 )
 
 
@@ -179,15 +183,44 @@ def live_screenshot(out: Path, after_s: float = 4.0) -> None:
         viewer.quit()
 
 
-def viewer_screenshots(out: Path, display: str = ":97") -> None:
-    """Run each of :data:`VIEWER_SHOTS`' commands in a new folder, open the recording in the
-    rerun viewer on a virtual screen (Xvfb, software Vulkan), save the screenshot."""
+def pointer_off(display: str, x: int = 300, y: int = 12) -> None:
+    """Move the virtual screen's pointer to (x, y), the menu bar (Xvfb starts it at the
+    centre, over a plot, where the viewer would draw a tooltip into the picture): libX11's
+    XWarpPointer through ctypes."""
+    import ctypes
+    import ctypes.util
+    lib = ctypes.util.find_library("X11")
+    if lib is None:
+        return
+    x11 = ctypes.cdll.LoadLibrary(lib)
+    x11.XOpenDisplay.restype = ctypes.c_void_p
+    x11.XOpenDisplay.argtypes = [ctypes.c_char_p]
+    x11.XDefaultRootWindow.restype = ctypes.c_ulong
+    x11.XDefaultRootWindow.argtypes = [ctypes.c_void_p]
+    x11.XWarpPointer.argtypes = [ctypes.c_void_p, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_int,
+                                 ctypes.c_int, ctypes.c_uint, ctypes.c_uint, ctypes.c_int,
+                                 ctypes.c_int]
+    x11.XSync.argtypes = [ctypes.c_void_p, ctypes.c_int]
+    x11.XCloseDisplay.argtypes = [ctypes.c_void_p]
+    dpy = x11.XOpenDisplay(display.encode())
+    if not dpy:
+        return
+    x11.XWarpPointer(dpy, 0, x11.XDefaultRootWindow(dpy), 0, 0, 0, 0, x, y)
+    x11.XSync(dpy, 0)
+    x11.XCloseDisplay(dpy)
+
+
+def viewer_screenshots(out: Path, display: str = ":97", only: str | None = None) -> None:
+    """Run each of :data:`VIEWER_SHOTS`' commands (or only the picture named ``only``) in a
+    new folder, open the recording in the rerun viewer on a virtual screen (Xvfb, software
+    Vulkan), save the screenshot."""
     import shlex
     import shutil
 
     bin_dir = Path(sys.executable).parent
-    xvfb = subprocess.Popen(["Xvfb", display, "-screen", "0", "1600x1000x24", "-nolisten",
-                             "tcp"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    xvfb = subprocess.Popen(["Xvfb", display, "-noreset", "-screen", "0", "1600x1000x24",
+                             "-nolisten", "tcp"],          # (-noreset: the pointer stays put)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         sock = Path("/tmp/.X11-unix") / f"X{display.lstrip(':')}"
         for _ in range(100):
@@ -195,6 +228,8 @@ def viewer_screenshots(out: Path, display: str = ":97") -> None:
                 break
             time.sleep(0.1)
         for name, commands in VIEWER_SHOTS:
+            if only is not None and name != only:
+                continue
             with tempfile.TemporaryDirectory() as tmp:
                 xdg = Path(tmp) / "xdg"
                 xdg.mkdir(mode=0o700)
@@ -202,8 +237,7 @@ def viewer_screenshots(out: Path, display: str = ":97") -> None:
                                 Path(tmp) / "docs" / "examples")
                 env = {**os.environ, "DISPLAY": display, "XDG_RUNTIME_DIR": str(xdg),
                        "WGPU_BACKEND": os.environ.get("WGPU_BACKEND", "vulkan")}
-                if shutil.which("xdotool"):           # the pointer off the plots (no tooltip)
-                    subprocess.run(["xdotool", "mousemove", "300", "12"], env=env, check=False)
+                pointer_off(display)                   # the pointer off the plots (no tooltip)
                 shot = Path(tmp) / "shot.png"
                 for i, command in enumerate(commands):
                     argv = shlex.split(command)
@@ -268,8 +302,19 @@ def main() -> None:
                     help="also make the viewer screenshots (needs Xvfb)")
     ap.add_argument("--duty-cycle", action="store_true",
                     help="only the one-hour duty cycle's temperatures (duty_cycle.png)")
+    ap.add_argument("--only", metavar="PICTURE",
+                    help="only this viewer screenshot, e.g. viewer_replay.png (needs Xvfb)")
     args = ap.parse_args()
     OUT.mkdir(exist_ok=True)
+    if args.only:
+        names = [n for n, _ in VIEWER_SHOTS] + [LIVE_SHOT[0]]
+        if args.only not in names:
+            ap.error(f"--only {args.only}: allowed: {', '.join(names)}")
+        if args.only == LIVE_SHOT[0]:
+            live_screenshot(OUT)
+        else:
+            viewer_screenshots(OUT, only=args.only)
+        return
     if args.duty_cycle:
         duty_cycle(OUT / "duty_cycle.png")
         print(f"wrote {OUT / 'duty_cycle.png'}")

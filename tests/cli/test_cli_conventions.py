@@ -172,7 +172,9 @@ def test_what_the_docs_examples_write_is_ignored_by_git() -> None:
     root = Path(__file__).resolve().parents[2]
     if not (root / ".git").exists():
         pytest.skip("not a git checkout (an installed copy)")
-    names = ["b.json", "bode.png", "energy.json", "energy.png", "calibrated.toml", "run.rrd"]
+    names = ["b.json", "bode.png", "energy.json", "energy.png", "calibrated.toml", "run.rrd",
+             "mass_sweep-results.csv", "mass_sweep-results.parquet", "runs/run00001.rrd",
+             "figures/fig6_paper.rrd"]
     r = subprocess.run(["git", "check-ignore", *names], cwd=root, capture_output=True,
                        text=True)
     assert sorted(r.stdout.split()) == sorted(names)

@@ -435,9 +435,11 @@ def test_legend_goes_where_there_is_no_data() -> None:
     assert rng[1] - rng[0] > 300.0
     assert _samples_in_box(t, sine, record.legend_box(0.0, 20.0, rng, ["x", "y_d"], corner)) == 0
     # five rows cover three quarters of the plot: freeing a corner would leave the data (which
-    # fill -3.1..3.1, nearly the widest range labelled at step 1) under MIN_DATA_SHARE of it
+    # fill -3.1..3.1, nearly the widest range labelled at step 1) under MIN_DATA_SHARE of it:
+    # no corner (the title names the series instead) and the data's own range
     noise = [np.random.default_rng(1).uniform(-3.1, 3.1, t.size) for _ in range(5)]
     corner, rng = record.legend_layout(t, noise, ["p", "q", "r", "s", "u"])
+    assert corner is None
     assert rng == record.axis_range(float(np.min(noise)), float(np.max(noise)),
                                     record.RUN_PLOT_PT[1])[:2]
     assert record.legend_layout(t, [np.full(t.size, np.nan)], ["a", "b"]) == ("LeftTop", None)
@@ -446,6 +448,31 @@ def test_legend_goes_where_there_is_no_data() -> None:
         "LeftTop", None)
     assert record.legend_layout(t[:2], [np.array([1e300, 1e300])], []) == (
         "LeftTop", pytest.approx((0.894e300, 1.106e300), rel=1e-12))   # 20 % span, 3 % pad
+
+
+def test_a_legend_that_would_cover_data_becomes_the_titles_colour_key() -> None:
+    """Where no corner is free, legend_args hides the legend and the title names each series
+    by its colour; where one is free, the title is the panel's own; colour words by hue."""
+    t = np.linspace(0.0, 20.0, 4001)
+    noise = [np.random.default_rng(1).uniform(-3.1, 3.1, t.size) for _ in range(3)]
+    colors = [(220, 60, 50), (60, 110, 220), (150, 150, 150)]
+    args = record.layout.legend_args(t, noise, ["p_A", "p_B", "p_acc"], (232.0, 60.0),
+                                     name="Pressures [bar]", colors=colors)
+    assert args["name"] == "Pressures [bar]: p_A red, p_B blue, p_acc grey"
+    assert args["plot_legend"].visible.as_arrow_array().to_pylist() == [False]
+    decay = [100.0 * np.exp(-t / 2.0), 80.0 * np.exp(-t / 3.0)]
+    args = record.layout.legend_args(t, decay, ["a", "b"], name="Decay [-]", colors=colors[:2])
+    assert args["name"] == "Decay [-]"
+    assert args["plot_legend"].visible.as_arrow_array().to_pylist() == [True]
+    # no data yet (a live stream's first layout): keyed in the title, the viewer's range
+    args = record.layout.legend_args(None, [], ["a", "b"], name="Decay [-]", colors=colors[:2])
+    assert args["name"] == "Decay [-]: a red, b blue" and "axis_y" not in args
+    assert args["plot_legend"].visible.as_arrow_array().to_pylist() == [False]
+    words = {(220, 60, 50): "red", (60, 110, 220): "blue", (80, 180, 80): "green",
+             (230, 140, 30): "orange", (230, 200, 60): "yellow", (60, 200, 200): "cyan",
+             (230, 100, 160): "pink", (150, 150, 150): "grey", (157, 182, 237): "light blue",
+             (0, 158, 115): "green", (200, 120, 220): "violet"}
+    assert {c: record.layout.colour_name(c) for c in words} == words
 
 
 def _stored_layout(path: Path) -> tuple[dict[str, int], dict[str, dict]]:
@@ -469,8 +496,7 @@ def _stored_layout(path: Path) -> tuple[dict[str, int], dict[str, dict]]:
 def test_stored_layout_opens_collapsed_with_legends_off_the_data(tmp_path: Path) -> None:
     """A full-fidelity ABSMC recording: side and time panels collapsed; every plot's time axis
     opens on the whole run; each plot's stored y range holds its data; every visible legend
-    covers no sample of its panel (where one could not be freed, the range would be the data's
-    own labelled one: checked too)."""
+    covers no sample of its panel; every hidden one is a colour key in its panel's title."""
     scn = scenario.load("simple-sine-f1", ("fidelity=full", "duration_s=2.0",
                                            "controller.projection=true"))
     result, _ = assembly.execute(scn)
@@ -508,7 +534,19 @@ def test_stored_layout_opens_collapsed_with_legends_off_the_data(tmp_path: Path)
         else:
             assert (a, b) == record.axis_range(lo, hi, plot_pt[1])[:2], origin
     print(f"legends checked {checked}, free of data {freed}")
-    assert checked >= 8 and freed == checked, (checked, freed)
+    assert checked >= 4 and freed == checked, (checked, freed)
+    # a panel of several series without a legend keys them in its title (an estimate by
+    # its grey nominal); the flows alone leave their colours to the viewer
+    keyed = 0
+    for view in series_views:
+        path = str(view.get("space_origin")).lstrip("/")
+        if view.get("visible") or len(series.get(path, ())) < 2 or path == "signals/flows":
+            continue
+        title = str(view.get("display_name"))
+        assert ("grey = nominal" in title if "/estimates/" in path
+                else all(f"{n} " in title for n, *_ in series[path])), (path, title)
+        keyed += 1
+    assert keyed >= 4, keyed
 
 
 def rrb_state(name: str) -> int:
@@ -533,6 +571,9 @@ def test_a_controller_panel_never_mixes_units() -> None:
         assert len(units) == 1 and title.endswith(f"[{units.pop()}]"), path
 
 
+SPARE = record.series.SPARE_COLORS
+
+
 def test_series_colours_tell_the_lines_apart() -> None:
     """A measured value is orange over its true value in blue, alone it takes the true
     value's colour; an estimate is orange beside its grey nominal; a panel with some fixed
@@ -547,7 +588,11 @@ def test_series_colours_tell_the_lines_apart() -> None:
         record.ESTIMATE_COLOR, record.NOMINAL_COLOR]
     mixed = record.series_colors([("x", "x", 1.0), ("mine", "mine", 1.0), ("b", "b", 1.0)])
     assert mixed is not None and (0, 0, 0) not in mixed and len(set(mixed)) == 3
-    assert record.series_colors([("a", "a", 1.0), ("b", "b", 1.0)]) is None
+    # none fixed: the spare colours (so that a title can name them), or the viewer's own
+    # where there are more series than spare colours (the flows)
+    assert record.series_colors([("a", "a", 1.0), ("b", "b", 1.0)]) == SPARE[:2]
+    many = [(f"q{i}", f"q{i}", 1.0) for i in range(len(SPARE) + 1)]
+    assert record.series_colors(many) is None
 
 
 def test_a_run_diverged_before_its_first_row_opens_on_its_event(tmp_path: Path) -> None:
@@ -599,3 +644,79 @@ def test_no_series_vanishes_under_another() -> None:
     assert four is not None and len(set(four)) == 4
     assert four[1] == record.SERIES_COLORS["p_a"] and four[3] == record.SERIES_COLORS["p_b"]
     assert four[0][0] > four[1][0] - 1 and sum(four[0]) > sum(four[1])   # lighter, same hue
+
+
+def _document(path: Path) -> str:
+    """The markdown text a recording holds at /document."""
+    for ch in RrdReader(str(path)).stream().filter(content="/document"):
+        rb = ch.to_record_batch()
+        if "TextDocument:text" in rb.schema.names:
+            return str(pc.list_flatten(rb.column("TextDocument:text")).to_pylist()[0])
+    return ""
+
+
+def test_the_energy_analysis_records_its_run_with_the_power_per_component(
+        tmp_path: Path) -> None:
+    """``analyze energy --rrd``: the run's recording with the power of exactly the components
+    whose energy over the run is at least 1 % of the input's (the input first) in the second
+    panel, then the shaft power and the plant's panels, no controller panel, and the balance
+    table under the scene."""
+    from conftest import run_cli
+    sets = ("fidelity=full", "duration_s=2.0")
+    out = tmp_path / "energy.rrd"
+    r = run_cli("analyze", "energy", "simple-sine-f1", *sum((["--set", s] for s in sets), []),
+                "--rrd", str(out))
+    assert r.returncode == 0, r.stderr
+    assert f"recording written to {out}" in r.stdout
+    result, _ = assembly.execute(scenario.load("simple-sine-f1", sets))
+    inp = result["energy_input_J"][-1] - result["energy_input_J"][0]
+    shares = {ch: abs(result[ch][-1] - result[ch][0]) / abs(inp)
+              for ch in record.series.POWER_LABELS if ch in result}
+    big = [ch for ch, v in shares.items() if v >= 0.01]
+    assert any(0.0 < v < 0.01 for v in shares.values())        # some are left out
+    t, p = read_component(out, "signals/power_flows")
+    assert p.shape[1] == len(big) >= 2, (p.shape, shares)
+    assert float(np.sum(p[:-1, 0] * np.diff(t))) == pytest.approx(
+        inp, rel=0.01)                                            # the input, first
+    views = _stored_layout(out)[1].values()
+    names = [str(v.get("display_name")) for v in views if v.get("class_identifier")
+             == "TimeSeries"]
+    assert "Position [mm]" in names and "Shaft power [W]" in names, names
+    assert any(n.startswith("Power per component [W]") for n in names), names
+    order = record.panel_paths(record.series_for(result), ("signals/power_flows",
+                                                          "signals/power"))
+    assert order[:3] == ["signals/position", "signals/power_flows", "signals/power"]
+    assert not any(p.startswith("controller/") for p in order)
+    assert not any(str(v.get("space_origin")).startswith("/controller") for v in views)
+    doc = _document(out)
+    assert "closure" in doc and "pump A" in doc and doc.startswith("```")
+
+
+def test_a_sweeps_recording_says_what_its_run_varies(tmp_path: Path) -> None:
+    from twin.experiments import sweep
+    f = tmp_path / "s.toml"
+    f.write_text('base = "simple-sine-f1"\n[set]\nduration_s = 0.2\n[grid]\n'
+                 '"perturb.cylinder.mass_kg" = [1.0, 2.0]\n')
+    sw = sweep.load(f)
+    row = sweep.run_one(sw, sw.runs[1], str(tmp_path))
+    assert row["status"] == "ok"
+    doc = _document(tmp_path / "run00001.rrd")
+    assert doc.startswith("Run 1 of the sweep **s** (base simple-sine-f1)")
+    assert "`perturb.cylinder.mass_kg` = 2" in doc
+
+
+def test_the_scene_camera_steps_back_for_a_taller_view() -> None:
+    """A scene alone in its column (a replay: no events) is 5/3 as tall as the run layout's:
+    the eye moves back along the same line by that ratio and 15 %; at the run layout's aspect
+    or wider it stays where the scene was framed."""
+    model = mujoco.MjModel.from_xml_path(str(model_path()))
+
+    def eye_and_target(aspect: float) -> tuple[np.ndarray, np.ndarray]:
+        cam = record.layout.camera(model, aspect)
+        return (np.asarray(cam.position.as_arrow_array().to_pylist()[0]),
+                np.asarray(cam.look_target.as_arrow_array().to_pylist()[0]))
+    eye0, target = eye_and_target(record.layout.SCENE_ASPECT)
+    wide, wide_target = eye_and_target(2.0 * record.layout.SCENE_ASPECT)
+    assert np.array_equal(wide, eye0) and np.array_equal(wide_target, target)
+    eye1, _ = eye_and_target(0.6 * record.layout.SCENE_ASPECT)
+    assert np.allclose(eye1 - target, 1.15 / 0.6 * (eye0 - target), rtol=1e-6)   # (float32)

@@ -41,12 +41,15 @@ def command(args: Any) -> str:
     scn = scenario.load(args.scenario, args.set, controller=args.controller)
     if args.tuned:
         scn = scenario.with_changes(scn, {"controller.tuned": True})
-    return analyze(scn, args.json, args.png, args.cycles)
+    return analyze(scn, args.json, args.png, args.cycles, getattr(args, "recordings", ()))
 
 
 def analyze(scn: Any, json_path: str | None = None, png: str | None = None,
-            cycles: bool = False) -> str:
-    """Run the scenario and report its energy per component (the CLI's body)."""
+            cycles: bool = False, recordings: Any = ()) -> str:
+    """Run the scenario and report its energy per component (the CLI's body); the
+    ``recordings`` ((path, None) a file, ("live", sink) a viewer) hold the run with the power
+    of every component that took at least 1 % of the input beside the position, and the
+    balance table under the scene."""
     from twin.core import files
     from twin.scenario import assembly
     for path, flag in ((json_path, "--json"), (png, "--png")):
@@ -79,6 +82,14 @@ def analyze(scn: Any, json_path: str | None = None, png: str | None = None,
     if png:
         bars_png(png, {f"{scn.name} ({who})": bal})
         text.append(f"written to {png}")
+    for target, sink in recordings:
+        from twin import record
+        doc = "\n".join(["```", *text[:2], "```"])
+        record.write_scenario_run(target, result, scn, sink=sink,
+                                  extra_panels=("signals/power_flows", "signals/power"),
+                                  document=("Energy balance over the run", doc))
+        if sink is None:
+            text.append(f"recording written to {target}")
     return "\n".join(text)
 
 

@@ -58,9 +58,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     """frequency: the twin linearised at rest (twin/analysis/loop.py); energy: a run's energy per
     component (twin/analysis/energy_report.py)."""
     from twin.analysis import energy_report, loop_design
-    if args.what == "frequency":
-        recording.check(args, args.json)
-        args.recordings = recording.targets(args)
+    recording.check(args, args.json)
+    args.recordings = recording.targets(args)
     print((energy_report if args.what == "energy" else loop_design).command(args))
     return 0
 
@@ -171,6 +170,7 @@ def add_analysis_commands(sub: Any) -> None:
     en.add_argument("--cycles", action="store_true", help="every cycle's balance too")
     en.add_argument("--json", help="the balance as JSON into this file")
     en.add_argument("--png", help="the energy bars as a picture (extra plots)")
+    recording.add_flags(en, "the run with its power per component")
     en.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     en.set_defaults(func=cmd_analyze)
     rp = sub.add_parser("replay", help="drive the twin as a measured log says and show where it "

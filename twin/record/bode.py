@@ -69,9 +69,11 @@ def write_bode(path: str | Path, curves: list[tuple[str, str, Any, Any]], title:
                 names.append(label)
             grid_x, columns = _on_one_grid(xs, ys)
             what = f"{output}/n_cmd" if group == "plant" else "L (loop broken at n_cmd)"
-            views.append(rrb.TimeSeriesView(name=f"{what}: {quantity} [{unit}]",
-                                            origin=f"/{base}", axis_x=axis_x,
-                                            **legend_args(grid_x, columns, names, PLOT_PT)))
+            views.append(rrb.TimeSeriesView(
+                origin=f"/{base}", axis_x=axis_x,
+                **legend_args(grid_x, columns, names, PLOT_PT, name=f"{what}: {quantity} "
+                              f"[{unit}]", colors=[PALETTE[i % len(PALETTE)]
+                                                    for i in range(len(names))])))
     lo, hi = 10.0 ** (span[0] / 1000.0), 10.0 ** (span[1] / 1000.0)
     rec.log("description", rr.TextDocument(
         f"ddh-twin {twin.__version__}: {title}. x axis: log_frequency = 1000 log10(f / Hz) "

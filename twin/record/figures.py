@@ -44,6 +44,7 @@ def write_figure(path: str | Path, figure: int, cases: Sequence[str],
         t_pos: np.ndarray | None = None
         pos_cols: list[np.ndarray] = []
         pos_names: list[str] = []
+        pos_colors: list[tuple[int, int, int]] = []
         for ctl in controllers:
             tr = traces.get((case, ctl))
             if tr is None:
@@ -82,19 +83,22 @@ def write_figure(path: str | Path, figure: int, cases: Sequence[str],
                         static=True)
                 pos_cols.append(np.asarray(tr["y_d"]) * MM)
                 pos_names.append("y_d")
+                pos_colors.append((200, 200, 200))
             if len(t) > len(t_pos):
                 t_pos = t
             pos_cols.append(x_mm)
             pos_names.append(ctl.upper() + note)
+            pos_colors.append(controller_colour(ctl))
         time_axis = None
         if t_pos is not None:         # a diverged run's rows are a prefix: pad them with NaN
             pos_cols = [np.concatenate([c, np.full(len(t_pos) - len(c), np.nan)])
                         for c in pos_cols]
             time_axis = whole_time(float(t_pos[0]), float(t_pos[-1]))
-        position = rrb.TimeSeriesView(name=f"Fig. {figure}, {label}: position [mm]",
-                                      origin=f"/{base}/position", axis_x=time_axis,
+        position = rrb.TimeSeriesView(origin=f"/{base}/position", axis_x=time_axis,
                                       **legend_args(t_pos, pos_cols, pos_names,
-                                                (width, 2 * row - 45.0)))
+                                                    (width, 2 * row - 45.0),
+                                                    name=f"Fig. {figure}, {label}: position "
+                                                         "[mm]", colors=pos_colors))
         errors = [rrb.TimeSeriesView(axis_x=time_axis, **kw) for kw in error_panels]
         views.append(rrb.Vertical(position, *errors, row_shares=[2] + [1] * len(errors)))
     rec.save(str(path), default_blueprint=rrb.Blueprint(

@@ -14,10 +14,12 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from twin.record.series import (
+    EXTRA_COLOR,
     PANEL_TITLES,
     PRESSURE_SCALE_BAR,
     controller_panels,
     error_unit,
+    series_colors,
     values,
 )
 from twin.simulation.runner import Result
@@ -46,23 +48,37 @@ EVENT_COLUMNS = rrb.archetypes.TextLogColumns(
                       rrb.encodings.TextLogColumn("Body")])
 
 
-def camera(model: mujoco.MjModel | None) -> Any:
-    """A first-open 3D camera that frames the whole machine (the slide and its power unit,
-    or the boom with its payload)."""
-    if model is not None and int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT,
-                                                   "boom")) >= 0:
-        return rrb.archetypes.EyeControls3D(position=[0.85, -3.0, 1.3],
-                                            look_target=[0.85, 0.0, 0.8])
-    return rrb.archetypes.EyeControls3D(position=[0.41, -1.52, 0.78],
-                                        look_target=[0.41, -0.1, 0.15])
-
-
 #: The window the legend placement assumes [points] (the README's screenshots' size), the
 #: size of one plot of a run layout in it (4 x 5 panels; run_grid gives each layout its own),
 #: and of a legend's row and character there.
 WINDOW_PT = (1600.0, 1000.0)
 RUN_PLOT_PT = (232.0, 140.0)
 LEGEND_ROW_PT, LEGEND_CHAR_PT, LEGEND_PAD_PT = 19.0, 5.5, 40.0
+#: A legend's height beyond its rows: its frame and offset from the corner (12 pt seen).
+LEGEND_GAP_PT = 12.0
+#: The share of the left column the scene takes above the events, and the width over the
+#: height of the scene view the cameras below were framed in (the run layout's: a third of
+#: the window wide, that share of its height).
+SCENE_SHARE = 0.6
+SCENE_ASPECT = (WINDOW_PT[0] / 3.0) / ((WINDOW_PT[1] - 60.0) * SCENE_SHARE)
+
+
+def camera(model: mujoco.MjModel | None, aspect: float = SCENE_ASPECT) -> Any:
+    """A first-open 3D camera that frames the whole machine (the slide, its power unit and
+    the pressure scale, or the boom with its payload) in a view ``aspect`` wide over high: a
+    narrower view than :data:`SCENE_ASPECT` (the scene alone in its column, as in a replay)
+    puts the eye further back along the same line, by the ratio and 15 % (the load's force
+    label reaches past the machine), so nothing is cropped."""
+    back = 1.0 if aspect >= SCENE_ASPECT else 1.15 * SCENE_ASPECT / aspect
+    if model is not None and int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT,
+                                                   "boom")) >= 0:
+        eye, target = np.array([0.85, -3.0, 1.3]), np.array([0.85, 0.0, 0.8])
+    else:
+        eye, target = np.array([0.41, -1.52, 0.78]), np.array([0.41, -0.1, 0.15])
+    return rrb.archetypes.EyeControls3D(position=(target + back * (eye - target)).tolist(),
+                                        look_target=target.tolist())
+
+
 #: The least distance between two labelled grid lines of a plot's axis in the viewer [points]
 #: (seen: 22.4 labelled, 21.1 faded, 20 not).
 LABEL_GAP_PT = 22.0
@@ -119,7 +135,7 @@ def legend_size(names: Sequence[str], plot_pt: tuple[float, float] = RUN_PLOT_PT
     wide as the longest name."""
     return (min(0.95, (LEGEND_CHAR_PT * max(len(n) for n in names) + LEGEND_PAD_PT)
                 / plot_pt[0]),
-            min(0.8, (LEGEND_ROW_PT * len(names) + 12.0) / plot_pt[1]))
+            min(0.8, (LEGEND_ROW_PT * len(names) + LEGEND_GAP_PT) / plot_pt[1]))
 
 
 def legend_box(t0: float, t1: float, y_range: tuple[float, float], names: Sequence[str],
@@ -136,7 +152,7 @@ def legend_box(t0: float, t1: float, y_range: tuple[float, float], names: Sequen
 
 def legend_layout(t: np.ndarray, columns: Sequence[np.ndarray], names: Sequence[str],
                   plot_pt: tuple[float, float] = RUN_PLOT_PT
-                  ) -> tuple[str, tuple[float, float] | None]:
+                  ) -> tuple[str | None, tuple[float, float] | None]:
     """Where a panel's legend goes so that it covers no data, and the y range:
     ``(corner, y_range)``.
 
@@ -145,8 +161,9 @@ def legend_layout(t: np.ndarray, columns: Sequence[np.ndarray], names: Sequence[
     whose box needs the least head room (or foot room) added to the range to hold no sample
     wins, and the range gets that room, as long as its axis keeps the same labelled step, or
     the next one while the data still span ``MIN_DATA_SHARE`` of the range. When no corner can
-    be freed so, the legend goes where it covers the fewest samples and the range stays. No
-    names: just the range. No finite data: (LeftTop, None)."""
+    be freed so, the corner is None (no legend: :func:`legend_args` names the series in the
+    panel's title instead) and the range stays. No names: just the range. No finite data:
+    (LeftTop, None)."""
     t = np.asarray(t, dtype=float)
     vals = [np.asarray(c, dtype=float) for c in columns]
     finite = np.concatenate([v[np.isfinite(v)] for v in vals]) if vals else np.zeros(0)
@@ -161,13 +178,11 @@ def legend_layout(t: np.ndarray, columns: Sequence[np.ndarray], names: Sequence[
     h = legend_size(names, plot_pt)[1]
     t0, t1 = float(t[0]), float(t[-1])
     freed: list[tuple[float, str, tuple[float, float]]] = []
-    inside: list[tuple[int, str]] = []
     for corner in _CORNERS:
         t_a, t_b, y_a, y_b = legend_box(t0, t1, (lo, hi), names, corner, plot_pt)
         i_a, i_b = np.searchsorted(t, t_a, "left"), np.searchsorted(t, t_b, "right")
         window = np.concatenate([v[i_a:i_b] for v in vals])   # t is sorted: the box's rows
         window = window[np.isfinite(window)]
-        inside.append((int(np.count_nonzero((window > y_a) & (window < y_b))), corner))
         a, b = lo, hi
         if window.size and corner.endswith("Top"):     # box's lower edge above the data
             b = max(hi, (float(window.max()) - h * lo) / (1.0 - h))
@@ -187,20 +202,49 @@ def legend_layout(t: np.ndarray, columns: Sequence[np.ndarray], names: Sequence[
     if freed:
         best = min(freed, key=lambda f: f[0])           # min keeps the first on ties
         return best[1], best[2]
-    return min(inside)[1], (lo, hi)
+    return None, (lo, hi)
+
+
+def colour_name(rgb: Sequence[int]) -> str:
+    """A plain word for a line's colour (RGB 0-255), by hue: grey below 20 % saturation,
+    "light" before the hue above 88 % value and under 55 % saturation."""
+    import colorsys
+    h, s, v = colorsys.rgb_to_hsv(*(c / 255.0 for c in rgb[:3]))
+    if s < 0.2:
+        return "grey" if 0.25 < v < 0.9 else ("white" if v >= 0.9 else "black")
+    hue = h * 360.0
+    words = ((15, "red"), (45, "orange"), (70, "yellow"), (170, "green"), (200, "cyan"),
+             (255, "blue"), (290, "violet"), (340, "pink"), (361, "red"))
+    word = next(w for edge, w in words if hue < edge)
+    return f"light {word}" if v > 0.88 and s < 0.55 else word
 
 
 def legend_args(t: np.ndarray | None, columns: Sequence[np.ndarray], names: Sequence[str],
-            plot_pt: tuple[float, float] = RUN_PLOT_PT) -> dict[str, Any]:
-    """The TimeSeriesView arguments of :func:`legend_layout` (without data: a legend top left
-    and the viewer's own range); fewer than two names: no legend."""
+                plot_pt: tuple[float, float] = RUN_PLOT_PT, *, name: str = "",
+                colors: Sequence[Sequence[int]] | None = None) -> dict[str, Any]:
+    """The TimeSeriesView arguments (``name``: the panel's title) of :func:`legend_layout`;
+    fewer than two names: no legend. Where no corner is free of data, or before there are data
+    (``t`` None: the viewer's own range then), the legend is hidden and the title names each
+    series by its colour (``colors``, one per name: "Pressures [bar]: p_A red, p_B blue");
+    without colours the legend stays, top left."""
     shown = len(names) > 1
-    if t is None:
-        return {"plot_legend": rrb.PlotLegend(corner=rrb.components.Corner2D.LeftTop,
-                                              visible=shown)}
-    corner, y_range = legend_layout(t, columns, names if shown else (), plot_pt)
-    out: dict[str, Any] = {"plot_legend": rrb.PlotLegend(
-        corner=getattr(rrb.components.Corner2D, corner), visible=shown)}
+    out: dict[str, Any] = {"name": name} if name else {}
+    corner: str | None
+    if t is None:                 # no data yet (a live stream's first layout): nothing to
+        corner, y_range = None, None            # place a legend by, so the title keys them
+    else:
+        corner, y_range = legend_layout(t, columns, names if shown else (), plot_pt)
+    if corner is None and shown:
+        if colors is None:                  # nothing to name them by: the legend stays
+            out["plot_legend"] = rrb.PlotLegend(corner=rrb.components.Corner2D.LeftTop,
+                                                visible=shown)
+        else:
+            key = ", ".join(f"{n} {colour_name(c)}" for n, c in zip(names, colors, strict=True))
+            out["name"] = f"{name}: {key}" if name else key
+            out["plot_legend"] = rrb.PlotLegend(visible=False)
+    else:
+        out["plot_legend"] = rrb.PlotLegend(corner=getattr(rrb.components.Corner2D,
+                                                           corner or "LeftTop"), visible=shown)
     if y_range is not None:
         out["axis_y"] = rrb.ScalarAxis(range=y_range, zoom_lock=False)
     return out
@@ -212,21 +256,26 @@ PLANT_PANELS = ("signals/position", "signals/error", "signals/pressure", "signal
                 "signals/load", "signals/temperatures")
 
 
-def panel_paths(series: dict[str, list[tuple[str, str, float]]]) -> list[str]:
+def panel_paths(series: dict[str, list[tuple[str, str, float]]],
+                extra: Sequence[str] = ()) -> list[str]:
     """The series a run layout shows, one panel each, in order: the plant's that the result
     has, what the controller saw (with a sensor model), the controller's panels, its
-    estimates."""
-    return ([p for p in PLANT_PANELS if p in series]
+    estimates. With ``extra`` panels (an analysis's, e.g. the power per component): the
+    position, those, and the plant's other panels only."""
+    plant = [p for p in PLANT_PANELS if p in series]
+    if extra:
+        return plant[:1] + [e for e in extra if e in series and e not in plant] + plant[1:]
+    return (plant
             + [p for p in series if p.startswith("signals/measured/")]
             + [p for p in series if p.startswith("controller/") and "/estimates/" not in p]
             + [p for p in series if "/estimates/" in p])
 
 
-def run_grid(series: dict[str, list[tuple[str, str, float]]]
+def run_grid(series: dict[str, list[tuple[str, str, float]]], extra: Sequence[str] = ()
              ) -> tuple[int, tuple[float, float]]:
     """The run layout's plot grid for these series: (columns, one plot's size [points] in the
     ``WINDOW_PT`` window), the grid taking 2/3 of its width."""
-    n_panels = len(panel_paths(series))
+    n_panels = len(panel_paths(series, extra))
     columns = 4 if n_panels > 12 else 3
     return columns, (WINDOW_PT[0] * 2 / 3 / columns - 35.0,
                      (WINDOW_PT[1] - 60.0) / -(-n_panels // columns) - 45.0)
@@ -236,7 +285,8 @@ def blueprint(series: dict[str, list[tuple[str, str, float]]], result: Result, *
               scale_bar: tuple[float, float] = PRESSURE_SCALE_BAR,
               model: mujoco.MjModel | None = None, rated_torque_Nm: float | None = None,
               place_legends: bool = True, stride: int = 1,
-              time_range: tuple[float, float] | None = None, has_events: bool = True
+              time_range: tuple[float, float] | None = None, has_events: bool = True,
+              extra_panels: Sequence[str] = (), document: str | None = None
               ) -> rrb.Blueprint:
     """The layout stored in the file: the scene and events left, one panel per quantity right
     (the unit in its title), every controller panel and estimate visible (no tabs), side panels
@@ -246,47 +296,57 @@ def blueprint(series: dict[str, list[tuple[str, str, float]]], result: Result, *
     ``stride``-th), which the ranges and legends are fitted to. ``time_range`` [s]: what every
     plot's time axis opens on (:func:`whole_time`; the run's whole duration). ``has_events``:
     whether the run has events (their log is shown only then; a layout names only what its
-    recording holds)."""
+    recording holds). ``extra_panels``: series shown after the position that a run layout
+    leaves out (:func:`panel_paths`). ``document``: the title of a text document the
+    recording holds at ``/document``, shown under the scene."""
     t = result.t[::stride] if place_legends and len(result) > 1 else None
     time_axis = None if time_range is None else whole_time(*time_range)
-    columns, plot_pt = run_grid(series)
+    columns, plot_pt = run_grid(series, extra_panels)
 
-    def legend(path: str, shown: bool = True, extra: Sequence[tuple[str, float]] = ()
-               ) -> dict[str, Any]:
+    def legend(path: str, name: str, shown: bool = True,
+               extra: Sequence[tuple[str, float]] = ()) -> dict[str, Any]:
         items = series.get(path, [])
         cols = ([] if t is None else [values(result, ch, slice(None, None, stride)) * f
                                       for _, ch, f in items]
                 + [np.full(len(t), v) for _, v in extra])
         names = [n for n, *_ in items] + [n for n, _ in extra] if shown else []
-        return legend_args(t, cols, names, plot_pt)
+        fixed = series_colors(items)
+        colors = None if fixed is None else list(fixed) + [EXTRA_COLOR] * len(extra)
+        return legend_args(t, cols, names, plot_pt, name=name, colors=colors)
 
     def view(path: str, name: str | None = None, shown: bool = True) -> rrb.TimeSeriesView:
-        return rrb.TimeSeriesView(name=name or PANEL_TITLES[path], origin="/" + path,
-                                  axis_x=time_axis, **legend(path, shown))
+        return rrb.TimeSeriesView(origin="/" + path, axis_x=time_axis,
+                                  **legend(path, name or PANEL_TITLES[path], shown))
 
     titles = {p: title for p, (title, _) in controller_panels(result).items()}
     titles["signals/error"] = PANEL_TITLES["signals/error"].format(unit=error_unit(result)[0])
     no_legend = ("signals/error", "signals/motor/command", "signals/flows")
     panels = []
-    for p in panel_paths(series):
+    for p in panel_paths(series, extra_panels):
         if p == "signals/motor/torque":             # with the rated torque beside it
             rated = () if rated_torque_Nm is None else (("rated", rated_torque_Nm),)
             panels.append(rrb.TimeSeriesView(
-                name=PANEL_TITLES[p], origin="/signals/motor", axis_x=time_axis,
+                origin="/signals/motor", axis_x=time_axis,
                 contents=["/signals/motor/torque"] + (["/signals/motor/torque_rated"]
                                                       if rated else []),
-                **legend(p, extra=rated)))
+                **legend(p, PANEL_TITLES[p], extra=rated)))
         else:
-            panels.append(view(p, titles.get(p), shown=p not in no_legend))
+            panels.append(view(p, titles.get(p), shown=p not in no_legend
+                               and "/estimates/" not in p))     # (keyed in their titles)
     lo, hi = scale_bar
     log = rrb.TextLogView(name="Events", origin="/events", columns=EVENT_COLUMNS)
     time_panel = rrb.TimePanel(timeline="sim_time", play_state="paused", state="collapsed")
     if len(result) == 0:                 # diverged before its first row: the event alone
         return rrb.Blueprint(log, time_panel, collapse_panels=True)
     ghost = "; grey ghost: y_d" if "y_d" in result else ""
+    below = ([rrb.TextDocumentView(name=document, origin="/document")] if document else []
+             ) + ([log] if has_events else [])
+    tall = (WINDOW_PT[1] - 60.0) * (SCENE_SHARE if below else 1.0)
     scene = rrb.Spatial3DView(name=f"Scene (oil colour: {lo:g} to {hi:g} bar, this run{ghost})",
-                              origin="/world", eye_controls=camera(model))
-    left = rrb.Vertical(scene, log, row_shares=[3, 2]) if has_events else rrb.Vertical(scene)
+                              origin="/world",
+                              eye_controls=camera(model, WINDOW_PT[0] / 3.0 / tall))
+    shares = [SCENE_SHARE] + [(1.0 - SCENE_SHARE) / len(below)] * len(below) if below else [1.0]
+    left = rrb.Vertical(scene, *below, row_shares=shares)
     return rrb.Blueprint(
         rrb.Horizontal(left, rrb.Grid(*panels, grid_columns=columns), column_shares=[1, 2]),
         time_panel, collapse_panels=True)

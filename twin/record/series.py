@@ -201,6 +201,8 @@ def series_for(result: Result) -> dict[str, list[tuple[str, str, float]]]:
         del table["signals/motor/command"]
     for path, items in table.items():
         have = [it for it in items if has(result, it[1])]     # (a rate: a part that worked)
+        if path == "signals/power_flows":
+            have = [it for it in have if _significant(result, it[1])]
         if any(it[1].endswith("_meas") for it in items) and not any(
                 it[1].endswith("_meas") for it in have):
             continue                      # a measured-vs-true panel needs the measured value
@@ -209,6 +211,22 @@ def series_for(result: Result) -> dict[str, list[tuple[str, str, float]]]:
     for path, (_, items) in controller_panels(result).items():
         out[path] = items
     return out
+
+
+#: The least share of the shaft input a component's energy over the run takes for its power
+#: to be drawn (the rest are lines at zero that no reader can tell apart).
+POWER_SHARE = 0.01
+
+
+def _significant(result: Result, channel: str) -> bool:
+    """A power-flow series whose component's energy over the run is at least
+    :data:`POWER_SHARE` of the input's (the input always)."""
+    name = channel[len("rate:"):]
+    if name == "energy_input_J":
+        return True
+    col, inp = result[name], result["energy_input_J"]
+    scale = abs(float(inp[-1] - inp[0]))
+    return abs(float(col[-1] - col[0])) >= POWER_SHARE * scale if scale > 0 else False
 
 
 def _unit_slug(unit: str) -> str:
@@ -232,14 +250,17 @@ def controller_panels(result: Result) -> dict[str, tuple[str, list[tuple[str, st
     for ch in chans:
         unit, factor = ch.display
         if ch.estimate:
-            items = [(ch.label or ch.name, ch.name, factor)]
+            label = ch.label or ch.name
+            items = [(label, ch.name, factor)]
+            key = ""
             if channel_values(result, f"nominal:{ch.name}") is not None:
                 items.append(("nominal", f"nominal:{ch.name}", factor))
-            title = ch.title
+                key = ", grey = nominal"       # (its panel has no legend: the title keys it)
+            title = f"{label}{key} [{unit}]"
             ranges = result.meta.get("estimate_ranges", {})
             if ch.name in ranges:          # the physical range it should stay in, in the title
                 lo, hi = ranges[ch.name]
-                title = (f"{ch.label or ch.name} (physical range {lo * factor:.3g} to "
+                title = (f"{label}{key} (physical range {lo * factor:.3g} to "
                          f"{hi * factor:.3g}) [{unit}]")
             out[f"controller/estimates/{ch.name}"] = (title, items)
             continue
@@ -297,7 +318,10 @@ SERIES_COLORS = {"p_a": (220, 60, 50), "p_b": (60, 110, 220), "p_acc": (150, 150
                  "diff:p_b": (60, 110, 220), "T_oil_C": (230, 140, 30),
                  "T_winding_C": (220, 60, 50)}
 ESTIMATE_COLOR, NOMINAL_COLOR, TRUE_COLOR = (230, 140, 30), (150, 150, 150), (60, 110, 220)
-SPARE_COLORS = [(80, 180, 80), (200, 120, 220), (230, 200, 60), (60, 200, 200)]
+#: A constant line a layout adds beside a panel's series (the rated torque).
+EXTRA_COLOR = (150, 150, 150)
+SPARE_COLORS = [(80, 180, 80), (200, 120, 220), (230, 200, 60), (60, 200, 200),
+                (230, 100, 160), (230, 140, 30)]
 
 
 def _lighter(c: tuple[int, int, int]) -> tuple[int, int, int]:
@@ -307,10 +331,12 @@ def _lighter(c: tuple[int, int, int]) -> tuple[int, int, int]:
 
 
 def series_colors(items: list[tuple[str, str, float]]) -> list[tuple[int, int, int]] | None:
-    """The fixed colours of a panel's series, or None to leave them to the viewer: the plant's
-    own (:data:`SERIES_COLORS`); a measured or estimated value orange beside its true value
-    (in the true value's colour alone); an adaptive estimate orange beside its nominal value in
-    grey; the limited speed command red."""
+    """The fixed colours of a panel's series (fixed so that a title can name them): the
+    plant's own (:data:`SERIES_COLORS`); a measured or estimated value orange beside its true
+    value (in the true value's colour alone); an adaptive estimate orange beside its nominal
+    value in grey; the limited speed command red; the rest :data:`SPARE_COLORS` in turn.
+    None (the viewer's own colours) for a panel with none of those and more series than
+    there are spare colours (the flows)."""
     names = {ch for _, ch, _ in items}
     pairs = sum(1 for ch in names if ch.endswith("_meas") and ch[:-len("_meas")] in names)
     cols = []
@@ -333,7 +359,7 @@ def series_colors(items: list[tuple[str, str, float]]) -> list[tuple[int, int, i
             cols.append((220, 60, 50))
         else:
             cols.append(ESTIMATE_COLOR if f"nominal:{ch}" in names else (0, 0, 0))
-    if all(c == (0, 0, 0) for c in cols):
+    if all(c == (0, 0, 0) for c in cols) and len(cols) > len(SPARE_COLORS):
         return None
     spare = iter(SPARE_COLORS * len(cols))         # the rest of a panel with fixed colours
     return [next(spare) if c == (0, 0, 0) else c for c in cols]

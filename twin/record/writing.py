@@ -43,14 +43,17 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
           metadata: dict[str, Any], series_hz: float = 1000.0, scene_hz: float = 50.0,
           stability: str | None = None, diverged: str | None = None,
           diverged_at_s: float | None = None, recording_id: str | None = None,
-          sink: Any = None, stream: LiveStream | None = None) -> Path:
+          sink: Any = None, stream: LiveStream | None = None,
+          extra_panels: tuple[str, ...] = (), document: tuple[str, str] | None = None) -> Path:
     """Write ``result`` as an .rrd file at ``path`` (one recording; blueprint stored in it),
     or hand it to ``sink(rec, layout)`` (a live viewer), or finish a ``stream`` that already
     sent the first rows of its series while the run went.
 
     Everything about the run comes from the result: the limits of the drive that ran make
     saturation events and its rated torque is drawn beside the motor torque (where the motor is
-    modelled), the mechanism's executed events are logged and placed in the scene."""
+    modelled), the mechanism's executed events are logged and placed in the scene.
+    ``extra_panels`` and ``document`` ((title, markdown), shown under the scene): what an
+    analysis adds to the run's layout (:func:`twin.record.layout.blueprint`)."""
     rated_torque_Nm = (result.meta.get("drive") or {}).get("rated_torque_Nm")
     path = Path(path)
     scale = pressure_scale_bar(result)
@@ -65,14 +68,17 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
         rec, series, first = stream.rec, stream.series, stream.sent
         rec.send_blueprint(blueprint(series, result, scale_bar=scale, model=model,
                                      rated_torque_Nm=rated_torque_Nm, stride=stride,
-                                     time_range=span, has_events=bool(ev)))
+                                     time_range=span, has_events=bool(ev),
+                                     extra_panels=extra_panels,
+                                     document=document[0] if document else None))
     else:
         rec = rr.RecordingStream(application_id(result), recording_id=recording_id)
         rec.send_recording_name(recording_name(result, metadata))
         series = series_for(result)
         layout = blueprint(series, result, scale_bar=scale, model=model,
                            rated_torque_Nm=rated_torque_Nm, stride=stride, time_range=span,
-                           has_events=bool(ev))
+                           has_events=bool(ev), extra_panels=extra_panels,
+                           document=document[0] if document else None)
         if sink is None:
             rec.save(str(path), default_blueprint=layout)
         else:
@@ -81,6 +87,9 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
                             "series_hz": series_hz, "scene_hz": scene_hz}
     _flatten("", metadata, meta)
     rec.log("meta", rr.AnyValues(**meta), static=True)
+    if document is not None:
+        rec.log("document", rr.TextDocument(document[1], media_type=rr.MediaType.MARKDOWN),
+                static=True)
     if len(result) > 0:
         t = result.t[::stride]
         idx = [rr.TimeColumn("sim_time", duration=t)]
@@ -185,14 +194,16 @@ def recording_name(result: Result, metadata: dict[str, Any]) -> str:
 def write_scenario_run(path: str | Path, result: Result, scn: Any, *, series_hz: float = 1000.0,
                        scene_hz: float = 50.0, diverged: str | None = None,
                        diverged_at_s: float | None = None, sink: Any = None,
-                       stream: LiveStream | None = None) -> Path:
+                       stream: LiveStream | None = None, extra_panels: tuple[str, ...] = (),
+                       document: tuple[str, str] | None = None) -> Path:
     """The one way a scenario's run (or a diverged run's partial result) becomes a recording:
     the scenario's MJCF and metadata beside the result (which says which drive ran, with which
     limits, and what the mechanism did), the eq. 31 report."""
     return write(path, result, model=scenario_model(scn), metadata=scenario_metadata(scn),
                  series_hz=series_hz, scene_hz=scene_hz,
                  stability=result.meta.get("stability"), diverged=diverged,
-                 diverged_at_s=diverged_at_s, sink=sink, stream=stream)
+                 diverged_at_s=diverged_at_s, sink=sink, stream=stream,
+                 extra_panels=extra_panels, document=document)
 
 
 def scenario_model(scn: Any) -> mujoco.MjModel:

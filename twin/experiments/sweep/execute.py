@@ -42,9 +42,14 @@ def run_one(sweep: Sweep, run: Run, rrd_dir: str | None = None) -> dict[str, Any
         from twin import record
         t_div = result.meta.get("diverged_at_s")
         name = f"run{run.run_id:05d}" + ("-diverged" if t_div is not None else "") + ".rrd"
+        varied = "\n".join(f"* `{k}` = {v:.6g}" if isinstance(v, float) else f"* `{k}` = {v!r}"
+                           for k, v in run.inputs.items())
+        doc = (f"Run {run.run_id} of the sweep **{sweep.name}** (base {sweep.base_name}); "
+               f"what this run varies:\n\n{varied or '* nothing (the base)'}")
         try:
             record.write_scenario_run(Path(rrd_dir) / name, result, scn,
-                                      diverged=result.meta.get("diverged"), diverged_at_s=t_div)
+                                      diverged=result.meta.get("diverged"), diverged_at_s=t_div,
+                                      document=(f"Sweep run {run.run_id}", doc))
         except Exception as rec_err:      # the row is kept whatever the recording does
             notes.append(f" (no recording: {rec_err})")
     out = assembly.run_case(make, keep, catch_bugs=True)
