@@ -434,14 +434,20 @@ def test_legend_goes_where_there_is_no_data() -> None:
     corner, rng = record.legend_layout(t, sine, ["x", "y_d"])
     assert rng[1] - rng[0] > 300.0
     assert _samples_in_box(t, sine, record.legend_box(0.0, 20.0, rng, ["x", "y_d"], corner)) == 0
-    # five rows cover three quarters of the plot: freeing a corner would leave the data (which
-    # fill -3.1..3.1, nearly the widest range labelled at step 1) under MIN_DATA_SHARE of it:
-    # no corner (the title names the series instead) and the data's own range
+    # five rows cover three quarters of the plot: freeing a corner would grow the range (the
+    # data fill -3.1..3.1, nearly the widest labelled at step 1) beyond MAX_GROWTH times its
+    # own: no corner (the title names the series instead) and the data's own range
     noise = [np.random.default_rng(1).uniform(-3.1, 3.1, t.size) for _ in range(5)]
     corner, rng = record.legend_layout(t, noise, ["p", "q", "r", "s", "u"])
     assert corner is None
     assert rng == record.axis_range(float(np.min(noise)), float(np.max(noise)),
                                     record.RUN_PLOT_PT[1])[:2]
+    # pressures up to 465 bar everywhere: a corner would need 0-1000 (two labels, the data in
+    # less than half the plot): the range keeps its own 0-480 (labelled every 100), no corner
+    p = [np.random.default_rng(2).uniform(0.0, 465.0, t.size) for _ in range(3)]
+    corner, rng = record.legend_layout(t, p, ["p_A", "p_B", "p_acc"], (232.0, 143.0))
+    own = record.axis_range(float(np.min(p)), float(np.max(p)), 143.0)
+    assert corner is None and rng == own[:2] and own[2] == 100.0 and rng[1] < 500.0
     assert record.legend_layout(t, [np.full(t.size, np.nan)], ["a", "b"]) == ("LeftTop", None)
     # a diverging run's last rows: a span beyond float range leaves the range to the viewer
     assert record.legend_layout(t[:2], [np.array([-1e308, 1e308])], ["a", "b"]) == (
@@ -458,7 +464,7 @@ def test_a_legend_that_would_cover_data_becomes_the_titles_colour_key() -> None:
     colors = [(220, 60, 50), (60, 110, 220), (150, 150, 150)]
     args = record.layout.legend_args(t, noise, ["p_A", "p_B", "p_acc"], (232.0, 60.0),
                                      name="Pressures [bar]", colors=colors)
-    assert args["name"] == "Pressures [bar]: p_A red, p_B blue, p_acc grey"
+    assert args["name"] == "p_A red, p_B blue, p_acc grey [bar] (Pressures)"
     assert args["plot_legend"].visible.as_arrow_array().to_pylist() == [False]
     decay = [100.0 * np.exp(-t / 2.0), 80.0 * np.exp(-t / 3.0)]
     args = record.layout.legend_args(t, decay, ["a", "b"], name="Decay [-]", colors=colors[:2])
@@ -466,7 +472,7 @@ def test_a_legend_that_would_cover_data_becomes_the_titles_colour_key() -> None:
     assert args["plot_legend"].visible.as_arrow_array().to_pylist() == [True]
     # no data yet (a live stream's first layout): keyed in the title, the viewer's range
     args = record.layout.legend_args(None, [], ["a", "b"], name="Decay [-]", colors=colors[:2])
-    assert args["name"] == "Decay [-]: a red, b blue" and "axis_y" not in args
+    assert args["name"] == "a red, b blue [-] (Decay)" and "axis_y" not in args
     assert args["plot_legend"].visible.as_arrow_array().to_pylist() == [False]
     words = {(220, 60, 50): "red", (60, 110, 220): "blue", (80, 180, 80): "green",
              (230, 140, 30): "orange", (230, 200, 60): "yellow", (60, 200, 200): "cyan",
@@ -534,7 +540,7 @@ def test_stored_layout_opens_collapsed_with_legends_off_the_data(tmp_path: Path)
         else:
             assert (a, b) == record.axis_range(lo, hi, plot_pt[1])[:2], origin
     print(f"legends checked {checked}, free of data {freed}")
-    assert checked >= 4 and freed == checked, (checked, freed)
+    assert freed == checked >= 2, (checked, freed)
     # a panel of several series without a legend keys them in its title (an estimate by
     # its grey nominal); the flows alone leave their colours to the viewer
     keyed = 0
@@ -546,7 +552,7 @@ def test_stored_layout_opens_collapsed_with_legends_off_the_data(tmp_path: Path)
         assert ("grey = nominal" in title if "/estimates/" in path
                 else all(f"{n} " in title for n, *_ in series[path])), (path, title)
         keyed += 1
-    assert keyed >= 4, keyed
+    assert keyed >= 4 and checked + keyed >= 9, (checked, keyed)
 
 
 def rrb_state(name: str) -> int:

@@ -84,8 +84,10 @@ def camera(model: mujoco.MjModel | None, aspect: float = SCENE_ASPECT) -> Any:
 LABEL_GAP_PT = 22.0
 #: The margin of a plot's y range either side of its data, as a share of their span.
 AXIS_PAD = 0.03
-#: The least share of a plot's y range its data span when the range grows to free a legend.
-MIN_DATA_SHARE = 0.4
+#: How far a plot's y range may grow to free a legend, at most: a multiple of the range its
+#: data alone get (so the data still fill half the plot; a range that would have to grow more,
+#: e.g. 0-480 bar to 0-1000, keeps its own and the title names the series instead).
+MAX_GROWTH = 2.0
 _CORNERS = ("LeftTop", "RightTop", "LeftBottom", "RightBottom")
 
 
@@ -159,8 +161,8 @@ def legend_layout(t: np.ndarray, columns: Sequence[np.ndarray], names: Sequence[
     The y range is :func:`axis_range` of the data. The legend covers :func:`legend_box`. Of the
     four corners (LeftTop, RightTop, LeftBottom, RightBottom, in that order on ties) the one
     whose box needs the least head room (or foot room) added to the range to hold no sample
-    wins, and the range gets that room, as long as its axis keeps the same labelled step, or
-    the next one while the data still span ``MIN_DATA_SHARE`` of the range. When no corner can
+    wins, and the range gets that room, as long as its axis keeps a labelled step (the same or
+    the next power of ten) and it grows to at most ``MAX_GROWTH`` times its own. When no corner can
     be freed so, the corner is None (no legend: :func:`legend_args` names the series in the
     panel's title instead) and the range stays. No names: just the range. No finite data:
     (LeftTop, None)."""
@@ -194,8 +196,8 @@ def legend_layout(t: np.ndarray, columns: Sequence[np.ndarray], names: Sequence[
                 b = max(b, (float(window.max()) - h * a) / (1.0 - h))
             else:
                 a = min(a, (float(window.min()) - h * b) / (1.0 - h))
-            if (b - a) * LABEL_GAP_PT > s * plot_pt[1] * (1 + 1e-12) or not (
-                    s == step or (s == 10.0 * step and d_hi - d_lo >= MIN_DATA_SHARE * (b - a))):
+            if ((b - a) * LABEL_GAP_PT > s * plot_pt[1] * (1 + 1e-12)
+                    or s not in (step, 10.0 * step) or b - a > MAX_GROWTH * (hi - lo)):
                 continue
         if _free(window, legend_box(t0, t1, (a, b), names, corner, plot_pt)):
             freed.append((b - a, corner, (a, b)))
@@ -219,14 +221,25 @@ def colour_name(rgb: Sequence[int]) -> str:
     return f"light {word}" if v > 0.88 and s < 0.55 else word
 
 
+def keyed_title(name: str, names: Sequence[str], colors: Sequence[Sequence[int]]) -> str:
+    """A panel's title that names its series by colour, the key first (a small panel cuts a
+    long title at its end): "Pressures [bar]" with p_A red and p_B blue becomes
+    "p_A red, p_B blue [bar] (Pressures)"."""
+    key = ", ".join(f"{n} {colour_name(c)}" for n, c in zip(names, colors, strict=True))
+    if name.endswith("]") and " [" in name:
+        head, unit = name[:-1].rsplit(" [", 1)
+        return f"{key} [{unit}] ({head})"
+    return f"{key} ({name})" if name else key
+
+
 def legend_args(t: np.ndarray | None, columns: Sequence[np.ndarray], names: Sequence[str],
                 plot_pt: tuple[float, float] = RUN_PLOT_PT, *, name: str = "",
                 colors: Sequence[Sequence[int]] | None = None) -> dict[str, Any]:
     """The TimeSeriesView arguments (``name``: the panel's title) of :func:`legend_layout`;
     fewer than two names: no legend. Where no corner is free of data, or before there are data
     (``t`` None: the viewer's own range then), the legend is hidden and the title names each
-    series by its colour (``colors``, one per name: "Pressures [bar]: p_A red, p_B blue");
-    without colours the legend stays, top left."""
+    series by its colour (``colors``, one per name; :func:`keyed_title`); without colours the
+    legend stays, top left."""
     shown = len(names) > 1
     out: dict[str, Any] = {"name": name} if name else {}
     corner: str | None
@@ -239,8 +252,7 @@ def legend_args(t: np.ndarray | None, columns: Sequence[np.ndarray], names: Sequ
             out["plot_legend"] = rrb.PlotLegend(corner=rrb.components.Corner2D.LeftTop,
                                                 visible=shown)
         else:
-            key = ", ".join(f"{n} {colour_name(c)}" for n, c in zip(names, colors, strict=True))
-            out["name"] = f"{name}: {key}" if name else key
+            out["name"] = keyed_title(name, names, colors)
             out["plot_legend"] = rrb.PlotLegend(visible=False)
     else:
         out["plot_legend"] = rrb.PlotLegend(corner=getattr(rrb.components.Corner2D,
