@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import run_cli
 
 from twin import scenario
 from twin.control import CONTROLLERS, linear, plugins
@@ -229,8 +230,10 @@ def _cli(*args: str) -> subprocess.CompletedProcess[str]:
     (["benchmark", "nope.py:X"], "benchmark: 'nope.py' not found"),
     (["benchmark", "pid", "--tuned", "missing.json"], "--tuned: 'missing.json' not found"),
 ])
-def test_the_benchmark_refuses_bad_input_in_one_line(args: list[str], message: str) -> None:
-    res = _cli(*args)
+def test_the_benchmark_refuses_bad_input_in_one_line(args: list[str], message: str,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(ROOT)
+    res = run_cli(*args)                                  # (in this process)
     assert res.returncode == 2, res.stderr
     assert message in res.stderr and "Traceback" not in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1

@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import run_cli
 
 from twin.core.errors import ConfigError
 from twin.experiments import sweep
@@ -174,8 +175,7 @@ seed = {seed}
 ])
 def test_malformed_sweep_file(tmp_path: Path, text: str, key: str) -> None:
     f = _write(tmp_path, text)
-    r = subprocess.run([sys.executable, "-m", "twin.cli", "sweep", str(f), "--out",
-                        str(tmp_path / "o.csv")], capture_output=True, text=True, timeout=60)
+    r = run_cli("sweep", str(f), "--out", str(tmp_path / "o.csv"))    # (in this process)
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and key in lines[0] and "Traceback" not in r.stderr, r.stderr

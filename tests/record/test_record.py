@@ -481,6 +481,29 @@ def test_a_legend_that_would_cover_data_becomes_the_titles_colour_key() -> None:
     assert {c: record.layout.colour_name(c) for c in words} == words
 
 
+def test_a_start_transient_does_not_set_the_steady_view() -> None:
+    """An error that starts at -7.4 mm and settles to a 0.5 mm ripple: the plot's range is
+    the ripple's own labelled range (the first second clipped to it for the legend), and the
+    title says the first second is off scale; without a transient (or in a run under 4 s,
+    or without settle_s) nothing changes."""
+    t = np.linspace(0.0, 20.0, 20001)
+    ripple = 0.5 * np.sin(2 * np.pi * t)
+    e = -7.4 * np.exp(-t / 0.1) + ripple
+    args = record.layout.legend_args(t, [e], [], name="Tracking error [mm]", settle_s=1.0)
+    assert args["name"] == "Tracking error [mm], first 1 s off scale"
+    want = record.axis_range(float(e[t >= 1.0].min()), float(e[t >= 1.0].max()),
+                             record.RUN_PLOT_PT[1])[:2]
+    assert args["axis_y"].range.as_arrow_array().to_pylist()[0] == pytest.approx(list(want))
+    plain = record.layout.legend_args(t, [ripple], [], name="Tracking error [mm]",
+                                      settle_s=1.0)
+    assert plain["name"] == "Tracking error [mm]"
+    short = t <= 3.0
+    assert record.layout.steady_columns(t[short], [e[short]], 1.0)[1] == ""
+    assert record.layout.steady_columns(t, [e], None)[1] == ""
+    cols, note = record.layout.steady_columns(t, [e], 1.0)
+    assert note and float(cols[0].min()) == float(e[t >= 1.0].min())     # clipped to it
+
+
 def _stored_layout(path: Path) -> tuple[dict[str, int], dict[str, dict]]:
     """(panel states by panel, views by id: origin, legend corner and visibility, y range)."""
     reader = RrdReader(str(path))

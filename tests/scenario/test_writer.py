@@ -5,14 +5,13 @@ nested configs and files; a scenario calibrated from a datasheet-unit base runs 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import tomllib
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import CliRun, run_cli
 
 from twin import scenario
 from twin.core.errors import ConfigError
@@ -100,9 +99,8 @@ def test_toml_text_refuses_what_a_file_cannot_hold() -> None:
         "a": {"b.c": 1.5, "d": [1, 2]}, "e": "q\"\\"}
 
 
-def _cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "twin.cli", *args], capture_output=True,
-                          text=True, timeout=600)
+def _cli(*args: str) -> CliRun:
+    return run_cli(*args)                                   # (in this process)
 
 
 @pytest.mark.slow

@@ -12,7 +12,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 import twin
-from twin.record.layout import WINDOW_PT, legend_args, whole_time
+from twin.record.layout import SETTLE_S, WINDOW_PT, legend_args, whole_time
 from twin.record.series import MM
 
 
@@ -71,9 +71,10 @@ def write_figure(path: str | Path, figure: int, cases: Sequence[str],
                                                           colors=color,
                                                           aggregation_policy="MinMax"),
                     static=True)
-            error_panels.append({"name": f"{label}: error, {ctl.upper()} [{unit}]{note}",
-                                 "origin": f"/{base}/error/{ctl}",
-                                 **legend_args(t, [e * factor], [], (width, row - 45.0))})
+            error_panels.append({"origin": f"/{base}/error/{ctl}",
+                                 **legend_args(t, [e * factor], [], (width, row - 45.0),
+                                               name=f"{label}: error, {ctl.upper()} "
+                                                    f"[{unit}]{note}", settle_s=SETTLE_S)})
             if t_pos is None:
                 t_pos = t
                 rec.send_columns(f"{base}/position/y_d", indexes=idx,

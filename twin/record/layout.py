@@ -232,27 +232,61 @@ def keyed_title(name: str, names: Sequence[str], colors: Sequence[Sequence[int]]
     return f"{key} ({name})" if name else key
 
 
+#: A run's start that may lie off its plots' scale [s] (the error unit's rule, series.error_unit),
+#: when the run is at least SETTLE_RUNS times as long and the start spans more than
+#: TRANSIENT_RATIO times what the rest does: a start transient does not set the steady view.
+SETTLE_S, SETTLE_RUNS, TRANSIENT_RATIO = 1.0, 4.0, 3.0
+
+
+def steady_columns(t: np.ndarray, columns: Sequence[np.ndarray], settle_s: float | None
+                   ) -> tuple[list[np.ndarray], str]:
+    """The columns a plot's range and legend are fitted to, and a note for its title: as they
+    are (""), or, when the first ``settle_s`` of the run span more than ``TRANSIENT_RATIO``
+    times the rest (a start transient, e.g. the error while a controller catches its
+    reference), with those first samples clipped to the rest's span (", first 1 s off
+    scale"): the plot opens on the steady part, the transient running off its edges."""
+    cols = [np.asarray(c, dtype=float) for c in columns]
+    if settle_s is None or t.size < 2 or not cols or (
+            float(t[-1] - t[0]) < SETTLE_RUNS * settle_s):
+        return cols, ""
+    late = t >= t[0] + settle_s
+    every = np.concatenate([c[np.isfinite(c)] for c in cols])
+    rest = np.concatenate([c[late & np.isfinite(c)] for c in cols])
+    if every.size == 0 or rest.size == 0:
+        return cols, ""
+    lo, hi = float(rest.min()), float(rest.max())
+    if not hi > lo or float(every.max() - every.min()) <= TRANSIENT_RATIO * (hi - lo):
+        return cols, ""
+    return ([np.where(late, c, np.clip(c, lo, hi)) for c in cols],
+            f", first {settle_s:g} s off scale")
+
+
 def legend_args(t: np.ndarray | None, columns: Sequence[np.ndarray], names: Sequence[str],
                 plot_pt: tuple[float, float] = RUN_PLOT_PT, *, name: str = "",
-                colors: Sequence[Sequence[int]] | None = None) -> dict[str, Any]:
+                colors: Sequence[Sequence[int]] | None = None,
+                settle_s: float | None = None) -> dict[str, Any]:
     """The TimeSeriesView arguments (``name``: the panel's title) of :func:`legend_layout`;
     fewer than two names: no legend. Where no corner is free of data, or before there are data
     (``t`` None: the viewer's own range then), the legend is hidden and the title names each
     series by its colour (``colors``, one per name; :func:`keyed_title`); without colours the
-    legend stays, top left."""
+    legend stays, top left. ``settle_s``: a start that may lie off scale
+    (:func:`steady_columns`; the title says so)."""
     shown = len(names) > 1
-    out: dict[str, Any] = {"name": name} if name else {}
+    note = ""
     corner: str | None
     if t is None:                 # no data yet (a live stream's first layout): nothing to
         corner, y_range = None, None            # place a legend by, so the title keys them
     else:
+        t = np.asarray(t, dtype=float)
+        columns, note = steady_columns(t, columns, settle_s)
         corner, y_range = legend_layout(t, columns, names if shown else (), plot_pt)
+    out: dict[str, Any] = {"name": name + note} if name else {}
     if corner is None and shown:
         if colors is None:                  # nothing to name them by: the legend stays
             out["plot_legend"] = rrb.PlotLegend(corner=rrb.components.Corner2D.LeftTop,
                                                 visible=shown)
         else:
-            out["name"] = keyed_title(name, names, colors)
+            out["name"] = keyed_title(name, names, colors) + note
             out["plot_legend"] = rrb.PlotLegend(visible=False)
     else:
         out["plot_legend"] = rrb.PlotLegend(corner=getattr(rrb.components.Corner2D,
@@ -324,7 +358,8 @@ def blueprint(series: dict[str, list[tuple[str, str, float]]], result: Result, *
         names = [n for n, *_ in items] + [n for n, _ in extra] if shown else []
         fixed = series_colors(items)
         colors = None if fixed is None else list(fixed) + [EXTRA_COLOR] * len(extra)
-        return legend_args(t, cols, names, plot_pt, name=name, colors=colors)
+        return legend_args(t, cols, names, plot_pt, name=name, colors=colors,
+                           settle_s=SETTLE_S)
 
     def view(path: str, name: str | None = None, shown: bool = True) -> rrb.TimeSeriesView:
         return rrb.TimeSeriesView(origin="/" + path, axis_x=time_axis,
