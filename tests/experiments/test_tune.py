@@ -77,11 +77,47 @@ def test_a_tiny_tuning_is_reproducible_and_resumes(tmp_path: Path) -> None:
     said: list[str] = []
     c = tune.tune("pi-ad", "paper", "ideal", generations=2, seed=3, workers=2, training=SHORT,
                   journal=journal, say=said.append)
-    assert c.params == a.params and "(64 candidates replayed)" in said[-1]
+    assert c.params == a.params and ", 64 replayed)" in said[-1]
     assert len(journal.read_text().splitlines()) == 64     # nothing was simulated again
     for key, (lo, hi, scale) in a.provenance["search_space"].items():
         v = a.params[key]
         assert lo <= v <= hi and scale == "log", (key, v)
+
+
+def test_racing_takes_the_same_search_in_fewer_runs(tmp_path: Path) -> None:
+    """Racing (twin/experiments/tune_search.py) stops a losing candidate's cases once they cost
+    more than its target: the same seed with and without it ends on the same parameters,
+    objective and best candidate's cases, with the same candidates in every generation (their
+    best J said alike), in fewer runs; a journal of the raced search replays it exactly, and
+    against a search without racing its cut rows are completed, not trusted."""
+    three = (*SHORT, cases.Case("sine F1 0.3 s, leakage", "simple-sine-f1", {
+        "duration_s": 0.3, "plant.cylinder.internal_leakage_m3_per_s_Pa": 2e-12}))
+    said_raced: list[str] = []
+    said_full: list[str] = []
+    journal = tmp_path / "raced.jsonl"
+    raced = tune.tune("pi-ad", "paper", "ideal", generations=4, seed=5, workers=2,
+                      training=three, journal=journal, say=said_raced.append)
+    full = tune.tune("pi-ad", "paper", "ideal", generations=4, seed=5, workers=2,
+                     training=three, race=False, say=said_full.append)
+    assert raced.params == full.params and raced.objective == full.objective
+    assert raced.training == full.training
+    best = [line.split(",")[0] for line in said_raced]
+    assert best == [line.split(",")[0] for line in said_full]         # "generation k: best J"
+    made, planned = raced.provenance["runs_made"], full.provenance["runs_made"]
+    assert planned == raced.runs == 32 * 4 * 3
+    print(f"runs: raced {made}, without racing {planned}")
+    assert made < 0.9 * planned
+    rows = [json.loads(line) for line in journal.read_text().splitlines()]
+    cut = [r for r in rows if r.get("complete") is False]
+    assert cut and all(any(c is None for c in r["cases"]) for r in cut)
+    again = tune.tune("pi-ad", "paper", "ideal", generations=4, seed=5, workers=2,
+                      training=three, journal=journal)
+    assert again.params == raced.params and again.provenance["runs_made"] == 0
+    unraced = tune.tune("pi-ad", "paper", "ideal", generations=4, seed=5, workers=2,
+                        training=three, journal=journal, race=False)
+    assert unraced.params == full.params
+    assert unraced.provenance["runs_made"] == sum(
+        sum(c is None for c in r["cases"]) for r in cut)             # only what was cut
 
 
 def test_a_journal_of_another_training_set_is_refused(tmp_path: Path) -> None:

@@ -61,14 +61,13 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from twin import scenario
 from twin.control import CONTROLLERS
-from twin.control.tuned import SETTINGS, setting_changes, setting_key, setting_sized
+from twin.control.tuned import SETTINGS, setting_changes, setting_sized
 from twin.core.config import Tunable
 from twin.core.errors import ConfigError
 from twin.experiments.cases import EVALUATION, TRAINING, Case
+from twin.experiments.tune_search import Race, journal_stamp, read_journal, worst_of
 from twin.experiments.tuned_file import (  # the committed file: written and summarised there
     judged,
     record,
@@ -277,9 +276,12 @@ def check_options(kind: str, options: Mapping[str, Any]) -> dict[str, Any]:
 def tune(kind: str, fidelity: str, sensing: str, *, generations: int = GENERATIONS,
          seed: int = 0, workers: int = 2, journal: Path | None = None,
          training: Sequence[Case] | None = None, options: Mapping[str, Any] | None = None,
-         say: Callable[[str], None] | None = None, seeds_per_case: int = 1) -> Tuning:
+         say: Callable[[str], None] | None = None, seeds_per_case: int = 1,
+         race: bool = True) -> Tuning:
     """Tune ``kind`` for (fidelity, sensing) by the procedure of the module doc, its structural
-    ``options`` fixed; ``seeds_per_case`` noise seeds per training case (:func:`training_set`)."""
+    ``options`` fixed; ``seeds_per_case`` noise seeds per training case (:func:`training_set`);
+    ``race``: stop a losing candidate's cases early (twin/experiments/tune_search.py: exact,
+    the same search in fewer runs)."""
     from scipy.optimize import differential_evolution
     check_setting(kind, fidelity, sensing)
     fixed = check_options(kind, options or {})
@@ -288,23 +290,31 @@ def tune(kind: str, fidelity: str, sensing: str, *, generations: int = GENERATIO
     pop, budget = plan(len(dims), len(training), generations)
     generations -= 1                       # scipy's maxiter: the generations after the first
     stamp = journal_stamp(kind, fidelity, sensing, training, options or {})
-    done = _read_journal(journal, stamp)
-    counter = {"runs": 0, "replayed": 0}
+    done = read_journal(journal, stamp)
+    counter = {"runs": 0, "replayed": 0, "cut": 0}
+    racing = Race(len(training), enabled=race)
     out = open(journal, "a", encoding="utf-8") if journal is not None else None  # noqa: SIM115
     say = say or (lambda s: None)
 
-    def cost(x: np.ndarray) -> float:
+    def cost(x: Sequence[float], bound: float = math.inf) -> float:
         key = json.dumps([float(v) for v in x])
-        if key in done:
+        row = done.get(key)
+        if row is not None and (row["complete"] or row["cost"] > bound):
             counter["replayed"] += 1
-            return float(done[key]["cost"])
+            return float(row["cost"])
         params = {**fixed, **decode(dims, list(x))}
-        cases = [run_case(c, kind, fidelity, sensing, params) for c in training]
-        counter["runs"] += len(cases)
-        worst = float(max(c["cost"] for c in cases))
-        done[key] = {"cost": worst, "cases": cases}
+        worst, cases, complete, runs = worst_of(
+            row["cases"] if row else [None] * len(training), racing.order(),
+            lambda i: run_case(training[i], kind, fidelity, sensing, params), bound)
+        counter["runs"] += runs
+        if complete:
+            racing.was_worst(max(range(len(cases)), key=lambda i: cases[i]["cost"]))
+        else:
+            counter["cut"] += 1
+        done[key] = {"cost": worst, "cases": cases, "complete": complete}
         if out is not None:
-            out.write(json.dumps({"x": key, "cost": worst, "cases": cases, **stamp}) + "\n")
+            out.write(json.dumps({"x": key, "cost": worst, "cases": cases,
+                                  **({} if complete else {"complete": False}), **stamp}) + "\n")
             out.flush()
         return worst
 
@@ -312,18 +322,20 @@ def tune(kind: str, fidelity: str, sensing: str, *, generations: int = GENERATIO
     generation = [0]
 
     def progress(intermediate_result: Any) -> None:
+        racing.population(intermediate_result.population_energies)
         generation[0] += 1
         say(f"generation {generation[0]}/{generations + 1}: best J = "
             f"{float(intermediate_result.fun) * 1e3:.4g} mm, {counter['runs']} runs "
-            f"({counter['replayed']} candidates replayed), {time.perf_counter() - start:.0f} s")
+            f"({counter['cut']} losing candidates stopped early, {counter['replayed']} "
+            f"replayed), {time.perf_counter() - start:.0f} s")
 
     try:
         with ThreadPoolExecutor(max(1, workers)) as pool:
             res = differential_evolution(
                 cost, [d.bounds for d in dims], strategy="best1bin", maxiter=generations,
                 popsize=POPSIZE, mutation=MUTATION, recombination=RECOMBINATION, seed=seed,
-                polish=False, init="latinhypercube", updating="deferred", workers=pool.map,
-                tol=0.0, atol=0.0, callback=progress)
+                polish=False, init="latinhypercube", updating="deferred",
+                workers=racing.mapper(pool.map, cost), tol=0.0, atol=0.0, callback=progress)
     finally:
         if out is not None:
             out.close()
@@ -336,6 +348,7 @@ def tune(kind: str, fidelity: str, sensing: str, *, generations: int = GENERATIO
                       "generations"),
         "search_space": {d.label: [d.tunable.lo, d.tunable.hi, d.tunable.scale] for d in dims},
         "budget_runs": budget, "runs": int(res.nfev) * len(training), "seed": seed,
+        "runs_made": counter["runs"], "racing": race,
         "protocol": PROTOCOL, "options": dict(options or {}), "seeds_per_case": seeds_per_case,
         "objective": ("worst RMS error over the training cases [m]; a diverged run costs "
                       "1 + (1 - t/T); a run at a drive limit more than "
@@ -352,46 +365,6 @@ def tune(kind: str, fidelity: str, sensing: str, *, generations: int = GENERATIO
     return Tuning(kind, fidelity, sensing, {k.removeprefix("controller."): v
                                             for k, v in best.items()},
                   float(res.fun), cases, int(res.nfev) * len(training), provenance)
-
-
-def journal_stamp(kind: str, fidelity: str, sensing: str, training: Sequence[Case],
-                  options: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """What a journal row's cost depends on besides the candidate: the setting, the training
-    set and the structural options (a row written for others must not be replayed)."""
-    out: dict[str, Any] = {"setting": setting_key(kind, fidelity, sensing),
-                           "training": [c.key for c in training]}
-    if options:
-        out["options"] = dict(sorted(options.items()))
-    return out
-
-
-#: The keys of a journal row's stamp (an absent one: None, as a plain search writes no options).
-STAMP_KEYS = ("setting", "training", "options")
-
-
-def _read_journal(path: Path | None, stamp: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
-    if path is None or not path.exists():
-        return {}
-    out = {}
-    lines = path.read_text(encoding="utf-8").splitlines()
-    for i, line in enumerate(lines, 1):
-        try:
-            row = json.loads(line)
-            entry = {"cost": float(row["cost"]), "cases": row["cases"]}
-            written_for = {k: row.get(k) for k in STAMP_KEYS}
-        except (ValueError, KeyError, TypeError):
-            if i == len(lines):
-                break                      # a torn last line: the interrupted candidate
-            raise ConfigError(f"--journal: {path.name} line {i} is not a tuning journal "
-                              "row") from None
-        if written_for != {k: stamp.get(k) for k in STAMP_KEYS}:
-            raise ConfigError(
-                f"--journal: {path.name} line {i} was written for "
-                f"{written_for.get('setting') or 'another version'} with "
-                f"{len(written_for.get('training') or [])} other training cases; allowed: a "
-                f"journal of {stamp['setting']} with this training set (or a new file)")
-        out[row["x"]] = entry
-    return out
 
 
 def evaluate(kind: str, fidelity: str, sensing: str, params: Mapping[str, Any],
