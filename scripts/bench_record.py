@@ -3,7 +3,10 @@
     python scripts/bench_record.py [--repeats 3] [--case simple-sine-f1] [--fidelity full]
 
 Prints the median and spread of (a) the simulation alone, (b) the simulation plus record.write
-at the default decimation (1 kHz series, 50 Hz scene), and the overhead as a share of (a).
+at the default decimation (1 kHz series, 50 Hz scene), and the overhead as a share of (a), and
+(c) rerun's own cost beside it: the same series' columns, made in advance, sent with
+``send_columns`` into a new recording and saved (no layout, no scene, no events): what any
+writer of these samples pays.
 """
 
 from __future__ import annotations
@@ -15,6 +18,8 @@ import time
 from pathlib import Path
 
 import mujoco
+import numpy as np
+import rerun as rr
 
 from twin import record, scenario
 from twin.physics.plant import model_path
@@ -42,13 +47,35 @@ def main() -> None:
             sim.append(t1 - t0)
             rec_t.append(t2 - t1)
             size = out.stat().st_size
+    series = record.series_for(result)
+    stride = record.stride_for(result, 1000.0)
+    t = result.t[::stride]
+    made = {ent: np.column_stack([record.values(result, ch, slice(None, None, stride)) * f
+                                  for _, ch, f in items]) for ent, items in series.items()}
+    bare = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(args.repeats):
+            t0 = time.perf_counter()
+            rec = rr.RecordingStream("bench_bare", recording_id=f"bare{i}")
+            rec.save(str(Path(tmp) / f"bare{i}.rrd"))
+            idx = [rr.TimeColumn("sim_time", duration=t)]
+            for ent, cols in made.items():
+                rec.send_columns(ent, indexes=idx, columns=rr.Scalars.columns(scalars=cols))
+            rec.flush()
+            rec.disconnect()
+            bare.append(time.perf_counter() - t0)
     ms, mr = statistics.median(sim), statistics.median(rec_t)
+    mb = statistics.median(bare)
     print(f"case {args.case}, {args.fidelity} fidelity, {scn.duration_s:g} s at dt = "
           f"{scn.dt_s:g} s, {args.repeats} repeats")
     print(f"simulation alone      : median {ms:.3f} s  (min {min(sim):.3f}, max {max(sim):.3f})")
     print(f"recording (write)     : median {mr:.3f} s  (min {min(rec_t):.3f}, "
           f"max {max(rec_t):.3f}), file {size / 1e6:.1f} MB")
     print(f"overhead of --rrd     : {100.0 * mr / ms:.1f} % of the simulation time")
+    n_cols = sum(c.shape[1] for c in made.values())
+    print(f"rerun's own cost      : median {mb:.3f} s  (min {min(bare):.3f}, max {max(bare):.3f})"
+          f" to send the same {len(made)} series ({n_cols} columns x {len(t)} rows) and save; "
+          f"the twin's write is {mr / mb:.2f}x that")
 
 
 if __name__ == "__main__":

@@ -736,7 +736,7 @@ def test_a_sweeps_recording_says_what_its_run_varies(tmp_path: Path) -> None:
 
 def test_the_scene_camera_steps_back_for_a_taller_view() -> None:
     """A scene alone in its column (a replay: no events) is 5/3 as tall as the run layout's:
-    the eye moves back along the same line by that ratio and 15 %; at the run layout's aspect
+    the eye moves back along the same line by that ratio and TALL_MARGIN; at the run layout's aspect
     or wider it stays where the scene was framed."""
     model = mujoco.MjModel.from_xml_path(str(model_path()))
 
@@ -748,4 +748,5 @@ def test_the_scene_camera_steps_back_for_a_taller_view() -> None:
     wide, wide_target = eye_and_target(2.0 * record.layout.SCENE_ASPECT)
     assert np.array_equal(wide, eye0) and np.array_equal(wide_target, target)
     eye1, _ = eye_and_target(0.6 * record.layout.SCENE_ASPECT)
-    assert np.allclose(eye1 - target, 1.15 / 0.6 * (eye0 - target), rtol=1e-6)   # (float32)
+    assert np.allclose(eye1 - target, record.layout.TALL_MARGIN / 0.6 * (eye0 - target),
+                       rtol=1e-6)                                                # (float32)

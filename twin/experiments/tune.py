@@ -32,7 +32,10 @@ costs more than any feasible one, and the worst case's RMS is minimised.
 0.7, Latin-hypercube start, no gradient polish, ``updating = "deferred"`` so a generation's
 candidates run in parallel on threads; the compiled loop releases the GIL). Why it: global,
 derivative-free and bounded, indifferent to the discontinuities a divergence makes, in scipy
-already, and reproducible from its seed (CMA-ES would need a new dependency).
+already, and reproducible from its seed (CMA-ES would need a new dependency). **Racing**
+(twin/experiments/tune_search.py): a trial whose cases already cost more than the population
+member it would replace loses whatever its other cases cost, so they are not run; the search
+is exactly the one without racing (same candidates, same result), in fewer runs.
 
 **Equal search effort**: every controller gets the same number of generations
 (:data:`GENERATIONS`) and the same POPSIZE candidates per searched dimension, so the runs

@@ -61,15 +61,18 @@ LEGEND_GAP_PT = 12.0
 #: the window wide, that share of its height).
 SCENE_SHARE = 0.6
 SCENE_ASPECT = (WINDOW_PT[0] / 3.0) / ((WINDOW_PT[1] - 60.0) * SCENE_SHARE)
+#: How much further back than the aspect ratio alone a taller view's eye goes (seen: 1.15
+#: still cut the load force's label at the view's right edge).
+TALL_MARGIN = 1.35
 
 
 def camera(model: mujoco.MjModel | None, aspect: float = SCENE_ASPECT) -> Any:
     """A first-open 3D camera that frames the whole machine (the slide, its power unit and
     the pressure scale, or the boom with its payload) in a view ``aspect`` wide over high: a
     narrower view than :data:`SCENE_ASPECT` (the scene alone in its column, as in a replay)
-    puts the eye further back along the same line, by the ratio and 15 % (the load's force
-    label reaches past the machine), so nothing is cropped."""
-    back = 1.0 if aspect >= SCENE_ASPECT else 1.15 * SCENE_ASPECT / aspect
+    puts the eye further back along the same line, by the ratio and ``TALL_MARGIN`` (the
+    load's force label reaches past the machine), so nothing is cropped."""
+    back = 1.0 if aspect >= SCENE_ASPECT else TALL_MARGIN * SCENE_ASPECT / aspect
     if model is not None and int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT,
                                                    "boom")) >= 0:
         eye, target = np.array([0.85, -3.0, 1.3]), np.array([0.85, 0.0, 0.8])
