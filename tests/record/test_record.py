@@ -706,7 +706,7 @@ def test_the_energy_analysis_records_its_run_with_the_power_per_component(
     t, p = read_component(out, "signals/power_flows")
     assert p.shape[1] == len(big) >= 2, (p.shape, shares)
     assert float(np.sum(p[:-1, 0] * np.diff(t))) == pytest.approx(
-        inp, rel=0.01)                                            # the input, first
+        inp, rel=1e-12)                               # the input, first (measured equal)
     views = _stored_layout(out)[1].values()
     names = [str(v.get("display_name")) for v in views if v.get("class_identifier")
              == "TimeSeries"]
