@@ -309,13 +309,19 @@ def test_readable_series_events_and_scale(tmp_path: Path) -> None:
     assert record.error_unit(paper_run) == ("um", 1e6)
 
 
-def test_a_sweeps_diverged_run_gets_a_marked_recording(tmp_path: Path) -> None:
+def _sweep_run(tmp_path: Path, text: str, index: int) -> dict:
+    """Run ``index`` of the sweep file ``text`` (written as s.toml), its recording into
+    ``tmp_path``: the row."""
     from twin.experiments import sweep
     f = tmp_path / "s.toml"
-    f.write_text('base = "open-loop-step"\n[set]\ndt_s = 4e-3\nduration_s = 20.0\nx0_m = 0.01\n'
-                 'fidelity = "paper"\n[grid]\n"seed" = [0]\n')
+    f.write_text(text)
     sw = sweep.load(f)
-    row = sweep.run_one(sw, sw.runs[0], str(tmp_path))
+    return sweep.run_one(sw, sw.runs[index], str(tmp_path))
+
+
+def test_a_sweeps_diverged_run_gets_a_marked_recording(tmp_path: Path) -> None:
+    row = _sweep_run(tmp_path, 'base = "open-loop-step"\n[set]\ndt_s = 4e-3\nduration_s = 20.0\n'
+                     'x0_m = 0.01\nfidelity = "paper"\n[grid]\n"seed" = [0]\n', 0)
     assert row["status"] == "diverged"
     out = tmp_path / "run00000-diverged.rrd"
     assert out.is_file()
@@ -722,12 +728,8 @@ def test_the_energy_analysis_records_its_run_with_the_power_per_component(
 
 
 def test_a_sweeps_recording_says_what_its_run_varies(tmp_path: Path) -> None:
-    from twin.experiments import sweep
-    f = tmp_path / "s.toml"
-    f.write_text('base = "simple-sine-f1"\n[set]\nduration_s = 0.2\n[grid]\n'
-                 '"perturb.cylinder.mass_kg" = [1.0, 2.0]\n')
-    sw = sweep.load(f)
-    row = sweep.run_one(sw, sw.runs[1], str(tmp_path))
+    row = _sweep_run(tmp_path, 'base = "simple-sine-f1"\n[set]\nduration_s = 0.2\n[grid]\n'
+                     '"perturb.cylinder.mass_kg" = [1.0, 2.0]\n', 1)
     assert row["status"] == "ok"
     doc = _document(tmp_path / "run00001.rrd")
     assert doc.startswith("Run 1 of the sweep **s** (base simple-sine-f1)")
