@@ -52,8 +52,8 @@ def main() -> int:
             continue
         journal = Path(args.journal_dir) / f"tune-{kind}-{fidelity}-{sensing}.jsonl"
         print(f"== {key}: {tune.GENERATIONS} generations, seed {seed}", flush=True)
-        result = tune.tune(kind, fidelity, sensing, seed=seed,
-                           workers=args.workers, journal=journal, say=tune.stderr)
+        result = tune.tune_variants(kind, fidelity, sensing, seed=seed,
+                                    workers=args.workers, journal=journal, say=tune.stderr)
         held = tune.evaluate(kind, fidelity, sensing, result.params, workers=args.workers)
         tune.record(result, held, OUT)
         print(tune.report(result, held), flush=True)

@@ -17,7 +17,7 @@ from conftest import run_cli
 
 from twin import scenario
 from twin.control import CONTROLLERS, linear, plugins
-from twin.control.adrc import ADRC, OBSERVER_RATIO, ADRCConfig, adrc_law
+from twin.control.adrc import ADRC, LAYOUT, OBSERVER_RATIO, ADRCConfig, adrc_law
 from twin.control.base import velocity_feedforward_rev_per_m
 from twin.control.design import design_adrc
 from twin.core.errors import ConfigError
@@ -86,21 +86,75 @@ def test_adrc_design_keeps_the_6_dB_margin_at_the_weakest_position() -> None:
     assert ADRCConfig().resolve(p).bandwidth_Hz == d["bandwidth_Hz"]
 
 
-def test_the_eso_finds_a_constant_disturbance_on_its_own_model() -> None:
-    """On the ESO's own plant x' = b0 n + f (f constant, discretised exactly), the estimate f_hat
-    reaches f and the error reaches y_d: both observer poles at exp(-w_o h), so after
-    60 / (w_o h) samples nothing of the start is left (measured: f_hat to 2.5e-14 of f, the
-    error 4.9e-12 m; bounds 1e-13 and 2e-11 m)."""
-    b0, f, h = 1e-3, 0.02, 1e-4
+def _eso_on_its_own_model(ramp: bool, f0: float, rate: float) -> tuple[float, float, float,
+                                                                         float]:
+    """ADRC's law on the ESO's own plant x' = b0 n + f, f = f0 + rate t (discretised exactly),
+    for 60 / (w_o h) samples: (f_hat, the time t_k of the last sample, the disturbance-rate
+    estimate, y_d - x)."""
+    b0, h = 1e-3, 1e-4
     wc, wo = 2 * math.pi * 2.0, 2 * math.pi * 6.0
-    p = np.array([wc, wo, b0, h, 1e9])
-    st, iv = np.zeros(3), np.zeros(5)
-    x = 0.1
+    p = LAYOUT.params(wc=wc, wo=wo, b0=b0, dt=h, n_max=1e9, ramp=1.0 if ramp else 0.0)
+    st, iv = np.zeros(len(LAYOUT.state_names)), np.zeros(len(LAYOUT.internal_names))
+    x, t, t_k = 0.1, 0.0, 0.0
     for k in range(round(60.0 / (wo * h))):
-        u = adrc_law(p, st, iv, k, k * h, x, 0.0, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0)
-        x += h * (b0 * u + f)
-    assert iv[2] == pytest.approx(f, rel=1e-13)           # adrc_disturbance
-    assert abs(0.1 - x) < 2e-11
+        u = adrc_law(p, st, iv, k, t, x, 0.0, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0)
+        x += h * (b0 * u + f0 + rate * (t + 0.5 * h))
+        t_k, t = t, t + h
+    return iv[LAYOUT.g.adrc_disturbance], t_k, st[LAYOUT.s.z3], 0.1 - x
+
+
+def test_the_eso_finds_a_constant_disturbance_on_its_own_model() -> None:
+    """f constant: the estimate f_hat reaches f and the error reaches y_d, with either
+    disturbance model: every observer pole at exp(-w_o h), so after 60 / (w_o h) samples
+    nothing of the start is left (measured: f_hat to 2.5e-14 (ramp model 2.5e-13) of f, the
+    error 4.9e-12 m (3.6e-12 m); bounds 1e-12 relative and 2e-11 m)."""
+    for ramp in (False, True):
+        f_hat, _, rate, e = _eso_on_its_own_model(ramp, 0.02, 0.0)
+        assert f_hat == pytest.approx(0.02, rel=1e-12) and abs(e) < 2e-11, (ramp, f_hat, e)
+        assert abs(rate) < 1e-11                        # m/s^2 (measured 1.9e-13)
+
+
+def test_the_ramp_eso_follows_a_moving_disturbance_the_constant_one_lags() -> None:
+    """f = f0 + g t. The constant model's estimate lags f over the last interval the measured x
+    has seen (t_k - h/2) by g times its delay, 2 / w_o for two poles at w_o (in discrete time
+    (2 beta / (1 - beta)) h: the analytic value, to 1e-6), and the error settles where x' = 0:
+    y_d - x = -lag / w_c - g / w_o^2 (the continuous-time value; measured within 1.1e-3, the
+    discretisation's O(w_o h); bound 5e-3). The ramp model (the generalised ESO) estimates f at
+    t_k and its rate g (measured to 6.8e-13 and 2.3e-12 relative; bounds 1e-11), and the
+    error goes to zero: the law cancels f over the coming period, z2 + h z3 / 2 (measured
+    2.9e-12 m; bound 3e-11 m; with z2 alone it would settle at -g h / (2 w_c), 2e-7 m)."""
+    g, f0 = 0.05, 0.02                                  # m/s^2, m/s
+    wc, wo, h = 2 * math.pi * 2.0, 2 * math.pi * 6.0, 1e-4
+    f_hat, t_k, _, e = _eso_on_its_own_model(False, f0, g)
+    beta = math.exp(-wo * h)
+    lag = g * 2.0 * beta / (1.0 - beta) * h             # f - f_hat
+    assert f_hat == pytest.approx(f0 + g * (t_k - 0.5 * h) - lag, rel=1e-6)
+    assert e == pytest.approx(-lag / wc - g / wo**2, rel=5e-3)
+    f_hat, t_k, rate, e = _eso_on_its_own_model(True, f0, g)
+    assert f_hat == pytest.approx(f0 + g * t_k, rel=1e-11)
+    assert rate == pytest.approx(g, rel=1e-11) and abs(e) < 3e-11
+
+
+@pytest.mark.parametrize("disturbance, observer_poles", [("constant", 2), ("ramp", 3)])
+def test_the_linear_adrc_on_its_own_model_has_the_poles_it_is_designed_for(
+        disturbance: str, observer_poles: int) -> None:
+    """ADRC.linear() closed around the ESO's own plant x' = b0 n (f = 0): by separation the
+    loop's eigenvalues are -w_c and the observer's -w_o, two (constant) or three (ramp) times:
+    the characteristic polynomial's coefficients are those of (s + w_c)(s + w_o)^k (compared
+    rather than the roots, which a triple root makes ill-conditioned; measured to 5e-15
+    relative; bound 1e-13)."""
+    ctl = ADRC(ADRCConfig(bandwidth_Hz=2.0, observer_ratio=3.0, disturbance=disturbance,
+                          limit_rpm=3000.0), PlantParams())
+    lc = ctl.linear()
+    k = lc.a.shape[0]
+    closed = np.zeros((k + 1, k + 1))
+    closed[0, 1:] = ctl.b0 * lc.c                        # x' = b0 n, n = C_c z
+    closed[1:, 0] = lc.b[:, 0]                           # z' = A_c z + B_c x
+    closed[1:, 1:] = lc.a
+    got = np.poly(closed)
+    want = np.poly(np.array([-ctl.wc] + [-ctl.wo] * observer_poles))
+    assert k == observer_poles
+    assert np.allclose(got, want, rtol=1e-13, atol=0.0), (got, want)
 
 
 def test_adrc_runs_and_tracks_with_its_design() -> None:

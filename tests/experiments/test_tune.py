@@ -84,6 +84,29 @@ def test_a_tiny_tuning_is_reproducible_and_resumes(tmp_path: Path) -> None:
         assert lo <= v <= hi and scale == "log", (key, v)
 
 
+def test_the_tuning_chooses_between_the_declared_structural_variants(tmp_path: Path) -> None:
+    """ADRC declares two disturbance models (ADRCConfig.variants): without --option both are
+    searched alike, each with its own journal, and the lower training objective is kept with
+    its option; a fixed option searches that variant alone, the same search as before."""
+    journal = tmp_path / "j.jsonl"
+    said: list[str] = []
+    best = tune.tune_variants("adrc", "paper", "ideal", generations=1, seed=3, workers=2,
+                              training=SHORT[:1], journal=journal, say=said.append)
+    found = best.provenance["variants"]
+    assert [v["options"] for v in found] == [{}, {"disturbance": "ramp"}]
+    assert best.objective == min(v["objective_m"] for v in found)
+    assert best.provenance["options"] == found[[v["objective_m"] for v in found].index(
+        best.objective)]["options"]
+    assert best.params.get("disturbance", "constant") == best.provenance["options"].get(
+        "disturbance", "constant")
+    assert journal.exists() and (tmp_path / "j.disturbance=ramp.jsonl").exists()
+    assert "variant as configured" in said and "variant disturbance=ramp" in said
+    ramp = tune.tune_variants("adrc", "paper", "ideal", generations=1, seed=3, workers=2,
+                              training=SHORT[:1], options={"disturbance": "ramp"})
+    assert "variants" not in ramp.provenance
+    assert ramp.objective == found[1]["objective_m"]
+
+
 def test_racing_takes_the_same_search_in_fewer_runs(tmp_path: Path) -> None:
     """Racing (twin/experiments/tune_search.py) stops a losing candidate's cases once they cost
     more than its target: the same seed with and without it ends on the same parameters,

@@ -287,6 +287,9 @@ class ControllerConfig(Config):
     #: its structural options: fields a tuning leaves as the config gives them (a choice of
     #: structure, compared as separate rows, not a number to search)
     structural: ClassVar[tuple[str, ...]] = ()
+    #: the structural variants a tuning searches when none is fixed (``--option``): each is
+    #: its own search and the lowest training objective is kept (twin.experiments.tune)
+    variants: ClassVar[tuple[dict[str, Any], ...]] = ({},)
     period_s: float | None = num(None, "s", "controller period, a whole number of physics steps "
                                  "(default: the physics step)", 0.0, math.inf, True, True,
                                  optional=True)

@@ -9,7 +9,10 @@ training set, and the tuned parameters kept as data with their provenance.
 dimension per element), log-scaled fields searched in log10. Structural options (projection,
 initial estimates, feed-forward, switching) stay as the config gives them, or as ``options``
 (``--option KEY=VALUE``) fixes them for the whole search; they are kept with the tuned values,
-so a tuning of ABSMC with a boundary layer and projection is that controller when it runs.
+so a tuning of ABSMC with a boundary layer and projection is that controller when it runs. A
+controller may declare structural variants the procedure itself chooses between
+(``ControllerConfig.variants``, e.g. ADRC's two disturbance models): each is searched alike
+and the lowest training objective is kept (:func:`tune_variants`).
 
 **Objective** (the same for all; smaller is better; docs/protocol.md), over the training cases:
 
@@ -67,10 +70,17 @@ from typing import Any
 from twin import scenario
 from twin.control import CONTROLLERS
 from twin.control.tuned import SETTINGS, setting_changes, setting_sized
-from twin.core.config import Tunable
 from twin.core.errors import ConfigError
 from twin.experiments.cases import EVALUATION, TRAINING, Case
-from twin.experiments.tune_search import Race, journal_stamp, read_journal, worst_of
+from twin.experiments.tune_search import (  # the search space and its bookkeeping
+    Dimension,
+    Race,
+    decode,
+    dimensions,
+    journal_stamp,
+    read_journal,
+    worst_of,
+)
 from twin.experiments.tuned_file import (  # the committed file: written and summarised there
     judged,
     record,
@@ -83,7 +93,8 @@ from twin.scenario import assembly
 from twin.simulation.metrics import METRICS_RECORD_EVERY
 
 __all__ = ["judged", "record", "record_evaluation", "report", "summary", "tune", "evaluate",
-           "run_case", "training_set", "plan", "dimensions"]
+           "run_case", "training_set", "plan", "dimensions", "decode", "Dimension",
+           "tune_variants"]
 
 #: A run at a drive limit longer than this share of its steps is not tracking (infeasible).
 LIMIT_SHARE = 0.05
@@ -111,60 +122,6 @@ def check_setting(kind: str, fidelity: str, sensing: str) -> None:
                           "(pid, p-ff, pi-ad, adrc): ABSMC's law is the DDH's")
     if sensing not in PRESETS:
         raise ConfigError(f"--sensing: got {sensing!r}; allowed: {', '.join(PRESETS)}")
-
-
-@dataclass(frozen=True)
-class Dimension:
-    """One searched number: the config key, its element (lists) and its Tunable."""
-
-    key: str
-    index: int | None
-    tunable: Tunable
-
-    @property
-    def bounds(self) -> tuple[float, float]:
-        t = self.tunable
-        return (math.log10(t.lo), math.log10(t.hi)) if t.scale == "log" else (t.lo, t.hi)
-
-    def value(self, u: float) -> float:
-        return float(10.0 ** u) if self.tunable.scale == "log" else float(u)
-
-    @property
-    def label(self) -> str:
-        return self.key if self.index is None else f"{self.key}[{self.index}]"
-
-
-def dimensions(kind: str) -> list[Dimension]:
-    """The search space of a controller kind (module doc)."""
-    cfg = CONTROLLERS[kind]
-    defaults = cfg().resolve(_nominal())
-    out = []
-    for key, t in cfg.tunables().items():
-        current = getattr(defaults, "lam" if key == "lambda" else key)
-        if isinstance(current, tuple):
-            out += [Dimension(key, i, t) for i in range(len(current))]
-        else:
-            out.append(Dimension(key, None, t))
-    return out
-
-
-def _nominal() -> Any:
-    from twin.physics.params import PlantParams
-    return PlantParams()
-
-
-def decode(dims: Sequence[Dimension], x: Sequence[float]) -> dict[str, Any]:
-    """The typed controller changes of a point of the search space."""
-    out: dict[str, Any] = {}
-    lists: dict[str, dict[int, float]] = {}
-    for d, u in zip(dims, x, strict=True):
-        if d.index is None:
-            out[f"controller.{d.key}"] = d.value(u)
-        else:
-            lists.setdefault(d.key, {})[d.index] = d.value(u)
-    for key, elems in lists.items():
-        out[f"controller.{key}"] = [elems[i] for i in range(len(elems))]
-    return out
 
 
 def case_scenario(case: Case, kind: str, fidelity: str, sensing: str,
@@ -370,6 +327,31 @@ def tune(kind: str, fidelity: str, sensing: str, *, generations: int = GENERATIO
                   float(res.fun), cases, int(res.nfev) * len(training), provenance)
 
 
+def tune_variants(kind: str, fidelity: str, sensing: str, *,
+                  options: Mapping[str, Any] | None = None, journal: Path | None = None,
+                  say: Callable[[str], None] | None = None, **kw: Any) -> Tuning:
+    """:func:`tune` for each structural variant the controller declares
+    (``ControllerConfig.variants``) unless ``options`` fixes one: each variant is its own
+    search (its own journal, ``NAME.KEY=VALUE.jsonl``) and the lowest training objective is
+    kept (the first on a tie); the provenance lists every variant's objective."""
+    variants = [dict(options)] if options else [dict(v) for v in CONTROLLERS[kind].variants]
+    found = []
+    for v in variants:
+        tag = ".".join(f"{k}={val}" for k, val in sorted(v.items()))
+        j = journal if journal is None or not tag else journal.with_name(
+            f"{journal.stem}.{tag}{journal.suffix}")
+        if len(variants) > 1 and say is not None:
+            say(f"variant {tag or 'as configured'}")
+        found.append(tune(kind, fidelity, sensing, options=v, journal=j, say=say, **kw))
+    best = min(found, key=lambda t: t.objective)
+    if len(found) > 1:
+        best.provenance["variants"] = [
+            {"options": t.provenance["options"], "objective_m": t.objective,
+             "runs_made": t.provenance["runs_made"], "wall_s": t.provenance["wall_s"]}
+            for t in found]
+    return best
+
+
 def evaluate(kind: str, fidelity: str, sensing: str, params: Mapping[str, Any],
              cases: Sequence[Case] = EVALUATION, workers: int = 2, protocol: int = PROTOCOL
              ) -> list[dict[str, Any]]:
@@ -411,9 +393,10 @@ def command(args: Any) -> int:
     options = dict(parse_assignment(o, "--option") for o in (args.option or []))
     check_options(args.kind, options)
     try:
-        result = tune(args.kind, args.fidelity, args.sensing, generations=args.generations,
-                      options=options, seed=args.seed, workers=args.workers,
-                      journal=journal, say=stderr, seeds_per_case=args.seeds_per_case)
+        result = tune_variants(args.kind, args.fidelity, args.sensing,
+                               generations=args.generations, options=options, seed=args.seed,
+                               workers=args.workers, journal=journal, say=stderr,
+                               seeds_per_case=args.seeds_per_case)
     except KeyboardInterrupt:
         print(f"ddh-twin: tuning interrupted; the same command resumes from {journal}",
               file=sys.stderr)

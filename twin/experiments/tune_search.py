@@ -1,5 +1,5 @@
 """The tuner's bookkeeping around scipy's differential evolution (twin/experiments/tune.py):
-the journal a tuning resumes from, and exact racing.
+the search space, the journal a tuning resumes from, and exact racing.
 
 **Racing** (exact early stopping). Differential evolution's selection is greedy and pairwise: a
 generation's trial i replaces population member i when its cost is at most that member's
@@ -24,15 +24,72 @@ import json
 import math
 import threading
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from twin.control import CONTROLLERS
 from twin.control.tuned import setting_key
+from twin.core.config import Tunable
 from twin.core.errors import ConfigError
 from twin.experiments.cases import Case
 
 #: The keys of a journal row's stamp (an absent one: None, as a plain search writes no options).
 STAMP_KEYS = ("setting", "training", "options")
+
+
+@dataclass(frozen=True)
+class Dimension:
+    """One searched number: the config key, its element (lists) and its Tunable."""
+
+    key: str
+    index: int | None
+    tunable: Tunable
+
+    @property
+    def bounds(self) -> tuple[float, float]:
+        t = self.tunable
+        return (math.log10(t.lo), math.log10(t.hi)) if t.scale == "log" else (t.lo, t.hi)
+
+    def value(self, u: float) -> float:
+        return float(10.0 ** u) if self.tunable.scale == "log" else float(u)
+
+    @property
+    def label(self) -> str:
+        return self.key if self.index is None else f"{self.key}[{self.index}]"
+
+
+def dimensions(kind: str) -> list[Dimension]:
+    """The search space of a controller kind (module doc)."""
+    cfg = CONTROLLERS[kind]
+    defaults = cfg().resolve(_nominal())
+    out = []
+    for key, t in cfg.tunables().items():
+        current = getattr(defaults, "lam" if key == "lambda" else key)
+        if isinstance(current, tuple):
+            out += [Dimension(key, i, t) for i in range(len(current))]
+        else:
+            out.append(Dimension(key, None, t))
+    return out
+
+
+def _nominal() -> Any:
+    from twin.physics.params import PlantParams
+    return PlantParams()
+
+
+def decode(dims: Sequence[Dimension], x: Sequence[float]) -> dict[str, Any]:
+    """The typed controller changes of a point of the search space."""
+    out: dict[str, Any] = {}
+    lists: dict[str, dict[int, float]] = {}
+    for d, u in zip(dims, x, strict=True):
+        if d.index is None:
+            out[f"controller.{d.key}"] = d.value(u)
+        else:
+            lists.setdefault(d.key, {})[d.index] = d.value(u)
+    for key, elems in lists.items():
+        out[f"controller.{key}"] = [elems[i] for i in range(len(elems))]
+    return out
 
 
 def journal_stamp(kind: str, fidelity: str, sensing: str, training: Sequence[Case],
