@@ -6,6 +6,8 @@ named, the truth's replay at the noise level, bad requests refused in one line."
 from __future__ import annotations
 
 import math
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -94,23 +96,29 @@ def test_known_parameters_are_recovered_inside_their_intervals() -> None:
     assert val["x"] < 1.2e-3 and val["p_a"] < 0.3
 
 
+COVERAGE_KEYS = ("plant.fluid.bulk_modulus_Pa", "plant.cylinder.damping_N_s_per_m")
+
+
+def _covered(seed: int) -> list[bool]:
+    """One seed of the coverage check: whether each COVERAGE_KEYS interval holds the truth."""
+    true = {k: TRUE[k] for k in COVERAGE_KEYS}
+    log = _log(100 + seed, duration=0.9, true={**true, "plant.cylinder.mass_kg": 100.0})
+    base = _base()
+    keys = calibrate.fit_keys(base, list(COVERAGE_KEYS), {}, log)
+    cal = calibrate.calibrate(log, base, keys, workers=1, intervals=set(COVERAGE_KEYS),
+                              starts=1)
+    got = {e.key: e for e in cal.estimates}
+    return [got[k].covers(true[k]) for k in COVERAGE_KEYS]
+
+
 @pytest.mark.slow
 def test_intervals_are_honest_over_seeds() -> None:
     """Twelve noise seeds, oil stiffness and damping fitted (start pressures as nuisance):
     each parameter's interval holds the truth in at least 10 of 12 (95 % nominal; measured
-    12/12 and 11/12)."""
-    keys_wanted = ["plant.fluid.bulk_modulus_Pa", "plant.cylinder.damping_N_s_per_m"]
-    true = {k: TRUE[k] for k in keys_wanted}
-    hits = {k: 0 for k in keys_wanted}
-    for seed in range(12):
-        log = _log(100 + seed, duration=0.9, true={**true, "plant.cylinder.mass_kg": 100.0})
-        base = _base()
-        keys = calibrate.fit_keys(base, keys_wanted, {}, log)
-        cal = calibrate.calibrate(log, base, keys, workers=2, intervals=set(keys_wanted),
-                                  starts=1)
-        for e in cal.estimates:
-            if e.key in hits and e.covers(true[e.key]):
-                hits[e.key] += 1
+    12/12 and 11/12). The seeds run in two processes (one calibration each at a time)."""
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
+        rows = list(pool.map(_covered, range(12)))
+    hits = dict(zip(COVERAGE_KEYS, np.sum(rows, axis=0).tolist(), strict=True))
     print("coverage", hits)
     assert all(h >= 10 for h in hits.values()), hits
 

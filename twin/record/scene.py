@@ -35,9 +35,6 @@ def _log_geoms(rec: rr.RecordingStream, model: mujoco.MjModel) -> None:
         mat = int(model.geom_matid[g])
         rgba = model.mat_rgba[mat] if mat >= 0 else model.geom_rgba[g]
         color = [int(255 * c) for c in rgba]
-        rec.log(path, rr.Transform3D(translation=model.geom_pos[g],
-                                     quaternion=rr.Quaternion(xyzw=_quat_xyzw(model.geom_quat[g]))),
-                static=True)
         size = model.geom_size[g]
         kind = int(model.geom_type[g])
         prim: rr.Cylinders3D | rr.Capsules3D | rr.Boxes3D
@@ -51,7 +48,8 @@ def _log_geoms(rec: rr.RecordingStream, model: mujoco.MjModel) -> None:
             prim = rr.Boxes3D(half_sizes=[size], colors=[color], fill_mode="solid")
         else:
             continue
-        rec.log(path, prim, static=True)
+        rec.log(path, rr.Transform3D(translation=model.geom_pos[g], quaternion=rr.Quaternion(
+            xyzw=_quat_xyzw(model.geom_quat[g]))), prim, static=True)     # one call per geom
 
 
 def _body_poses(model: mujoco.MjModel, xs: np.ndarray
@@ -189,9 +187,8 @@ def _log_oil(rec: rr.RecordingStream, model: mujoco.MjModel, result: Result, str
         length = np.maximum(hi - lo, 1e-4)
         centers = np.column_stack([np.zeros(n), np.zeros(n), 0.5 * (lo + hi)])
         path = f"world/barrel/oil/{name}"
-        rec.log(path, rr.Transform3D(quaternion=rr.Quaternion(xyzw=_Z_TO_X)), static=True)
-        rec.log(path, rr.Cylinders3D.from_fields(radii=[0.98 * radius], fill_mode="solid"),
-                static=True)
+        rec.log(path, rr.Transform3D(quaternion=rr.Quaternion(xyzw=_Z_TO_X)),
+                rr.Cylinders3D.from_fields(radii=[0.98 * radius], fill_mode="solid"), static=True)
         rec.send_columns(path, indexes=idx, columns=rr.Cylinders3D.columns(
             lengths=length, centers=centers, colors=pressure_colors(result[ch][::stride], scale)))
 
