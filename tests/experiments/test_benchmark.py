@@ -253,6 +253,23 @@ def test_the_tuning_refuses_a_command_more_active_than_the_limit() -> None:
     assert tune.run_case(survive, "pi-ad", "paper", "ideal", {})["cost"] == 0.0
 
 
+def test_the_gains_label_names_the_structure_the_tuning_kept() -> None:
+    """A scorecard says which structural variant its values are: the option's value, or the
+    name of an option switched on; infeasible last; untuned without an entry."""
+    table = {"adrc/paper/ideal": {"params": {"disturbance": "ramp"}, "protocol": 2,
+                                  "objective_m": 3e-6, "options": {"disturbance": "ramp"}},
+             "absmc/paper/realistic": {"params": {}, "protocol": 2, "objective_m": 0.95,
+                                       "options": {"switching": "boundary-layer",
+                                                   "projection": True}},
+             "pid/paper/ideal": {"params": {"kp": 1.0}, "objective_m": 1e-5}}
+    assert benchmark.gains_of("adrc", "paper/ideal", table)[1] == "tuned (protocol 2, ramp)"
+    assert benchmark.gains_of("absmc", "paper/realistic", table)[1] == \
+        "tuned (protocol 2, projection, boundary-layer, infeasible)"
+    assert benchmark.gains_of("pid", "paper/ideal", table) == ({"kp": 1.0},
+                                                               "tuned (protocol 1)")
+    assert benchmark.gains_of("p-ff", "paper/ideal", table) == (None, "untuned")
+
+
 def test_the_benchmark_judges_a_users_controller_beside_a_shipped_one() -> None:
     """The user's P+FF (outside the package, untuned defaults) and p-ff (committed values) on the
     mid-stroke family, paper/ideal: a scorecard each with real numbers."""

@@ -101,9 +101,11 @@ def test_the_tuning_chooses_between_the_declared_structural_variants(tmp_path: P
         "disturbance", "constant")
     assert journal.exists() and (tmp_path / "j.disturbance=ramp.jsonl").exists()
     assert "variant as configured" in said and "variant disturbance=ramp" in said
+    fixed = tmp_path / "fixed.jsonl"
     ramp = tune.tune_variants("adrc", "paper", "ideal", generations=1, seed=3, workers=2,
-                              training=SHORT[:1], options={"disturbance": "ramp"})
-    assert "variants" not in ramp.provenance
+                              training=SHORT[:1], options={"disturbance": "ramp"},
+                              journal=fixed)
+    assert "variants" not in ramp.provenance and fixed.exists()
     assert ramp.objective == found[1]["objective_m"]
 
 

@@ -382,7 +382,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "worst of them counting (default 1: a seed per training plant)")
     tu.add_argument("--option", action="append", metavar="KEY=VALUE",
                     help="fix a structural option for the search and keep it with the tuned "
-                    "values (e.g. switching=boundary-layer, projection=true); repeatable")
+                    "values (e.g. switching=boundary-layer, projection=true); repeatable; "
+                    "without it every structural variant the kind declares is searched and "
+                    "the best kept")
     tu.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                     help="threads (default: the cores)")
     tu.add_argument("--journal", help="the resumable journal (default tune-KIND-F-S.jsonl)")

@@ -168,6 +168,8 @@ class ABSMCConfig(ControllerConfig):
     kind = "absmc"
     colour = (230, 60, 50)
     structural = ("initial_estimates", "switching", "projection")
+    #: a tuning searches the paper's law and the law robustified (boundary layer, projection)
+    variants = ({}, {"switching": "boundary-layer", "projection": True})
     k1: float = num(200.0, "1/s", "backstepping gain of e1 (eq. 14)", 0.0, math.inf,
                     tune=Tunable(1.0, 1e4, "log"))
     k2: float = num(200.0, "1/s", "backstepping gain of e2 (eq. 18)", 0.0, math.inf,

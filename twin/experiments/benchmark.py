@@ -138,14 +138,20 @@ def check_settings(settings: Sequence[str]) -> None:
 def gains_of(kind: str, setting: str, tuned: dict[str, Any]) -> tuple[dict[str, Any] | None,
                                                                      str]:
     """(the values a controller runs with in a setting, how they were found: "untuned" (its
-    defaults), "tuned (protocol N)", with ", infeasible" where no candidate met the tuning's
-    constraints and the least infeasible one was kept)."""
+    defaults), "tuned (protocol N)", with the structural options the tuning kept (their
+    values, or the names of options switched on: "ramp", "boundary-layer, projection") and
+    ", infeasible" where no candidate met the tuning's constraints and the least infeasible
+    one was kept)."""
     fid, _, sens = setting.partition("/")
     entry = tuned.get(setting_key(kind, fid, sens))
     if entry is None:
         return None, "untuned"
+    options = [v if isinstance(v, str) else k
+               for k, v in sorted((entry.get("options") or {}).items()) if v is not False]
+    extra = "".join(f", {o}" for o in options)
     infeasible = ", infeasible" if float(entry.get("objective_m", 0.0)) >= 0.5 else ""
-    return dict(entry["params"]), f"tuned (protocol {entry.get('protocol', 1)}{infeasible})"
+    return dict(entry["params"]), (f"tuned (protocol {entry.get('protocol', 1)}{extra}"
+                                   f"{infeasible})")
 
 
 def noisy(sensing: str) -> bool:
@@ -286,10 +292,11 @@ def scorecard(kind: str, setting: str, rows: Sequence[dict[str, Any]], gains: st
 
 def table(result: dict[str, Any]) -> str:
     """The scorecards as a table (mm, W; one line per controller and setting)."""
-    head = (f"{'setting':17s} {'controller':10s} {'gains':32s} {'RMS med':>9s} {'RMS max':>9s} "
+    w = max([32, *(len(c["gains"]) for c in result["scorecards"])])     # the gains' column
+    head = (f"{'setting':17s} {'controller':10s} {'gains':{w}s} {'RMS med':>9s} {'RMS max':>9s} "
             f"{'seed sd':>8s} {'worst':>8s} {'div':>7s} {'activity':>8s} {'dn/dt':>7s} "
             f"{'at lim':>6s} {'T/rated':>7s} {'copper':>7s} {'E_el':>8s}")
-    lines = [head, f"{'':17s} {'':10s} {'':32s} {'[mm]':>9s} {'[mm]':>9s} {'[mm]':>8s} "
+    lines = [head, f"{'':17s} {'':10s} {'':{w}s} {'[mm]':>9s} {'[mm]':>9s} {'[mm]':>8s} "
              f"{'[mm]':>8s} {'held':>7s} {'x ref':>8s} {'rev/s2':>7s} {'':>6s} {'max':>7s} "
              f"{'[W]':>7s} {'[kJ]':>8s}"]
     for c in sorted(result["scorecards"], key=lambda c: (c["setting"], c["controller"])):
@@ -298,7 +305,7 @@ def table(result: dict[str, Any]) -> str:
         div = f"{c['held_out_diverged'] + c['judged_diverged']}/" \
               f"{c['held_out_runs'] + c['judged_runs']}"
         lines.append(
-            f"{c['setting']:17s} {c['controller']:10s} {c['gains']:32s} "
+            f"{c['setting']:17s} {c['controller']:10s} {c['gains']:{w}s} "
             f"{mm(c['judged_rms_median_m']):>9s} {mm(c['judged_rms_max_m']):>9s} "
             f"{mm(c['judged_rms_seed_sd_max_m']):>8s} {mm(c['judged_worst_abs_error_m']):>8s} "
             f"{div:>7s} {c['activity_ratio_median']:>8.3g} "

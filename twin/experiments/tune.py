@@ -332,12 +332,13 @@ def tune_variants(kind: str, fidelity: str, sensing: str, *,
                   say: Callable[[str], None] | None = None, **kw: Any) -> Tuning:
     """:func:`tune` for each structural variant the controller declares
     (``ControllerConfig.variants``) unless ``options`` fixes one: each variant is its own
-    search (its own journal, ``NAME.KEY=VALUE.jsonl``) and the lowest training objective is
-    kept (the first on a tie); the provenance lists every variant's objective."""
+    search (its own journal, ``NAME.KEY=VALUE.jsonl``; a fixed one keeps ``journal``) and the
+    lowest training objective is kept (the first on a tie); the provenance lists every
+    variant's objective."""
     variants = [dict(options)] if options else [dict(v) for v in CONTROLLERS[kind].variants]
     found = []
     for v in variants:
-        tag = ".".join(f"{k}={val}" for k, val in sorted(v.items()))
+        tag = "" if options else ".".join(f"{k}={val}" for k, val in sorted(v.items()))
         j = journal if journal is None or not tag else journal.with_name(
             f"{journal.stem}.{tag}{journal.suffix}")
         if len(variants) > 1 and say is not None:
