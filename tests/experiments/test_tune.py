@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 import statistics
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -204,18 +205,29 @@ def test_the_committed_tuned_values_meet_their_constraints_when_re_run() -> None
     of the four other seeds, issue 31's overfitting to one noise draw)."""
     table = tuned.read_tuned()
     assert table, "no committed tuned parameters"
+    trainings = {}
     for key, entry in table.items():
-        kind, fidelity, sensing = key.split("/")
         # a tuning is re-run by the protocol it was made by (protocol 1: setpoint not aligned)
         old = entry.get("protocol", 1) == 1
-        training = [cases.Case(c["name"], c["scenario"], {
+        trainings[key] = [cases.Case(c["name"], c["scenario"], {
             **c["changes"], **({"sensing.align_setpoint": False} if old else {})},
             survival_only=c.get("survival_only", False)) for c in entry["training"]]
-        want = cases.PROTOCOL_1_TRAINING if old else tune.training_set(sensing)
+        want = cases.PROTOCOL_1_TRAINING if old else tune.training_set(key.split("/")[2])
         assert [c["name"] for c in entry["training"]] == [c.name for c in want], key
-        protocol = entry.get("protocol", 1)
-        runs = tune.evaluate(kind, fidelity, sensing, entry["params"], training, workers=2,
-                             protocol=protocol)
+    jobs = [(key, case) for key, training in trainings.items() for case in training]
+
+    def rerun(job: tuple[str, cases.Case]) -> dict:     # every setting's cases in one pool
+        key, case = job
+        kind, fidelity, sensing = key.split("/")
+        changes = {f"controller.{k}": v for k, v in table[key]["params"].items()}
+        return tune.run_case(case, kind, fidelity, sensing, changes,
+                             table[key].get("protocol", 1))
+    with ThreadPoolExecutor(2) as pool:
+        done = list(pool.map(rerun, jobs))
+    for key, entry in table.items():
+        kind, fidelity, sensing = key.split("/")
+        training, protocol = trainings[key], entry.get("protocol", 1)
+        runs = [r for (k, _), r in zip(jobs, done, strict=True) if k == key]
         assert all(c["status"] == "ok" for c in runs), (key, runs)
         assert max(c["cost"] for c in entry["training_results"]) == entry["objective_m"], key
         for got, want, case in zip(runs, entry["training_results"], training, strict=True):
