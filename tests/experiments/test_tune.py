@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import statistics
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -175,6 +176,8 @@ def test_the_search_effort_and_the_setting_are_checked() -> None:
         tune.check_setting("pi-ad", "paper", "lab")
     r = run_cli("tune", "pi-ad", "--budget", "5")
     assert r.returncode == 2 and "--budget" in r.stderr
+    r = run_cli("tune", "adrc", "--option", "disturbance=foo", "--journal", os.devnull)
+    assert r.returncode == 2 and "disturbance: got 'foo'" in r.stderr and "tuning" not in r.stdout
 
 
 def test_an_infeasible_candidate_costs_more_than_any_feasible_one() -> None:
@@ -318,6 +321,11 @@ def test_a_structural_option_is_fixed_for_the_search_and_kept(tmp_path: Path) ->
     with pytest.raises(ConfigError, match=r"^--option: got 'kp' for pi-ad; allowed: "
                                           r"feedforward$"):
         tune.check_options("pi-ad", {"kp": 1.0})
+    # a bad value is refused before anything runs, naming the option and what is allowed
+    with pytest.raises(ConfigError, match=r"disturbance: got 'foo'; allowed: constant, ramp$"):
+        tune.check_options("adrc", {"disturbance": "foo"})
+    with pytest.raises(ConfigError, match=r"projection: got 'maybe'; allowed: true or false$"):
+        tune.check_options("absmc", {"projection": "maybe"})
 
 
 def test_several_noise_seeds_per_training_case() -> None:

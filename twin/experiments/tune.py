@@ -70,6 +70,7 @@ from typing import Any
 from twin import scenario
 from twin.control import CONTROLLERS
 from twin.control.tuned import SETTINGS, setting_changes, setting_sized
+from twin.core.config import from_fields
 from twin.core.errors import ConfigError
 from twin.experiments.cases import EVALUATION, TRAINING, Case
 from twin.experiments.tune_search import (  # the search space and its bookkeeping
@@ -230,6 +231,7 @@ def check_options(kind: str, options: Mapping[str, Any]) -> dict[str, Any]:
         if key not in cfg.structural:
             raise ConfigError(f"--option: got {key!r} for {kind}; allowed: "
                               f"{', '.join(cfg.structural) or 'none (no structural options)'}")
+    from_fields(cfg, dict(options), "--option", f" for {kind}")    # the values, before a run
     return {f"controller.{k}": v for k, v in options.items()}
 
 
@@ -384,15 +386,15 @@ def command(args: Any) -> int:
     for path, what in ((journal, "--journal"), (out, "--out")):
         if not path.exists():
             check_writable(path, what)
+    from twin.core.files import parse_assignment
+    options = dict(parse_assignment(o, "--option") for o in (args.option or []))
+    check_options(args.kind, options)
     dims = dimensions(args.kind)
     training = training_set(args.sensing, seeds_per_case=args.seeds_per_case)
     pop, runs = plan(len(dims), len(training), args.generations)
     print(f"tuning {args.kind} for {args.fidelity} fidelity, {args.sensing} sensing: "
           f"{len(dims)} parameters, population {pop}, {args.generations} generations, "
           f"{runs} runs of {len(training)} training cases; journal {journal}")
-    from twin.core.files import parse_assignment
-    options = dict(parse_assignment(o, "--option") for o in (args.option or []))
-    check_options(args.kind, options)
     try:
         result = tune_variants(args.kind, args.fidelity, args.sensing,
                                generations=args.generations, options=options, seed=args.seed,
