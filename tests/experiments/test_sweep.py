@@ -94,7 +94,8 @@ def test_interrupt_and_resume(tmp_path: Path, sig: int) -> None:
     assert 3 <= n_before < 12, n_before
     if sig == signal.SIGINT:
         assert proc.returncode == 130 and "--resume" in err
-    r = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, timeout=300)
+    resume = [*cmd[:cmd.index("--workers") + 1], "2", *cmd[cmd.index("--workers") + 2:]]
+    r = subprocess.run(resume + ["--resume"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     after = out.read_text()
     complete_lines = before[: before.rfind("\n") + 1]     # a torn last line may be dropped
@@ -104,7 +105,7 @@ def test_interrupt_and_resume(tmp_path: Path, sig: int) -> None:
     assert sorted(ids) == list(range(12))                     # every run exactly once
     # and equal to an uninterrupted sweep
     ref = tmp_path / "ref.csv"
-    sweep.execute(sweep.load(f), ref, workers=1, progress=None)
+    sweep.execute(sweep.load(f), ref, workers=2, progress=None)    # the same rows (tested)
     _same(_rows(out), _rows(ref))
 
 
