@@ -106,33 +106,35 @@ def _eso_on_its_own_model(ramp: bool, f0: float, rate: float) -> tuple[float, fl
 def test_the_eso_finds_a_constant_disturbance_on_its_own_model() -> None:
     """f constant: the estimate f_hat reaches f and the error reaches y_d, with either
     disturbance model: every observer pole at exp(-w_o h), so after 60 / (w_o h) samples
-    nothing of the start is left (measured: f_hat to 2.5e-14 (ramp model 2.5e-13) of f, the
-    error 4.9e-12 m (3.6e-12 m); bounds 1e-12 relative and 2e-11 m)."""
-    for ramp in (False, True):
+    nothing of the start is left (measured: f_hat to 2.5e-14 of f (ramp model 2.4e-12), the
+    error 4.9e-12 m (3.7e-12 m), the ramp model's rate 6.1e-13 m/s^2; bounds 1e-13 (1e-11)
+    relative, 2e-11 m and 3e-12 m/s^2)."""
+    for ramp, rel in ((False, 1e-13), (True, 1e-11)):
         f_hat, _, rate, e = _eso_on_its_own_model(ramp, 0.02, 0.0)
-        assert f_hat == pytest.approx(0.02, rel=1e-12) and abs(e) < 2e-11, (ramp, f_hat, e)
-        assert abs(rate) < 1e-11                        # m/s^2 (measured 1.9e-13)
+        assert f_hat == pytest.approx(0.02, rel=rel, abs=0.0) and abs(e) < 2e-11, (ramp, f_hat)
+        assert abs(rate) < 3e-12
 
 
 def test_the_ramp_eso_follows_a_moving_disturbance_the_constant_one_lags() -> None:
     """f = f0 + g t. The constant model's estimate lags f over the last interval the measured x
     has seen (t_k - h/2) by g times its delay, 2 / w_o for two poles at w_o (in discrete time
-    (2 beta / (1 - beta)) h: the analytic value, to 1e-6), and the error settles where x' = 0:
+    (2 beta / (1 - beta)) h: the analytic value, measured to 5e-13; bound 3e-12), and the
+    error settles where x' = 0:
     y_d - x = -lag / w_c - g / w_o^2 (the continuous-time value; measured within 1.1e-3, the
     discretisation's O(w_o h); bound 5e-3). The ramp model (the generalised ESO) estimates f at
-    t_k and its rate g (measured to 6.8e-13 and 2.3e-12 relative; bounds 1e-11), and the
+    t_k and its rate g (measured to 6.8e-13 and 2.3e-12 relative; bounds 3e-12 and 1e-11), and the
     error goes to zero: the law cancels f over the coming period, z2 + h z3 / 2 (measured
-    2.9e-12 m; bound 3e-11 m; with z2 alone it would settle at -g h / (2 w_c), 2e-7 m)."""
+    2.9e-12 m; bound 1e-11 m; with z2 alone it would settle at -g h / (2 w_c), 2e-7 m)."""
     g, f0 = 0.05, 0.02                                  # m/s^2, m/s
     wc, wo, h = 2 * math.pi * 2.0, 2 * math.pi * 6.0, 1e-4
     f_hat, t_k, _, e = _eso_on_its_own_model(False, f0, g)
     beta = math.exp(-wo * h)
     lag = g * 2.0 * beta / (1.0 - beta) * h             # f - f_hat
-    assert f_hat == pytest.approx(f0 + g * (t_k - 0.5 * h) - lag, rel=1e-6)
+    assert f_hat == pytest.approx(f0 + g * (t_k - 0.5 * h) - lag, rel=3e-12, abs=0.0)
     assert e == pytest.approx(-lag / wc - g / wo**2, rel=5e-3)
     f_hat, t_k, rate, e = _eso_on_its_own_model(True, f0, g)
-    assert f_hat == pytest.approx(f0 + g * t_k, rel=1e-11)
-    assert rate == pytest.approx(g, rel=1e-11) and abs(e) < 3e-11
+    assert f_hat == pytest.approx(f0 + g * t_k, rel=3e-12, abs=0.0)
+    assert rate == pytest.approx(g, rel=1e-11, abs=0.0) and abs(e) < 1e-11
 
 
 @pytest.mark.parametrize("disturbance, observer_poles", [("constant", 2), ("ramp", 3)])
@@ -141,8 +143,8 @@ def test_the_linear_adrc_on_its_own_model_has_the_poles_it_is_designed_for(
     """ADRC.linear() closed around the ESO's own plant x' = b0 n (f = 0): by separation the
     loop's eigenvalues are -w_c and the observer's -w_o, two (constant) or three (ramp) times:
     the characteristic polynomial's coefficients are those of (s + w_c)(s + w_o)^k (compared
-    rather than the roots, which a triple root makes ill-conditioned; measured to 5e-15
-    relative; bound 1e-13)."""
+    rather than the roots, which a triple root makes ill-conditioned; measured to 3.1e-15 and
+    5.1e-15 relative; bound 2e-14)."""
     ctl = ADRC(ADRCConfig(bandwidth_Hz=2.0, observer_ratio=3.0, disturbance=disturbance,
                           limit_rpm=3000.0), PlantParams())
     lc = ctl.linear()
@@ -154,7 +156,7 @@ def test_the_linear_adrc_on_its_own_model_has_the_poles_it_is_designed_for(
     got = np.poly(closed)
     want = np.poly(np.array([-ctl.wc] + [-ctl.wo] * observer_poles))
     assert k == observer_poles
-    assert np.allclose(got, want, rtol=1e-13, atol=0.0), (got, want)
+    assert np.allclose(got, want, rtol=2e-14, atol=0.0), (got, want)
 
 
 def test_adrc_runs_and_tracks_with_its_design() -> None:
