@@ -84,14 +84,14 @@ def test_interrupt_and_resume(tmp_path: Path, sig: int) -> None:
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
-        if out.exists() and out.read_text().count("\n") >= 4:        # header + 3 runs
-            break
+        if out.exists() and out.read_text().count("\n") >= 2:        # header + 1 run: 11
+            break                           # runs of margin for a poller starved on a busy machine
         time.sleep(0.05)
     os.kill(proc.pid, sig)
     _, err = proc.communicate(timeout=60)
     before = out.read_text()
     n_before = before.count("\n") - 1
-    assert 3 <= n_before < 12, n_before
+    assert 1 <= n_before < 12, n_before
     if sig == signal.SIGINT:
         assert proc.returncode == 130 and "--resume" in err
     resume = [*cmd[:cmd.index("--workers") + 1], "2", *cmd[cmd.index("--workers") + 2:]]
