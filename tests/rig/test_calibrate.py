@@ -146,7 +146,8 @@ def test_a_parameter_the_log_cannot_see_is_named() -> None:
     base = _base()
     keys = calibrate.fit_keys(base, ["plant.valves.relief_cracking_Pa",
                                      "plant.fluid.bulk_modulus_Pa"], {}, log)
-    cal = calibrate.calibrate(log, base, keys, workers=2, starts=1)
+    cal = calibrate.calibrate(log, base, keys, workers=2, starts=1, intervals={
+        "plant.valves.relief_cracking_Pa", "plant.fluid.bulk_modulus_Pa"})
     relief, beta = cal.estimates[:2]
     assert relief.lo95 is None and relief.hi95 is None and not relief.identified
     assert "NOT IDENTIFIABLE" in calibrate_report.report(cal)

@@ -67,7 +67,7 @@ from twin.scenario.plant_keys import plant_key, plant_value
 #: chi^2 with one degree of freedom at 95 %: the profile's rise that bounds an interval.
 CHI2_95 = 3.841458820694124
 #: How far a profile steps (in units of the Gauss-Newton standard error, then doubling).
-PROFILE_STEPS = (0.5, 1.0, 1.5, 2.0, 3.0, 4.5, 7.0, 11.0)
+PROFILE_STEPS = (1.0, 2.0, 3.0, 4.5, 7.0, 11.0)
 #: The default bounds of a fitted key: this factor below and above its starting value.
 DEFAULT_RANGE = 10.0
 
@@ -369,8 +369,11 @@ class Calibration:
 
 
 def _profile(problem: Problem, u_hat: np.ndarray, i: int, cost: float, scale: float,
-             se: float) -> tuple[float | None, float | None]:
-    """The 95 % interval of parameter i by its profile (module doc), in u."""
+             se: float, slope: np.ndarray | None = None) -> tuple[float | None, float | None]:
+    """The 95 % interval of parameter i by its profile (module doc), in u. ``slope``: how the
+    others' optimum moves with parameter i by Gauss-Newton (cov[:, i] / cov[i, i]); each refit
+    starts from the last one moved along it (a nearer start, fewer evaluations)."""
+    slope = np.zeros(len(u_hat)) if slope is None else np.nan_to_num(slope)
     k = problem.keys[i]
     bound = {-1: math.log(k.lo / k.start), 1: math.log(k.hi / k.start)}
     free = [j for j in range(len(u_hat)) if j != i]
@@ -386,7 +389,7 @@ def _profile(problem: Problem, u_hat: np.ndarray, i: int, cost: float, scale: fl
             if at_bound:
                 ui = bound[side]
             if free:
-                warm, c = _solve(problem, warm, free, {i: ui})
+                warm, c = _solve(problem, warm + slope * (ui - float(warm[i])), free, {i: ui})
             else:
                 u = warm.copy()
                 u[i] = ui
@@ -435,7 +438,8 @@ def calibrate(log: rig_log.RigLog, scn: Any, keys: list[FitKey], drive: str = "s
         value = k.start * math.exp(float(u_hat[i]))
         lo = hi = None
         if reached and (intervals is True or (intervals and k.key in intervals)):
-            lo_u, hi_u = _profile(problem, u_hat, i, cost, widened, float(se[i]))
+            slope = corr[:, i] * se / se[i] if math.isfinite(se[i]) and se[i] > 0 else None
+            lo_u, hi_u = _profile(problem, u_hat, i, cost, widened, float(se[i]), slope)
             lo_u = None if lo_u is None else min(lo_u, float(u_hat[i] - jk[i]))
             hi_u = None if hi_u is None else max(hi_u, float(u_hat[i] + jk[i]))
             lo = None if lo_u is None else k.start * math.exp(lo_u)
