@@ -22,9 +22,15 @@ from twin.experiments import tune
 
 #: The kinds tuned, every one for every setting with the same generations, and the seed.
 KINDS = ("adrc", "pi-ad", "p-ff", "pid", "absmc")
+#: The kinds tuned for the valve-controlled drive (``full-valve``): ABSMC is refused there and
+#: pid has no committed valve values (``ddh-twin tune pid --fidelity full-valve`` makes them).
+VALVE_KINDS = ("adrc", "pi-ad", "p-ff")
 SEED = 1
-SETTINGS = tuple((kind, fidelity, sensing, SEED) for kind in KINDS
-                 for fidelity in ("paper", "full") for sensing in ("ideal", "realistic"))
+SENSINGS = ("ideal", "realistic")
+SETTINGS = (tuple((kind, fidelity, sensing, SEED) for kind in KINDS
+                  for fidelity in ("paper", "full") for sensing in SENSINGS)
+            + tuple((kind, "full-valve", sensing, SEED) for kind in VALVE_KINDS
+                    for sensing in SENSINGS))
 OUT = Path(__file__).resolve().parent.parent / "twin" / "control" / tuned.TUNED_FILE
 
 

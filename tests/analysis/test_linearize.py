@@ -264,3 +264,25 @@ def test_the_realistic_loop_margin_is_where_the_twin_with_its_sensors_starts_to_
             "load.kind": "step", "load.after_N": 200.0, "load.t0_s": 0.05, "duration_s": 3.6})
         growth[factor] = _oscillation_growth(scn)
     assert growth[0.9] < 1e-3 and growth[1.1] > 0.3, growth
+
+
+def test_adrc_loop_linearised_from_its_compiled_law_is_its_continuous_design() -> None:
+    """ADRC is linear at rest (the ESO, no clamp reached; twin.analysis.loop.LINEAR_FORMS, the
+    tuning's loop constraint uses it): its loop from central differences of the compiled law
+    around the twin, at the design's weakest position and the step dt, has the continuous
+    design's gain margin 2 (twin/control/linear.py on ADRC.linear()) within 1.5 % (measured
+    2.0082 against 2.0001: 0.41 %); with the ramp disturbance model at the same bandwidths
+    both analyses call the loop unstable."""
+    from twin.analysis import loop
+    from twin.control import linear
+    from twin.control.adrc import ADRC, ADRCConfig
+    from twin.control.design import design_adrc
+    d = design_adrc(P)
+    x = linear.lowest_frequency_position(P)
+    const = ADRC(ADRCConfig(**d), P)
+    lp = loop.loop(Plant(P, "paper"), const, x)
+    assert lp.stable
+    assert lp.gain_margin == pytest.approx(linear.gain_margin(P, x, const.linear()), rel=0.015)
+    ramp = ADRC(ADRCConfig(**d, disturbance="ramp"), P)
+    assert not loop.loop(Plant(P, "paper"), ramp, x).stable
+    assert not linear.stable(P, x, ramp.linear(), 1.0)

@@ -35,8 +35,9 @@ def test_only_the_position_setpoint_moves_by_the_latency() -> None:
 
 def test_a_tuned_baseline_is_no_longer_held_at_the_delay_floor() -> None:
     """pi-ad* under realistic sensing (one sample of 0.5 ms delay): RMS(y_d') tau = 0.0333 mm
-    without alignment (measured 0.03333), 0.00042 mm with it (its gains as tuned, not
-    retuned); the judged error is the same x(t) - y_d(t) in both."""
+    without alignment (measured 0.03328), 0.00073 mm with it (the committed protocol-2 gains,
+    tuned with alignment on; 0.00042 with protocol 1's); the judged error is the same
+    x(t) - y_d(t) in both."""
     base = scenario.load("simple-sine-f1", ["duration_s=5.0"], controller="pi-ad",
                          sensing="realistic")
     base = scenario.with_changes(base, {"controller.tuned": True})

@@ -115,7 +115,8 @@ def test_racing_takes_the_same_search_in_fewer_runs(tmp_path: Path) -> None:
     """Racing (twin/experiments/tune_search.py) stops a losing candidate's cases once they cost
     more than its target: the same seed with and without it ends on the same parameters,
     objective and best candidate's cases, with the same candidates in every generation (their
-    best J said alike), in fewer runs; a journal of the raced search replays it exactly, and
+    best J said alike), in fewer runs (without it every case of every candidate with a stable
+    loop runs); a journal of the raced search replays it exactly, and
     against a search without racing its cut rows are completed, not trusted."""
     three = (*SHORT, cases.Case("sine F1 0.3 s, leakage", "simple-sine-f1", {
         "duration_s": 0.3, "plant.cylinder.internal_leakage_m3_per_s_Pa": 2e-12}))
@@ -125,13 +126,17 @@ def test_racing_takes_the_same_search_in_fewer_runs(tmp_path: Path) -> None:
     raced = tune.tune("pi-ad", "paper", "ideal", generations=4, seed=5, workers=2,
                       training=three, journal=journal, say=said_raced.append)
     full = tune.tune("pi-ad", "paper", "ideal", generations=4, seed=5, workers=2,
-                     training=three, race=False, say=said_full.append)
+                     training=three, race=False, say=said_full.append,
+                     journal=tmp_path / "full.jsonl")
     assert raced.params == full.params and raced.objective == full.objective
     assert raced.training == full.training
     best = [line.split(",")[0] for line in said_raced]
     assert best == [line.split(",")[0] for line in said_full]         # "generation k: best J"
     made, planned = raced.provenance["runs_made"], full.provenance["runs_made"]
-    assert planned == raced.runs == 32 * 4 * 3
+    assert raced.runs == 32 * 4 * 3
+    stable = [json.loads(line)["loop"]["cost"] == 0.0
+              for line in (tmp_path / "full.jsonl").read_text().splitlines()]
+    assert planned == 3 * sum(stable) and 0 < sum(stable) < 32 * 4  # an unstable loop: no run
     print(f"runs: raced {made}, without racing {planned}")
     assert made < 0.9 * planned
     rows = [json.loads(line) for line in journal.read_text().splitlines()]
@@ -144,7 +149,8 @@ def test_racing_takes_the_same_search_in_fewer_runs(tmp_path: Path) -> None:
                         training=three, journal=journal, race=False)
     assert unraced.params == full.params
     assert unraced.provenance["runs_made"] == sum(
-        sum(c is None for c in r["cases"]) for r in cut)             # only what was cut
+        sum(c is None for c in r["cases"]) for r in cut
+        if r["loop"]["cost"] == 0.0)                   # only what racing cut, nothing unstable
 
 
 def test_a_journal_of_another_training_set_is_refused(tmp_path: Path) -> None:
@@ -344,3 +350,92 @@ def test_several_noise_seeds_per_training_case() -> None:
     assert training_set("ideal", seeds_per_case=3) == training_set("ideal")
     with pytest.raises(ConfigError, match=r"^--seeds-per-case: got 0; allowed: an integer >= 1$"):
         training_set("realistic", seeds_per_case=0)
+
+
+#: pid's protocol-2 values for paper fidelity and realistic sensing before the loop constraint
+#: (committed until 2026-12-21): the benchmark's 120 s run diverged at 116.7 s on 8 of 8 seeds.
+UNSTABLE_PID = {"kp": 983.9068515243056, "ki": 583605.8693269817, "kd": 0.0012710239141089865,
+                "tf_s": 0.0009049396170542035}
+
+
+def _pid_check(sensing: str = "realistic"):
+    from twin.experiments import tune_loop
+    first = tune.training_set(sensing)[0]
+    nominal = cases.Case("nominal", first.scenario, {k: v for k, v in first.changes.items()
+                                                     if not k.startswith("perturb.")})
+    return tune_loop.loop_check("pid", lambda p: tune.case_scenario(
+        nominal, "pid", "paper", sensing, p))
+
+
+def test_a_loop_unstable_at_rest_costs_as_a_divergence_and_runs_no_case(tmp_path: Path
+                                                                        ) -> None:
+    """The loop constraint (twin/experiments/tune_loop.py): the old pid values' loop at rest
+    through the realistic sensors grows at 0.163 1/s with the nominal latency of one sample
+    (its worst of the three positions) and at 0.833 1/s with none (measured), so they cost
+    1 + (1 - 1/(sigma T)) with the worst sigma and T = 10 s, the training cases' length; the
+    committed values' loops are stable; with ideal sensing (no latency) only the nominal loop
+    is checked; ABSMC has no linear form and no check. In a tuning an unstable candidate's
+    journal row carries that cost and no case was run for it."""
+    import math as m
+
+    from twin.analysis import loop
+    from twin.experiments import tune_loop
+    check = _pid_check()
+    assert check is not None and check.check.lags == (1, 0, 2) and len(check.check.parts) == 9
+    assert _pid_check("ideal").check.lags == (0,)                # type: ignore[union-attr]
+    changes = {f"controller.{k}": v for k, v in UNSTABLE_PID.items()}
+    old = check(changes)
+    ctl = assembly.build_controller(check.scn_of(changes))
+    nominal = [m.log(loop.largest_pole(p, loop.controller_part(check.check.plant, ctl, p)))
+               / check.check.period_s for p in check.check.parts[:3]]
+    assert max(nominal) == pytest.approx(0.1629, rel=2e-3)
+    assert old["growth_per_s"] == pytest.approx(0.8329, rel=2e-3)
+    assert old["cost"] == pytest.approx(1.0 + (1.0 - 1.0 / (old["growth_per_s"] * 10.0)),
+                                        rel=1e-12)
+    now = check({f"controller.{k}": v for k, v in tuned.read_tuned()["pid/paper/realistic"]
+                 ["params"].items()})
+    assert now["cost"] == 0.0 and now["growth_per_s"] < 0.0
+    assert tune_loop.loop_check("absmc", lambda p: None) is None
+    journal = tmp_path / "j.jsonl"
+    tune.tune("pid", "paper", "ideal", generations=1, seed=2, workers=2, training=SHORT[:1],
+              journal=journal)
+    rows = [json.loads(line) for line in journal.read_text().splitlines()]
+    unstable = [r for r in rows if r.get("loop", {}).get("cost", 0.0) > 0.0]
+    stable = [r for r in rows if r.get("loop", {}).get("cost", 1.0) == 0.0]
+    assert unstable and stable and len(unstable) + len(stable) == len(rows)
+    for r in unstable:
+        sigma = r["loop"]["growth_per_s"]
+        assert r["cases"] == [None] and r["cost"] == pytest.approx(
+            1.0 + max(0.0, 1.0 - 1.0 / (sigma * 0.3)), rel=1e-12)
+    assert all(r["cases"][0] is not None for r in stable)
+
+
+@pytest.mark.slow
+def test_the_unstable_loop_is_the_long_runs_divergence() -> None:
+    """The old pid values on the benchmark's 120 s clear F1 sine (paper fidelity, realistic
+    sensing): the error's growth between 80-90 s and 100-110 s is the loop's small-signal
+    growth at rest (measured 0.119 1/s against the loop's 0.129-0.163 over the three
+    positions; the bound is 30 %)."""
+    import numpy as np
+
+    from twin.analysis import loop
+    from twin.experiments import tune_loop
+    scn = tune.case_scenario(cases.Case("clear sine F1 120 s", "simple-sine-f1", {
+        **cases.CLEAR_OF_STOPS["simple-sine"], "duration_s": 120.0}),
+        "pid", "paper", "realistic", {f"controller.{k}": v for k, v in UNSTABLE_PID.items()})
+    scn = scenario.with_changes(scn, {"record_every": 100})
+    held: dict = {}
+    out = assembly.run_case(lambda: scn, lambda s, r: held.update(result=r))
+    assert out["status"] == "diverged" and 110.0 < out["diverged_at_s"] < 120.0
+    t, e = held["result"].t, held["result"]["e"]
+
+    def rms(a: float, b: float) -> float:
+        w = (t >= a) & (t < b)
+        return float(np.sqrt(np.mean(e[w] ** 2)))
+    measured = math.log(rms(100.0, 110.0) / rms(80.0, 90.0)) / 20.0
+    at = tune_loop.LoopCheck(scn)
+    ctl = assembly.build_controller(scn)
+    rates = [math.log(loop.largest_pole(part, loop.controller_part(at.plant, ctl, part)))
+             / at.period_s for part in at.parts]
+    print("measured", measured, "loop", rates)
+    assert 0.7 * min(rates) < measured < 1.3 * max(rates)

@@ -32,7 +32,7 @@ from twin.core.errors import ConfigError
 from twin.physics.plant import Plant
 
 #: The controllers whose law is linear at rest (a clamp not reached, no switching).
-LINEAR_FORMS = ("pid", "p-ff", "pi-ad")
+LINEAR_FORMS = ("pid", "p-ff", "pi-ad", "adrc")
 #: How close to the unit circle a pole counts as a neutral (structural) mode.
 NEUTRAL = 1e-9
 
@@ -243,12 +243,18 @@ def sampled_state_matrix(part: PlantPart, ctl: tuple[np.ndarray, ...], g: float 
 AT_ONE = 1e-6
 
 
+def largest_pole(part: PlantPart, ctl: tuple[np.ndarray, ...], g: float = 1.0) -> float:
+    """The largest closed-loop |z| but the neutral modes within AT_ONE of z = 1 (1.0 when no
+    other pole is left) at gain g."""
+    z = np.linalg.eigvals(sampled_state_matrix(part, ctl, g))
+    rest = np.abs(z[np.abs(z - 1.0) > AT_ONE])
+    return float(rest.max()) if rest.size else 1.0
+
+
 def stable_at(part: PlantPart, ctl: tuple[np.ndarray, ...], g: float) -> bool:
     """Every closed-loop pole but those within AT_ONE of z = 1 inside the unit circle (or
     within NEUTRAL of it) at gain g."""
-    z = np.linalg.eigvals(sampled_state_matrix(part, ctl, g))
-    rest = np.abs(z[np.abs(z - 1.0) > AT_ONE])
-    return bool(rest.size == 0 or np.max(rest) <= 1.0 + NEUTRAL)
+    return largest_pole(part, ctl, g) <= 1.0 + NEUTRAL
 
 
 def loop(plant: Plant, controller: Controller, x0_m: float, load_N: float = 0.0,

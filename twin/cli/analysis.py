@@ -153,7 +153,7 @@ def add_analysis_commands(sub: Any) -> None:
     fr.add_argument("--load", type=float, help="load at rest [N] (default 0)")
     fr.add_argument("--output", choices=["x", "v", "p_a", "p_b", "p_l", "x_spool"],
                     help="the Bode output (default x)")
-    fr.add_argument("--controller", help="also the loop of pid, p-ff or pi-ad")
+    fr.add_argument("--controller", help="also the loop of pid, p-ff, pi-ad or adrc")
     fr.add_argument("--tuned", action="store_true", help="the controller's tuned values")
     fr.add_argument("--design", action="store_true", help="--controller p-ff|pi-ad designed by "
                     "its procedure on this plant")

@@ -21,6 +21,8 @@ and the lowest training objective is kept (:func:`tune_variants`).
                                    c_i = 1 + (1 - t_div / T)            when it diverges at t_div
                                    c_i = 0.5 + (the worst broken constraint's excess) / 2
                                    c_i = 2                              when the values are refused
+    J = 1 + max(0, 1 - 1 / (sigma T))    when the loop linearised at rest grows at sigma > 0
+                                         (twin/experiments/tune_loop.py; no case is run)
 
 The constraints every controller meets alike: at a drive limit at most LIMIT_SHARE of the time;
 command activity (the command's total variation) at most ACTIVITY_LIMIT times the reference's
@@ -29,7 +31,10 @@ temperature limit; and, under sensing with latency, the training's latency-misma
 survived (the setpoint aligned to the nominal latency while the sensors lag one sample more or
 less; these cases count only by surviving and meeting the constraints, their RMS being the
 mismatch's own one-sample error, the same for every controller). Any infeasible candidate
-costs more than any feasible one, and the worst case's RMS is minimised.
+costs more than any feasible one, and the worst case's RMS is minimised. A controller with a
+linear form at rest (pid, p-ff, pi-ad, adrc) must also have a stable small-signal loop there,
+through the setting's sensors (twin/experiments/tune_loop.py: a slowly growing mode hides
+under the error for longer than a training case lasts); ABSMC has none.
 
 **Optimiser.** scipy's differential evolution (``best1bin``, mutation 0.5-1, recombination
 0.7, Latin-hypercube start, no gradient polish, ``updating = "deferred"`` so a generation's
@@ -73,6 +78,7 @@ from twin.control.tuned import SETTINGS, setting_changes, setting_sized
 from twin.core.config import from_fields
 from twin.core.errors import ConfigError
 from twin.experiments.cases import EVALUATION, TRAINING, Case
+from twin.experiments.tune_loop import loop_check
 from twin.experiments.tune_search import (  # the search space and its bookkeeping
     Dimension,
     Race,
@@ -258,27 +264,47 @@ def tune(kind: str, fidelity: str, sensing: str, *, generations: int = GENERATIO
     out = open(journal, "a", encoding="utf-8") if journal is not None else None  # noqa: SIM115
     say = say or (lambda s: None)
 
+    nominal = Case("nominal", training[0].scenario, {k: v for k, v in training[0].changes.items()
+                                                     if not k.startswith("perturb.")})
+    stability = loop_check(kind, lambda p: case_scenario(nominal, kind, fidelity, sensing, p))
+
     def cost(x: Sequence[float], bound: float = math.inf) -> float:
         key = json.dumps([float(v) for v in x])
         row = done.get(key)
+        params = {**fixed, **decode(dims, list(x))}
+        lp = (row or {}).get("loop")
+        if stability is not None and (lp is None or lp.get("check") != stability.describe):
+            lp = stability(params)         # a row of another check (or none) is checked anew
+        if lp is not None and lp["cost"] > 0.0:       # an unstable loop: no case is run
+            if row is not None and row.get("loop") == lp:
+                counter["replayed"] += 1
+            else:
+                counter["cut"] += 1
+                write(key, float(lp["cost"]), list(row["cases"]) if row else
+                      [None] * len(training), lp)
+            return float(lp["cost"])
         if row is not None and (row["complete"] or row["cost"] > bound):
             counter["replayed"] += 1
             return float(row["cost"])
-        params = {**fixed, **decode(dims, list(x))}
         worst, cases, complete, runs = worst_of(
             row["cases"] if row else [None] * len(training), racing.order(),
             lambda i: run_case(training[i], kind, fidelity, sensing, params), bound)
         counter["runs"] += runs
         if complete:
-            racing.was_worst(max(range(len(cases)), key=lambda i: cases[i]["cost"]))
+            racing.was_worst(max(range(len(cases)), key=lambda i: float(cases[i]["cost"])))
         else:
             counter["cut"] += 1
-        done[key] = {"cost": worst, "cases": cases, "complete": complete}
+        write(key, worst, cases, lp)
+        return worst
+
+    def write(key: str, worst: float, cases: list[Any], lp: dict[str, Any] | None) -> None:
+        complete = all(c is not None for c in cases)
+        done[key] = {"cost": worst, "cases": cases, "complete": complete, "loop": lp}
         if out is not None:
             out.write(json.dumps({"x": key, "cost": worst, "cases": cases,
-                                  **({} if complete else {"complete": False}), **stamp}) + "\n")
+                                  **({} if complete else {"complete": False}),
+                                  **({"loop": lp} if lp else {}), **stamp}) + "\n")
             out.flush()
-        return worst
 
     start = time.perf_counter()
     generation = [0]
@@ -302,7 +328,8 @@ def tune(kind: str, fidelity: str, sensing: str, *, generations: int = GENERATIO
         if out is not None:
             out.close()
     best = {**fixed, **decode(dims, list(res.x))}
-    cases = done[json.dumps([float(v) for v in res.x])]["cases"]
+    cases = [c if c is not None else run_case(training[i], kind, fidelity, sensing, best)
+             for i, c in enumerate(done[json.dumps([float(v) for v in res.x])]["cases"])]
     provenance = {
         "procedure": (f"scipy differential_evolution best1bin, population {pop} "
                       f"({POPSIZE} x {len(dims)} dimensions), mutation {MUTATION}, recombination "
@@ -316,7 +343,9 @@ def tune(kind: str, fidelity: str, sensing: str, *, generations: int = GENERATIO
                       "1 + (1 - t/T); a run at a drive limit more than "
                       f"{LIMIT_SHARE:.0%} of the time, with a command activity above "
                       f"{ACTIVITY_LIMIT:g} x the reference's or the winding over its limit "
-                      "0.5 + half the worst excess"),
+                      "0.5 + half the worst excess; a loop unstable at rest (linearised, "
+                      "growth sigma) 1 + max(0, 1 - 1/(sigma T)), no case run"),
+        "loop_check": stability.describe if stability else "none (no linear form)",
         "training": [{"name": c.name, "scenario": c.scenario, "changes": dict(c.changes),
                       **({"survival_only": True} if c.survival_only else {})}
                      for c in training],

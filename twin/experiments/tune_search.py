@@ -114,7 +114,7 @@ def read_journal(path: Path | None, stamp: Mapping[str, Any]) -> dict[str, dict[
         try:
             row = json.loads(line)
             entry = {"cost": float(row["cost"]), "cases": row["cases"],
-                     "complete": bool(row.get("complete", True))}
+                     "complete": bool(row.get("complete", True)), "loop": row.get("loop")}
             written_for = {k: row.get(k) for k in STAMP_KEYS}
         except (ValueError, KeyError, TypeError):
             if i == len(lines):
