@@ -66,7 +66,7 @@ from twin.scenario.plant_keys import plant_key, plant_value
 
 #: chi^2 with one degree of freedom at 95 %: the profile's rise that bounds an interval.
 CHI2_95 = 3.841458820694124
-#: How far a profile steps (in units of the Gauss-Newton standard error, then doubling).
+#: How far a profile steps from the estimate, in Gauss-Newton standard errors.
 PROFILE_STEPS = (1.0, 2.0, 3.0, 4.5, 7.0, 11.0)
 #: The default bounds of a fitted key: this factor below and above its starting value.
 DEFAULT_RANGE = 10.0
@@ -380,20 +380,16 @@ def _profile(problem: Problem, u_hat: np.ndarray, i: int, cost: float, scale: fl
     step = se if math.isfinite(se) and se > 1e-6 else 0.05
     ends: dict[int, float | None] = {}
     for side in (-1, 1):
-        prev_u, prev_d = float(u_hat[i]), 0.0
-        warm = u_hat.copy()
+        prev_u, prev_d, warm = float(u_hat[i]), 0.0, u_hat.copy()
         ends[side] = None
         for m in PROFILE_STEPS:
             ui = float(u_hat[i]) + side * m * step
             at_bound = side * (ui - bound[side]) >= 0.0
-            if at_bound:
-                ui = bound[side]
+            ui = bound[side] if at_bound else ui
             if free:
                 warm, c = _solve(problem, warm + slope * (ui - float(warm[i])), free, {i: ui})
-            else:
-                u = warm.copy()
-                u[i] = ui
-                r = problem.residual(u)
+            else:                     # one key: nothing to refit
+                r = problem.residual(np.concatenate((warm[:i], [ui], warm[i + 1:])))
                 c = float(r @ r)
             d = (c - cost) / scale
             if d >= CHI2_95:          # sqrt(d) is about linear in u (a quadratic profile)
