@@ -439,3 +439,18 @@ def test_the_unstable_loop_is_the_long_runs_divergence() -> None:
              / at.period_s for part in at.parts]
     print("measured", measured, "loop", rates)
     assert 0.7 * min(rates) < measured < 1.3 * max(rates)
+
+
+def test_the_reproduction_script_covers_every_committed_tuning() -> None:
+    """scripts/tune_all.py (the one command that re-makes tuned.json) lists every committed
+    entry's setting with the seed the entry was made with, and nothing the file lacks."""
+    import importlib.util
+    path = Path(__file__).resolve().parents[2] / "scripts" / "tune_all.py"
+    spec = importlib.util.spec_from_file_location("tune_all", path)
+    assert spec is not None and spec.loader is not None
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    listed = {tuned.setting_key(k, f, s): seed for k, f, s, seed in script.SETTINGS}
+    committed = tuned.read_tuned()
+    assert set(listed) == set(committed)
+    assert {key: e["seed"] for key, e in committed.items()} == listed
