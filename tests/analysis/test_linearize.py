@@ -270,7 +270,7 @@ def test_adrc_loop_linearised_from_its_compiled_law_is_its_continuous_design() -
     """ADRC is linear at rest (the ESO, no clamp reached; twin.analysis.loop.LINEAR_FORMS, the
     tuning's loop constraint uses it): its loop from central differences of the compiled law
     around the twin, at the design's weakest position and the step dt, has the continuous
-    design's gain margin 2 (twin/control/linear.py on ADRC.linear()) within 1.5 % (measured
+    design's gain margin 2 (twin/control/linear.py on ADRC.linear()) within 1.2 % (measured
     2.0082 against 2.0001: 0.41 %); with the ramp disturbance model at the same bandwidths
     both analyses call the loop unstable."""
     from twin.analysis import loop
@@ -282,7 +282,7 @@ def test_adrc_loop_linearised_from_its_compiled_law_is_its_continuous_design() -
     const = ADRC(ADRCConfig(**d), P)
     lp = loop.loop(Plant(P, "paper"), const, x)
     assert lp.stable
-    assert lp.gain_margin == pytest.approx(linear.gain_margin(P, x, const.linear()), rel=0.015)
+    assert lp.gain_margin == pytest.approx(linear.gain_margin(P, x, const.linear()), rel=0.012)
     ramp = ADRC(ADRCConfig(**d, disturbance="ramp"), P)
     assert not loop.loop(Plant(P, "paper"), ramp, x).stable
     assert not linear.stable(P, x, ramp.linear(), 1.0)

@@ -360,9 +360,7 @@ UNSTABLE_PID = {"kp": 983.9068515243056, "ki": 583605.8693269817, "kd": 0.001271
 
 def _pid_check(sensing: str = "realistic"):
     from twin.experiments import tune_loop
-    first = tune.training_set(sensing)[0]
-    nominal = cases.Case("nominal", first.scenario, {k: v for k, v in first.changes.items()
-                                                     if not k.startswith("perturb.")})
+    nominal = tune.nominal_case(tune.training_set(sensing)[0])
     return tune_loop.loop_check("pid", lambda p: tune.case_scenario(
         nominal, "pid", "paper", sensing, p))
 
@@ -388,8 +386,8 @@ def test_a_loop_unstable_at_rest_costs_as_a_divergence_and_runs_no_case(tmp_path
     ctl = assembly.build_controller(check.scn_of(changes))
     nominal = [m.log(loop.largest_pole(p, loop.controller_part(check.check.plant, ctl, p)))
                / check.check.period_s for p in check.check.parts[:3]]
-    assert max(nominal) == pytest.approx(0.1629, rel=2e-3)
-    assert old["growth_per_s"] == pytest.approx(0.8329, rel=2e-3)
+    assert max(nominal) == pytest.approx(0.162851625, rel=1e-6)    # the same to the last
+    assert old["growth_per_s"] == pytest.approx(0.832905853, rel=1e-6)  # bit on 4.0.1, 4.2.0
     assert old["cost"] == pytest.approx(1.0 + (1.0 - 1.0 / (old["growth_per_s"] * 10.0)),
                                         rel=1e-12)
     now = check({f"controller.{k}": v for k, v in tuned.read_tuned()["pid/paper/realistic"]

@@ -207,12 +207,18 @@ def training_set(sensing: str, base: Sequence[Case] = TRAINING,
     if d == 0 or not base:
         return tuple(base)
     first = base[0]
-    keep = {k: v for k, v in first.changes.items() if not k.startswith("perturb.")}
+    keep = nominal_case(first).changes
     extra = [Case(f"latency {lag} samples, aligned to {d}", first.scenario,
                   {**keep, "sensing.delay_samples": lag, "sensing.assumed_delay_samples": d,
                    "seed": 100 + lag}, survival_only=True)
              for lag in (d + 1, d - 1) if lag >= 0]
     return (*base, *extra)
+
+
+def nominal_case(case: Case) -> Case:
+    """``case`` on the nominal plant: its changes without the perturbations."""
+    return Case("nominal", case.scenario, {k: v for k, v in case.changes.items()
+                                           if not k.startswith("perturb.")})
 
 
 @dataclass
@@ -264,8 +270,7 @@ def tune(kind: str, fidelity: str, sensing: str, *, generations: int = GENERATIO
     out = open(journal, "a", encoding="utf-8") if journal is not None else None  # noqa: SIM115
     say = say or (lambda s: None)
 
-    nominal = Case("nominal", training[0].scenario, {k: v for k, v in training[0].changes.items()
-                                                     if not k.startswith("perturb.")})
+    nominal = nominal_case(training[0])
     stability = loop_check(kind, lambda p: case_scenario(nominal, kind, fidelity, sensing, p))
 
     def cost(x: Sequence[float], bound: float = math.inf) -> float:
