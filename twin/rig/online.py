@@ -84,6 +84,13 @@ class Estimator:
         self.slots = {"x": S_X, "v": S_V, "p_a": S_PA, "p_b": S_PB, "gas": S_GAS, "n": S_N,
                       "z": S_Z}
         self.size = np.array([SIZES[n] for n in names])
+        #: the plant's state slots of s's physical part, and the slide's MuJoCo addresses
+        self._phys = np.array([self.slots[n] for n in names[:-2]], dtype=np.int64)
+        slide = plant.model.joint("slide")
+        self._qadr, self._vadr = int(slide.qposadr[0]), int(slide.dofadr[0])
+        #: per set of measured channels: their indices in s, H and R (update's matrices)
+        self._measure: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._q: dict[int, np.ndarray] = {}       # per sample interval: the diagonal Q dt
         self.spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self.saved = np.zeros(mujoco.mj_stateSize(plant.model, self.spec))
         self.s = np.zeros(len(names))
@@ -98,11 +105,9 @@ class Estimator:
         p, st = self.plant, self.plant.state
         mujoco.mj_setState(p.model, p.data, self.saved, self.spec)
         st[:] = self._state0
-        for i, name in enumerate(self.names[:-2]):
-            st[self.slots[name]] = s[i]
-        slide = p.model.joint("slide")
-        p.data.qpos[int(slide.qposadr[0])] = s[0]
-        p.data.qvel[int(slide.dofadr[0])] = s[1]
+        st[self._phys] = s[:-2]
+        p.data.qpos[self._qadr] = s[0]
+        p.data.qvel[self._vadr] = s[1]
         c = self.c0._replace(c_pump_a=self.c0.c_pump_a * math.exp(s[-2]),
                              c_pump_b=self.c0.c_pump_b * math.exp(s[-1]))
         if c.acc_dynamic:
@@ -110,8 +115,7 @@ class Estimator:
         p.set_coefficients(c, p.mechanics)
 
     def _get(self, theta: np.ndarray) -> np.ndarray:
-        st = self.plant.state
-        return np.concatenate([[float(st[self.slots[n]]) for n in self.names[:-2]], theta])
+        return np.concatenate((self.plant.state[self._phys], theta))
 
     def _save(self) -> None:
         p = self.plant
@@ -149,24 +153,30 @@ class Estimator:
                 F[:, j] = (self._f(e, cmd, load, n_steps) - s1) / h
             self.F = F
         self.k += 1
-        dt = n_steps * self.plant.dt
-        q = (self.cfg.model_error * self.size) ** 2 * dt
-        q[-2:] = self.cfg.theta_walk ** 2 * dt
-        self.P = self.F @ self.P @ self.F.T + np.diag(q)
+        q = self._q.get(n_steps)
+        if q is None:
+            dt = n_steps * self.plant.dt
+            diag = (self.cfg.model_error * self.size) ** 2 * dt
+            diag[-2:] = self.cfg.theta_walk ** 2 * dt
+            q = self._q[n_steps] = np.diag(diag)
+        self.P = self.F @ self.P @ self.F.T + q
         self.s = s1
         self._put(self.s)
         self._save()
 
     def update(self, measured: dict[str, float], t: float) -> None:
         """Correct the estimate by a sample's measured channels (SI); check the alarm."""
-        rows = [(self.names.index(ch), v, self.cfg.noise[ch]) for ch, v in measured.items()
-                if ch in self.names and ch in self.cfg.noise and math.isfinite(v)]
-        if rows:
-            H = np.zeros((len(rows), len(self.s)))
-            for r, (i, _, _) in enumerate(rows):
-                H[r, i] = 1.0
-            R = np.diag([sd * sd for _, _, sd in rows])
-            innov = np.array([v for _, v, _ in rows]) - H @ self.s
+        chans = tuple(ch for ch, v in measured.items()
+                      if ch in self.names and ch in self.cfg.noise and math.isfinite(v))
+        if chans:
+            if chans not in self._measure:
+                idx = np.array([self.names.index(ch) for ch in chans], dtype=np.int64)
+                H = np.zeros((len(chans), len(self.s)))
+                H[np.arange(len(chans)), idx] = 1.0
+                R = np.diag([self.cfg.noise[ch] ** 2 for ch in chans])
+                self._measure[chans] = (idx, H, R)
+            idx, H, R = self._measure[chans]
+            innov = np.array([measured[ch] for ch in chans], dtype=float) - self.s[idx]
             S = H @ self.P @ H.T + R
             K = np.linalg.solve(S, H @ self.P).T
             self.s = self.s + K @ innov
