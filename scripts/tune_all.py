@@ -1,7 +1,8 @@
 """Reproduce the committed tuned parameters (twin/control/tuned.json): every (controller,
 fidelity, sensing) of SETTINGS tuned by the one procedure of twin/experiments/tune.py with its
-generations (the same for every controller, tune.GENERATIONS) and seed, evaluated on the
-held-out cases, merged into the file.
+generations (the same for every controller, tune.GENERATIONS), its noise seeds per training case
+with noisy sensing (tune.SEEDS_PER_CASE) and seed, evaluated on the held-out cases, merged into
+the file.
 
     python scripts/tune_all.py                 # every setting below (hours on 2 cores)
     python scripts/tune_all.py pi-ad/full/ideal --journal-dir /tmp/tune

@@ -223,7 +223,7 @@ def test_a_bad_users_controller_is_one_line(spec: str, message: str) -> None:
 
 
 def test_the_training_set_of_a_setting_with_latency_adds_the_mismatch_cases() -> None:
-    realistic = tune.training_set("realistic")
+    realistic = tune.training_set("realistic", seeds_per_case=1)
     assert len(realistic) == len(cases.TRAINING) + 2 == 8
     extra = realistic[len(cases.TRAINING):]
     assert [c.changes["sensing.delay_samples"] for c in extra] == [2, 0]

@@ -221,7 +221,8 @@ def test_the_committed_tuned_values_meet_their_constraints_when_re_run() -> None
         trainings[key] = [cases.Case(c["name"], c["scenario"], {
             **c["changes"], **({"sensing.align_setpoint": False} if old else {})},
             survival_only=c.get("survival_only", False)) for c in entry["training"]]
-        want = cases.PROTOCOL_1_TRAINING if old else tune.training_set(key.split("/")[2])
+        want = cases.PROTOCOL_1_TRAINING if old else tune.training_set(
+            key.split("/")[2], seeds_per_case=entry.get("seeds_per_case", 1))
         assert [c["name"] for c in entry["training"]] == [c.name for c in want], key
     jobs = [(key, case) for key, training in trainings.items() for case in training]
 
@@ -336,10 +337,15 @@ def test_a_structural_option_is_fixed_for_the_search_and_kept(tmp_path: Path) ->
 
 def test_several_noise_seeds_per_training_case() -> None:
     """--seeds-per-case K: with noisy sensing each training case runs under K seeds (its own
-    s and s + 1000 j), the latency cases once; a noiseless preset is left as it is; 0 refused."""
+    s and s + 1000 j), the latency cases once; a noiseless preset is left as it is; 0 refused.
+    The protocol's default is two."""
     from twin.experiments.cases import TRAINING
-    from twin.experiments.tune import training_set
-    one = training_set("realistic")
+    from twin.experiments.tune import SEEDS_PER_CASE, training_set
+    one = training_set("realistic", seeds_per_case=1)
+    assert SEEDS_PER_CASE == 2 and training_set("realistic") == training_set(
+        "realistic", seeds_per_case=2)
+    assert [c.name for c in training_set("realistic")[:2]] == [
+        f"{TRAINING[0].name}, seed 1", f"{TRAINING[0].name}, seed 1001"]
     three = training_set("realistic", seeds_per_case=3)
     assert len(one) == len(TRAINING) + 2 and len(three) == 3 * len(TRAINING) + 2
     seeds = [c.changes["seed"] for c in three if not c.survival_only]

@@ -6,8 +6,7 @@ named, the truth's replay at the noise level, bad requests refused in one line."
 from __future__ import annotations
 
 import math
-import multiprocessing
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -115,8 +114,9 @@ def _covered(seed: int) -> list[bool]:
 def test_intervals_are_honest_over_seeds() -> None:
     """Twelve noise seeds, oil stiffness and damping fitted (start pressures as nuisance):
     each parameter's interval holds the truth in at least 10 of 12 (95 % nominal; measured
-    12/12 and 11/12). The seeds run in two processes (one calibration each at a time)."""
-    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
+    12/12 and 11/12). The seeds run in two threads (the replays' compiled loop releases the
+    GIL; two spawned processes cost their imports and first loads besides)."""
+    with ThreadPoolExecutor(2) as pool:
         rows = list(pool.map(_covered, range(12)))
     hits = dict(zip(COVERAGE_KEYS, np.sum(rows, axis=0).tolist(), strict=True))
     print("coverage", hits)

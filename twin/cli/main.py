@@ -26,7 +26,7 @@ from twin.core.errors import (
     SweepInterruptedError,
 )
 from twin.experiments import paper
-from twin.experiments.tune import GENERATIONS
+from twin.experiments.tune import GENERATIONS, SEEDS_PER_CASE
 from twin.scenario import assembly
 
 
@@ -377,9 +377,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help=f"generations of the search, the same for every controller (default "
                     f"{GENERATIONS})")
     tu.add_argument("--seed", type=int, default=0, help="the optimiser's seed (default 0)")
-    tu.add_argument("--seeds-per-case", type=int, default=1, metavar="K",
+    tu.add_argument("--seeds-per-case", type=int, default=SEEDS_PER_CASE, metavar="K",
                     help="run each training case under K noise seeds with noisy sensing, the "
-                    "worst of them counting (default 1: a seed per training plant)")
+                    f"worst of them counting (default {SEEDS_PER_CASE}, the protocol's)")
     tu.add_argument("--option", action="append", metavar="KEY=VALUE",
                     help="fix a structural option for the search and keep it with the tuned "
                     "values (e.g. switching=boundary-layer, projection=true); repeatable; "

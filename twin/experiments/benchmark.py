@@ -371,6 +371,7 @@ def picture(result: dict[str, Any], path: Path) -> None:
         ax.set_ylabel("worst judged RMS error [mm]")
         ax.grid(True, which="both", alpha=0.3)
     ax1.set_xscale("log")
+    ax2.set_xlim(-1.0, max(10.0, ax2.get_xlim()[1]))  # a readable axis when none diverged
     from twin.experiments.tune import ACTIVITY_LIMIT
     ax1.axvline(ACTIVITY_LIMIT, color="0.4", ls="--", lw=1.0)
     ax1.annotate(f"the tuning's limit, {ACTIVITY_LIMIT:g}x", (ACTIVITY_LIMIT, 1.0),

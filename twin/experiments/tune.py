@@ -111,6 +111,9 @@ LIMIT_SHARE = 0.05
 ACTIVITY_LIMIT = 3.0
 #: The generations of every tuning (equal search effort).
 GENERATIONS = 12
+#: The protocol's noise seeds per training case with noisy sensing (:func:`training_set`): every
+#: case runs under its own seed s and s + 1000, the worse counting (docs/protocol.md).
+SEEDS_PER_CASE = 2
 #: The version of the protocol a tuning in tuned.json was made by (1: before docs/protocol.md:
 #: setpoint not aligned, training from the end stop, no effort constraint, budgets unequal).
 PROTOCOL = 2
@@ -189,7 +192,7 @@ def plan(n_dims: int, n_cases: int, generations: int) -> tuple[int, int]:
 
 
 def training_set(sensing: str, base: Sequence[Case] = TRAINING,
-                 seeds_per_case: int = 1) -> tuple[Case, ...]:
+                 seeds_per_case: int = SEEDS_PER_CASE) -> tuple[Case, ...]:
     """The training cases of a setting: ``base`` (each run under ``seeds_per_case`` noise seeds
     when the sensing preset is noisy: its own seed s and s + 1000 j for j = 1 .. k - 1; a
     noiseless preset's runs do not depend on a seed) and, when the preset has a latency of d
@@ -250,8 +253,8 @@ def check_options(kind: str, options: Mapping[str, Any]) -> dict[str, Any]:
 def tune(kind: str, fidelity: str, sensing: str, *, generations: int = GENERATIONS,
          seed: int = 0, workers: int = 2, journal: Path | None = None,
          training: Sequence[Case] | None = None, options: Mapping[str, Any] | None = None,
-         say: Callable[[str], None] | None = None, seeds_per_case: int = 1,
-         race: bool = True) -> Tuning:
+         say: Callable[[str], None] | None = None,
+         seeds_per_case: int = SEEDS_PER_CASE, race: bool = True) -> Tuning:
     """Tune ``kind`` for (fidelity, sensing) by the procedure of the module doc, its structural
     ``options`` fixed; ``seeds_per_case`` noise seeds per training case (:func:`training_set`);
     ``race``: stop a losing candidate's cases early (twin/experiments/tune_search.py: exact,
