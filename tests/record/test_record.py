@@ -508,6 +508,23 @@ def test_a_start_transient_does_not_set_the_steady_view() -> None:
     assert record.layout.steady_columns(t, [e], None)[1] == ""
     cols, note = record.layout.steady_columns(t, [e], 1.0)
     assert note and float(cols[0].min()) == float(e[t >= 1.0].min())     # clipped to it
+    holed = e.copy()
+    holed[[5, 40, 9000]] = [np.nan, np.inf, -np.inf]      # not data: they neither set nor clip
+    cols, note = record.layout.steady_columns(t, [holed, ripple], 1.0)
+    late = t >= 1.0
+    lo = min(float(e[late].min()), float(ripple[late].min()))
+    hi = max(float(e[late].max()), float(ripple[late].max()))
+    assert note and float(cols[0][np.isfinite(cols[0])].min()) == lo
+    assert np.isnan(cols[0][5]) and cols[0][40] == hi and cols[0][9000] == holed[9000]
+
+
+def test_a_span_is_that_of_the_finite_values() -> None:
+    """The range a plot and its legend are fitted to: min and max over the finite values of
+    every column (NaN and inf are not data); none without finite values."""
+    span = record.layout._span
+    assert span([np.array([1.0, np.nan, -2.0]), np.array([np.inf, 0.5]), np.zeros(0)]) == (
+        -2.0, 1.0)
+    assert span([np.array([np.nan, np.inf])]) is None and span([]) is None
 
 
 def _stored_layout(path: Path) -> tuple[dict[str, int], dict[str, dict]]:

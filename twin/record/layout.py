@@ -171,10 +171,10 @@ def legend_layout(t: np.ndarray, columns: Sequence[np.ndarray], names: Sequence[
     (LeftTop, None)."""
     t = np.asarray(t, dtype=float)
     vals = [np.asarray(c, dtype=float) for c in columns]
-    finite = np.concatenate([v[np.isfinite(v)] for v in vals]) if vals else np.zeros(0)
-    if t.size < 2 or finite.size == 0:
+    span = _span(vals)
+    if t.size < 2 or span is None:
         return "LeftTop", None
-    d_lo, d_hi = float(finite.min()), float(finite.max())
+    d_lo, d_hi = span
     lo, hi, step = axis_range(d_lo, d_hi, plot_pt[1])
     if not math.isfinite(step):
         return "LeftTop", None
@@ -252,16 +252,29 @@ def steady_columns(t: np.ndarray, columns: Sequence[np.ndarray], settle_s: float
     if settle_s is None or t.size < 2 or not cols or (
             float(t[-1] - t[0]) < SETTLE_RUNS * settle_s):
         return cols, ""
-    late = t >= t[0] + settle_s
-    every = np.concatenate([c[np.isfinite(c)] for c in cols])
-    rest = np.concatenate([c[late & np.isfinite(c)] for c in cols])
-    if every.size == 0 or rest.size == 0:
+    first = int(np.searchsorted(t, t[0] + settle_s, "left"))   # t sorted: the late rows
+    every, rest = _span(cols), _span([c[first:] for c in cols])
+    if every is None or rest is None:
         return cols, ""
-    lo, hi = float(rest.min()), float(rest.max())
-    if not hi > lo or float(every.max() - every.min()) <= TRANSIENT_RATIO * (hi - lo):
+    lo, hi = rest
+    if not hi > lo or every[1] - every[0] <= TRANSIENT_RATIO * (hi - lo):
         return cols, ""
+    late = np.arange(t.size) >= first
     return ([np.where(late, c, np.clip(c, lo, hi)) for c in cols],
             f", first {settle_s:g} s off scale")
+
+
+def _span(columns: Sequence[np.ndarray]) -> tuple[float, float] | None:
+    """(min, max) of the finite values of ``columns``; None when there are none."""
+    lo, hi = math.inf, -math.inf
+    for c in columns:
+        if not c.size:
+            continue
+        ok = np.isfinite(c)
+        f = c if ok.all() else c[ok]
+        if f.size:
+            lo, hi = min(lo, float(f.min())), max(hi, float(f.max()))
+    return (lo, hi) if lo <= hi else None
 
 
 def legend_args(t: np.ndarray | None, columns: Sequence[np.ndarray], names: Sequence[str],
@@ -335,8 +348,8 @@ def blueprint(series: dict[str, list[tuple[str, str, float]]], result: Result, *
               model: mujoco.MjModel | None = None, rated_torque_Nm: float | None = None,
               place_legends: bool = True, stride: int = 1,
               time_range: tuple[float, float] | None = None, has_events: bool = True,
-              extra_panels: Sequence[str] = (), document: str | None = None
-              ) -> rrb.Blueprint:
+              extra_panels: Sequence[str] = (), document: str | None = None,
+              sent_columns: dict[str, list[np.ndarray]] | None = None) -> rrb.Blueprint:
     """The layout stored in the file: the scene and events left, one panel per quantity right
     (the unit in its title), every controller panel and estimate visible (no tabs), side panels
     and time panel collapsed. Each legend is placed where it covers none of ``result``'s data
@@ -347,7 +360,8 @@ def blueprint(series: dict[str, list[tuple[str, str, float]]], result: Result, *
     whether the run has events (their log is shown only then; a layout names only what its
     recording holds). ``extra_panels``: series shown after the position that a run layout
     leaves out (:func:`panel_paths`). ``document``: the title of a text document the
-    recording holds at ``/document``, shown under the scene."""
+    recording holds at ``/document``, shown under the scene. ``sent_columns``: each series
+    entity's columns at those rows where they are already made (the ones sent)."""
     t = result.t[::stride] if place_legends and len(result) > 1 else None
     time_axis = None if time_range is None else whole_time(*time_range)
     columns, plot_pt = run_grid(series, extra_panels)
@@ -355,8 +369,9 @@ def blueprint(series: dict[str, list[tuple[str, str, float]]], result: Result, *
     def legend(path: str, name: str, shown: bool = True,
                extra: Sequence[tuple[str, float]] = ()) -> dict[str, Any]:
         items = series.get(path, [])
-        cols = ([] if t is None else [values(result, ch, slice(None, None, stride)) * f
-                                      for _, ch, f in items]
+        made = None if sent_columns is None else sent_columns.get(path)
+        cols = ([] if t is None else (made if made is not None else [
+            values(result, ch, slice(None, None, stride)) * f for _, ch, f in items])
                 + [np.full(len(t), v) for _, v in extra])
         names = [n for n, *_ in items] + [n for n, _ in extra] if shown else []
         fixed = series_colors(items)

@@ -64,25 +64,28 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
     if diverged is not None and not len(result):
         ev = [(float(diverged_at_s or 0.0), "ERROR", diverged)]
     first = 0
+
+    sent: dict[str, list[np.ndarray]] = {}      # the series' columns, sent and fitted to
+
+    def layout() -> rrb.Blueprint:
+        return blueprint(series, result, scale_bar=scale, model=model,
+                         rated_torque_Nm=rated_torque_Nm, stride=stride, time_range=span,
+                         has_events=bool(ev), extra_panels=extra_panels,
+                         document=document[0] if document else None,
+                         sent_columns=sent if first == 0 else None)
+    later = False                   # the layout sent last, while rerun encodes the data
     if stream is not None and stream.rec is not None:
         rec, series, first = stream.rec, stream.series, stream.sent
-        rec.send_blueprint(blueprint(series, result, scale_bar=scale, model=model,
-                                     rated_torque_Nm=rated_torque_Nm, stride=stride,
-                                     time_range=span, has_events=bool(ev),
-                                     extra_panels=extra_panels,
-                                     document=document[0] if document else None))
+        rec.send_blueprint(layout())
     else:
         rec = rr.RecordingStream(application_id(result), recording_id=recording_id)
         rec.send_recording_name(recording_name(result, metadata))
         series = series_for(result)
-        layout = blueprint(series, result, scale_bar=scale, model=model,
-                           rated_torque_Nm=rated_torque_Nm, stride=stride, time_range=span,
-                           has_events=bool(ev), extra_panels=extra_panels,
-                           document=document[0] if document else None)
-        if sink is None:
-            rec.save(str(path), default_blueprint=layout)
+        if sink is None:            # a file: its default layout, as save(default_blueprint=)
+            rec.save(str(path))
+            later = True
         else:
-            sink(rec, layout)
+            sink(rec, layout())
     meta: dict[str, Any] = {"package_version": twin.__version__,
                             "series_hz": series_hz, "scene_hz": scene_hz}
     _flatten("", metadata, meta)
@@ -95,7 +98,7 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
         idx = [rr.TimeColumn("sim_time", duration=t)]
         if first == 0:
             _series_styles(rec, series)
-        _send_series(rec, result, series, stride, first)
+        _send_series(rec, result, series, stride, first, keep=sent)
         if rated_torque_Nm is not None:
             rec.log("signals/motor/torque_rated", rr.SeriesLines(names=["rated"],
                                                                  colors=[[150, 150, 150]]),
@@ -110,6 +113,8 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
                                                           duration=[e[0] for e in ev])],
                          columns=rr.TextLog.columns(text=[e[2] for e in ev],
                                                     level=[e[1] for e in ev]))
+    if later:
+        rec.send_blueprint(layout(), make_active=False, make_default=True)
     rec.flush()
     rec.disconnect()
     return path
@@ -133,17 +138,21 @@ def series_widths(n: int) -> list[float]:
 
 
 def _send_series(rec: rr.RecordingStream, result: Result,
-                 series: dict[str, list[tuple[str, str, float]]], stride: int, first: int
-                 ) -> None:
-    """The series' samples from result row ``first`` on (every ``stride``-th row)."""
-    rows = np.arange(-(-first // stride) * stride, len(result), stride)
-    if rows.size == 0:
+                 series: dict[str, list[tuple[str, str, float]]], stride: int, first: int,
+                 keep: dict[str, list[np.ndarray]] | None = None) -> None:
+    """The series' samples from result row ``first`` on (every ``stride``-th row); ``keep``:
+    where each entity's columns are put as sent (for the layout's legends to be fitted to)."""
+    rows = slice(-(-first // stride) * stride, len(result), stride)
+    t = result.t[rows]
+    if t.size == 0:
         return
-    idx = [rr.TimeColumn("sim_time", duration=result.t[rows])]
+    idx = [rr.TimeColumn("sim_time", duration=t)]
     for ent, items in series.items():
-        cols = np.column_stack([values(result, ch, rows) * f for _, ch, f in items])
+        cols = [values(result, ch, rows) * f for _, ch, f in items]
+        if keep is not None:
+            keep[ent] = cols
         rec.send_columns(ent, indexes=idx, columns=rr.Scalars.columns(
-            scalars=cols if cols.shape[1] > 1 else cols[:, 0]))
+            scalars=np.column_stack(cols) if len(cols) > 1 else cols[0]))
 
 
 class LiveStream:
