@@ -86,6 +86,8 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
             later = True
         else:
             sink(rec, layout())
+    if len(result) > 0:         # the bulk first: rerun encodes it while the rest is made
+        _send_series(rec, result, series, stride, first, keep=sent)
     meta: dict[str, Any] = {"package_version": twin.__version__,
                             "series_hz": series_hz, "scene_hz": scene_hz}
     _flatten("", metadata, meta)
@@ -98,7 +100,6 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
         idx = [rr.TimeColumn("sim_time", duration=t)]
         if first == 0:
             _series_styles(rec, series)
-        _send_series(rec, result, series, stride, first, keep=sent)
         if rated_torque_Nm is not None:
             rec.log("signals/motor/torque_rated", rr.SeriesLines(names=["rated"],
                                                                  colors=[[150, 150, 150]]),
