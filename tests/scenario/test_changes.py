@@ -10,6 +10,7 @@ from conftest import run_cli
 
 from twin import scenario
 from twin.core.errors import ConfigError
+from twin.core.files import parse_assignment
 from twin.experiments import paper, sweep
 from twin.physics.sensing import PRESETS, SensingParams
 
@@ -56,6 +57,34 @@ def test_relations_are_checked_on_the_changed_scenario() -> None:
     with pytest.raises(ConfigError, match=r"^controller\.k1: got 0"):
         scenario.load("simple-sine-f1", ["controller.k1=0"])
 
+
+@pytest.mark.parametrize(("pair", "key", "values"), [
+    # (a valid final pair whose first key alone breaks the relation with the default of the
+    # second; the SI field it sets, the values)
+    (("plant.cylinder.bore_mm=25", "plant.cylinder.rod_mm=10"), "cylinder",
+     {"bore_m": 0.025, "rod_m": 0.010}),
+    (("plant.thermal.viscosity_40C_mm2_per_s=5", "plant.thermal.viscosity_100C_mm2_per_s=2"),
+     "thermal", {"viscosity_40C_mm2_per_s": 5.0, "viscosity_100C_mm2_per_s": 2.0}),
+    (("plant.accumulator.initial_pressure_bar=3", "plant.accumulator.precharge_bar=2"),
+     "accumulator", {"initial_pressure_Pa": 3e5, "precharge_Pa": 2e5}),
+])
+def test_relations_within_a_plant_section_do_not_depend_on_the_order_of_the_keys(
+        pair: tuple[str, str], key: str, values: dict[str, float]) -> None:
+    """Both orders of a valid pair give the same scenario (a relation of the section was
+    checked after the first key, against the default of the second: bore 25 mm was refused
+    with the default 30 mm rod even when the rod was set to 10 mm next); the first key alone
+    is refused, named as written under plant."""
+    a = scenario.load("simple-sine-f1", [*pair, "duration_s=1"])
+    b = scenario.load("simple-sine-f1", [*pair[::-1], "duration_s=1"])
+    assert a == b
+    section = getattr(a.nominal_plant, key)
+    for name, v in values.items():
+        assert getattr(section, name) == pytest.approx(v, rel=1e-12)
+    with pytest.raises(ConfigError, match=rf"^plant\.{key}\."):
+        scenario.load("simple-sine-f1", [pair[0], "duration_s=1"])
+    typed = scenario.with_changes(scenario.load("simple-sine-f1"),
+                                  dict(parse_assignment(p) for p in pair[::-1]))
+    assert getattr(typed.nominal_plant, key) == section
 
 def test_relations_are_checked_whatever_other_threads_change() -> None:
     """The "checked once, after the changes" state is per thread: a sweep's threads changing

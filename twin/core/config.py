@@ -12,8 +12,9 @@ Variants are made with :func:`dataclasses.replace`, which validates again.
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import MISSING, Field, dataclass, field, fields
+from dataclasses import MISSING, Field, dataclass, field, fields, is_dataclass
 from typing import Any, ClassVar, TypeVar
 
 from twin.core.errors import ConfigError
@@ -179,7 +180,8 @@ class Config:
                 prefix = f"{self.where}." if self.where else ""
                 object.__setattr__(self, f.name, check(f"{prefix}{file_key(f)}",
                                                        getattr(self, f.name)))
-        self.check_relations()
+        if not _DEFERRED.on:
+            self.check_relations()
 
     def check_relations(self) -> None:
         """Constraints between fields; overridden where there are some."""
@@ -192,6 +194,41 @@ class Config:
             out[file_key(f)] = v.as_table() if isinstance(v, Config) else (
                 list(v) if isinstance(v, tuple) else v)
         return out
+
+
+class _Deferred(threading.local):
+    """Per thread (a sweep's runs change their scenarios on several threads at once)."""
+
+    on = False
+
+
+_DEFERRED = _Deferred()
+
+
+def set_relations_deferred(on: bool) -> bool:
+    """While on, a config made on this thread skips its relations between fields (rod below
+    bore, oil thinner at 100 degC than at 40 degC, ...), so that a change of several keys is
+    checked once, on the result, whatever the order the keys came in
+    (:func:`check_relations_of`). Returns the state before."""
+    before = _DEFERRED.on
+    _DEFERRED.on = on
+    return before
+
+
+def check_relations_of(value: Any) -> None:
+    """Every relation between fields in ``value``: each config's nested in it (dataclass
+    fields, mappings and tuples) innermost first, then its own."""
+    if is_dataclass(value) and not isinstance(value, type):
+        for f in fields(value):
+            check_relations_of(getattr(value, f.name))
+        if isinstance(value, Config):
+            value.check_relations()
+    elif isinstance(value, Mapping):
+        for v in value.values():
+            check_relations_of(v)
+    elif isinstance(value, tuple):
+        for v in value:
+            check_relations_of(v)
 
 
 C = TypeVar("C", bound=Config)

@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import functools
 import math
-import threading
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -43,7 +42,17 @@ from typing import Any
 
 from twin.control import CONTROLLERS
 from twin.control.base import ControllerConfig
-from twin.core.config import Config, choice, from_table, integer, nearest, num, text
+from twin.core.config import (
+    Config,
+    check_relations_of,
+    choice,
+    from_table,
+    integer,
+    nearest,
+    num,
+    set_relations_deferred,
+    text,
+)
 from twin.core.errors import ConfigError
 from twin.core.files import parse_assignment, read_toml
 from twin.physics.params import FIDELITIES, PlantParams, with_fidelity
@@ -106,8 +115,6 @@ class Scenario(Config):
     base_dir: Path = Path(".")
 
     def check_relations(self) -> None:
-        if _DEFERRED_STATE.on:      # inside with_changes: checked once, on the final scenario
-            return
         if self.controller.needs_reference and self.reference.kind == "none":
             raise ConfigError(f"reference.kind: got 'none' with controller "
                               f"{self.controller.kind!r}; allowed: "
@@ -183,20 +190,12 @@ class Scenario(Config):
         return smp if smp is not None else self.controller.period_s
 
 
-class _Deferred(threading.local):
-    """Per thread (a sweep's runs change their scenarios on several threads at once)."""
-
-    on = False
-
-
-_DEFERRED_STATE = _Deferred()
-
-
 def set_deferred(on: bool) -> None:
-    """While on, a Scenario skips its relations between keys (the reference within the stroke,
-    the period against dt, ...): a file that is changed before it runs is checked once, after
-    the changes (:func:`load`, :func:`with_changes`, a sweep's ``[set]``). Per thread."""
-    _DEFERRED_STATE.on = on
+    """While on, a Scenario and every config in it skip their relations between keys (the
+    reference within the stroke, the period against dt, rod below bore, ...): a file that is
+    changed before it runs is checked once, after the changes (:func:`load`,
+    :func:`with_changes`, a sweep's ``[set]``). Per thread."""
+    set_relations_deferred(on)
 
 
 @functools.lru_cache(maxsize=64)
@@ -282,15 +281,18 @@ def with_changes(scn: Scenario, changes: Mapping[str, Any]) -> Scenario:
     first = [(k, v) for k, v in rest.items() if k.endswith(".preset") or k in
              ("controller", "reference", "load")]
     ordered = first + grouped + [(k, v) for k, v in rest.items() if (k, v) not in first]
-    outer = _DEFERRED_STATE.on
-    _DEFERRED_STATE.on = True        # relations between keys: once, on the final scenario
-    try:
+    outer = set_relations_deferred(True)     # relations between keys: once, on the result,
+    try:                                     # in whatever order the keys came
         for key, value in ordered:
             scn = _change(scn, key, value)
     finally:
-        _DEFERRED_STATE.on = outer
+        set_relations_deferred(outer)
     if not outer:
-        scn.check_relations()
+        try:
+            check_relations_of(scn.nominal_plant)
+        except ConfigError as err:                 # named by the key as it is written
+            raise ConfigError(f"plant.{err}") from None
+        check_relations_of(scn)
     return scn
 
 
