@@ -13,13 +13,19 @@ In one process, on the same MJCF model, 20 s of the simple sine with F1 (200 000
   always kept), every step recorded into the result arrays, and with the .rrd written;
 * twin, paper fidelity, every step recorded (the paper's case, ``ddh-twin run simple-sine-f1``),
   and end to end as ``ddh-twin paper`` runs it (metrics only);
-* the boom (model/boom.xml, ``boom-lift``, paper fidelity, ABSMC): us per physics step;
-* writing the recording of the 20 s paper case (1 kHz series, 50 Hz scene) alone;
+* the figures issue 32 sets targets for, each as a ratio of two measurements taken
+  alternately (pairs; this 2-core machine's speed drifts by 10-20 % between runs): the twin
+  (full, ABSMC, metrics only) against the bare Python mj_step loop on ddh.xml; a 2 s run end to
+  end against a tenth of the 20 s run; the boom (model/boom.xml, ``boom-lift``, paper fidelity,
+  ABSMC) per physics step against its own bare compiled mj_step; writing the recording of the
+  20 s paper case (1 kHz series, 50 Hz scene) against rerun's own send_columns and save of its
+  series (scripts/bench_record.py's ``rerun_own_write``);
 * the first compile: a fresh process with an empty numba cache running 0.01 s, less the same
   with the cache warm;
 * a Monte-Carlo batch: ``--mc-runs`` samples of the shipped sweep-monte-carlo (ABSMC with
-  projection only) on 2 threads, runs per minute, and five of its runs repeated alone
-  (identical metrics);
+  projection only) on 1 and 2 threads, runs per minute, and five of its runs repeated alone
+  (identical metrics); on 2 threads as a share of the floor bound (2 x 60 s over the run's
+  steps at the paired bare mj_step loop's cost);
 * scipy alternative, for each fidelity: the same plant equations (twin.physics.hydraulics.evaluate,
   twin.physics.motor.rates, Newton's law) and the same ABSMC (eqs. 10-29, continuous in time) as one
   ``solve_ivp`` right-hand side, the way a Python user would write it without this project (no
@@ -42,10 +48,13 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
+from bench_record import rerun_own_write
 from scipy.integrate import solve_ivp
 
 from twin import record, scenario
@@ -111,10 +120,15 @@ def time_boom_floor() -> float:
     return (time.perf_counter() - t0) / n * 1e6
 
 
+#: The result the last :func:`time_recording_write` wrote (for rerun's own cost beside it).
+_last_result: list[Any] = [None]
+
+
 def time_recording_write() -> float:
     """Writing the .rrd of the 20 s paper case at its default rows (1 kHz) and rates."""
     scn = scenario.load(CASE)
     result, _ = assembly.execute(scn)
+    _last_result[0] = result
     model = mujoco.MjModel.from_xml_path(str(model_path()))
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
@@ -122,6 +136,24 @@ def time_recording_write() -> float:
                      metadata=record.scenario_metadata(scn),
                      stability=result.meta.get("stability"))
         return time.perf_counter() - t0
+
+
+def _pairs(first: Callable[[], Any], second: Callable[[], Any], repeats: int
+           ) -> tuple[list[Any], list[Any]]:
+    """``repeats`` measurements of each, alternately (first, second, first, ...), so that a
+    ratio is of two figures taken moments apart on this (shared, 2-core) machine."""
+    a, b = [], []
+    for _ in range(repeats):
+        a.append(first())
+        b.append(second())
+    return a, b
+
+
+def _ratio_text(a: list[float], b: list[float]) -> str:
+    """The ratio of the medians and the spread of the pairs' ratios."""
+    r = [x / y for x, y in zip(a, b, strict=True)]
+    return (f"{statistics.median(a) / statistics.median(b):.2f}x (pairs {min(r):.2f}-"
+            f"{max(r):.2f}x, median {statistics.median(r):.2f}x)")
 
 
 def time_floor_compiled(n_steps: int) -> float:
@@ -139,9 +171,10 @@ def _mj_loop(model_ptr: int, data_ptr: int, n: int) -> None:
         jit.mj_step(model_ptr, data_ptr)
 
 
-def time_twin(fidelity: str, record_every: int | None, rrd: bool = False) -> float:
-    """One 20 s run; record_every None: one row (metrics only)."""
-    scn = scenario.load(CASE, (f"fidelity={fidelity}",))
+def time_twin(fidelity: str, record_every: int | None, rrd: bool = False,
+              duration_s: float = 20.0) -> float:
+    """One run of the case (20 s); record_every None: one row (metrics only)."""
+    scn = scenario.load(CASE, (f"fidelity={fidelity}", f"duration_s={duration_s!r}"))
     n = round(scn.duration_s / scn.dt_s)
     scn = scenario.with_changes(scn, {"record_every": n if record_every is None
                                       else record_every})
@@ -339,16 +372,29 @@ def main() -> None:
     ends = [time_paper_case() for _ in range(args.repeats)]
     print(f"the 20 s paper case end to end as `ddh-twin paper` runs it: median "
           f"{statistics.median(ends):.3f} s (min {min(ends):.3f}, max {max(ends):.3f})")
-    booms = [time_boom() for _ in range(args.repeats)]
+    twin_s, floor_s = _pairs(lambda: time_twin("full", None), lambda: time_floor(n),
+                             args.repeats)
+    print(f"interleaved (twin, floor) pairs: twin full, ABSMC, metrics only "
+          f"{statistics.median(twin_s) / n * 1e6:.2f} us per step, the bare mj_step loop "
+          f"(Python, ddh.xml, timer off) {statistics.median(floor_s) / n * 1e6:.2f} us: "
+          f"{_ratio_text(twin_s, floor_s)}")
+    short_s, long_s = _pairs(lambda: time_twin("full", None, duration_s=2.0),
+                             lambda: time_twin("full", None), args.repeats)
+    print(f"a 2 s run end to end (full, ABSMC, metrics only, set-up included) "
+          f"{statistics.median(short_s) * 1e3:.1f} ms against its steps at the 20 s run's "
+          f"per-step cost {statistics.median(long_s) / 10.0 * 1e3:.1f} ms, interleaved: "
+          f"{_ratio_text(short_s, [t / 10.0 for t in long_s])}")
+    booms, floors = _pairs(time_boom, time_boom_floor, args.repeats)
     us = [w / k * 1e6 for w, k in booms]
-    floors = [time_boom_floor() for _ in range(args.repeats)]
-    boom_floor = statistics.median(floors)
     print(f"boom (boom-lift, ABSMC): {statistics.median(us):.2f} us per physics step "
           f"({min(us):.2f}-{max(us):.2f}), end to end; its own bare mj_step "
-          f"{boom_floor:.2f} us: {statistics.median(us) / boom_floor:.2f}x")
-    writes = [time_recording_write() for _ in range(args.repeats)]
+          f"{statistics.median(floors):.2f} us, interleaved: {_ratio_text(us, floors)}")
+    writes, own = _pairs(time_recording_write, lambda: rerun_own_write(_last_result[0])[0],
+                         args.repeats)
     print(f"writing the 20 s recording (1 kHz series, 50 Hz scene): median "
-          f"{statistics.median(writes):.3f} s (min {min(writes):.3f}, max {max(writes):.3f})")
+          f"{statistics.median(writes):.3f} s (min {min(writes):.3f}, max {max(writes):.3f}); "
+          f"rerun's own send_columns and save of its series right after each "
+          f"{statistics.median(own):.3f} s: {_ratio_text(writes, own)}")
     for fidelity, (rtol, target, d) in matched.items():
         twin_key = "twin paper, ABSMC, every step recorded" if fidelity == "paper" else \
             "twin full, ABSMC, every step recorded"
@@ -368,6 +414,10 @@ def main() -> None:
         print(f"Monte-Carlo of the 20 s case on {workers} thread(s): {rate:.0f} runs per minute; "
               f"five runs repeated alone differ by {worst:.1g} (relative)")
     print(f"Monte-Carlo speed-up, 2 threads over 1: {rates[2] / rates[1]:.2f}x")
+    bound = 2 * 60.0 / (n * statistics.median(floor_s) / n)
+    print(f"Monte-Carlo on 2 threads against the floor bound 2 x 60 s / (steps x the bare "
+          f"mj_step loop's {statistics.median(floor_s) / n * 1e6:.2f} us, interleaved above) = "
+          f"{bound:.0f} runs per minute: {rates[2] / bound:.2f}")
     for dur in (20.0, 100.0):
         rss, arrays = peak_rss_mb(dur)
         print(f"peak memory, {dur:g} s full-fidelity run (rows at 1 kHz): {rss:.0f} MB = "

@@ -216,19 +216,19 @@ def set_relations_deferred(on: bool) -> bool:
 
 
 def check_relations_of(value: Any) -> None:
-    """Every relation between fields in ``value``: each config's nested in it (dataclass
-    fields, mappings and tuples) innermost first, then its own."""
-    if is_dataclass(value) and not isinstance(value, type):
-        for f in fields(value):
-            check_relations_of(getattr(value, f.name))
-        if isinstance(value, Config):
-            value.check_relations()
-    elif isinstance(value, Mapping):
-        for v in value.values():
-            check_relations_of(v)
-    elif isinstance(value, tuple):
-        for v in value:
-            check_relations_of(v)
+    """Every relation between fields in ``value``: of each config nested in it (a field's
+    value, or an item of a field's mapping or tuple) innermost first, then its own."""
+    if not is_dataclass(value) or isinstance(value, type):
+        return
+    for f in fields(value):
+        v = getattr(value, f.name)
+        items = (v.values() if isinstance(v, Mapping) else v if isinstance(v, tuple)
+                 else (v,))
+        for item in items:
+            if is_dataclass(item):
+                check_relations_of(item)
+    if isinstance(value, Config):
+        value.check_relations()
 
 
 C = TypeVar("C", bound=Config)
