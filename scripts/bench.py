@@ -407,17 +407,21 @@ def main() -> None:
     print(f"first compile: a 0.01 s run takes {cold:.1f} s with an empty numba cache, "
           f"{warm:.1f} s with it warm: compiling costs {cold - warm:.1f} s once")
     rates = {}
+    mc_floor: list[float] = []
     for workers in (1, 2):
+        mc_floor += [time_floor(n) for _ in range(2)]      # around the batch, as it ran
         rate, worst = monte_carlo(args.mc_runs if workers == 2 else max(args.mc_runs // 5, 4),
                                   workers)
         rates[workers] = rate
         print(f"Monte-Carlo of the 20 s case on {workers} thread(s): {rate:.0f} runs per minute; "
               f"five runs repeated alone differ by {worst:.1g} (relative)")
     print(f"Monte-Carlo speed-up, 2 threads over 1: {rates[2] / rates[1]:.2f}x")
-    bound = 2 * 60.0 / (n * statistics.median(floor_s) / n)
+    mc_floor += [time_floor(n) for _ in range(2)]
+    bound = 2 * 60.0 / statistics.median(mc_floor)
     print(f"Monte-Carlo on 2 threads against the floor bound 2 x 60 s / (steps x the bare "
-          f"mj_step loop's {statistics.median(floor_s) / n * 1e6:.2f} us, interleaved above) = "
-          f"{bound:.0f} runs per minute: {rates[2] / bound:.2f}")
+          f"mj_step loop's {statistics.median(mc_floor) / n * 1e6:.2f} us, measured before, "
+          f"between and after the batches, {min(mc_floor) / n * 1e6:.2f}-"
+          f"{max(mc_floor) / n * 1e6:.2f}) = {bound:.0f} runs per minute: {rates[2] / bound:.2f}")
     for dur in (20.0, 100.0):
         rss, arrays = peak_rss_mb(dur)
         print(f"peak memory, {dur:g} s full-fidelity run (rows at 1 kHz): {rss:.0f} MB = "
