@@ -144,6 +144,23 @@ def test_a_sweep_refuses_a_run_that_cannot_run_before_any_starts(tmp_path: Path)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
 
 
+def test_a_sweeps_set_and_its_axis_make_a_valid_pair_together(tmp_path: Path) -> None:
+    """[set] bore 25 mm is below the default 30 mm rod on its own; with the axis's rods each run
+    is valid, and is built (the relations are checked on each run's scenario, not on the base
+    with [set] alone); an axis value that breaks the pair is refused naming its run."""
+    f = tmp_path / "s.toml"
+    f.write_text('base = "simple-sine-f1"\n[set]\n"plant.cylinder.bore_mm" = 25\n'
+                 'duration_s = 0.2\n[grid]\n"plant.cylinder.rod_mm" = [10, 20]\n')
+    sw = sweep.load(f)
+    rods = [sw.scenario_of(run).nominal_plant.cylinder.rod_m for run in sw.runs]
+    assert rods == pytest.approx([0.010, 0.020], rel=1e-12)
+    bores = [sw.scenario_of(run).nominal_plant.cylinder.bore_m for run in sw.runs]
+    assert bores == pytest.approx([0.025, 0.025], rel=1e-12)
+    f.write_text(f.read_text().replace("[10, 20]", "[10, 28]"))
+    with pytest.raises(ConfigError, match=r"^run 1 \(plant\.cylinder\.rod_mm = 28\): "
+                                          r"plant\.cylinder\.rod_m: got 0\.028 m"):
+        sweep.load(f)
+
 def test_sensor_presets_have_one_home() -> None:
     """[sensing] preset, --sensing and paper's realistic sensing are the same table; fields
     given beside the preset override it; the preset sets the control period."""

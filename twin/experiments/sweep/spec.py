@@ -90,15 +90,15 @@ def parse(data: dict[str, Any], *, name: str, base_dir: Path) -> Sweep:
     if not isinstance(table, dict):
         raise ConfigError(f"set: got {table!r}; allowed: a table of dotted scenario keys")
     fixed = scenario.flatten(table)
-    scenario.set_deferred(True)
-    try:
+    scenario.set_deferred(True)     # the relations between keys: on each run's scenario (below),
+    try:                            # so [set] and an axis may make a valid pair together
         base_scn = scenario.parse(base_data, name=base_name, base_dir=scn_dir)
+        try:
+            base_scn = scenario.with_changes(base_scn, fixed)
+        except ConfigError as err:                 # name the [set] entry as written
+            raise ConfigError(f"set.{err}") from None
     finally:
         scenario.set_deferred(False)
-    try:
-        base_scn = scenario.with_changes(base_scn, fixed)
-    except ConfigError as err:                     # name the [set] entry as written
-        raise ConfigError(f"set.{err}") from None
     grid = data.get("grid", {})
     if not isinstance(grid, dict):
         raise ConfigError(f"grid: got {grid!r}; allowed: a table of axes")
