@@ -120,22 +120,18 @@ def time_boom_floor() -> float:
     return (time.perf_counter() - t0) / n * 1e6
 
 
-#: The result the last :func:`time_recording_write` wrote (for rerun's own cost beside it).
-_last_result: list[Any] = [None]
-
-
-def time_recording_write() -> float:
-    """Writing the .rrd of the 20 s paper case at its default rows (1 kHz) and rates."""
+def time_recording_write() -> tuple[float, Any]:
+    """(wall [s], the result written): writing the .rrd of a fresh run of the 20 s paper case
+    at its default rows (1 kHz) and rates."""
     scn = scenario.load(CASE)
     result, _ = assembly.execute(scn)
-    _last_result[0] = result
     model = mujoco.MjModel.from_xml_path(str(model_path()))
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         record.write(Path(tmp) / "r.rrd", result, model=model,
                      metadata=record.scenario_metadata(scn),
                      stability=result.meta.get("stability"))
-        return time.perf_counter() - t0
+        return time.perf_counter() - t0, result
 
 
 def _pairs(first: Callable[[], Any], second: Callable[[], Any], repeats: int
@@ -389,8 +385,11 @@ def main() -> None:
     print(f"boom (boom-lift, ABSMC): {statistics.median(us):.2f} us per physics step "
           f"({min(us):.2f}-{max(us):.2f}), end to end; its own bare mj_step "
           f"{statistics.median(floors):.2f} us, interleaved: {_ratio_text(us, floors)}")
-    writes, own = _pairs(time_recording_write, lambda: rerun_own_write(_last_result[0])[0],
-                         args.repeats)
+    writes, own = [], []                 # pairs: each write, then rerun's own of its series
+    for _ in range(args.repeats):
+        wall, written = time_recording_write()
+        writes.append(wall)
+        own.append(rerun_own_write(written)[0])
     print(f"writing the 20 s recording (1 kHz series, 50 Hz scene): median "
           f"{statistics.median(writes):.3f} s (min {min(writes):.3f}, max {max(writes):.3f}); "
           f"rerun's own send_columns and save of its series right after each "

@@ -36,7 +36,7 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -288,12 +288,21 @@ def with_changes(scn: Scenario, changes: Mapping[str, Any]) -> Scenario:
     finally:
         set_relations_deferred(outer)
     if not outer:
-        try:
-            check_relations_of(scn.nominal_plant)
-        except ConfigError as err:                 # named by the key as it is written
-            raise ConfigError(f"plant.{err}") from None
-        check_relations_of(scn)
+        _check_all_relations(scn)
     return scn
+
+
+def _check_all_relations(scn: Scenario) -> None:
+    """The relations of every config in the scenario, then its own; the plant's named under
+    ``plant.`` as the keys are written."""
+    try:
+        check_relations_of(scn.nominal_plant)
+    except ConfigError as err:
+        raise ConfigError(f"plant.{err}") from None
+    for f in fields(scn):
+        if f.name != "nominal_plant":
+            check_relations_of(getattr(scn, f.name))
+    scn.check_relations()
 
 
 def _nest(table: dict[str, Any], path: list[str], value: Any, key: str) -> None:
