@@ -12,6 +12,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pytest
 import rerun as rr
+from conftest import read_component
 from rerun.chunk import RrdReader
 
 from twin import record, scenario
@@ -21,34 +22,6 @@ from twin.physics.plant import model_path
 from twin.scenario import assembly
 
 RERUN_CLI = Path(sys.executable).parent / "rerun"
-
-
-def read_component(path: Path, entity: str, component: str = "Scalars:scalars"):
-    """(t [s], values) of one entity's temporal component on the sim_time timeline."""
-    stream = RrdReader(str(path)).stream().filter(content="/" + entity, is_static=False,
-                                                  components=component)
-    ts, vs = [], []
-    for ch in stream:
-        rb = ch.to_record_batch()
-        if "sim_time" not in rb.schema.names or component not in rb.schema.names:
-            continue
-        t = rb.column("sim_time").cast(pa.int64()).to_numpy(zero_copy_only=False) * 1e-9
-        vals = rb.column(component)
-        lens = pc.list_value_length(vals).to_numpy(zero_copy_only=False)
-        items = pc.list_flatten(vals)
-        inner = 1
-        while pa.types.is_fixed_size_list(items.type):
-            inner *= items.type.list_size
-            items = items.flatten()
-        k = int(lens.max())
-        arr = items.to_numpy(zero_copy_only=False)
-        shape = (len(lens),) + ((k,) if k > 1 else ()) + ((inner,) if inner > 1 else ())
-        ts.append(t)
-        vs.append(arr.reshape(shape))
-    t = np.concatenate(ts)
-    v = np.concatenate(vs)
-    order = np.argsort(t, kind="stable")
-    return t[order], v[order]
 
 
 def entity_paths(path: Path) -> set[str]:

@@ -131,7 +131,7 @@ def test_a_mapping_and_parquet(tmp_path: Path) -> None:
 def test_the_replay_recording_shows_the_log_beside_the_twin(logged: Path, tmp_path: Path) -> None:
     """--rrd: the rig's channels are the recording's "measured" series, beside the twin's in the
     same panel, equal to the log (within the 1 kHz interpolation) at the recorded times."""
-    from test_record import read_component
+    from conftest import read_component
     out = tmp_path / "replay.rrd"
     r = run_cli("replay", str(logged), "--scenario", "simple-sine-f1", "--set",
                 "controller.kind=pi-ad", "--rrd", str(out))

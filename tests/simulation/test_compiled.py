@@ -22,6 +22,7 @@ from twin.control.base import (
     kernel_function,
     velocity_feedforward_rev_per_m,
 )
+from twin.core import jit
 from twin.physics.params import PlantParams
 from twin.physics.plant import Plant
 from twin.physics.signals import load_f1, simple_sine
@@ -282,3 +283,23 @@ def test_the_entry_cache_keys_what_numba_types() -> None:
     assert jit.entry(advance, *args) is first is advance.overloads[sig].entry_point
     with pytest.raises(TypeError):
         jit._type_key(object())
+
+
+def _write_through_borrowed(a: Any, b: Any) -> Any:
+    va, vb = jit.borrowed(a), jit.borrowed(b)
+    va[1] = 5.0
+    vb[1, 2] = 7.0
+    return va.shape[0], vb.shape[1], vb.strides[0], va[0] + vb[0, 1]
+
+
+def test_a_borrowed_view_is_the_array_itself() -> None:
+    """twin.core.jit.borrowed (the compiled loop's arrays without reference counting): the view
+    reads and writes the array's own memory with its shape and strides, 1-D and 2-D, also when
+    the 2-D array is a transposed (non-contiguous) one."""
+    f = jit.njit(_write_through_borrowed)
+    a, b = np.array([1.0, 2.0, 3.0]), np.arange(12.0).reshape(3, 4)
+    assert f(a, b) == (3, 4, 32, 2.0)
+    assert a.tolist() == [1.0, 5.0, 3.0] and b[1, 2] == 7.0
+    t = np.arange(12.0).reshape(4, 3).T
+    assert f(a, t) == (3, 4, 8, 4.0)
+    assert t[1, 2] == 7.0 and t.base is not None

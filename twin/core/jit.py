@@ -33,6 +33,7 @@ import mujoco
 import numba
 import numpy as np
 from numba import types
+from numba.extending import intrinsic
 
 #: True when NUMBA_DISABLE_JIT=1: the decorated functions run as plain Python.
 DISABLED = bool(numba.config.DISABLE_JIT)  # type: ignore[attr-defined]
@@ -113,10 +114,31 @@ else:
 
 
 if DISABLED:
+    def borrowed(a: Any) -> Any:
+        """The array itself: plain Python counts no references."""
+        return a
+
     def pointer(a: Any) -> Any:
         """The array itself: plain Python passes arrays to a controller law."""
         return a
 else:
+    @intrinsic
+    def borrowed(typingctx: Any, a: Any) -> Any:
+        """The array ``a`` as a view that owns no reference (a null meminfo): numba's reference
+        counting then skips it, where it would otherwise pay two atomic operations for each
+        array argument of every call of the step (about 20 a physics step, 0.1-0.2 us). Only
+        for arrays the caller keeps alive for as long as the view is used: a run's arrays,
+        held by the Python caller of the compiled loop."""
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+            src = context.make_array(a)(context, builder, value=args[0])
+            view = context.make_array(a)(context, builder)
+            for field in ("data", "shape", "strides", "itemsize", "nitems"):
+                setattr(view, field, getattr(src, field))
+            view.meminfo = view.meminfo.type(None)      # null: no owner, no counting
+            view.parent = view.parent.type(None)
+            return view._getvalue()
+        return a(a), codegen
+
     @numba.njit(inline="always")
     def pointer(a: Any) -> Any:
         """The array's data pointer, as a controller's cfunc takes it (twin/control/base.py)."""

@@ -28,6 +28,7 @@ import mujoco
 import numpy as np
 
 from twin.core.errors import ConfigError
+from twin.core.jit import njit
 
 
 class BoomGeometry(NamedTuple):
@@ -74,15 +75,14 @@ class BoomGeometry(NamedTuple):
         u = theta + self.alpha - self.beta
         return math.sqrt(self.c**2 + self.d**2 + 2.0 * self.c * self.d * math.cos(u))
 
-    def derivatives(self, theta: Any, xp: Any = math) -> tuple[Any, Any, Any, Any]:
-        """(L, dL/dtheta, d2L/dtheta2, d3L/dtheta3) (module doc) at theta: a float (``xp`` the
-        math module), or an array with ``xp = numpy``."""
+    def derivatives(self, theta: float) -> tuple[float, float, float, float]:
+        """(L, dL/dtheta, d2L/dtheta2, d3L/dtheta3) (module doc) at theta."""
         u = theta + self.alpha - self.beta
         cd = self.c * self.d
-        ln = xp.sqrt(self.c**2 + self.d**2 + 2.0 * cd * xp.cos(u))
-        l1 = -cd * xp.sin(u) / ln
-        l2 = (-cd * xp.cos(u) - l1 * l1) / ln
-        l3 = (cd * xp.sin(u) - 3.0 * l1 * l2) / ln
+        ln = math.sqrt(self.c * self.c + self.d * self.d + 2.0 * cd * math.cos(u))
+        l1 = -cd * math.sin(u) / ln
+        l2 = (-cd * math.cos(u) - l1 * l1) / ln
+        l3 = (cd * math.sin(u) - 3.0 * l1 * l2) / ln
         return ln, l1, l2, l3
 
     def angle(self, length: float) -> float:
@@ -131,25 +131,52 @@ class BoomReference:
 
     def derivatives(self, t: float) -> tuple[float, float, float, float]:
         th, th1, th2, th3 = self.angle_signal.derivatives(t)
-        x, x1, x2, x3 = self._chain(th, th1, th2, th3, math)
-        return x, x1, x2, x3
-
-    def _chain(self, th: Any, th1: Any, th2: Any, th3: Any, xp: Any) -> tuple[Any, ...]:
-        """(x and its first three derivatives) from the angle's, by the chain rule, for floats
-        (``xp = math``) or arrays (``xp = numpy``)."""
-        ln, l1, l2, l3 = self.geometry.derivatives(th, xp)
+        ln, l1, l2, l3 = self.geometry.derivatives(th)
         return (ln - self.geometry.l_min, l1 * th1, l2 * th1 * th1 + l1 * th2,
-                l3 * th1**3 + 3.0 * l2 * th1 * th2 + l1 * th3)
+                l3 * (th1 * th1 * th1) + 3.0 * l2 * th1 * th2 + l1 * th3)
 
     def sample_derivatives(self, times: Any) -> Any:
-        """:meth:`derivatives` at every time, vectorised (the angle signal's own
-        ``sample_derivatives`` and the same chain rule on arrays)."""
+        """:meth:`derivatives` at every time, compiled (:func:`_chain_rule` on the angle
+        signal's own ``sample_derivatives``)."""
         from twin.physics.signals import sample_derivatives
+        g = self.geometry
         ang = sample_derivatives(self.angle_signal, np.asarray(times, dtype=float))
-        return np.column_stack(self._chain(ang[:, 0], ang[:, 1], ang[:, 2], ang[:, 3], np))
+        return _chain_rule(g.c, g.d, g.alpha, g.beta, g.l_min, np.ascontiguousarray(ang), 4)
 
     def sample(self, times: Any) -> Any:
-        return self.sample_derivatives(times)[:, 0].copy()
+        """x(t) alone at every time (the angle signal's ``sample``, then the length)."""
+        from twin.physics.signals import sample
+        g = self.geometry
+        ang = sample(self.angle_signal, np.asarray(times, dtype=float)).reshape(-1, 1)
+        return _chain_rule(g.c, g.d, g.alpha, g.beta, g.l_min, ang, 1)[:, 0]
+
+
+@njit
+def _chain_rule(c: float, d: float, alpha: float, beta: float, l_min: float, ang: Any,
+                n_out: int) -> Any:
+    """The rows of :meth:`BoomReference.derivatives` (their first ``n_out`` columns) from the
+    rows (theta and its first three derivatives) of ``ang`` (its first column alone when
+    ``n_out = 1``): L and its derivatives of :meth:`BoomGeometry.derivatives`, then
+    x = L - L_min, x' = L' th', x'' = L'' th'^2 + L' th'', x''' = L''' th'^3 + 3 L'' th' th''
+    + L' th''', in the scalar path's operations and order, so each row is its call's to the
+    bit."""
+    out = np.empty((ang.shape[0], n_out))
+    cd = c * d
+    for i in range(ang.shape[0]):
+        u = ang[i, 0] + alpha - beta
+        cos_u = math.cos(u)
+        ln = math.sqrt(c * c + d * d + 2.0 * cd * cos_u)
+        out[i, 0] = ln - l_min
+        if n_out > 1:
+            th1, th2, th3 = ang[i, 1], ang[i, 2], ang[i, 3]
+            sin_u = math.sin(u)
+            l1 = -cd * sin_u / ln
+            l2 = (-cd * cos_u - l1 * l1) / ln
+            l3 = (cd * sin_u - 3.0 * l1 * l2) / ln
+            out[i, 1] = l1 * th1
+            out[i, 2] = l2 * th1 * th1 + l1 * th2
+            out[i, 3] = l3 * (th1 * th1 * th1) + 3.0 * l2 * th1 * th2 + l1 * th3
+    return out
 
 
 def hang_payload(model: mujoco.MjModel, data: mujoco.MjData) -> None:
