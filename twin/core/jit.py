@@ -4,6 +4,9 @@ from compiled code.
 One implementation: the circuit, the drive, the plant step and the compiled controllers are plain
 Python functions decorated with :func:`njit`. With ``NUMBA_DISABLE_JIT=1`` numba leaves them as
 they are and the same code runs as Python (the suite runs a case both ways and compares).
+Two things keep the compiled step near MuJoCo's own cost: the step's functions that take the
+coefficient tuples are inlined into the closed loop (:func:`njit_inline`), and the loop's arrays
+are borrowed views that numba does not reference-count (:func:`borrowed`).
 
 ``mj_step`` is MuJoCo's C function from the shared library next to the bindings: compiled code
 calls it by name (numba ``ExternalFunction``, resolved when the code is linked, so the compiled
@@ -71,6 +74,16 @@ def njit(fn: Callable[..., Any]) -> Any:
     """numba.njit with the on-disk cache (``cache=True``), releasing the GIL while it runs
     (``nogil=True``: runs on threads proceed in parallel); the function itself when disabled."""
     return numba.njit(cache=True, nogil=True)(fn)
+
+
+def njit_inline(fn: Callable[..., Any]) -> Any:
+    """:func:`njit` whose body numba inlines into its compiled callers (``inline="always"``),
+    for the step's functions that take the coefficients (the circuit's ~60, the mechanics' ~20)
+    as arguments: called, every call copies them all, a third of the twin's own time per step;
+    inlined, they stay where they are. The price is compile time: the closed loop then holds
+    the whole step (its first compile about 8 s longer, once, cached on disk). Still callable
+    from Python as itself."""
+    return numba.njit(cache=True, nogil=True, inline="always")(fn)
 
 
 def njit_parallel(fn: Callable[..., Any]) -> Any:

@@ -37,7 +37,7 @@ from collections import namedtuple
 from typing import Any, NamedTuple
 
 from twin.core import jit
-from twin.core.jit import njit
+from twin.core.jit import njit, njit_inline
 from twin.physics import energy, hydraulics, motor, valve_drive
 from twin.physics.energy import ENERGY_CHANNELS, N_ENERGY
 from twin.physics.hydraulics import FLOW_NAMES, Circuit, pump_torque_Nm
@@ -119,7 +119,7 @@ def acceleration(m: Mechanics, ctrl: Any, qacc: Any, state: Any, load: float) ->
                   - m.spring * state[S_X] - load + state[S_FSTOP] + state[S_FFRIC]) / m.mass)
 
 
-@njit
+@njit_inline
 def plant_step(m: Mechanics, c: Circuit, dr: Drive, dt: float, qpos: Any, qvel: Any, ctrl: Any,
                qfrc: Any, qacc: Any, site_xpos: Any, sensordata: Any, frictionloss: Any,
                state: Any,
@@ -268,7 +268,7 @@ REC_T, REC_N_CMD, REC_LOAD, REC_YD, REC_E = range(5)
 REC_PLANT, REC_PLANT_NO_REF = 5, 3
 
 
-@njit
+@njit_inline
 def advance(m: Mechanics, c: Circuit, dr: Drive, dt: float, qpos: Any, qvel: Any, ctrl: Any,
             qfrc: Any, qacc: Any, site_xpos: Any, sensordata: Any, frictionloss: Any,
             state: Any, n_cmd: float,

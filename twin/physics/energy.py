@@ -53,7 +53,7 @@ from typing import Any
 
 import numpy as np
 
-from twin.core.jit import njit
+from twin.core.jit import njit, njit_inline
 
 #: Cumulative energies [J] integrated in the step (plant state and row), in this order.
 ENERGY_CHANNELS = (
@@ -98,7 +98,7 @@ def shaft_speed(dr: Any, n0: float, n1: float) -> tuple[float, float]:
     return w_s, dr.friction * 2.0 * math.pi * n0 * w_s
 
 
-@njit
+@njit_inline
 def accumulate(m: Any, c: Any, dr: Any, dt: float, energy: Any, at_e: int, row: Any, at_q: int,
                x: float, v: float, x1: float, v1: float, p_a: float, p_b: float, p_a1: float,
                p_b1: float, p_acc: float, p_acc1: float, n0: float, n1: float, t_m: float,

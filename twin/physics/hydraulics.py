@@ -58,7 +58,7 @@ import math
 from typing import Any, NamedTuple
 
 from twin.core.errors import ConfigError
-from twin.core.jit import njit
+from twin.core.jit import njit, njit_inline
 from twin.physics.params import PlantParams, resolved
 
 #: Port flows reported by :func:`evaluate`, in this order [m^3/s].
@@ -275,7 +275,7 @@ def chamber_valves(c: Circuit, p_a: float, p_b: float, p_low: float) -> tuple[fl
             s_ca, s_cb, s_ra, s_rb)
 
 
-@njit
+@njit_inline
 def evaluate(c: Circuit, x: float, v: float, p_a: float, p_b: float, p_acc: float,
              n: float) -> tuple[float, ...]:
     """Right-hand side of the circuit at one state (p_acc from :func:`accumulator_pressure`).
@@ -322,7 +322,7 @@ def evaluate(c: Circuit, x: float, v: float, p_a: float, p_b: float, p_acc: floa
             q_drain_a, q_drain_b, s_cva, s_cvb, s_rva, s_rvb, k_a, k_b)
 
 
-@njit
+@njit_inline
 def step(c: Circuit, dt: float, x1: float, v1: float, p_a: float, p_b: float, p_acc: float,
          gas: float, s_a: float, s_b: float, n: float, out: Any, at: int
          ) -> tuple[float, float, float, float, float]:
