@@ -38,6 +38,7 @@ for the gains in use and reports it (a warning in the report, never a refusal).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, replace
 from typing import Any
@@ -98,9 +99,12 @@ SPRING_MAX_N_PER_M = 1e4
 LOAD_MAX_N = 2e4
 
 
+@functools.lru_cache(maxsize=64)
 def projection_ranges(params: PlantParams) -> tuple[tuple[float, float], ...]:
     """Ranges for projection, from the envelope above (the robustness envelope of the project:
-    mass 50-200 kg, bulk modulus 0.7-2.1 GPa at the defaults), over the whole stroke.
+    mass 50-200 kg, bulk modulus 0.7-2.1 GPa at the defaults), over the whole stroke. A pure
+    function of the (frozen, hashable) parameters, kept for the last 64 plants: a sweep's
+    runs share their nominal plant, and the 82 evaluations cost about 0.4 ms a run.
 
     tau2 = a2/b does not depend on beta or M, so its range is its range over x and eta; a4 = 1/b
     spans b's range; tau1 = -k/M a4, tau3 = -B/M a4 and tau4 = -F/M a4 follow from the largest

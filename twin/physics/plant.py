@@ -6,6 +6,7 @@ scheme, are coupling.py; the circuit is hydraulics.py, the drive motor.py, the b
 
 from __future__ import annotations
 
+import functools
 import math
 from importlib import resources
 from pathlib import Path
@@ -51,9 +52,16 @@ _WARNINGS = tuple((name, int(getattr(mujoco.mjtWarning, name)))
                   for name in dir(mujoco.mjtWarning) if name.startswith("mjWARN_"))
 
 
+@functools.cache
+def _model_folder() -> Path:
+    """Where the shipped MJCF files are (looked up once: ``importlib.resources`` takes ~0.1 ms
+    a call, and every plant asks)."""
+    return Path(str(resources.files("twin.model")))
+
+
 def model_path(name: str = "ddh.xml") -> Path:
     """Path of a shipped MJCF file (``model/`` in the source tree, ``twin.model`` installed)."""
-    p = Path(str(resources.files("twin.model") / name))
+    p = _model_folder() / name
     if not p.is_file():
         raise ConfigError(f"model: {name} not found in the package (looked at {p})")
     return p
