@@ -6,7 +6,6 @@ scheme, are coupling.py; the circuit is hydraulics.py, the drive motor.py, the b
 
 from __future__ import annotations
 
-import functools
 import math
 from importlib import resources
 from pathlib import Path
@@ -52,16 +51,13 @@ _WARNINGS = tuple((name, int(getattr(mujoco.mjtWarning, name)))
                   for name in dir(mujoco.mjtWarning) if name.startswith("mjWARN_"))
 
 
-@functools.cache
-def _model_folder() -> Path:
-    """Where the shipped MJCF files are (looked up once: ``importlib.resources`` takes ~0.1 ms
-    a call, and every plant asks)."""
-    return Path(str(resources.files("twin.model")))
+#: Where the shipped MJCF files are, looked up once (importlib.resources: ~0.1 ms a call).
+_MODEL_FOLDER = Path(str(resources.files("twin.model")))
 
 
 def model_path(name: str = "ddh.xml") -> Path:
     """Path of a shipped MJCF file (``model/`` in the source tree, ``twin.model`` installed)."""
-    p = _model_folder() / name
+    p = _MODEL_FOLDER / name
     if not p.is_file():
         raise ConfigError(f"model: {name} not found in the package (looked at {p})")
     return p
@@ -146,9 +142,8 @@ class Plant:
         self._advance = jit.entry(advance, *self.hot_args(), 0.0, self._one_load, self._no_ref,
                                   0, 1, 0, self._row, self._one_step, self._one_out, 0, 1,
                                   REC_PLANT_NO_REF)
-        d = self.data
-        self._acceleration = jit.entry(acceleration, self.mechanics, d.ctrl, d.qacc, self.state,
-                                       0.0)
+        self._acceleration = jit.entry(acceleration, self.mechanics, self.data.ctrl,
+                                       self.data.qacc, self.state, 0.0)
 
     def hot_args(self) -> tuple[Any, ...]:
         """The first arguments of :func:`advance` and :func:`plant_step`: the coefficients,
@@ -156,8 +151,7 @@ class Plant:
         d = self.data
         return (self.mechanics, self.circuit, self.drive, self.dt, d.qpos, d.qvel, d.ctrl,
                 d.qfrc_constraint, d.qacc, self._site_xpos, d.sensordata,
-                self.model.dof_frictionloss,
-                self.state)
+                self.model.dof_frictionloss, self.state)
 
     def set_coefficients(self, circuit: Any, mechanics: Any) -> None:
         """Run on with these coefficients (the thermal node's, at the oil's temperature)."""
