@@ -79,10 +79,10 @@ def njit(fn: Callable[..., Any]) -> Any:
 def njit_inline(fn: Callable[..., Any]) -> Any:
     """:func:`njit` whose body numba inlines into its compiled callers (``inline="always"``),
     for the step's functions that take the coefficients (the circuit's ~60, the mechanics' ~20)
-    as arguments: called, every call copies them all, a third of the twin's own time per step;
-    inlined, they stay where they are. The price is compile time: the closed loop then holds
-    the whole step (its first compile about 8 s longer, once, cached on disk). Still callable
-    from Python as itself."""
+    as arguments: called, every call copies them all (measured: the twin's own compiled code
+    37 % of a `full` run called, 19 % inlined); inlined, they stay where they are. The price
+    is compile time: the closed loop then holds the whole step (its first compile about 8 s
+    longer, once, cached on disk). Still callable from Python as itself."""
     return numba.njit(cache=True, nogil=True, inline="always")(fn)
 
 

@@ -60,16 +60,13 @@ def compiled_loop(law: Any, cp: Any, cs: Any, cint: Any, m: Any, c: Any, dr: Any
     estimate q (est[q] = internals column, low, high) counts in est_steps[q] the physics steps it
     is held outside [low, high]. Returns the step reached; status[0] = 1 when the command left
     +-1e9 rev/s (status[1]: the command), 2 when the plant diverged."""
-    # views owning no reference (jit.borrowed): the calls below count none; the caller holds
-    # the arrays
-    qpos, qvel, ctrl, qfrc = jit.borrowed(qpos), jit.borrowed(qvel), jit.borrowed(ctrl), \
-        jit.borrowed(qfrc)
-    qacc, site_xpos, sensordata = jit.borrowed(qacc), jit.borrowed(site_xpos), \
-        jit.borrowed(sensordata)
-    frictionloss, state, loads = jit.borrowed(frictionloss), jit.borrowed(state), \
-        jit.borrowed(loads)
-    yd, row, steps, out = jit.borrowed(yd), jit.borrowed(row), jit.borrowed(steps), \
-        jit.borrowed(out)
+    # views that own no reference (jit.borrowed): numba counts none in the steps below; the
+    # caller holds the arrays for the run
+    qpos, qvel, ctrl = jit.borrowed(qpos), jit.borrowed(qvel), jit.borrowed(ctrl)
+    qfrc, qacc, sensordata = jit.borrowed(qfrc), jit.borrowed(qacc), jit.borrowed(sensordata)
+    site_xpos, frictionloss = jit.borrowed(site_xpos), jit.borrowed(frictionloss)
+    state, loads, yd = jit.borrowed(state), jit.borrowed(loads), jit.borrowed(yd)
+    row, steps, out = jit.borrowed(row), jit.borrowed(steps), jit.borrowed(out)
     k = k0
     i0 = s0 // ctrl_every
     while k < k1:
