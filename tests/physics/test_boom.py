@@ -74,25 +74,24 @@ def test_cylinder_length_follows_the_law_of_cosines() -> None:
 
 
 def test_boom_reference_rows_are_the_chain_rule_at_every_time() -> None:
-    """The boom-angle reference as the cylinder's: its compiled rows (what a run's blocks take)
-    equal the scalar call to the bit at every time (measured: no difference in 2000 times),
-    ``sample`` is their first column, and the three derivatives match central differences of
-    x(t) (rel 8e-7, 5e-6 and 1e-4; measured at most 8.3e-8, 7.6e-7 and 1.0e-5, the
-    differences' own truncation)."""
+    """The boom-angle reference as the cylinder's (twin/physics/boom.py, compiled): x(t) is
+    this file's own law of cosines at the angle theta(t), less L_min, to 7e-16 m over 2000 times
+    (measured 2.2e-16), ``sample`` is exactly the rows' first column, and the three
+    derivatives match central differences of x(t) (rel 2.5e-7, 2.3e-6 and 3e-5; measured at
+    most 8.3e-8, 7.6e-7 and 1.0e-5, the differences' own truncation)."""
     ref = scenario.load("boom-lift").reference.build()
     times = np.linspace(0.0, 20.0, 2000)
     rows = ref.sample_derivatives(times)
-    scalar = np.array([ref.derivatives(float(t)) for t in times])
-    assert np.array_equal(rows, scalar)
+    by_cosines = [_cosine_law(ref.angle_signal(float(t))) - L_MIN for t in times]
+    assert np.max(np.abs(rows[:, 0] - by_cosines)) < 7e-16
     assert np.array_equal(ref.sample(times), rows[:, 0])
-    assert np.array_equal(ref.sample(times), [ref(float(t)) for t in times])
     for t in (1.3, 4.1, 7.7):
         h = 1e-3
         f = [ref(t + k * h) for k in (-2, -1, 0, 1, 2)]
         x1, x2, x3 = ref.derivatives(t)[1:]
-        assert x1 == pytest.approx((f[3] - f[1]) / (2 * h), rel=8e-7)
-        assert x2 == pytest.approx((f[3] - 2 * f[2] + f[1]) / h**2, rel=5e-6)
-        assert x3 == pytest.approx((f[4] - 2 * f[3] + 2 * f[1] - f[0]) / (2 * h**3), rel=1e-4)
+        assert x1 == pytest.approx((f[3] - f[1]) / (2 * h), rel=2.5e-7)
+        assert x2 == pytest.approx((f[3] - 2 * f[2] + f[1]) / h**2, rel=2.3e-6)
+        assert x3 == pytest.approx((f[4] - 2 * f[3] + 2 * f[1] - f[0]) / (2 * h**3), rel=3e-5)
 
 
 def _analytic(theta: float, x: float) -> tuple[float, float]:

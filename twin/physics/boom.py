@@ -72,18 +72,12 @@ class BoomGeometry(NamedTuple):
 
     def length(self, theta: float) -> float:
         """Pin-to-pin length L(theta) [m] (law of cosines)."""
-        u = theta + self.alpha - self.beta
-        return math.sqrt(self.c**2 + self.d**2 + 2.0 * self.c * self.d * math.cos(u))
+        return self.derivatives(theta)[0]
 
     def derivatives(self, theta: float) -> tuple[float, float, float, float]:
         """(L, dL/dtheta, d2L/dtheta2, d3L/dtheta3) (module doc) at theta."""
-        u = theta + self.alpha - self.beta
-        cd = self.c * self.d
-        ln = math.sqrt(self.c * self.c + self.d * self.d + 2.0 * cd * math.cos(u))
-        l1 = -cd * math.sin(u) / ln
-        l2 = (-cd * math.cos(u) - l1 * l1) / ln
-        l3 = (cd * math.sin(u) - 3.0 * l1 * l2) / ln
-        return ln, l1, l2, l3
+        ln, l1, l2, l3 = _lengths(self.c, self.d, theta + self.alpha - self.beta)
+        return float(ln), float(l1), float(l2), float(l3)
 
     def angle(self, length: float) -> float:
         """The boom angle theta [rad] at which the cylinder is ``length`` long."""
@@ -130,14 +124,13 @@ class BoomReference:
         return self.derivatives(t)[0]
 
     def derivatives(self, t: float) -> tuple[float, float, float, float]:
-        th, th1, th2, th3 = self.angle_signal.derivatives(t)
-        ln, l1, l2, l3 = self.geometry.derivatives(th)
-        return (ln - self.geometry.l_min, l1 * th1, l2 * th1 * th1 + l1 * th2,
-                l3 * (th1 * th1 * th1) + 3.0 * l2 * th1 * th2 + l1 * th3)
+        """(x, x', x'', x''') at t: :meth:`sample_derivatives` at that one time."""
+        x, x1, x2, x3 = self.sample_derivatives(np.array([float(t)]))[0]
+        return float(x), float(x1), float(x2), float(x3)
 
     def sample_derivatives(self, times: Any) -> Any:
-        """:meth:`derivatives` at every time, compiled (:func:`_chain_rule` on the angle
-        signal's own ``sample_derivatives``)."""
+        """(x, x', x'', x''') at every time (:func:`_chain_rule` on the angle signal's own
+        ``sample_derivatives``)."""
         from twin.physics.signals import sample_derivatives
         g = self.geometry
         ang = sample_derivatives(self.angle_signal, np.asarray(times, dtype=float))
@@ -152,27 +145,32 @@ class BoomReference:
 
 
 @njit
+def _lengths(c: float, d: float, u: float) -> tuple[float, float, float, float]:
+    """(L, L', L'', L''') of the module doc at u = theta + alpha - beta: L^2 = c^2 + d^2 +
+    2 c d cos u, L' = -c d sin u / L, L'' = (-c d cos u - L'^2) / L,
+    L''' = (c d sin u - 3 L' L'') / L."""
+    cd = c * d
+    cos_u, sin_u = math.cos(u), math.sin(u)
+    ln = math.sqrt(c * c + d * d + 2.0 * cd * cos_u)
+    l1 = -cd * sin_u / ln
+    l2 = (-cd * cos_u - l1 * l1) / ln
+    l3 = (cd * sin_u - 3.0 * l1 * l2) / ln
+    return ln, l1, l2, l3
+
+
+@njit
 def _chain_rule(c: float, d: float, alpha: float, beta: float, l_min: float, ang: Any,
                 n_out: int) -> Any:
-    """The rows of :meth:`BoomReference.derivatives` (their first ``n_out`` columns) from the
-    rows (theta and its first three derivatives) of ``ang`` (its first column alone when
-    ``n_out = 1``): L and its derivatives of :meth:`BoomGeometry.derivatives`, then
-    x = L - L_min, x' = L' th', x'' = L'' th'^2 + L' th'', x''' = L''' th'^3 + 3 L'' th' th''
-    + L' th''', in the scalar path's operations and order, so each row is its call's to the
-    bit."""
+    """The first ``n_out`` of (x, x', x'', x''') at every row of ``ang`` (theta and its first
+    three derivatives; its first column alone when ``n_out = 1``), by the chain rule through
+    :func:`_lengths`: x = L - L_min, x' = L' th', x'' = L'' th'^2 + L' th'',
+    x''' = L''' th'^3 + 3 L'' th' th'' + L' th'''."""
     out = np.empty((ang.shape[0], n_out))
-    cd = c * d
     for i in range(ang.shape[0]):
-        u = ang[i, 0] + alpha - beta
-        cos_u = math.cos(u)
-        ln = math.sqrt(c * c + d * d + 2.0 * cd * cos_u)
+        ln, l1, l2, l3 = _lengths(c, d, ang[i, 0] + alpha - beta)
         out[i, 0] = ln - l_min
         if n_out > 1:
             th1, th2, th3 = ang[i, 1], ang[i, 2], ang[i, 3]
-            sin_u = math.sin(u)
-            l1 = -cd * sin_u / ln
-            l2 = (-cd * cos_u - l1 * l1) / ln
-            l3 = (cd * sin_u - 3.0 * l1 * l2) / ln
             out[i, 1] = l1 * th1
             out[i, 2] = l2 * th1 * th1 + l1 * th2
             out[i, 3] = l3 * (th1 * th1 * th1) + 3.0 * l2 * th1 * th2 + l1 * th3
