@@ -104,6 +104,31 @@ def test_events_and_metadata(run_and_recording) -> None:
     assert any("end stop" in t for t in texts)        # the sine starts on the retracted stop
 
 
+def _meta(path: Path) -> dict[str, list[object]]:
+    out: dict[str, list[object]] = {}
+    for ch in RrdReader(str(path)).stream().filter(content="/meta"):
+        rb = ch.to_record_batch()
+        out.update({n: pc.list_flatten(rb.column(n)).to_pylist() for n in rb.schema.names
+                    if "RowId" not in n})
+    return out
+
+
+def test_a_metadata_key_keeps_its_value_whatever_an_earlier_recording_held(
+        run_and_recording, tmp_path: Path) -> None:
+    """Recordings written one after another in one process (a sweep's, the paper's figures)
+    each keep every metadata value, also where an earlier one held another type for the same
+    key (a sensor's sample period: none without a sensor model, a float with one)."""
+    result, _ = run_and_recording
+    model = mujoco.MjModel.from_xml_path(str(model_path()))
+    for i, period in enumerate((None, 0.0005, "none", 7)):
+        out = tmp_path / f"{i}.rrd"
+        record.write(out, result, model=model, series_hz=50.0,
+                     metadata={"sensing": {"sample_period_s": period}, "duration_s": 0.5})
+        meta = _meta(out)
+        assert meta["sensing.sample_period_s"] == ["none" if period is None else period]
+        assert meta["duration_s"] == [0.5]
+
+
 def test_rerun_verify_passes(run_and_recording) -> None:
     _, path = run_and_recording
     r = subprocess.run([str(RERUN_CLI), "rrd", "verify", str(path)], capture_output=True,

@@ -10,6 +10,7 @@ from typing import Any
 
 import mujoco
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
@@ -91,7 +92,9 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
     meta: dict[str, Any] = {"package_version": twin.__version__,
                             "series_hz": series_hz, "scene_hz": scene_hz}
     _flatten("", metadata, meta)
-    rec.log("meta", rr.AnyValues(**meta), static=True)
+    # each value an array of its own type: rerun's per-process type registry would drop a key
+    # whose earlier recording in this process had another type (none there, a float here)
+    rec.log("meta", rr.AnyValues(**{k: pa.array([v]) for k, v in meta.items()}), static=True)
     if document is not None:
         rec.log("document", rr.TextDocument(document[1], media_type=rr.MediaType.MARKDOWN),
                 static=True)
