@@ -129,9 +129,10 @@ def axis_range(lo: float, hi: float, plot_h_pt: float) -> tuple[float, float, fl
         k += 1
 
 
-def _free(window: np.ndarray, box: tuple[float, float, float, float]) -> bool:
+def _free(window: Sequence[np.ndarray], box: tuple[float, float, float, float]) -> bool:
+    """Whether no sample of the ``window``'s columns lies inside the box's y extent."""
     eps = 1e-9 * max(abs(box[3] - box[2]), 1e-300)
-    return not np.any((window > box[2] + eps) & (window < box[3] - eps))
+    return not any(np.any((w > box[2] + eps) & (w < box[3] - eps)) for w in window)
 
 
 def legend_size(names: Sequence[str], plot_pt: tuple[float, float] = RUN_PLOT_PT
@@ -186,19 +187,19 @@ def legend_layout(t: np.ndarray, columns: Sequence[np.ndarray], names: Sequence[
     for corner in _CORNERS:
         t_a, t_b, y_a, y_b = legend_box(t0, t1, (lo, hi), names, corner, plot_pt)
         i_a, i_b = np.searchsorted(t, t_a, "left"), np.searchsorted(t, t_b, "right")
-        window = np.concatenate([v[i_a:i_b] for v in vals])   # t is sorted: the box's rows
-        window = window[np.isfinite(window)]
+        window = [v[i_a:i_b] for v in vals]            # t is sorted: the box's rows
+        w_span = _span(window)                          # of their finite values
         a, b = lo, hi
-        if window.size and corner.endswith("Top"):     # box's lower edge above the data
-            b = max(hi, (float(window.max()) - h * lo) / (1.0 - h))
-        elif window.size:                               # its upper edge below them
-            a = min(lo, (float(window.min()) - h * hi) / (1.0 - h))
+        if w_span and corner.endswith("Top"):           # box's lower edge above the data
+            b = max(hi, (w_span[1] - h * lo) / (1.0 - h))
+        elif w_span:                                    # its upper edge below them
+            a = min(lo, (w_span[0] - h * hi) / (1.0 - h))
         if (a, b) != (lo, hi):
             a, b, s = axis_range(a, b, plot_pt[1])
-            if corner.endswith("Top"):                 # the pad moved the far end: again
-                b = max(b, (float(window.max()) - h * a) / (1.0 - h))
-            else:
-                a = min(a, (float(window.min()) - h * b) / (1.0 - h))
+            if corner.endswith("Top") and w_span:       # the pad moved the far end: again
+                b = max(b, (w_span[1] - h * a) / (1.0 - h))
+            elif w_span:
+                a = min(a, (w_span[0] - h * b) / (1.0 - h))
             if ((b - a) * LABEL_GAP_PT > s * plot_pt[1] * (1 + 1e-12)
                     or s not in (step, 10.0 * step) or b - a > MAX_GROWTH * (hi - lo)):
                 continue
@@ -270,10 +271,13 @@ def _span(columns: Sequence[np.ndarray]) -> tuple[float, float] | None:
     for c in columns:
         if not c.size:
             continue
-        ok = np.isfinite(c)
-        f = c if ok.all() else c[ok]
-        if f.size:
-            lo, hi = min(lo, float(f.min())), max(hi, float(f.max()))
+        c_lo, c_hi = float(c.min()), float(c.max())      # both finite: so is every value
+        if not (math.isfinite(c_lo) and math.isfinite(c_hi)):
+            f = c[np.isfinite(c)]
+            if not f.size:
+                continue
+            c_lo, c_hi = float(f.min()), float(f.max())
+        lo, hi = min(lo, c_lo), max(hi, c_hi)
     return (lo, hi) if lo <= hi else None
 
 

@@ -52,21 +52,20 @@ def _log_geoms(rec: rr.RecordingStream, model: mujoco.MjModel) -> None:
             xyzw=_quat_xyzw(model.geom_quat[g]))), prim, static=True)     # one call per geom
 
 
-def _body_poses(model: mujoco.MjModel, xs: np.ndarray
-                ) -> dict[str, tuple[np.ndarray, list[Any]]]:
-    """World pose of every body as a function of the slide position x (it is affine in x)."""
+def _body_poses(model: mujoco.MjModel, *xs: np.ndarray
+                ) -> list[dict[str, tuple[np.ndarray, list[Any]]]]:
+    """World pose of every body as a function of the slide position x (it is affine in x), for
+    each of the position series ``xs`` (one kinematics pass pair for all of them)."""
     data = mujoco.MjData(model)
-    poses = {}
     mujoco.mj_kinematics(model, data)
     p0 = data.xpos.copy()
     q0 = data.xquat.copy()
     data.qpos[int(model.joint("slide").qposadr[0])] = 1.0
     mujoco.mj_kinematics(model, data)
     axis = data.xpos - p0
-    for b in range(1, model.nbody):
-        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b)
-        poses[name] = (p0[b][None, :] + xs[:, None] * axis[b][None, :], _quat_xyzw(q0[b]))
-    return poses
+    names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(model.nbody)]
+    return [{names[b]: (p0[b][None, :] + x[:, None] * axis[b][None, :], _quat_xyzw(q0[b]))
+             for b in range(1, model.nbody)} for x in xs]
 
 
 def _mechanism_poses(model: mujoco.MjModel, xs: np.ndarray, ts: np.ndarray,
@@ -131,7 +130,8 @@ def log_scene(rec: rr.RecordingStream, model: mujoco.MjModel, result: Result, st
                 translation=b_pos, quaternion=b_quat))
         _log_oil(rec, model, result, stride, idx, x, scale)
         return
-    for body, (pos, quat) in _body_poses(model, x).items():
+    poses, ghost = _body_poses(model, x, result["y_d"][::stride] if "y_d" in result else x[:0])
+    for body, (pos, quat) in poses.items():
         if np.ptp(pos, axis=0).max() > 0.0:
             rec.send_columns(f"world/{body}", indexes=idx,
                              columns=rr.Transform3D.columns(translation=pos))
@@ -155,7 +155,7 @@ def log_scene(rec: rr.RecordingStream, model: mujoco.MjModel, result: Result, st
         labels=[f"{m:.0f} bar" for m in marks], show_labels=True), static=True)
     # a grey ghost of the load block where y_d wants it
     if "y_d" in result:
-        pos_d, quat_d = _body_poses(model, result["y_d"][::stride])["load"]
+        pos_d = ghost["load"][0]
         half = model.geom("load_block").size
         rec.log("world/y_d_ghost", rr.Boxes3D(half_sizes=[half * 1.02], colors=[[200, 200, 200,
                                                                                  60]],
@@ -163,7 +163,7 @@ def log_scene(rec: rr.RecordingStream, model: mujoco.MjModel, result: Result, st
         rec.send_columns("world/y_d_ghost", indexes=idx,
                          columns=rr.Transform3D.columns(translation=pos_d))
     # load force arrow at the load block, against extension for F > 0
-    load_pos, _ = _body_poses(model, x)["load"]
+    load_pos = poses["load"][0]
     block = float(model.geom("load_block").size[0])
     n = len(x)
     origins = load_pos + np.array([block + 0.25, 0.0, 0.0])

@@ -152,11 +152,13 @@ def _send_series(rec: rr.RecordingStream, result: Result,
         return
     idx = [rr.TimeColumn("sim_time", duration=t)]
     for ent, items in series.items():
-        cols = [values(result, ch, rows) * f for _, ch, f in items]
+        block = np.empty((t.size, len(items)))          # the entity's rows, made in place
+        for j, (_, ch, f) in enumerate(items):
+            np.multiply(values(result, ch, rows), f, out=block[:, j])
         if keep is not None:
-            keep[ent] = cols
+            keep[ent] = [block[:, j] for j in range(len(items))]
         rec.send_columns(ent, indexes=idx, columns=rr.Scalars.columns(
-            scalars=np.column_stack(cols) if len(cols) > 1 else cols[0]))
+            scalars=block if len(items) > 1 else block[:, 0]))
 
 
 class LiveStream:
