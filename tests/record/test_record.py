@@ -127,6 +127,13 @@ def test_a_metadata_key_keeps_its_value_whatever_an_earlier_recording_held(
         meta = _meta(out)
         assert meta["sensing.sample_period_s"] == ["none" if period is None else period]
         assert meta["duration_s"] == [0.5]
+    out = tmp_path / "odd.rrd"          # what Arrow has no type for is kept as its text
+    record.write(out, result, model=model, series_hz=50.0,
+                 metadata={"file": Path("/a/b.csv"), "big": 2**70, "gain": np.float64(2.5),
+                           "on": np.bool_(True)})
+    meta = _meta(out)
+    assert meta["file"] == ["/a/b.csv"] and meta["big"] == [str(2**70)]
+    assert meta["gain"] == [2.5] and meta["on"] == [True]
 
 
 def test_rerun_verify_passes(run_and_recording) -> None:

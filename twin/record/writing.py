@@ -40,6 +40,17 @@ def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
         out[prefix] = value
 
 
+def _meta_value(value: Any) -> pa.Array:
+    """One metadata value as an Arrow array of its own type (rerun's per-process type registry
+    would drop a key whose earlier recording in the process had another type: none there, a
+    float here); as its text where Arrow has no type for it (a path, an object)."""
+    try:
+        return pa.array([value])
+    except (pa.ArrowInvalid, pa.ArrowTypeError, pa.ArrowNotImplementedError, TypeError,
+            OverflowError):
+        return pa.array([str(value)])
+
+
 def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
           metadata: dict[str, Any], series_hz: float = 1000.0, scene_hz: float = 50.0,
           stability: str | None = None, diverged: str | None = None,
@@ -92,9 +103,7 @@ def write(path: str | Path, result: Result, *, model: mujoco.MjModel,
     meta: dict[str, Any] = {"package_version": twin.__version__,
                             "series_hz": series_hz, "scene_hz": scene_hz}
     _flatten("", metadata, meta)
-    # each value an array of its own type: rerun's per-process type registry would drop a key
-    # whose earlier recording in this process had another type (none there, a float here)
-    rec.log("meta", rr.AnyValues(**{k: pa.array([v]) for k, v in meta.items()}), static=True)
+    rec.log("meta", rr.AnyValues(**{k: _meta_value(v) for k, v in meta.items()}), static=True)
     if document is not None:
         rec.log("document", rr.TextDocument(document[1], media_type=rr.MediaType.MARKDOWN),
                 static=True)
