@@ -521,6 +521,15 @@ def test_a_start_transient_does_not_set_the_steady_view() -> None:
     hi = max(float(e[late].max()), float(ripple[late].max()))
     assert note and float(cols[0][np.isfinite(cols[0])].min()) == lo
     assert np.isnan(cols[0][5]) and cols[0][40] == hi and cols[0][9000] == holed[9000]
+    # the span it hands on to the legend's placement (found on its way, not computed again)
+    # is that of the columns it returns, exactly: clipped, unclipped, with holes, too short
+    for case in ([holed, ripple], [e], [ripple], [np.full(t.size, np.nan)]):
+        for tt, cc in ((t, case), (t[short], [c[short] for c in case])):
+            cols, _, span = record.layout._steady(tt, cc, 1.0)
+            assert span is None or span == record.layout._span(cols)
+    assert record.layout._steady(t, [e], 1.0)[2] is not None
+    assert record.layout.legend_layout(t, [e], ["a", "b"], span=record.layout._span([e])) == (
+        record.layout.legend_layout(t, [e], ["a", "b"]))
 
 
 def test_a_span_is_that_of_the_finite_values() -> None:

@@ -157,7 +157,8 @@ def legend_box(t0: float, t1: float, y_range: tuple[float, float], names: Sequen
 
 
 def legend_layout(t: np.ndarray, columns: Sequence[np.ndarray], names: Sequence[str],
-                  plot_pt: tuple[float, float] = RUN_PLOT_PT
+                  plot_pt: tuple[float, float] = RUN_PLOT_PT, *,
+                  span: tuple[float, float] | None = None
                   ) -> tuple[str | None, tuple[float, float] | None]:
     """Where a panel's legend goes so that it covers no data, and the y range:
     ``(corner, y_range)``.
@@ -169,10 +170,10 @@ def legend_layout(t: np.ndarray, columns: Sequence[np.ndarray], names: Sequence[
     the next power of ten) and it grows to at most ``MAX_GROWTH`` times its own. When no corner can
     be freed so, the corner is None (no legend: :func:`legend_args` names the series in the
     panel's title instead) and the range stays. No names: just the range. No finite data:
-    (LeftTop, None)."""
+    (LeftTop, None). ``span``: the columns' :func:`_span` where the caller has it already."""
     t = np.asarray(t, dtype=float)
     vals = [np.asarray(c, dtype=float) for c in columns]
-    span = _span(vals)
+    span = span if span is not None else _span(vals)
     if t.size < 2 or span is None:
         return "LeftTop", None
     d_lo, d_hi = span
@@ -184,11 +185,14 @@ def legend_layout(t: np.ndarray, columns: Sequence[np.ndarray], names: Sequence[
     h = legend_size(names, plot_pt)[1]
     t0, t1 = float(t[0]), float(t[-1])
     freed: list[tuple[float, str, tuple[float, float]]] = []
+    rows: dict[tuple[int, int], tuple[list[np.ndarray], tuple[float, float] | None]] = {}
     for corner in _CORNERS:
         t_a, t_b, y_a, y_b = legend_box(t0, t1, (lo, hi), names, corner, plot_pt)
-        i_a, i_b = np.searchsorted(t, t_a, "left"), np.searchsorted(t, t_b, "right")
-        window = [v[i_a:i_b] for v in vals]            # t is sorted: the box's rows
-        w_span = _span(window)                          # of their finite values
+        i_a, i_b = int(np.searchsorted(t, t_a, "left")), int(np.searchsorted(t, t_b, "right"))
+        if (i_a, i_b) not in rows:                      # (a side's two corners share them)
+            w = [v[i_a:i_b] for v in vals]              # t is sorted: the box's rows
+            rows[i_a, i_b] = w, _span(w)                # of their finite values
+        window, w_span = rows[i_a, i_b]
         a, b = lo, hi
         if w_span and corner.endswith("Top"):           # box's lower edge above the data
             b = max(hi, (w_span[1] - h * lo) / (1.0 - h))
@@ -249,20 +253,37 @@ def steady_columns(t: np.ndarray, columns: Sequence[np.ndarray], settle_s: float
     times the rest (a start transient, e.g. the error while a controller catches its
     reference), with those first samples clipped to the rest's span (", first 1 s off
     scale"): the plot opens on the steady part, the transient running off its edges."""
+    cols, note, _ = _steady(t, columns, settle_s)
+    return cols, note
+
+
+def _steady(t: np.ndarray, columns: Sequence[np.ndarray], settle_s: float | None
+            ) -> tuple[list[np.ndarray], str, tuple[float, float] | None]:
+    """:func:`steady_columns` and, where it found it on the way, the span (:func:`_span`) of
+    the columns it returns (None: not known)."""
     cols = [np.asarray(c, dtype=float) for c in columns]
     if settle_s is None or t.size < 2 or not cols or (
             float(t[-1] - t[0]) < SETTLE_RUNS * settle_s):
-        return cols, ""
+        return cols, "", None
     first = int(np.searchsorted(t, t[0] + settle_s, "left"))   # t sorted: the late rows
-    every, rest = _span(cols), _span([c[first:] for c in cols])
+    rest = _span([c[first:] for c in cols])
+    every = _merged(_span([c[:first] for c in cols]), rest)    # (one pass over each row)
     if every is None or rest is None:
-        return cols, ""
+        return cols, "", every
     lo, hi = rest
     if not hi > lo or every[1] - every[0] <= TRANSIENT_RATIO * (hi - lo):
-        return cols, ""
+        return cols, "", every
     late = np.arange(t.size) >= first
     return ([np.where(late, c, np.clip(c, lo, hi)) for c in cols],
-            f", first {settle_s:g} s off scale")
+            f", first {settle_s:g} s off scale", rest)     # (the clipped start lies within)
+
+
+def _merged(a: tuple[float, float] | None, b: tuple[float, float] | None
+            ) -> tuple[float, float] | None:
+    """The span of two parts' values from each part's span (None: no finite values)."""
+    if a is None or b is None:
+        return a if b is None else b
+    return min(a[0], b[0]), max(a[1], b[1])
 
 
 def _span(columns: Sequence[np.ndarray]) -> tuple[float, float] | None:
@@ -298,8 +319,9 @@ def legend_args(t: np.ndarray | None, columns: Sequence[np.ndarray], names: Sequ
         corner, y_range = None, None            # place a legend by, so the title keys them
     else:
         t = np.asarray(t, dtype=float)
-        columns, note = steady_columns(t, columns, settle_s)
-        corner, y_range = legend_layout(t, columns, names if shown else (), plot_pt)
+        columns, note, span = _steady(t, columns, settle_s)
+        corner, y_range = legend_layout(t, columns, names if shown else (), plot_pt,
+                                        span=span)
     out: dict[str, Any] = {"name": name + note} if name else {}
     if corner is None and shown:
         if colors is None:                  # nothing to name them by: the legend stays
