@@ -18,8 +18,9 @@ In one process, on the same MJCF model, 20 s of the simple sine with F1 (200 000
   (full, ABSMC, metrics only) against the bare Python mj_step loop on ddh.xml; a 2 s run end to
   end against a tenth of the 20 s run; the boom (model/boom.xml, ``boom-lift``, paper fidelity,
   ABSMC) per physics step against its own bare compiled mj_step; writing the recording of the
-  20 s paper case (1 kHz series, 50 Hz scene) against rerun's own send_columns and save of its
-  series (scripts/bench_record.py's ``rerun_own_write``);
+  20 s paper case (1 kHz series, 50 Hz scene) against rerun's own cost of the same recording:
+  every call the write makes, with its arguments as the write made them, made again into a new
+  file (scripts/bench_record.py's ``rerun_replay_write``; the floor of a write of this content);
 * the first compile: a fresh process with an empty numba cache running 0.01 s, less the same
   with the cache warm;
 * a Monte-Carlo batch: ``--mc-runs`` samples of the shipped sweep-monte-carlo (ABSMC with
@@ -54,7 +55,7 @@ from typing import Any
 
 import mujoco
 import numpy as np
-from bench_record import rerun_own_write
+from bench_record import rerun_own_write, rerun_replay_write
 from scipy.integrate import solve_ivp
 
 from twin import record, scenario
@@ -120,9 +121,12 @@ def time_boom_floor() -> float:
     return (time.perf_counter() - t0) / n * 1e6
 
 
-def time_recording_write() -> tuple[float, Any]:
-    """(wall [s], the result written): writing the .rrd of a fresh run of the 20 s paper case
-    at its default rows (1 kHz) and rates."""
+def time_recording_write() -> tuple[float, float, float]:
+    """(wall, rerun's own of the same recording, rerun's own of its series alone) [s]: writing
+    the .rrd of a fresh run of the 20 s paper case at its default rows (1 kHz) and rates; the
+    same recording made again from the write's calls with their arguments made in advance
+    (scripts/bench_record.py's ``rerun_replay_write``); its series alone sent with
+    ``send_columns`` and saved (``rerun_own_write``)."""
     scn = scenario.load(CASE)
     result, _ = assembly.execute(scn)
     model = mujoco.MjModel.from_xml_path(str(model_path()))
@@ -131,7 +135,8 @@ def time_recording_write() -> tuple[float, Any]:
         record.write(Path(tmp) / "r.rrd", result, model=model,
                      metadata=record.scenario_metadata(scn),
                      stability=result.meta.get("stability"))
-        return time.perf_counter() - t0, result
+        wall = time.perf_counter() - t0
+    return wall, rerun_replay_write(result, model, scn)[0], rerun_own_write(result)[0]
 
 
 def _pairs(first: Callable[[], Any], second: Callable[[], Any], repeats: int
@@ -385,15 +390,19 @@ def main() -> None:
     print(f"boom (boom-lift, ABSMC): {statistics.median(us):.2f} us per physics step "
           f"({min(us):.2f}-{max(us):.2f}), end to end; its own bare mj_step "
           f"{statistics.median(floors):.2f} us, interleaved: {_ratio_text(us, floors)}")
-    writes, own = [], []                 # pairs: each write, then rerun's own of its series
+    writes, whole, own = [], [], []     # each write, then rerun's own of what it wrote
     for _ in range(args.repeats):
-        wall, written = time_recording_write()
+        wall, floor_wall, series_wall = time_recording_write()
         writes.append(wall)
-        own.append(rerun_own_write(written)[0])
+        whole.append(floor_wall)
+        own.append(series_wall)
     print(f"writing the 20 s recording (1 kHz series, 50 Hz scene): median "
           f"{statistics.median(writes):.3f} s (min {min(writes):.3f}, max {max(writes):.3f}); "
-          f"rerun's own send_columns and save of its series right after each "
-          f"{statistics.median(own):.3f} s: {_ratio_text(writes, own)}")
+          f"rerun's own cost of the same recording (every call of the write made again, its "
+          f"arguments made in advance) right after each {statistics.median(whole):.3f} s "
+          f"(min {min(whole):.3f}): {_ratio_text(writes, whole)}; rerun's own send_columns "
+          f"and save of its series alone {statistics.median(own):.3f} s "
+          f"(min {min(own):.3f}): {_ratio_text(writes, own)}")
     for fidelity, (rtol, target, d) in matched.items():
         twin_key = "twin paper, ABSMC, every step recorded" if fidelity == "paper" else \
             "twin full, ABSMC, every step recorded"

@@ -6,7 +6,11 @@ Prints the median and spread of (a) the simulation alone, (b) the simulation plu
 at the default decimation (1 kHz series, 50 Hz scene), and the overhead as a share of (a), and
 (c) rerun's own cost beside it, right after each write (:func:`rerun_own_write`): the same
 series' columns, made in advance, sent with ``send_columns`` into a new recording and saved (no
-layout, no scene, no events): what any writer of these samples pays.
+layout, no scene, no events): what any writer of these samples pays; and (d) rerun's own cost
+of the whole recording (:func:`rerun_replay_write`): every call the write makes on its
+recording (series, styles, scene, metadata, events, layout), with its arguments as the write
+made them, made again into a new recording and saved: what the write costs without any of the
+twin's own work, the least a write of this content can take with this rerun.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ import statistics
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -23,6 +28,7 @@ import rerun as rr
 
 from twin import record, scenario
 from twin.physics.plant import model_path
+from twin.record.writing import application_id, recording_name
 from twin.scenario import assembly
 from twin.simulation.runner import Result
 
@@ -37,6 +43,7 @@ def main() -> None:
     model = mujoco.MjModel.from_xml_path(str(model_path()))
     sim, rec_t, size = [], [], 0
     bare: list[float] = []
+    whole: list[float] = []
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(args.repeats):
             t0 = time.perf_counter()
@@ -51,6 +58,7 @@ def main() -> None:
             size = out.stat().st_size
             wall, n_series, n_cols, n_rows = rerun_own_write(result)    # paired with it
             bare.append(wall)
+            whole.append(rerun_replay_write(result, model, scn)[0])
     ms, mr = statistics.median(sim), statistics.median(rec_t)
     mb = statistics.median(bare)
     print(f"case {args.case}, {args.fidelity} fidelity, {scn.duration_s:g} s at dt = "
@@ -63,6 +71,11 @@ def main() -> None:
           f" to send the same {n_series} series ({n_cols} columns x {n_rows} rows) and save; "
           f"the twin's write is {mr / mb:.2f}x that (median of the pairs "
           f"{statistics.median(a / b for a, b in zip(rec_t, bare, strict=True)):.2f}x)")
+    mw = statistics.median(whole)
+    print(f"rerun's own, whole    : median {mw:.3f} s  (min {min(whole):.3f}, max {max(whole):.3f})"
+          f" to make every call of the write again with its arguments made in advance and save;"
+          f" the twin's write is {mr / mw:.2f}x that (median of the pairs "
+          f"{statistics.median(a / b for a, b in zip(rec_t, whole, strict=True)):.2f}x)")
 
 
 def rerun_own_write(result: Result, series_hz: float = 1000.0) -> tuple[float, int, int, int]:
@@ -86,6 +99,40 @@ def rerun_own_write(result: Result, series_hz: float = 1000.0) -> tuple[float, i
         rec.disconnect()
         wall = time.perf_counter() - t0
     return wall, len(made), sum(c.shape[1] for c in made.values()), len(t)
+
+
+def rerun_replay_write(result: Result, model: mujoco.MjModel, scn: Any,
+                       keep: Path | None = None) -> tuple[float, int]:
+    """(wall [s], calls) of rerun's own part of the whole recording's write: every call
+    ``record.write`` makes on its recording (log, send_columns; the layout it stores),
+    captured with their arguments as the write made them (archetypes, columns, the
+    blueprint), then made again into a new recording saved to a file, as a file's write
+    makes them (the layout last, as its default). What remains of the write's cost with none
+    of the twin's own work: the floor of a write of this content with this rerun. ``keep``:
+    where to save the recording so made (else a temporary file)."""
+    calls: list[tuple[str, tuple[Any, ...], dict[str, Any]]] = []
+    stored: list[Any] = []
+
+    def capture(rec: rr.RecordingStream, layout: Any) -> None:
+        stored.append(layout)
+        for name in ("log", "send_columns"):       # this recording's calls kept, not sent
+            setattr(rec, name, lambda *a, _n=name, **k: calls.append((_n, a, k)))
+
+    record.write("unused.rrd", result, model=model, metadata=record.scenario_metadata(scn),
+                 stability=result.meta.get("stability"), sink=capture)
+    with tempfile.TemporaryDirectory() as tmp:
+        target = keep if keep is not None else Path(tmp) / "replay.rrd"
+        t0 = time.perf_counter()
+        rec = rr.RecordingStream(application_id(result),
+                                 recording_id=f"replay{time.perf_counter_ns()}")
+        rec.send_recording_name(recording_name(result, record.scenario_metadata(scn)))
+        rec.save(str(target))
+        for name, a, k in calls:
+            getattr(rec, name)(*a, **k)
+        rec.send_blueprint(stored[0], make_active=False, make_default=True)
+        rec.flush()
+        rec.disconnect()
+        return time.perf_counter() - t0, len(calls)
 
 
 if __name__ == "__main__":

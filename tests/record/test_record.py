@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -783,3 +784,45 @@ def test_the_scene_camera_steps_back_for_a_taller_view() -> None:
     eye1, _ = eye_and_target(0.6 * record.layout.SCENE_ASPECT)
     assert np.allclose(eye1 - target, record.layout.TALL_MARGIN / 0.6 * (eye0 - target),
                        rtol=1e-6)                                                # (float32)
+
+
+def _content(path: Path) -> dict[str, list[str]]:
+    """Every chunk of a recording's data store by entity (and static or not): its columns'
+    values as text, sorted by time; row ids, log time and the start time left out (they
+    differ between any two writes)."""
+    reader = RrdReader(str(path))
+    out: dict[str, list[str]] = {}
+    for store in reader.recordings():
+        for ch in reader.stream(store=store):
+            rb = ch.to_record_batch()
+            names = sorted(n for n in rb.schema.names if "rowid" not in n.lower()
+                           and n not in ("log_time", "RecordingInfo:start_time"))
+            table = pa.Table.from_batches([rb]).select(names)
+            if "sim_time" in names:
+                table = table.sort_by("sim_time")
+            out.setdefault(f"{ch.entity_path}|{ch.is_static}", []).append(
+                repr({n: table.column(n).to_pylist() for n in names}))
+    return {k: sorted(v) for k, v in out.items()}
+
+
+def test_the_benchmarks_floor_of_a_write_is_the_same_recording(tmp_path) -> None:
+    """scripts/bench_record.py's rerun_replay_write (the floor a write is judged against):
+    every call record.write makes, made again, gives the recording the write gives, chunk
+    for chunk (and a layout), so the floor is of this content and no less."""
+    spec = importlib.util.spec_from_file_location(
+        "bench_record", Path(__file__).parents[2] / "scripts" / "bench_record.py")
+    assert spec is not None and spec.loader is not None
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    scn = scenario.load("simple-sine-f1", ("duration_s=0.3",))
+    result, _ = assembly.execute(scn)
+    model = mujoco.MjModel.from_xml_path(str(model_path()))
+    record.write(tmp_path / "write.rrd", result, model=model,
+                 metadata=record.scenario_metadata(scn), stability=result.meta["stability"])
+    wall, calls = bench.rerun_replay_write(result, model, scn, keep=tmp_path / "replay.rrd")
+    assert wall > 0.0 and calls > 40
+    written, replayed = _content(tmp_path / "write.rrd"), _content(tmp_path / "replay.rrd")
+    assert len(written) > 40 and "/signals/pressure|False" in written
+    assert replayed == written
+    reader = RrdReader(str(tmp_path / "replay.rrd"))
+    assert len(list(reader.blueprints())) == 1
