@@ -224,27 +224,41 @@ class Balance:
         return self.lines["input"]
 
     def total(self, group: str) -> float:
-        return float(sum(v for k, v in self.lines.items() if self.groups[k] == group))
+        return self._totals().get(group, 0.0)
+
+    def _totals(self) -> dict[str, float]:
+        """Every group's total [J]: the sum of its lines in their order, in one pass."""
+        parts: dict[str, list[float]] = {g: [] for g in ("loss", "stored", "work", "scheme")}
+        for k, v in self.lines.items():
+            parts.setdefault(self.groups[k], []).append(v)
+        return {g: float(sum(vs)) for g, vs in parts.items()}
+
+    def _closure(self, totals: dict[str, float]) -> float:
+        return self.input_J - sum(totals[g] for g in ("loss", "stored", "work", "scheme"))
 
     @property
     def closure_J(self) -> float:
-        return self.input_J - sum(self.total(g) for g in ("loss", "stored", "work", "scheme"))
+        return self._closure(self._totals())
+
+    def _relative(self, closure: float) -> float:
+        scale = max(abs(self.input_J), sum(abs(v) for v in self.lines.values()), 1e-300)
+        return abs(closure) / scale
 
     @property
     def closure_relative(self) -> float:
         """|closure| over the largest of |input| and the summed magnitudes of all lines (the
         scale round-off works at)."""
-        scale = max(abs(self.input_J), sum(abs(v) for v in self.lines.values()), 1e-300)
-        return abs(self.closure_J) / scale
+        return self._relative(self.closure_J)
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready: every line [J], the group totals, the closure and the losses' share."""
         out: dict[str, Any] = {f"{key}_J": self.lines[line]
                                for key, (line, _) in zip(LINE_KEYS, LINES, strict=True)}
+        totals = self._totals()
         for g in ("loss", "stored", "work", "scheme"):
-            out[f"total_{g}_J"] = self.total(g)
-        out["closure_J"] = self.closure_J
-        out["closure_relative"] = self.closure_relative
+            out[f"total_{g}_J"] = totals[g]
+        out["closure_J"] = closure = self._closure(totals)
+        out["closure_relative"] = self._relative(closure)
         out["duration_s"] = self.duration_s
         return out
 
