@@ -512,11 +512,11 @@ def test_a_start_transient_does_not_set_the_steady_view() -> None:
     short = t <= 3.0
     assert record.layout.steady_columns(t[short], [e[short]], 1.0)[1] == ""
     assert record.layout.steady_columns(t, [e], None)[1] == ""
-    cols, note = record.layout.steady_columns(t, [e], 1.0)
+    cols, note, _ = record.layout.steady_columns(t, [e], 1.0)
     assert note and float(cols[0].min()) == float(e[t >= 1.0].min())     # clipped to it
     holed = e.copy()
     holed[[5, 40, 9000]] = [np.nan, np.inf, -np.inf]      # not data: they neither set nor clip
-    cols, note = record.layout.steady_columns(t, [holed, ripple], 1.0)
+    cols, note, _ = record.layout.steady_columns(t, [holed, ripple], 1.0)
     late = t >= 1.0
     lo = min(float(e[late].min()), float(ripple[late].min()))
     hi = max(float(e[late].max()), float(ripple[late].max()))
@@ -526,9 +526,9 @@ def test_a_start_transient_does_not_set_the_steady_view() -> None:
     # is that of the columns it returns, exactly: clipped, unclipped, with holes, too short
     for case in ([holed, ripple], [e], [ripple], [np.full(t.size, np.nan)]):
         for tt, cc in ((t, case), (t[short], [c[short] for c in case])):
-            cols, _, span = record.layout._steady(tt, cc, 1.0)
+            cols, _, span = record.layout.steady_columns(tt, cc, 1.0)
             assert span is None or span == record.layout._span(cols)
-    assert record.layout._steady(t, [e], 1.0)[2] is not None
+    assert record.layout.steady_columns(t, [e], 1.0)[2] is not None
     assert record.layout.legend_layout(t, [e], ["a", "b"], span=record.layout._span([e])) == (
         record.layout.legend_layout(t, [e], ["a", "b"]))
 

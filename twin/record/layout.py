@@ -247,20 +247,13 @@ SETTLE_S, SETTLE_RUNS, TRANSIENT_RATIO = 1.0, 4.0, 3.0
 
 
 def steady_columns(t: np.ndarray, columns: Sequence[np.ndarray], settle_s: float | None
-                   ) -> tuple[list[np.ndarray], str]:
-    """The columns a plot's range and legend are fitted to, and a note for its title: as they
-    are (""), or, when the first ``settle_s`` of the run span more than ``TRANSIENT_RATIO``
-    times the rest (a start transient, e.g. the error while a controller catches its
-    reference), with those first samples clipped to the rest's span (", first 1 s off
-    scale"): the plot opens on the steady part, the transient running off its edges."""
-    cols, note, _ = _steady(t, columns, settle_s)
-    return cols, note
-
-
-def _steady(t: np.ndarray, columns: Sequence[np.ndarray], settle_s: float | None
-            ) -> tuple[list[np.ndarray], str, tuple[float, float] | None]:
-    """:func:`steady_columns` and, where it found it on the way, the span (:func:`_span`) of
-    the columns it returns (None: not known)."""
+                   ) -> tuple[list[np.ndarray], str, tuple[float, float] | None]:
+    """The columns a plot's range and legend are fitted to, a note for its title, and their
+    span (:func:`_span`) where it was found on the way (None: not known): as they are (""),
+    or, when the first ``settle_s`` of the run span more than ``TRANSIENT_RATIO`` times the
+    rest (a start transient, e.g. the error while a controller catches its reference), with
+    those first samples clipped to the rest's span (", first 1 s off scale"): the plot opens
+    on the steady part, the transient running off its edges."""
     cols = [np.asarray(c, dtype=float) for c in columns]
     if settle_s is None or t.size < 2 or not cols or (
             float(t[-1] - t[0]) < SETTLE_RUNS * settle_s):
@@ -319,7 +312,7 @@ def legend_args(t: np.ndarray | None, columns: Sequence[np.ndarray], names: Sequ
         corner, y_range = None, None            # place a legend by, so the title keys them
     else:
         t = np.asarray(t, dtype=float)
-        columns, note, span = _steady(t, columns, settle_s)
+        columns, note, span = steady_columns(t, columns, settle_s)
         corner, y_range = legend_layout(t, columns, names if shown else (), plot_pt,
                                         span=span)
     out: dict[str, Any] = {"name": name + note} if name else {}
