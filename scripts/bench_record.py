@@ -118,14 +118,15 @@ def rerun_replay_write(result: Result, model: mujoco.MjModel, scn: Any,
         for name in ("log", "send_columns"):       # this recording's calls kept, not sent
             setattr(rec, name, lambda *a, _n=name, **k: calls.append((_n, a, k)))
 
-    record.write("unused.rrd", result, model=model, metadata=record.scenario_metadata(scn),
+    metadata = record.scenario_metadata(scn)
+    record.write("unused.rrd", result, model=model, metadata=metadata,
                  stability=result.meta.get("stability"), sink=capture)
+    app, name = application_id(result), recording_name(result, metadata)   # (made in advance)
     with tempfile.TemporaryDirectory() as tmp:
         target = keep if keep is not None else Path(tmp) / "replay.rrd"
         t0 = time.perf_counter()
-        rec = rr.RecordingStream(application_id(result),
-                                 recording_id=f"replay{time.perf_counter_ns()}")
-        rec.send_recording_name(recording_name(result, record.scenario_metadata(scn)))
+        rec = rr.RecordingStream(app, recording_id=f"replay{time.perf_counter_ns()}")
+        rec.send_recording_name(name)
         rec.save(str(target))
         for name, a, k in calls:
             getattr(rec, name)(*a, **k)
