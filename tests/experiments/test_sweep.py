@@ -70,6 +70,18 @@ def test_same_results_with_one_two_workers_and_dask(tmp_path: Path) -> None:
     assert table.num_rows == 8 and table.column("max_abs_error_m").type == "double"
 
 
+def _interruptible() -> None:
+    """The interrupted sweep's process set up (before it starts): Ctrl-C as a user sends it (a
+    shell without job control starts background commands with SIGINT ignored, and Python
+    keeps an ignored SIGINT ignored, so the default first), and at a low priority (nice 10,
+    about a tenth of a contended core), so that on a busy machine (two test workers on two
+    cores) the sweep cannot race through all its runs while the test's poller waits for a
+    core: the poller is served first (it flaked so, all 12 runs done before the poller woke,
+    even with 11 runs of margin)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    os.nice(10)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["SIGINT", "SIGKILL"])
 def test_interrupt_and_resume(tmp_path: Path, sig: int) -> None:
@@ -78,10 +90,8 @@ def test_interrupt_and_resume(tmp_path: Path, sig: int) -> None:
     f = _write(tmp_path, text)
     out = tmp_path / "r.csv"
     cmd = [sys.executable, "-m", "twin.cli", "sweep", str(f), "--workers", "1", "--out", str(out)]
-    # Ctrl-C as a user sends it: a shell without job control starts background commands with
-    # SIGINT ignored, and Python keeps an ignored SIGINT ignored, so restore the default first
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                            preexec_fn=_interruptible)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
         if out.exists() and out.read_text().count("\n") >= 2:        # header + 1 run: 11
