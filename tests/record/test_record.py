@@ -68,6 +68,26 @@ def test_every_series_is_present_and_equals_the_result(run_and_recording) -> Non
     assert nominal and result.meta["nominal_estimates"]["a4_hat"] > 0.0
 
 
+@pytest.mark.parametrize("k", [1, 3])
+def test_a_series_column_is_reruns_own_column_of_the_same_block(k: int) -> None:
+    """The series are handed to rerun as their blocks (writing._scalars, no copy): the same
+    descriptor and the same Arrow column, value for value (NaN and -0.0 included), as
+    ``rr.Scalars.columns`` makes of the block."""
+    block = np.random.default_rng(3).normal(size=(257, k))
+    block[5, 0], block[7, k - 1] = np.nan, -0.0
+    offsets = np.arange(0, block.size + 1, k, dtype=np.int32)
+    mine = record.writing._scalars(block, offsets)
+    theirs = list(rr.Scalars.columns(scalars=block if k > 1 else block[:, 0].copy()))
+    assert len(mine) == len(theirs) == 1
+    assert mine[0].component_descriptor() == theirs[0].component_descriptor()
+    a, b = mine[0].as_arrow_array(), theirs[0].as_arrow_array()
+    assert a.type == b.type and len(a) == len(b) == 257
+    assert np.array_equal(a.offsets.to_numpy(), b.offsets.to_numpy())
+    va, vb = a.values.to_numpy(), b.values.to_numpy()
+    assert np.array_equal(va, vb, equal_nan=True)
+    assert np.array_equal(np.signbit(va), np.signbit(vb))
+
+
 def test_scene_entities_follow_the_result(run_and_recording) -> None:
     """Body poses, oil columns and the load arrow at the 50 Hz scene samples (float32: 1e-6)."""
     result, path = run_and_recording

@@ -154,20 +154,46 @@ def _send_series(rec: rr.RecordingStream, result: Result,
                  series: dict[str, list[tuple[str, str, float]]], stride: int, first: int,
                  keep: dict[str, list[np.ndarray]] | None = None) -> None:
     """The series' samples from result row ``first`` on (every ``stride``-th row); ``keep``:
-    where each entity's columns are put as sent (for the layout's legends to be fitted to)."""
+    where each entity's columns are put as sent (for the layout's legends to be fitted to).
+
+    An entity's rows are made in one array: its plain channels gathered from the result's rows
+    in one pass (a result is row-major), the others (a rate, a limit, a difference) column by
+    column; then handed to rerun as they are (:func:`_scalars`)."""
     rows = slice(-(-first // stride) * stride, len(result), stride)
     t = result.t[rows]
     if t.size == 0:
         return
     idx = [rr.TimeColumn("sim_time", duration=t)]
+    data = result.data[rows]
+    offsets: dict[int, np.ndarray] = {}
     for ent, items in series.items():
-        block = np.empty((t.size, len(items)))          # the entity's rows, made in place
-        for j, (_, ch, f) in enumerate(items):
-            np.multiply(values(result, ch, rows), f, out=block[:, j])
+        cols = [result.names.index(ch) if ":" not in ch and ch in result else -1
+                for _, ch, _ in items]
+        if min(cols) >= 0:
+            block = data[:, cols]                               # a new (rows, k) array
+            if any(f != 1.0 for _, _, f in items):
+                np.multiply(block, [f for _, _, f in items], out=block)
+        else:
+            block = np.empty((t.size, len(items)))
+            for j, (_, ch, f) in enumerate(items):
+                np.multiply(values(result, ch, rows), f, out=block[:, j])
         if keep is not None:
             keep[ent] = [block[:, j] for j in range(len(items))]
-        rec.send_columns(ent, indexes=idx, columns=rr.Scalars.columns(
-            scalars=block if len(items) > 1 else block[:, 0]))
+        k = len(items)
+        if k not in offsets:
+            offsets[k] = np.arange(0, t.size * k + 1, k, dtype=np.int32)
+        rec.send_columns(ent, indexes=idx, columns=_scalars(block, offsets[k]))
+
+
+_SCALARS = rr.Scalars.descriptor_scalars()
+
+
+def _scalars(block: np.ndarray, offsets: np.ndarray) -> list[rr.ComponentColumn]:
+    """``rr.Scalars.columns(scalars=block)`` for a C-contiguous (rows, k) float64 block, without
+    rerun's two copies of it: the block as an Arrow array (no copy), a row's k values by the
+    ``offsets`` (0, k, 2k, ...). The same column, value for value (tested)."""
+    return [rr.ComponentColumn(_SCALARS, rr.components.ScalarBatch(pa.array(block.reshape(-1))),
+                               offsets=offsets)]
 
 
 class LiveStream:
