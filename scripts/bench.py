@@ -64,7 +64,8 @@ from twin.core import jit
 from twin.experiments import sweep
 from twin.physics import hydraulics, motor, signals
 from twin.physics.params import PlantParams, with_fidelity
-from twin.physics.plant import Plant, model_path
+from twin.physics.physics_model import model_path
+from twin.physics.plant import Plant
 from twin.scenario import assembly
 
 CASE = "simple-sine-f1"

@@ -27,7 +27,7 @@ import numpy as np
 import rerun as rr
 
 from twin import record, scenario
-from twin.physics.plant import model_path
+from twin.physics.physics_model import model_path
 from twin.record.writing import application_id, recording_name
 from twin.scenario import assembly
 from twin.simulation.runner import Result

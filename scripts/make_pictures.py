@@ -35,7 +35,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from twin.experiments import paper  # noqa: E402
-from twin.physics.plant import model_path  # noqa: E402
+from twin.physics.physics_model import model_path  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "pictures"
 

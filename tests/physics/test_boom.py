@@ -17,7 +17,8 @@ from twin import scenario
 from twin.control.open_loop import OpenLoop
 from twin.physics.boom import BoomGeometry, set_pose
 from twin.physics.params import PlantParams
-from twin.physics.plant import Plant, model_path
+from twin.physics.physics_model import model_path
+from twin.physics.plant import Plant
 from twin.physics.signals import Constant
 from twin.scenario import assembly
 from twin.simulation.runner import simulate

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from twin.physics.params import Cylinder, PlantParams
-from twin.physics.plant import Plant, model_path
+from twin.physics.physics_model import model_path
+from twin.physics.plant import Plant
 
 OBJECTS = [
     (mujoco.mjtObj.mjOBJ_BODY, "nbody"), (mujoco.mjtObj.mjOBJ_JOINT, "njnt"),

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import functools
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -42,7 +43,7 @@ def test_runs_on_the_physics_only_model_are_identical(name: str, fidelity: str,
 
 @pytest.mark.parametrize("file", ["ddh.xml", "boom.xml"])
 def test_what_the_physics_only_model_keeps_and_drops(file: str) -> None:
-    path = plant.model_path(file)
+    path = physics_model.model_path(file)
     full = mujoco.MjModel.from_xml_path(str(path))
     lean = physics_model.load(path)
     assert full.ngeom > 0 and lean.ngeom == 0                  # every geom of both is visual
@@ -58,10 +59,11 @@ def test_what_the_physics_only_model_keeps_and_drops(file: str) -> None:
 
 
 def test_each_plant_gets_its_own_copy_and_a_changed_physics_is_refused() -> None:
-    a, b = physics_model.load(plant.model_path()), physics_model.load(plant.model_path())
+    path = physics_model.model_path()
+    a, b = physics_model.load(path), physics_model.load(path)
     a.dof_damping[0] = 123.0
     assert b.dof_damping[0] != 123.0
-    full = mujoco.MjModel.from_xml_path(str(plant.model_path()))
+    full = mujoco.MjModel.from_xml_path(str(physics_model.model_path()))
     changed = copy.copy(full)
     changed.jnt_range[0, 1] = 0.3
     with pytest.raises(ConfigError, match=r"^mjcf: the physics-only model changed jnt_range"):
@@ -70,3 +72,24 @@ def test_each_plant_gets_its_own_copy_and_a_changed_physics_is_refused() -> None
     changed.body_mass[full.body("load").id] += 1.0
     with pytest.raises(ConfigError, match=r"^mjcf: the physics-only model changed the mass"):
         physics_model.check_same(full, changed)
+
+
+def test_the_compiled_model_follows_its_file(tmp_path: Path) -> None:
+    """A model is compiled once per file and version: the same file under another name is
+    not compiled again, an edited file is (its new range read), a missing one is a ConfigError."""
+    text = physics_model.model_path().read_text()
+    mine = tmp_path / "mine.xml"
+    mine.write_text(text)
+    alias = tmp_path / "alias.xml"
+    alias.symlink_to(mine)
+    before = len(physics_model._CACHE)
+    a = physics_model.load(mine)
+    assert len(physics_model._CACHE) == before + 1
+    b = physics_model.load(alias)
+    assert len(physics_model._CACHE) == before + 1 and b is not a
+    assert a.jnt_range[0, 1] == b.jnt_range[0, 1] == 0.4
+    mine.write_text(text.replace('range="0 0.4"', 'range="0 0.35"'))
+    assert physics_model.load(alias).jnt_range[0, 1] == 0.35
+    mine.unlink()
+    with pytest.raises(ConfigError, match=r"^mjcf: cannot load .*alias\.xml: No such file"):
+        physics_model.load(alias)

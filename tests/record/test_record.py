@@ -19,7 +19,7 @@ from rerun.chunk import RrdReader
 from twin import record, scenario
 from twin.control.base import Channel, Controller
 from twin.physics import hydraulics
-from twin.physics.plant import model_path
+from twin.physics.physics_model import model_path
 from twin.scenario import assembly
 
 RERUN_CLI = Path(sys.executable).parent / "rerun"

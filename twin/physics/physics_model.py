@@ -21,12 +21,40 @@ side by side on both mechanisms (identical trajectories). Measured gain: docs/pe
 from __future__ import annotations
 
 import copy
+import os
+from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 
 from twin.core.errors import ConfigError
+
+if TYPE_CHECKING:
+    from twin.physics.params import PlantParams
+
+#: Where the shipped MJCF files are, looked up once (importlib.resources: ~0.1 ms a call).
+_MODEL_FOLDER = Path(str(resources.files("twin.model")))
+
+
+def model_path(name: str = "ddh.xml") -> Path:
+    """Path of a shipped MJCF file (``model/`` in the source tree, ``twin.model`` installed)."""
+    p = _FOUND.get(name) or _MODEL_FOLDER / name
+    if name not in _FOUND and not p.is_file():
+        raise ConfigError(f"model: {name} not found in the package (looked at {p})")
+    _FOUND[name] = p
+    return p
+
+
+_FOUND: dict[str, Path] = {}        # the shipped MJCF files found so far, by name
+
+
+def shipped_model(params: PlantParams) -> Path:
+    """The shipped MJCF of a plant's mechanism (``mechanism.model``): model/ddh.xml, the slide,
+    or model/boom.xml."""
+    return model_path("boom.xml" if params.mechanism.model == "boom" else "ddh.xml")
+
 
 #: The model arrays that must be equal between the full and the physics-only model.
 SAME = ("jnt_type", "jnt_range", "jnt_stiffness", "jnt_limited", "dof_damping",
@@ -34,7 +62,7 @@ SAME = ("jnt_type", "jnt_range", "jnt_stiffness", "jnt_limited", "dof_damping",
         "actuator_gear", "opt.timestep", "opt.gravity")
 
 
-_CACHE: dict[tuple[str, bool, int], mujoco.MjModel] = {}
+_CACHE: dict[tuple[int, int, int, int, bool], mujoco.MjModel] = {}
 
 
 def load(path: str | Path, physics_only: bool = True) -> mujoco.MjModel:
@@ -42,10 +70,11 @@ def load(path: str | Path, physics_only: bool = True) -> mujoco.MjModel:
     checked against the full one the first time): compiled once per file and version, copied
     for each plant, which writes its parameters into its copy."""
     p = Path(path)
-    try:
-        key = (str(p.resolve()), physics_only, p.stat().st_mtime_ns)
+    try:                            # the file itself, however it is named, as last changed
+        st = os.stat(p)
     except OSError as err:
         raise ConfigError(f"mjcf: cannot load {path}: {err.strerror}") from None
+    key = (st.st_dev, st.st_ino, st.st_mtime_ns, st.st_size, physics_only)
     if key not in _CACHE:
         try:
             full = mujoco.MjModel.from_xml_path(str(p))

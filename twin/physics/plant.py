@@ -6,8 +6,8 @@ scheme, are coupling.py; the circuit is hydraulics.py, the drive motor.py, the b
 
 from __future__ import annotations
 
+import functools
 import math
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -51,27 +51,9 @@ _WARNINGS = tuple((name, int(getattr(mujoco.mjtWarning, name)))
                   for name in dir(mujoco.mjtWarning) if name.startswith("mjWARN_"))
 
 
-#: Where the shipped MJCF files are, looked up once (importlib.resources: ~0.1 ms a call).
-_MODEL_FOLDER = Path(str(resources.files("twin.model")))
-
-
-def model_path(name: str = "ddh.xml") -> Path:
-    """Path of a shipped MJCF file (``model/`` in the source tree, ``twin.model`` installed)."""
-    p = _MODEL_FOLDER / name
-    if not p.is_file():
-        raise ConfigError(f"model: {name} not found in the package (looked at {p})")
-    return p
-
-
 #: A mechanism's step reuses the forward pass its x'' was read from (coupling.plant_step);
 #: False: every step runs mj_step whole (a test compares the two, bit for bit).
 REUSE_FORWARD = True
-
-
-def shipped_model(params: PlantParams) -> Path:
-    """The shipped MJCF of a plant's mechanism (``mechanism.model``): model/ddh.xml, the slide,
-    or model/boom.xml."""
-    return model_path("boom.xml" if params.mechanism.model == "boom" else "ddh.xml")
 
 
 class Plant:
@@ -101,7 +83,7 @@ class Plant:
         self.circuit = valve_drive.with_spool(self.circuit, self.params, self.dt)
         self.drive = motor.drive(self.params)
         if mjcf is None:
-            mjcf = shipped_model(self.params)
+            mjcf = physics_model.shipped_model(self.params)
         jit.settle_mujoco_timer()          # MuJoCo's clock callback off (twin.core.jit)
         self.model = physics_model.load(mjcf, physics_only)
         # recognised by its elements: a mechanism (x'' from MuJoCo's forward dynamics) unless
@@ -139,11 +121,16 @@ class Plant:
         self._one_step = np.zeros((1, len(STEP_CHANNELS)))
         self._one_out = np.zeros((1, REC_PLANT_NO_REF + N_PLANT))
         self.reset()
-        self._advance = jit.entry(advance, *self.hot_args(), 0.0, self._one_load, self._no_ref,
-                                  0, 1, 0, self._row, self._one_step, self._one_out, 0, 1,
-                                  REC_PLANT_NO_REF)
-        self._acceleration = jit.entry(acceleration, self.mechanics, self.data.ctrl,
-                                       self.data.qacc, self.state, 0.0)
+
+    @functools.cached_property      # the compiled advance and acceleration for this plant's
+    def _advance(self) -> Any:      # arguments, found on first use (a run of the compiled
+        return jit.entry(advance, *self.hot_args(), 0.0, self._one_load, self._no_ref, 0, 1, 0,
+                         self._row, self._one_step, self._one_out, 0, 1, REC_PLANT_NO_REF)
+
+    @functools.cached_property      # loop needs neither: 0.1-0.2 ms of each plant's set-up)
+    def _acceleration(self) -> Any:
+        return jit.entry(acceleration, self.mechanics, self.data.ctrl, self.data.qacc,
+                         self.state, 0.0)
 
     def hot_args(self) -> tuple[Any, ...]:
         """The first arguments of :func:`advance` and :func:`plant_step`: the coefficients,

@@ -166,7 +166,7 @@ class BoomAngleReference(ReferenceConfig):
         import mujoco
 
         from twin.physics.boom import BoomGeometry
-        from twin.physics.plant import model_path
+        from twin.physics.physics_model import model_path
         g = BoomGeometry.of(mujoco.MjModel.from_xml_path(str(model_path("boom.xml"))))
         for name in ("low_deg", "high_deg"):
             x = g.length(math.radians(getattr(self, name))) - g.l_min
@@ -179,7 +179,7 @@ class BoomAngleReference(ReferenceConfig):
         import mujoco
 
         from twin.physics.boom import BoomGeometry, BoomReference
-        from twin.physics.plant import model_path
+        from twin.physics.physics_model import model_path
         lo, hi = math.radians(self.low_deg), math.radians(self.high_deg)
         angle = signals.SineSum(0.5 * (lo + hi), [(0.5 * (hi - lo), 2.0 * math.pi / self.period_s,
                                                    -0.5 * math.pi)])

@@ -258,7 +258,7 @@ def write_scenario_run(path: str | Path, result: Result, scn: Any, *, series_hz:
 
 def scenario_model(scn: Any) -> mujoco.MjModel:
     """The shipped MJCF a scenario's plant uses (for its scene)."""
-    from twin.physics.plant import shipped_model
+    from twin.physics.physics_model import shipped_model
     return mujoco.MjModel.from_xml_path(str(shipped_model(scn.true_plant)))
 
 
