@@ -55,7 +55,7 @@ from typing import Any
 
 import mujoco
 import numpy as np
-from bench_record import rerun_own_write, rerun_replay_write
+from bench_record import cpu_times, rerun_own_write, rerun_replay_write, steal_text
 from scipy.integrate import solve_ivp
 
 from twin import record, scenario
@@ -332,6 +332,7 @@ def main() -> None:
     ap.add_argument("--mc-runs", type=int, default=200)
     ap.add_argument("--no-scipy", action="store_true", help="skip the scipy comparison")
     args = ap.parse_args()
+    steal0 = cpu_times()
     scn = scenario.load(CASE)
     n = round(scn.duration_s / scn.dt_s)
     time_twin("full", None)                      # compile (or load the cache) first
@@ -435,6 +436,7 @@ def main() -> None:
         rss, arrays = peak_rss_mb(dur)
         print(f"peak memory, {dur:g} s full-fidelity run (rows at 1 kHz): {rss:.0f} MB = "
               f"recorded rows {arrays:.0f} MB + {rss - arrays:.0f} MB")
+    print(steal_text(steal0))
 
 
 if __name__ == "__main__":

@@ -39,6 +39,7 @@ def main() -> None:
     ap.add_argument("--case", default="simple-sine-f1")
     ap.add_argument("--fidelity", default="full", choices=("paper", "full"))
     args = ap.parse_args()
+    steal0 = cpu_times()
     scn = scenario.load(args.case, (f"fidelity={args.fidelity}",))
     model = mujoco.MjModel.from_xml_path(str(model_path()))
     sim, rec_t, size = [], [], 0
@@ -76,6 +77,7 @@ def main() -> None:
           f" to make every call of the write again with its arguments made in advance and save;"
           f" the twin's write is {mr / mw:.2f}x that (median of the pairs "
           f"{statistics.median(a / b for a, b in zip(rec_t, whole, strict=True)):.2f}x)")
+    print(steal_text(steal0))
 
 
 def rerun_own_write(result: Result, series_hz: float = 1000.0) -> tuple[float, int, int, int]:
@@ -134,6 +136,28 @@ def rerun_replay_write(result: Result, model: mujoco.MjModel, scn: Any,
         rec.flush()
         rec.disconnect()
         return time.perf_counter() - t0, len(calls)
+
+
+def cpu_times() -> tuple[int, int] | None:
+    """(steal, total) jiffies of all CPUs since boot (Linux /proc/stat), None elsewhere: with
+    :func:`steal_text`, how much of a benchmark's time the hypervisor gave to other guests."""
+    try:
+        with open("/proc/stat") as f:
+            fields = [int(v) for v in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    return (fields[7] if len(fields) > 7 else 0), sum(fields[:8])
+
+
+def steal_text(before: tuple[int, int] | None) -> str:
+    """The CPU steal since ``before`` (:func:`cpu_times`) as one line for a benchmark's end."""
+    after = cpu_times()
+    if before is None or after is None or after[1] <= before[1]:
+        return "CPU steal during the benchmark: not known on this machine"
+    share = (after[0] - before[0]) / (after[1] - before[1])
+    return (f"CPU steal during the benchmark: {100.0 * share:.1f} % of the CPUs' time went to "
+            "other guests of this VM's host (/proc/stat; a host's other load can slow this "
+            "machine without it: compare the floors measured beside each figure)")
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@ import importlib.util
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -825,15 +826,20 @@ def _content(path: Path) -> dict[str, list[str]]:
     return {k: sorted(v) for k, v in out.items()}
 
 
-def test_the_benchmarks_floor_of_a_write_is_the_same_recording(tmp_path) -> None:
-    """scripts/bench_record.py's rerun_replay_write (the floor a write is judged against):
-    every call record.write makes, made again, gives the recording the write gives, chunk
-    for chunk (and a layout), so the floor is of this content and no less."""
+def _bench_record() -> Any:
     spec = importlib.util.spec_from_file_location(
         "bench_record", Path(__file__).parents[2] / "scripts" / "bench_record.py")
     assert spec is not None and spec.loader is not None
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
+    return bench
+
+
+def test_the_benchmarks_floor_of_a_write_is_the_same_recording(tmp_path) -> None:
+    """scripts/bench_record.py's rerun_replay_write (the floor a write is judged against):
+    every call record.write makes, made again, gives the recording the write gives, chunk
+    for chunk (and a layout), so the floor is of this content and no less."""
+    bench = _bench_record()
     scn = scenario.load("simple-sine-f1", ("duration_s=0.3",))
     result, _ = assembly.execute(scn)
     model = mujoco.MjModel.from_xml_path(str(model_path()))
@@ -846,3 +852,15 @@ def test_the_benchmarks_floor_of_a_write_is_the_same_recording(tmp_path) -> None
     assert replayed == written
     reader = RrdReader(str(tmp_path / "replay.rrd"))
     assert len(list(reader.blueprints())) == 1
+
+
+def test_the_benchmarks_say_how_much_cpu_the_host_took() -> None:
+    """The benchmarks' last line: the CPU steal since they began, from /proc/stat's jiffies
+    (steal is the 8th field), as a share of all CPU time; unknown without /proc/stat."""
+    bench = _bench_record()
+    now = bench.cpu_times()
+    if Path("/proc/stat").exists():
+        assert now is not None and 0 <= now[0] <= now[1]
+        share = float(bench.steal_text((0, 0)).split(": ")[1].split(" %")[0])
+        assert share == pytest.approx(100.0 * now[0] / now[1], abs=0.1)
+    assert bench.steal_text(None).endswith("not known on this machine")
