@@ -122,13 +122,17 @@ class Plant:
         self._one_out = np.zeros((1, REC_PLANT_NO_REF + N_PLANT))
         self.reset()
 
-    @functools.cached_property      # the compiled advance and acceleration for this plant's
-    def _advance(self) -> Any:      # arguments, found on first use (a run of the compiled
+    @functools.cached_property
+    def _advance(self) -> Any:
+        """The compiled :func:`advance` for this plant's arguments (:meth:`step`,
+        :meth:`advance`), found on first use: a run of the compiled loop needs neither entry
+        point, which took 0.1-0.2 ms of every plant's set-up."""
         return jit.entry(advance, *self.hot_args(), 0.0, self._one_load, self._no_ref, 0, 1, 0,
                          self._row, self._one_step, self._one_out, 0, 1, REC_PLANT_NO_REF)
 
-    @functools.cached_property      # loop needs neither: 0.1-0.2 ms of each plant's set-up)
+    @functools.cached_property
     def _acceleration(self) -> Any:
+        """The compiled :func:`acceleration` (:meth:`outputs`), found on first use."""
         return jit.entry(acceleration, self.mechanics, self.data.ctrl, self.data.qacc,
                          self.state, 0.0)
 
