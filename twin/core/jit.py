@@ -102,6 +102,8 @@ def _mujoco_library() -> Path:
 
 
 _LIB = _mujoco_library()
+#: MuJoCo's shared library, as the bindings loaded it (for the C functions they do not wrap).
+MUJOCO_LIBRARY = _LIB
 #: MuJoCo's C functions the compiled step calls, each (const mjModel*, mjData*) -> void:
 #: mj_step, and for a step whose forward pass is already done (twin.physics.coupling) its
 #: remaining parts, mj_checkAcc and the integrators mj_Euler and mj_implicit.

@@ -21,6 +21,7 @@ side by side on both mechanisms (identical trajectories). Measured gain: docs/pe
 from __future__ import annotations
 
 import copy
+import ctypes
 import os
 from importlib import resources
 from pathlib import Path
@@ -29,6 +30,7 @@ from typing import TYPE_CHECKING
 import mujoco
 import numpy as np
 
+from twin.core import jit
 from twin.core.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -62,13 +64,13 @@ SAME = ("jnt_type", "jnt_range", "jnt_stiffness", "jnt_limited", "dof_damping",
         "actuator_gear", "opt.timestep", "opt.gravity")
 
 
-_CACHE: dict[tuple[int, int, int, int, bool], mujoco.MjModel] = {}
+Key = tuple[int, int, int, int, bool]          # a file (device, inode, mtime, size), lean?
+_CACHE: dict[Key, mujoco.MjModel] = {}
 
 
-def load(path: str | Path, physics_only: bool = True) -> mujoco.MjModel:
-    """A fresh copy of the compiled model of an MJCF file (the physics-only one by default,
-    checked against the full one the first time): compiled once per file and version, copied
-    for each plant, which writes its parameters into its copy."""
+def _compiled(path: str | Path, physics_only: bool) -> tuple[Key, mujoco.MjModel]:
+    """The file's key and its compiled model (compiled once per file and version; the
+    physics-only one checked against the full one the first time). Never written to."""
     p = Path(path)
     try:                            # the file itself, however it is named, as last changed
         st = os.stat(p)
@@ -85,7 +87,48 @@ def load(path: str | Path, physics_only: bool = True) -> mujoco.MjModel:
         except ValueError as err:
             raise ConfigError(f"mjcf: cannot load {path}: {str(err).splitlines()[0]}") from None
         _CACHE[key] = full
-    return copy.copy(_CACHE[key])
+    return key, _CACHE[key]
+
+
+def load(path: str | Path, physics_only: bool = True) -> mujoco.MjModel:
+    """A fresh copy of the compiled model of an MJCF file (the physics-only one by default):
+    compiled once per file and version, copied for each plant, which writes its parameters
+    into its copy."""
+    return copy.copy(_compiled(path, physics_only)[1])
+
+
+#: Model copies and their data handed back by finished runs (:func:`give_back`), by file: a
+#: new plant of the same file takes one instead of making both (0.5-0.6 ms of its set-up).
+_FREE: dict[Key, list[tuple[mujoco.MjModel, mujoco.MjData]]] = {}
+_FREE_MAX = 4                       # kept per file (a sweep's threads each hold one at most)
+_copy_model = ctypes.CDLL(str(jit.MUJOCO_LIBRARY)).mj_copyModel
+_copy_model.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+_copy_model.restype = ctypes.c_void_p
+
+
+def lease(path: str | Path, physics_only: bool = True
+          ) -> tuple[Key, mujoco.MjModel, mujoco.MjData | None]:
+    """(key, model, data) for a new plant of an MJCF file: a pair an earlier run handed back,
+    its model made the compiled model again in every field (MuJoCo's ``mj_copyModel`` into it:
+    the struct and the whole buffer, the buffer kept where it is) and its data to be reset by
+    the plant (``mj_resetData`` clears the whole buffer, as a new ``MjData`` is made); else a
+    fresh copy as :func:`load` and None (the plant makes its data). Bit for bit the same runs
+    either way (tests/physics/test_physics_model.py)."""
+    key, compiled = _compiled(path, physics_only)
+    try:
+        model, data = _FREE[key].pop()          # (atomic: a sweep's threads share the pool)
+    except (KeyError, IndexError):
+        return key, copy.copy(compiled), None
+    _copy_model(model._address, compiled._address)
+    return key, model, data
+
+
+def give_back(key: Key, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    """Hand a finished plant's model and data to the next :func:`lease` of its file. Only
+    for a pair nothing else refers to any more (twin.physics.plant.Plant.release)."""
+    free = _FREE.setdefault(key, [])
+    if len(free) < _FREE_MAX:
+        free.append((model, data))
 
 
 def _physics_only(path: str | Path) -> mujoco.MjModel:

@@ -85,12 +85,12 @@ class Plant:
         if mjcf is None:
             mjcf = physics_model.shipped_model(self.params)
         jit.settle_mujoco_timer()          # MuJoCo's clock callback off (twin.core.jit)
-        self.model = physics_model.load(mjcf, physics_only)
+        self._key, self.model, data = physics_model.lease(mjcf, physics_only)
         # recognised by its elements: a mechanism (x'' from MuJoCo's forward dynamics) unless
         # the slide is the model's only joint (model/ddh.xml: one moving mass)
         self.general = self.model.njnt > 1
         self._configure_model()
-        self.data = mujoco.MjData(self.model)
+        self.data = data if data is not None else mujoco.MjData(self.model)
         mujoco.mj_setConst(self.model, self.data)   # derived constants after the edits above
         self._site_xpos = self.data.site_xpos
         self._warning_numbers = self.data.warning.number
@@ -114,10 +114,8 @@ class Plant:
             integrator=int(self.model.opt.integrator) if REUSE_FORWARD else -1)
         self.thermal = (thermal.Node(self.params.thermal, self.circuit, self.mechanics)
                         if self.params.thermal.enabled else None)   # twin/physics/thermal.py
-        self.state = np.zeros(N_STATE)
-        self._row = np.zeros(N_PLANT)
-        self._one_load = np.zeros(1)
-        self._no_ref = np.full(1, math.nan)
+        self.state, self._row = np.zeros(N_STATE), np.zeros(N_PLANT)
+        self._one_load, self._no_ref = np.zeros(1), np.full(1, math.nan)
         self._one_step = np.zeros((1, len(STEP_CHANNELS)))
         self._one_out = np.zeros((1, REC_PLANT_NO_REF + N_PLANT))
         self.reset()
@@ -143,6 +141,16 @@ class Plant:
         return (self.mechanics, self.circuit, self.drive, self.dt, d.qpos, d.qvel, d.ctrl,
                 d.qfrc_constraint, d.qacc, self._site_xpos, d.sensordata,
                 self.model.dof_frictionloss, self.state)
+
+    def release(self) -> None:
+        """Hand this plant's MuJoCo model and data to the next plant of its MJCF file
+        (physics_model.give_back), by the owner of a plant nobody else holds, its run over
+        (twin.scenario.assembly.execute). The plant is unusable after: its model and data go."""
+        key, model, data = self._key, self.model, self.data
+        for name in ("model", "data", "boom", "_site_xpos", "_warning_numbers", "_advance",
+                     "_acceleration"):
+            self.__dict__.pop(name, None)
+        physics_model.give_back(key, model, data)
 
     def set_coefficients(self, circuit: Any, mechanics: Any) -> None:
         """Run on with these coefficients (the thermal node's, at the oil's temperature)."""

@@ -84,6 +84,7 @@ def execute(scn: Scenario, progress: Any = None, observer: Any = None, *,
     activity = reference_activity(b.reference, velocity_feedforward_rev_per_m(scn.nominal_plant),
                                   scn.duration_s, scn.controller_period_s or scn.dt_s)
     metrics = summarize(result, reference_activity_rev_per_s2=activity)
+    b.plant.release()               # its MuJoCo model and data to the next run's plant
     return result, metrics
 
 
