@@ -281,6 +281,10 @@ def test_the_entry_cache_keys_what_numba_types() -> None:
     first = jit.entry(advance, *args)
     sig = tuple(numba.typeof(x) for x in args)
     assert jit.entry(advance, *args) is first is advance.overloads[sig].entry_point
+    flat = (1.0, 2, True, np.float64(3.0))      # plain scalars: keyed by their types alone
+    assert jit._type_key(flat) == (tuple, float, int, bool, np.float64)
+    assert jit._type_key((1.0, 2.0, True, 3.0)) != jit._type_key(flat)
+    assert jit._type_key((1.0, np.zeros(2))) == (tuple, float, jit._type_key(np.zeros(2)))
     with pytest.raises(TypeError):
         jit._type_key(object())
 

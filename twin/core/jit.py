@@ -216,6 +216,9 @@ def entry(dispatcher: Any, *args: Any) -> Callable[..., Any]:
 _ENTRIES: dict[Any, Any] = {}
 
 
+_PLAIN = frozenset((bool, int, float, complex))
+
+
 def _type_key(a: Any) -> Any:
     """What decides numba's type of an argument, cheaply: an array's dtype, dimensions,
     layout, writability and alignment; a scalar's Python type; a tuple's type and its items'
@@ -227,6 +230,9 @@ def _type_key(a: Any) -> Any:
     if isinstance(a, (bool, int, float, complex)):
         return type(a)
     if isinstance(a, tuple):
+        kinds = tuple(map(type, a))     # a tuple of plain scalars (a plant's coefficients,
+        if _PLAIN.issuperset(kinds):    # 10-53 of them) keyed at C speed: the same key
+            return (type(a),) + kinds
         return (type(a),) + tuple(_type_key(x) for x in a)
     sig = getattr(a, "_sig", None)
     if sig is not None and type(a).__name__ == "CFunc":
