@@ -21,6 +21,7 @@ def test_a_preset_resolves_every_auto_field(fidelity: str) -> None:
     for (sec, name), value in FIDELITY_PRESETS[fidelity].items():
         assert getattr(getattr(p, sec), name) == value
     assert preset_of(p) == fidelity
+    assert with_fidelity(p, fidelity) is p and with_fidelity(p, "paper") is p  # resolved
     assert Plant(p, None).circuit == Plant(PlantParams(), fidelity).circuit
     assert Plant(p, None).drive == Plant(PlantParams(), fidelity).drive
 

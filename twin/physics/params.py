@@ -378,12 +378,14 @@ def with_fidelity(params: PlantParams, fidelity: str) -> PlantParams:
     """``params`` with every field that says "auto" set as the fidelity preset says; fields
     given explicitly stay (paper fidelity with the valves on: ``circuit.valves = "on"``)."""
     preset = FIDELITY_PRESETS[check_fidelity(fidelity)]
-    out = params
+    changes: dict[str, dict[str, str]] = {}         # section -> its "auto" fields' values
     for (sec, name), value in preset.items():
-        part = getattr(out, sec)
-        if getattr(part, name) == "auto":
-            out = replace(out, **{sec: replace(part, **{name: value})})
-    return out
+        if getattr(getattr(params, sec), name) == "auto":
+            changes.setdefault(sec, {})[name] = value
+    if not changes:
+        return params
+    return replace(params, **{sec: replace(getattr(params, sec), **fields)
+                              for sec, fields in changes.items()})
 
 
 def preset_of(params: PlantParams) -> str:
