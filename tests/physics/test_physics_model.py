@@ -18,6 +18,11 @@ from twin.physics import physics_model, plant
 from twin.scenario import assembly
 
 
+def _model(path: Path) -> mujoco.MjModel:
+    """A plant's model of an MJCF file (physics_model.lease), its own copy."""
+    return physics_model.lease(path)[1]
+
+
 def _run(name: str, fidelity: str, physics_only: bool, monkeypatch: pytest.MonkeyPatch
          ) -> np.ndarray:
     monkeypatch.setattr(plant, "Plant", functools.partial(plant.Plant, physics_only=physics_only))
@@ -45,7 +50,7 @@ def test_runs_on_the_physics_only_model_are_identical(name: str, fidelity: str,
 def test_what_the_physics_only_model_keeps_and_drops(file: str) -> None:
     path = physics_model.model_path(file)
     full = mujoco.MjModel.from_xml_path(str(path))
-    lean = physics_model.load(path)
+    lean = _model(path)
     assert full.ngeom > 0 and lean.ngeom == 0                  # every geom of both is visual
     assert lean.nsensor == 1 and full.nsensor >= 1             # the end-stop force alone
     assert lean.njnt == full.njnt and lean.neq == full.neq and lean.nu == full.nu
@@ -60,7 +65,7 @@ def test_what_the_physics_only_model_keeps_and_drops(file: str) -> None:
 
 def test_each_plant_gets_its_own_copy_and_a_changed_physics_is_refused() -> None:
     path = physics_model.model_path()
-    a, b = physics_model.load(path), physics_model.load(path)
+    a, b = _model(path), _model(path)
     a.dof_damping[0] = 123.0
     assert b.dof_damping[0] != 123.0
     full = mujoco.MjModel.from_xml_path(str(physics_model.model_path()))
@@ -83,16 +88,16 @@ def test_the_compiled_model_follows_its_file(tmp_path: Path) -> None:
     alias = tmp_path / "alias.xml"
     alias.symlink_to(mine)
     before = len(physics_model._CACHE)
-    a = physics_model.load(mine)
+    a = _model(mine)
     assert len(physics_model._CACHE) == before + 1
-    b = physics_model.load(alias)
+    b = _model(alias)
     assert len(physics_model._CACHE) == before + 1 and b is not a
     assert a.jnt_range[0, 1] == b.jnt_range[0, 1] == 0.4
     mine.write_text(text.replace('range="0 0.4"', 'range="0 0.35"'))
-    assert physics_model.load(alias).jnt_range[0, 1] == 0.35
+    assert _model(alias).jnt_range[0, 1] == 0.35
     mine.unlink()
     with pytest.raises(ConfigError, match=r"^mjcf: cannot load .*alias\.xml: No such file"):
-        physics_model.load(alias)
+        _model(alias)
 
 
 def _arrays(m: mujoco.MjModel) -> dict[str, np.ndarray]:
@@ -110,7 +115,7 @@ def test_a_leased_model_is_the_compiled_model_again(monkeypatch: pytest.MonkeyPa
     again in every array and option however it was written (mj_copyModel into it)."""
     monkeypatch.setattr(physics_model, "_FREE", {})
     path = physics_model.model_path("boom.xml")
-    pristine = _arrays(physics_model.load(path))
+    pristine = _arrays(_model(path))
     key, model, data = physics_model.lease(path)
     assert data is None
     data = mujoco.MjData(model)

@@ -90,13 +90,6 @@ def _compiled(path: str | Path, physics_only: bool) -> tuple[Key, mujoco.MjModel
     return key, _CACHE[key]
 
 
-def load(path: str | Path, physics_only: bool = True) -> mujoco.MjModel:
-    """A fresh copy of the compiled model of an MJCF file (the physics-only one by default):
-    compiled once per file and version, copied for each plant, which writes its parameters
-    into its copy."""
-    return copy.copy(_compiled(path, physics_only)[1])
-
-
 #: Model copies and their data handed back by finished runs (:func:`give_back`), by file: a
 #: new plant of the same file takes one instead of making both (0.5-0.6 ms of its set-up).
 _FREE: dict[Key, list[tuple[mujoco.MjModel, mujoco.MjData]]] = {}
@@ -108,12 +101,13 @@ _copy_model.restype = ctypes.c_void_p
 
 def lease(path: str | Path, physics_only: bool = True
           ) -> tuple[Key, mujoco.MjModel, mujoco.MjData | None]:
-    """(key, model, data) for a new plant of an MJCF file: a pair an earlier run handed back,
-    its model made the compiled model again in every field (MuJoCo's ``mj_copyModel`` into it:
-    the struct and the whole buffer, the buffer kept where it is) and its data to be reset by
-    the plant (``mj_resetData`` clears the whole buffer, as a new ``MjData`` is made); else a
-    fresh copy as :func:`load` and None (the plant makes its data). Bit for bit the same runs
-    either way (tests/physics/test_physics_model.py)."""
+    """(key, model, data) for a new plant of an MJCF file, the model its own to write its
+    parameters into: a pair an earlier run handed back, its model made the compiled model
+    again in every field (MuJoCo's ``mj_copyModel`` into it: the struct and the whole buffer,
+    the buffer kept where it is) and its data to be reset by the plant (``mj_resetData``
+    clears the whole buffer, as a new ``MjData`` is made); else a fresh copy of the compiled
+    model and None (the plant makes its data). Bit for bit the same runs either way
+    (tests/physics/test_physics_model.py)."""
     key, compiled = _compiled(path, physics_only)
     try:
         model, data = _FREE[key].pop()          # (atomic: a sweep's threads share the pool)
