@@ -864,3 +864,32 @@ def test_the_benchmarks_say_how_much_cpu_the_host_took() -> None:
         share = float(bench.steal_text((0, 0)).split(": ")[1].split(" %")[0])
         assert share == pytest.approx(100.0 * now[0] / now[1], abs=0.1)
     assert bench.steal_text(None).endswith("not known on this machine")
+
+
+def test_rerun_floor_script_sends_the_series_the_write_sends(tmp_path) -> None:
+    """scripts/rerun_floor.py: ``dump`` saves every series entity of the run's recording with
+    the values the write sends (record.series_for, display units), ``time`` sends them with
+    rerun alone and reports it; a bad ``--repeats`` is a one-line error with exit code 2."""
+    script = Path(__file__).parents[2] / "scripts" / "rerun_floor.py"
+    dumped = tmp_path / "series.npz"
+    run = subprocess.run([sys.executable, str(script), "dump", str(dumped), "--duration-s",
+                          "0.3"], capture_output=True, text=True, check=True)
+    assert "entities" in run.stdout
+    z = np.load(dumped)
+    scn = scenario.load("simple-sine-f1", ("fidelity=full", "duration_s=0.3"))
+    result, _ = assembly.execute(scn)
+    series = record.series_for(result)
+    assert list(z["entities"]) == list(series)
+    i = list(series).index("signals/pressure")
+    assert np.array_equal(z[f"series{i}"][:, 0], result["p_a"] * 1e-5)
+    assert np.array_equal(z["t"], result.t)
+    timed = subprocess.run([sys.executable, str(script), "time", str(dumped), "--repeats", "1"],
+                           capture_output=True, text=True, check=True)
+    assert f"{len(series)} entities x {len(result)} rows" in timed.stdout
+    bad = subprocess.run([sys.executable, str(script), "time", str(dumped), "--repeats", "0"],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "--repeats must be at least 1" in bad.stderr
+    assert "Traceback" not in bad.stderr
+    calls = subprocess.run([sys.executable, str(script), "calls", "--repeats", "1"],
+                           capture_output=True, text=True, check=True)
+    assert "a 20-panel layout built" in calls.stdout and "send_blueprint" in calls.stdout
