@@ -16,7 +16,8 @@ In one process, on the same MJCF model, 20 s of the simple sine with F1 (200 000
 * the figures issue 32 sets targets for, each as a ratio of two measurements taken
   alternately (pairs; this 2-core machine's speed drifts by 10-20 % between runs): the twin
   (full, ABSMC, metrics only) against the bare Python mj_step loop on ddh.xml; a 2 s run end to
-  end against a tenth of the 20 s run; the boom (model/boom.xml, ``boom-lift``, paper fidelity,
+  end against a tenth of the 20 s run, and the same as a process's first run (no model and data
+  handed on by an earlier run); the boom (model/boom.xml, ``boom-lift``, paper fidelity,
   ABSMC) per physics step against its own bare compiled mj_step; writing the recording of the
   20 s paper case (1 kHz series, 50 Hz scene) against rerun's own cost of the same recording:
   every call the write makes, with its arguments as the write made them, made again into a new
@@ -62,7 +63,7 @@ from twin import record, scenario
 from twin.control.absmc import ABSMCConfig, NominalModel
 from twin.core import jit
 from twin.experiments import sweep
-from twin.physics import hydraulics, motor, signals
+from twin.physics import hydraulics, motor, physics_model, signals
 from twin.physics.params import PlantParams, with_fidelity
 from twin.physics.physics_model import model_path
 from twin.physics.plant import Plant
@@ -174,8 +175,12 @@ def _mj_loop(model_ptr: int, data_ptr: int, n: int) -> None:
 
 
 def time_twin(fidelity: str, record_every: int | None, rrd: bool = False,
-              duration_s: float = 20.0) -> float:
-    """One run of the case (20 s); record_every None: one row (metrics only)."""
+              duration_s: float = 20.0, first: bool = False) -> float:
+    """One run of the case (20 s); record_every None: one row (metrics only). ``first``: as a
+    process's first run, with no model and data handed on by an earlier run
+    (twin.physics.physics_model's pool emptied before it; its own set-up makes both)."""
+    if first:
+        physics_model._FREE.clear()
     scn = scenario.load(CASE, (f"fidelity={fidelity}", f"duration_s={duration_s!r}"))
     n = round(scn.duration_s / scn.dt_s)
     scn = scenario.with_changes(scn, {"record_every": n if record_every is None
@@ -387,6 +392,12 @@ def main() -> None:
           f"{statistics.median(short_s) * 1e3:.1f} ms against its steps at the 20 s run's "
           f"per-step cost {statistics.median(long_s) / 10.0 * 1e3:.1f} ms, interleaved: "
           f"{_ratio_text(short_s, [t / 10.0 for t in long_s])}")
+    lone_s, long_s = _pairs(lambda: time_twin("full", None, duration_s=2.0, first=True),
+                            lambda: time_twin("full", None), args.repeats)
+    print(f"the same 2 s run as a process's first (no model and data handed on by an earlier "
+          f"run) {statistics.median(lone_s) * 1e3:.1f} ms against "
+          f"{statistics.median(long_s) / 10.0 * 1e3:.1f} ms, interleaved: "
+          f"{_ratio_text(lone_s, [t / 10.0 for t in long_s])}")
     booms, floors = _pairs(time_boom, time_boom_floor, args.repeats)
     us = [w / k * 1e6 for w, k in booms]
     print(f"boom (boom-lift, ABSMC): {statistics.median(us):.2f} us per physics step "
